@@ -1,0 +1,175 @@
+"""Command-line interface: parses options, calls :mod:`tapeplan.run`, prints.
+
+Exit codes: 0 ok, 2 bad input, 3 geometrically or kinematically infeasible,
+4 a check that ran and failed (1: an internal error; rerun with --debug).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import traceback
+from enum import Enum
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from .errors import EXIT_BAD_INPUT, TapeplanError
+
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    help="Plan the robotic application of pre-cut adhesive tapes on freeform 3D objects.\n\n"
+         "Files people write (tape and cell YAML) are in mm and degrees; machine outputs are in "
+         "mm, rad, N, N·m and s and say so in their headers.\n\n"
+         "Exit codes: 0 ok, 2 bad input, 3 geometrically infeasible, 4 a check failed.",
+)
+
+
+class Surface(str, Enum):
+    flat = "flat"
+    smooth = "smooth"
+
+
+class Units(str, Enum):
+    mm = "mm"
+    m = "m"
+    inch = "in"
+
+
+@app.callback()
+def _root(debug: bool = typer.Option(False, "--debug", help="Show a traceback on errors.")):
+    """tapeplan: map tapes onto parts, plan and check the robot motion."""
+
+
+def _print(summary: dict, as_json: bool, lines: list[str]) -> None:
+    if as_json:
+        from .outputs import to_jsonable
+
+        print(json.dumps(to_jsonable(summary), sort_keys=False))
+    else:
+        print("\n".join(lines))
+
+
+@app.command("map")
+def map_cmd(
+    tape: Path = typer.Argument(..., help="Tape file (YAML, mm and degrees)."),
+    object: Optional[Path] = typer.Option(None, "--object", help="Mesh of the part (STL, OBJ, PLY, GLB, STEP); "
+                                          "default: placement.object of the tape file."),
+    surface: Surface = typer.Option("flat", "--surface", help="Surface model: 'flat' is exact on the "
+                                    "polyhedron (the paper's method); 'smooth' maps onto a smooth surface "
+                                    "fitted to the mesh's vertex normals."),
+    step: float = typer.Option(4.0, "--step", help="Sample spacing along the path, mm (the paper uses 4)."),
+    out: Path = typer.Option(Path("."), "--out", help="Output directory."),
+    units: Units = typer.Option("mm", "--units", help="Length unit of the mesh file's coordinates."),
+    flip_normals: bool = typer.Option(False, "--flip-normals", help="Put the tape on the other side of the faces."),
+    step_tolerance: float = typer.Option(0.01, "--step-tolerance", help="Tessellation tolerance for STEP files, mm."),
+    as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
+):
+    """Map a tape's planar path onto the part: writes NAME.path.csv and NAME.path.json."""
+    from .run import run_map
+
+    s = run_map(tape, object, surface.value, step, out, units.value, flip_normals, step_tolerance)
+    _print(s, as_json, [
+        f"mapped {s['tape']}: {s['length_mm']:.3f} mm on the {s['surface']} surface, "
+        f"{s['faces_crossed']} triangle transitions",
+        f"start {_fmt3(s['start_mm'])} mm, end {_fmt3(s['end_mm'])} mm",
+        f"wrote {Path(s['out_dir']) / s['files']['path_csv']} and {Path(s['out_dir']) / s['files']['manifest']}",
+    ])
+
+
+@app.command("unroll")
+def unroll_cmd(
+    path_csv: Path = typer.Argument(..., help="3D path on the part: CSV with columns x, y, z (mm) at least."),
+    object: Path = typer.Option(..., "--object", help="Mesh of the part the path lies on."),
+    output: Path = typer.Option(..., "-o", "--output", help="Tape file to write (YAML with path.points, mm)."),
+    dxf: Optional[Path] = typer.Option(None, "--dxf", help="Also write the cut outline as DXF (mm); needs --width."),
+    width: Optional[float] = typer.Option(None, "--width", help="Tape width for the outline, mm."),
+    name: Optional[str] = typer.Option(None, "--name", help="Tape name (default: the output file stem)."),
+    surface: Surface = typer.Option("flat", "--surface", help="Surface model the path lies on: 'flat' "
+                                    "develops the polyhedron (exact inverse of map --surface flat); "
+                                    "'smooth' uses Remark 3 with the smooth normal field."),
+    units: Units = typer.Option("mm", "--units", help="Length unit of the mesh file's coordinates."),
+    flip_normals: bool = typer.Option(False, "--flip-normals", help="The path lies on the other side of the faces."),
+    as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
+):
+    """Unroll a 3D path on the part into its planar tape path (Remark 3)."""
+    from .run import run_unroll
+
+    s = run_unroll(path_csv, object, output, dxf, width, name, units.value, flip_normals,
+                   surface=surface.value)
+    _print(s, as_json, [f"unrolled {s['tape']}: {s['length_mm']:.3f} mm, max |kappa_g| "
+                        f"{s['max_abs_kappa_g']:.6f} 1/mm", "wrote " + ", ".join(s["files"])])
+
+
+@app.command("demo")
+def demo_cmd(
+    out: Path = typer.Option(Path("tapeplan-demo"), "--out", help="Output directory."),
+    as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
+):
+    """Run the pipeline on the bundled example (tapes/dome-mixed.yaml)."""
+    from .run import run_demo
+
+    s = run_demo(out)
+    m = s["map"]
+    t = m["timings"]
+    _print(s, as_json, [
+        "tapeplan demo: bundled example",
+        f"  tape            {m['tape']}",
+        f"  length          {m['length_mm']:.3f} mm",
+        f"  surface model   {m['surface']}",
+        f"  transitions     {m['faces_crossed']}",
+        f"  start / end     {_fmt3(m['start_mm'])} / {_fmt3(m['end_mm'])} mm",
+        f"  time            load {t['load_s']:.3f} s, map {t['map_s']:.3f} s",
+        f"  wrote           {Path(m['out_dir']) / m['files']['path_csv']}, "
+        f"{Path(m['out_dir']) / m['files']['manifest']}",
+    ])
+
+
+def _fmt3(v) -> str:
+    return "(" + ", ".join(f"{x:.3f}" for x in v) + ")"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``tapeplan`` console script."""
+    args = sys.argv[1:] if argv is None else list(argv)
+    debug = "--debug" in args
+    try:
+        rv = app(args=args, prog_name="tapeplan", standalone_mode=False)
+    except TapeplanError as exc:
+        if debug:
+            traceback.print_exc()
+        print(f"error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except typer.Exit as exc:
+        return exc.exit_code
+    except typer.Abort:
+        print("error: aborted", file=sys.stderr)
+        return 130
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:
+        if hasattr(exc, "format_message") and hasattr(exc, "exit_code"):
+            # The option parser's own errors (typer vendors click): usage text or a usage error.
+            if type(exc).__name__ == "NoArgsIsHelpError":
+                print(exc.format_message())
+                return 0
+            print(f"error: {exc.format_message()}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        # An internal error: say so in one line unless --debug.
+        if debug:
+            traceback.print_exc()
+        print(f"error: internal error ({type(exc).__name__}: {exc}); rerun with --debug", file=sys.stderr)
+        return 1
+    return rv if isinstance(rv, int) else 0
+
+
+def console_main() -> None:
+    sys.exit(main())
+
+
+if __name__ == "__main__":  # pragma: no cover
+    console_main()

@@ -1,0 +1,48 @@
+"""Errors that map to the documented exit codes.
+
+Every verb raises one of these for a user-facing failure; the CLI prints
+``error: <message>`` on stderr and exits with :attr:`TapeplanError.exit_code`.
+
+| code | meaning |
+|---|---|
+| 0 | ok |
+| 2 | bad input: a file, a schema or a value |
+| 3 | geometrically or kinematically infeasible |
+| 4 | a check that ran and failed |
+"""
+
+EXIT_OK = 0
+EXIT_BAD_INPUT = 2
+EXIT_INFEASIBLE = 3
+EXIT_CHECK_FAILED = 4
+
+
+class TapeplanError(Exception):
+    """Base class: a one-line message meant for the user."""
+
+    exit_code = 1
+
+
+class InputError(TapeplanError):
+    """A file, its schema or one of its values is wrong (exit 2)."""
+
+    exit_code = EXIT_BAD_INPUT
+
+
+class GeometryError(TapeplanError):
+    """The task is geometrically or kinematically infeasible (exit 3).
+
+    ``p`` is the arc length (mm) along the path where it failed, if known.
+    """
+
+    exit_code = EXIT_INFEASIBLE
+
+    def __init__(self, message: str, p: float | None = None):
+        super().__init__(message)
+        self.p = p
+
+
+class CheckFailed(TapeplanError):
+    """A check ran and failed (exit 4)."""
+
+    exit_code = EXIT_CHECK_FAILED

@@ -1,0 +1,151 @@
+"""Map a tape onto a part: the start on the surface, the trace, the sampled path.
+
+This module is the ``map`` stage: Tape + SurfaceMesh → MappedPath.  The trace itself
+is done by :func:`tapeplan.flat.trace_flat` (exact on the polyhedron) or
+:func:`tapeplan.smooth.trace_smooth` (on a smooth surface fitted to the mesh).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import GeometryError, InputError
+from .mesh import SurfaceMesh, barycentric
+from .planar import PlanarPath
+from .trace_types import BOUNDARY, ITERATION_CAP, NON_MANIFOLD, OK, SurfaceStart, TraceResult
+
+SURFACE_MODELS = ("flat", "smooth")
+DEFAULT_SURFACE = "flat"
+#: A start within this barycentric margin of an edge or vertex counts as on it.
+ON_EDGE_BARY = 1e-9
+
+
+@dataclass(frozen=True)
+class MappedPath:
+    """A tape's application path mapped onto the surface, sampled every ``step_mm``.
+
+    Per sample (shape (n,) or (n, 3)): p (mm), points (mm), normals, tangents (unit),
+    faces, kappa_g (1/mm, eq. (8)), lateral π_l and geodesic π_g (mm, eqs. (10)–(11)).
+    """
+
+    surface: str
+    step_mm: float
+    length_mm: float
+    p: np.ndarray
+    points: np.ndarray
+    normals: np.ndarray
+    tangents: np.ndarray
+    faces: np.ndarray
+    kappa_g: np.ndarray
+    lateral: np.ndarray
+    geodesic: np.ndarray
+    start: SurfaceStart
+    trace: TraceResult
+
+
+def sample_positions(length_mm: float, step_mm: float) -> np.ndarray:
+    """Arc lengths 0, step, 2·step, … and the exact end (mm)."""
+    n = int(math.floor(length_mm / step_mm + 1e-9))
+    p = np.arange(n + 1) * step_mm
+    if length_mm - p[-1] > 1e-9 * max(1.0, length_mm):
+        p = np.append(p, length_mm)
+    else:
+        p[-1] = length_mm
+    return p
+
+
+def _direction_angle_in_corner(mesh: SurfaceMesh, face: int, v: int, direction) -> float:
+    """How far (rad) the direction, projected on the face, lies outside the corner at v."""
+    n = mesh.face_normals[face]
+    d = direction - (direction @ n) * n
+    iv = int(np.flatnonzero(mesh.faces[face] == v)[0])
+    P = mesh.vertices[mesh.faces[face]]
+    a = P[(iv + 1) % 3] - P[iv]
+    b = P[(iv + 2) % 3] - P[iv]
+    ang = lambda u: math.atan2(np.cross(a, u) @ n, a @ u) % (2 * math.pi)
+    alpha = ang(d)
+    corner = mesh.corner_angles[face, iv]
+    if alpha <= corner:
+        return 0.0
+    return min(alpha - corner, 2 * math.pi - alpha)
+
+
+def find_start(mesh: SurfaceMesh, point, direction, tolerance_mm: float, where: str = "placement") -> SurfaceStart:
+    """The surface start closest to ``point`` and the face the start direction points into.
+
+    Raises GeometryError when the point is farther than ``tolerance_mm`` from the
+    surface, InputError when the direction is normal to the surface there.
+    """
+    point = np.asarray(point, dtype=float)
+    face, q, dist = mesh.closest_point(point)
+    if dist > tolerance_mm:
+        raise GeometryError(f"{where}.start is {dist:.3f} mm from the surface (tolerance "
+                            f"{tolerance_mm:g} mm); is it in the mesh's units and frame?", p=0.0)
+    direction = np.asarray(direction, dtype=float)
+    bary = barycentric(mesh, face, q)
+    on = "face"
+    candidates = [face]
+    if np.max(bary) > 1.0 - ON_EDGE_BARY:  # on a vertex: the fan face containing the direction
+        v = int(mesh.faces[face][int(np.argmax(bary))])
+        q = mesh.vertices[v].copy()
+        on = "vertex"
+        fan = mesh.vertex_faces(v)
+        miss = [(_direction_angle_in_corner(mesh, int(g), v, direction), int(g)) for g in fan]
+        candidates = [min(miss)[1]]
+    elif np.min(bary) < ON_EDGE_BARY:  # on an edge: the side the direction points into
+        on = "edge"
+        k = int(np.argmin(bary))
+        e = (k + 1) % 3  # edge opposite vertex k
+        g = int(mesh.neighbors[face, e])
+        if g >= 0:
+            P = mesh.vertices[mesh.faces[face]]
+            inward = P[k] - P[e] - ((P[k] - P[e]) @ (P[(e + 1) % 3] - P[e])) / np.sum(
+                (P[(e + 1) % 3] - P[e]) ** 2) * (P[(e + 1) % 3] - P[e])
+            if direction @ inward < 0:
+                candidates = [g]
+    f0 = candidates[0]
+    n = mesh.face_normals[f0]
+    t = direction - (direction @ n) * n
+    if np.linalg.norm(t) < 1e-6 * np.linalg.norm(direction):
+        raise InputError(f"{where}.direction is normal to the surface at the start")
+    return SurfaceStart(face=f0, point=q, direction=t / np.linalg.norm(t), distance_mm=dist, on=on)
+
+
+def trace(mesh: SurfaceMesh, path: PlanarPath, start: SurfaceStart, sample_p, surface: str) -> TraceResult:
+    """Dispatch to the chosen surface model."""
+    if surface == "flat":
+        from .flat import trace_flat
+
+        return trace_flat(mesh, path, start, sample_p)
+    if surface == "smooth":
+        from .smooth import trace_smooth
+
+        return trace_smooth(mesh, path, start, sample_p)
+    raise InputError(f"unknown surface model {surface!r} (use {' or '.join(SURFACE_MODELS)})")
+
+
+def map_path(mesh: SurfaceMesh, path: PlanarPath, start: SurfaceStart, step_mm: float = 4.0,
+             surface: str = DEFAULT_SURFACE) -> MappedPath:
+    """Map a planar path onto the surface and sample it every ``step_mm`` (Algorithm 1).
+
+    Raises GeometryError when the path leaves the surface (boundary, non-manifold
+    edge) or the trace does not finish.
+    """
+    if not step_mm > 0:
+        raise InputError(f"--step must be positive (got {step_mm})")
+    L = path.total_length
+    p = sample_positions(L, step_mm)
+    result = trace(mesh, path, start, p, surface)
+    if result.status != OK:
+        why = {BOUNDARY: "reaches a mesh boundary (hole or open edge)",
+               NON_MANIFOLD: "reaches a non-manifold edge",
+               ITERATION_CAP: "did not finish within the iteration cap"}[result.status]
+        raise GeometryError(f"the path {why} at p = {result.end_p:.3f} mm of {L:.3f} mm", p=result.end_p)
+    return MappedPath(surface=surface, step_mm=float(step_mm), length_mm=L, p=result.p,
+                      points=result.points, normals=result.normals, tangents=result.tangents,
+                      faces=result.faces, kappa_g=path.curvature(result.p),
+                      lateral=path.lateral(result.p), geodesic=path.geodesic(result.p),
+                      start=start, trace=result)

@@ -1,0 +1,363 @@
+"""Surface meshes: loading, repair and the connectivity the path tracer walks.
+
+Meshes are read with trimesh (STL, OBJ, PLY, GLB, STEP through cascadio), converted
+once to mm, repaired (duplicate vertices merged, degenerate and duplicate faces
+dropped, winding made consistent, closed solids turned outward) and prepared into a
+:class:`SurfaceMesh` of plain arrays.  The tape lies on the side the face normals
+point to.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError
+
+#: Length of one mesh unit in mm.
+UNIT_SCALE_MM = {"mm": 1.0, "m": 1000.0, "in": 25.4}
+MESH_SUFFIXES = (".stl", ".obj", ".ply", ".glb", ".gltf", ".off", ".step", ".stp")
+
+BOUNDARY = -1      # no face across this edge
+NON_MANIFOLD = -2  # more than two faces share this edge
+
+
+@dataclass(frozen=True, eq=False)
+class SurfaceMesh:
+    """A prepared triangle mesh in mm.
+
+    Attributes:
+        vertices: (V, 3) float, mm.
+        faces: (F, 3) int, counter-clockwise seen from the side the normal points to.
+        face_normals: (F, 3) unit normals (the tape side).
+        vertex_normals: (V, 3) angle-weighted unit normals.
+        neighbors: (F, 3) face across edge i = (faces[f, i], faces[f, (i+1) % 3]);
+            ``BOUNDARY`` or ``NON_MANIFOLD`` where there is no single neighbour.
+        neighbor_edge: (F, 3) index of the same edge in the neighbouring face.
+        corner_angles: (F, 3) interior angle at each corner, rad.
+        vertex_angle_sum: (V,) total angle around each vertex, rad (2π − angle defect).
+        boundary_vertex: (V,) True for vertices on a boundary or non-manifold edge.
+        vertex_face_ptr, vertex_face_list: CSR incidence vertex → faces.
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    face_normals: np.ndarray
+    vertex_normals: np.ndarray
+    neighbors: np.ndarray
+    neighbor_edge: np.ndarray
+    corner_angles: np.ndarray
+    vertex_angle_sum: np.ndarray
+    boundary_vertex: np.ndarray
+    vertex_face_ptr: np.ndarray
+    vertex_face_list: np.ndarray
+    repairs: dict = field(default_factory=dict)
+    source: str | None = None
+    sha256: str | None = None
+    units: str = "mm"
+
+    @property
+    def n_faces(self) -> int:
+        return int(self.faces.shape[0])
+
+    @cached_property
+    def mean_edge_length(self) -> float:
+        """Mean edge length, mm (from at most ~20k faces: it only sets scales and caps)."""
+        v = self.vertices[self.faces[:: max(1, self.n_faces // 20000)]]
+        return float(np.mean(np.linalg.norm(v - np.roll(v, 1, axis=1), axis=2)))
+
+    @cached_property
+    def max_edge_length(self) -> float:
+        v = self.vertices[self.faces]
+        return float(np.max(np.linalg.norm(v - np.roll(v, 1, axis=1), axis=2)))
+
+    @cached_property
+    def _vertex_tree(self):
+        from scipy.spatial import cKDTree
+
+        return cKDTree(self.vertices)
+
+    def vertex_faces(self, v: int) -> np.ndarray:
+        return self.vertex_face_list[self.vertex_face_ptr[v]:self.vertex_face_ptr[v + 1]]
+
+    def closest_point(self, point) -> tuple[int, np.ndarray, float]:
+        """Closest surface point to ``point`` (mm): (face, point, distance).
+
+        Exact: every triangle within reach has a vertex no farther than the nearest
+        vertex plus the longest edge, so only those triangles are tested.
+        """
+        import trimesh
+
+        point = np.asarray(point, dtype=float)
+        d_vertex, _ = self._vertex_tree.query(point)
+        near = self._vertex_tree.query_ball_point(point, d_vertex + self.max_edge_length + 1e-9)
+        ptr, lst = self.vertex_face_ptr, self.vertex_face_list
+        cand = np.unique(np.concatenate([lst[ptr[v]:ptr[v + 1]] for v in near]))
+        tri = self.vertices[self.faces[cand]]
+        cp = trimesh.triangles.closest_point(tri, np.repeat(point[None], len(cand), axis=0))
+        dist = np.linalg.norm(cp - point, axis=1)
+        k = int(np.argmin(dist))
+        return int(cand[k]), cp[k], float(dist[k])
+
+
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of (..., 3) arrays (several times faster than np.cross)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
+
+
+def barycentric(mesh: SurfaceMesh, face: int, point) -> np.ndarray:
+    """Barycentric coordinates of a point in the plane of ``face``."""
+    a, b, c = mesh.vertices[mesh.faces[face]]
+    e1, e2, r = b - a, c - a, np.asarray(point) - a
+    g = np.array([[e1 @ e1, e1 @ e2], [e1 @ e2, e2 @ e2]])
+    l1, l2 = np.linalg.solve(g, [r @ e1, r @ e2])
+    return np.array([1.0 - l1 - l2, l1, l2])
+
+
+def prepare_mesh(vertices, faces, *, repairs: dict | None = None, source=None, sha256=None,
+                 units="mm", adjacency=None) -> SurfaceMesh:
+    """Build connectivity, normals and angles from (already repaired) arrays in mm.
+
+    ``adjacency`` may pass in :func:`edge_adjacency` of these faces if already known.
+    """
+    vertices = np.ascontiguousarray(vertices, dtype=np.float64)
+    faces = np.ascontiguousarray(faces, dtype=np.int64)
+    n_v, n_f = len(vertices), len(faces)
+    tri = vertices[faces]
+    cross = cross3(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    face_normals = cross / np.linalg.norm(cross, axis=1)[:, None]
+
+    # Corner angles from the two edges leaving each corner.
+    e_next = np.roll(tri, -1, axis=1) - tri
+    e_prev = np.roll(tri, 1, axis=1) - tri
+    cos = np.einsum("ijk,ijk->ij", e_next, e_prev)
+    sin = np.linalg.norm(cross3(e_next, e_prev), axis=2)
+    corner_angles = np.arctan2(sin, cos)
+
+    flat_v = faces.ravel()
+    vertex_angle_sum = np.bincount(flat_v, weights=corner_angles.ravel(), minlength=n_v)
+    w = corner_angles.ravel()
+    vn = np.column_stack([np.bincount(flat_v, weights=w * np.repeat(face_normals[:, k], 3), minlength=n_v)
+                          for k in range(3)])
+    norm = np.linalg.norm(vn, axis=1)
+    vertex_normals = vn / np.where(norm > 0, norm, 1.0)[:, None]
+
+    neighbors, neighbor_edge, _, boundary_vertex = adjacency or edge_adjacency(faces, n_v)
+
+    order = np.argsort(flat_v, kind="stable")
+    vertex_face_list = (order // 3).astype(np.int64)
+    vertex_face_ptr = np.concatenate(([0], np.cumsum(np.bincount(flat_v, minlength=n_v))))
+    return SurfaceMesh(vertices, faces, face_normals, vertex_normals, neighbors, neighbor_edge,
+                       corner_angles, vertex_angle_sum, boundary_vertex, vertex_face_ptr,
+                       vertex_face_list, repairs=dict(repairs or {}), source=source, sha256=sha256,
+                       units=units)
+
+
+def edge_adjacency(faces: np.ndarray, n_vertices: int):
+    """Face neighbours across each edge, and whether the winding is consistent.
+
+    Returns (neighbors (F,3), neighbor_edge (F,3), consistent (F,3) bool, boundary_vertex (V,)).
+    """
+    n_f = len(faces)
+    a = faces.ravel()
+    b = np.roll(faces, -1, axis=1).ravel()
+    key = np.minimum(a, b) * np.int64(n_vertices) + np.maximum(a, b)
+    order = np.argsort(key, kind="stable")
+    k_sorted = key[order]
+    starts = np.flatnonzero(np.concatenate(([True], k_sorted[1:] != k_sorted[:-1])))
+    counts = np.diff(np.append(starts, len(k_sorted)))
+    neighbors = np.full(3 * n_f, BOUNDARY, dtype=np.int64)
+    neighbor_edge = np.full(3 * n_f, -1, dtype=np.int64)
+    consistent = np.ones(3 * n_f, dtype=bool)
+    two = starts[counts == 2]
+    ea, eb = order[two], order[two + 1]
+    neighbors[ea], neighbors[eb] = eb // 3, ea // 3
+    neighbor_edge[ea], neighbor_edge[eb] = eb % 3, ea % 3
+    same_dir = a[ea] == a[eb]
+    consistent[ea[same_dir]] = False
+    consistent[eb[same_dir]] = False
+    many = counts > 2
+    if np.any(many):
+        idx = np.concatenate([order[s:s + c] for s, c in zip(starts[many], counts[many])])
+        neighbors[idx] = NON_MANIFOLD
+    boundary_vertex = np.zeros(n_vertices, dtype=bool)
+    open_edges = neighbors < 0
+    boundary_vertex[a[open_edges]] = True
+    boundary_vertex[b[open_edges]] = True
+    return neighbors.reshape(n_f, 3), neighbor_edge.reshape(n_f, 3), consistent.reshape(n_f, 3), boundary_vertex
+
+
+def _group_rows(keys: np.ndarray, rows: np.ndarray):
+    """Unique rows via a 64-bit key per row: (first index per group, inverse).
+
+    ``keys`` must be equal for equal rows; groups whose rows differ (a key collision)
+    are split with an exact row-wise unique.
+    """
+    _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
+    inverse = inverse.ravel()
+    if not np.array_equal(rows[first][inverse], rows):  # a collision: fall back to exact
+        _, first, inverse = np.unique(rows, axis=0, return_index=True, return_inverse=True)
+        inverse = inverse.ravel()
+    return first, inverse
+
+
+def _row_hash(rows: np.ndarray) -> np.ndarray:
+    """A 64-bit mixing hash of each row's bytes (rows of 64-bit values)."""
+    bits = np.ascontiguousarray(rows).view(np.uint64)
+    h = np.full(len(bits), np.uint64(0x9E3779B97F4A7C15))
+    with np.errstate(over="ignore"):
+        for k in range(bits.shape[1]):
+            h = (h ^ bits[:, k]) * np.uint64(0xBF58476D1CE4E5B9)
+            h ^= h >> np.uint64(31)
+    return h
+
+
+def repair_arrays(vertices, faces):
+    """Merge duplicate vertices, drop degenerate/duplicate faces, make winding consistent.
+
+    Returns (vertices, faces, report, adjacency) with adjacency the result of
+    :func:`edge_adjacency` on the returned faces.
+    """
+    import trimesh
+
+    report = {}
+    v = np.ascontiguousarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    if len(f) == 0 or len(v) < 3:
+        raise ValueError("the mesh has no triangles")
+    if not np.all(np.isfinite(v)):
+        raise ValueError("the mesh has non-finite vertex coordinates")
+    if f.min() < 0 or f.max() >= len(v):
+        raise ValueError("a face references a vertex that does not exist")
+    # Merge vertices with identical coordinates (+0.0 and -0.0 alike).
+    v = v + 0.0
+    first, inverse = _group_rows(_row_hash(v), v)
+    report["merged_vertices"] = int(len(v) - len(first))
+    v = v[first]
+    f = inverse[f]
+    # Degenerate: repeated index or (near) zero area.
+    tri = v[f]
+    area2 = np.linalg.norm(cross3(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    scale = max(float(np.ptp(v, axis=0).max()), 1e-12)
+    bad = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 2] == f[:, 0]) | (area2 <= 1e-14 * scale * scale)
+    report["degenerate_faces_removed"] = int(bad.sum())
+    f = f[~bad]
+    if len(f) == 0:
+        raise ValueError("every triangle is degenerate")
+    fs = np.sort(f, axis=1)
+    keep, _ = _group_rows(_row_hash(fs), fs)
+    report["duplicate_faces_removed"] = int(len(f) - len(keep))
+    if len(keep) != len(f):
+        f = f[np.sort(keep)]
+    # Unreferenced vertices.
+    used = np.zeros(len(v), dtype=bool)
+    used[f.ravel()] = True
+    report["unreferenced_vertices_removed"] = int((~used).sum())
+    if not used.all():
+        remap = np.cumsum(used) - 1
+        v, f = v[used], remap[f]
+    # Winding: fix only when an interior edge is traversed twice in the same direction.
+    adjacency = edge_adjacency(f, len(v))
+    report["winding_fixed"] = False
+    if not adjacency[2].all():
+        tm = trimesh.Trimesh(v, f, process=False)
+        trimesh.repair.fix_winding(tm)
+        report["winding_fixed"] = True
+        report["faces_reversed"] = int(np.sum(np.any(tm.faces != f, axis=1)))
+        f = np.asarray(tm.faces, dtype=np.int64)
+        adjacency = edge_adjacency(f, len(v))
+    neighbors = adjacency[0]
+    report["boundary_edges"] = int(np.sum(neighbors == BOUNDARY))
+    report["non_manifold_edges"] = int(np.sum(neighbors == NON_MANIFOLD))
+    report["inverted_to_outward"] = False
+    if report["boundary_edges"] == 0 and report["non_manifold_edges"] == 0:
+        # Closed solid: normals outward (positive signed volume).
+        tri = v[f]
+        volume = np.einsum("ij,ij->i", tri[:, 0], cross3(tri[:, 1], tri[:, 2])).sum() / 6.0
+        if volume < 0:
+            f = f[:, ::-1].copy()
+            report["inverted_to_outward"] = True
+            adjacency = None
+    return v, f, report, adjacency
+
+
+def _read_binary_stl(data: bytes):
+    """Triangles of a binary STL, or None if the data is not one (then trimesh reads it)."""
+    if len(data) < 84:
+        return None
+    n = int(np.frombuffer(data, dtype="<u4", count=1, offset=80)[0])
+    if n == 0 or len(data) != 84 + 50 * n:
+        return None
+    rec = np.dtype([("normal", "<f4", 3), ("v", "<f4", (3, 3)), ("attr", "<u2")])
+    tri = np.frombuffer(data, dtype=rec, count=n, offset=84)["v"].reshape(-1, 3).astype(np.float64)
+    return tri, np.arange(3 * n, dtype=np.int64).reshape(n, 3)
+
+
+def load_mesh(path, units: str = "mm", flip_normals: bool = False,
+              step_tolerance_mm: float = 0.01) -> SurfaceMesh:
+    """Load, convert to mm, repair and prepare a mesh file.
+
+    ``units`` is the length unit the file's coordinates are in (mm, m, in);
+    ``step_tolerance_mm`` is the linear tessellation tolerance for STEP files.
+    """
+    import trimesh
+
+    path = Path(path)
+    if units not in UNIT_SCALE_MM:
+        raise InputError(f"{path}: unknown mesh units {units!r} (use one of {', '.join(UNIT_SCALE_MM)})")
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such file")
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read ({exc.strerror})")
+    suffix = path.suffix.lower()
+    if suffix not in MESH_SUFFIXES:
+        raise InputError(f"{path}: unsupported mesh format {suffix or '(none)'} "
+                         f"(use {', '.join(MESH_SUFFIXES)})")
+    sha = hashlib.sha256(data).hexdigest()
+    try:
+        stl = _read_binary_stl(data) if suffix == ".stl" else None
+        if stl is not None:
+            vertices, faces = stl
+            vertices = vertices * UNIT_SCALE_MM[units]
+        elif suffix in (".step", ".stp"):
+            from trimesh.exchange.cascade import load_step
+            import io
+
+            # STEP is in mm by definition of its units; cascadio tessellates in mm.
+            kwargs = load_step(io.BytesIO(data), tol_linear=step_tolerance_mm / UNIT_SCALE_MM[units])
+            loaded = trimesh.load(kwargs, force="mesh", process=False) if not isinstance(kwargs, trimesh.Trimesh) else kwargs
+            vertices = np.asarray(loaded.vertices, dtype=np.float64) * UNIT_SCALE_MM[units]
+            faces = np.asarray(loaded.faces, dtype=np.int64)
+        else:
+            import io
+
+            loaded = trimesh.load(io.BytesIO(data), file_type=suffix[1:], force="mesh", process=False)
+            vertices = np.asarray(loaded.vertices, dtype=np.float64) * UNIT_SCALE_MM[units]
+            faces = np.asarray(loaded.faces, dtype=np.int64)
+        if faces.ndim != 2 or faces.shape[1] != 3:
+            raise ValueError("no triangles found")
+    except ImportError as exc:
+        raise InputError(f"{path}: cannot read {suffix} files here ({exc})")
+    except Exception as exc:  # trimesh raises many kinds on corrupt data
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise InputError(f"{path}: not a readable {suffix[1:].upper()} mesh ({reason[:120]})")
+    try:
+        vertices, faces, report, adjacency = repair_arrays(vertices, faces)
+    except ValueError as exc:
+        raise InputError(f"{path}: {exc}")
+    if flip_normals:
+        faces = faces[:, ::-1].copy()
+        adjacency = None
+    report["flipped_normals"] = bool(flip_normals)
+    return prepare_mesh(vertices, faces, repairs=report, source=path.as_posix(), sha256=sha, units=units,
+                        adjacency=adjacency)

@@ -1,0 +1,114 @@
+"""Writing output files: atomically, deterministically, with units in their headers."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from . import FORMAT_VERSION
+
+
+class AtomicOutputs:
+    """Collect output files under temporary names; rename them all only on success.
+
+    An interrupted or failed run leaves no file that a later verb could pick up::
+
+        with AtomicOutputs(out_dir) as out:
+            write_json(out.path("x.json"), doc)
+    """
+
+    def __init__(self, directory: Path):
+        self.directory = Path(directory)
+        self._pending: list[tuple[Path, Path]] = []
+
+    def __enter__(self):
+        self.directory.mkdir(parents=True, exist_ok=True)
+        return self
+
+    def path(self, name) -> Path:
+        """Temporary path for ``name`` (a file name in the directory, or any path)."""
+        final = Path(name) if len(Path(name).parts) > 1 else self.directory / name
+        final.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{final.name}.", suffix=".part", dir=final.parent)
+        os.close(fd)
+        self._pending.append((Path(tmp), final))
+        return Path(tmp)
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is None:
+            for tmp, final in self._pending:
+                os.replace(tmp, final)
+        else:
+            for tmp, _ in self._pending:
+                tmp.unlink(missing_ok=True)
+        return False
+
+    @property
+    def finals(self) -> list[Path]:
+        return [final for _, final in self._pending]
+
+
+def to_jsonable(obj):
+    """Plain JSON types from numpy values (floats rounded to 12 significant digits)."""
+    if isinstance(obj, dict):
+        return {str(k): to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [to_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return to_jsonable(obj.tolist())
+    if isinstance(obj, (np.floating, float)):
+        return float(f"{float(obj):.12g}")
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (np.bool_,)):
+        return bool(obj)
+    if isinstance(obj, Path):
+        return obj.as_posix()
+    return obj
+
+
+def write_json(path: Path, doc: dict) -> None:
+    doc = {"format_version": FORMAT_VERSION, **doc}
+    Path(path).write_text(json.dumps(to_jsonable(doc), indent=2, sort_keys=False) + "\n")
+
+
+def write_csv(path: Path, columns: list[tuple[str, np.ndarray, str]], comment: str) -> None:
+    """CSV with one ``# comment`` line (format and units), a header line, then rows.
+
+    ``columns`` are (name, values (n,), printf format).
+    """
+    names = ",".join(c[0] for c in columns)
+    fmt = ",".join(c[2] for c in columns)
+    data = np.column_stack([np.asarray(c[1], dtype=float) for c in columns])
+    with open(path, "w", newline="\n") as fh:
+        fh.write(f"# {comment}\n{names}\n")
+        np.savetxt(fh, data, fmt=fmt, delimiter=",")
+
+
+def read_csv_columns(path: Path) -> dict[str, np.ndarray]:
+    """Read a CSV written by :func:`write_csv` (or any CSV with a header line)."""
+    from .errors import InputError
+
+    path = Path(path)
+    try:
+        lines = [ln for ln in path.read_text().splitlines() if ln.strip() and not ln.startswith("#")]
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such file")
+    except (OSError, UnicodeDecodeError):
+        raise InputError(f"{path}: not a readable text CSV file")
+    if len(lines) < 2:
+        raise InputError(f"{path}: needs a header line and at least one row")
+    names = [n.strip() for n in lines[0].split(",")]
+    try:
+        rows = np.array([[float(x) for x in ln.split(",")] for ln in lines[1:]])
+    except ValueError:
+        raise InputError(f"{path}: a row holds a value that is not a number")
+    if rows.ndim != 2 or rows.shape[1] != len(names):
+        raise InputError(f"{path}: rows do not have {len(names)} columns like the header")
+    if not np.all(np.isfinite(rows)):
+        raise InputError(f"{path}: a value is not finite")
+    return {n: rows[:, i] for i, n in enumerate(names)}

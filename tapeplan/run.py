@@ -1,0 +1,163 @@
+"""The verbs as functions: load inputs, call the stages, write the files, return a summary.
+
+The CLI (:mod:`tapeplan.cli`) only parses options and prints what these return.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from . import FORMAT_VERSION, __version__
+from .errors import GeometryError, InputError
+from .mapping import DEFAULT_SURFACE, MappedPath, find_start, map_path
+from .mesh import SurfaceMesh, load_mesh
+from .outputs import AtomicOutputs, read_csv_columns, write_csv, write_json
+from .tape import Tape, load_tape, tape_document
+
+PATH_CSV_COMMENT = (f"tapeplan path.csv format_version={FORMAT_VERSION}; units: p,x,y,z,lateral,"
+                    "geodesic in mm; kappa_g in 1/mm; n (surface normal), t (tangent) unit; face index")
+
+
+def _rel(path: Path | None) -> str | None:
+    return None if path is None else Path(path).as_posix()
+
+
+def path_csv_columns(mp: MappedPath) -> list:
+    f9, f12 = "%.9f", "%.12f"
+    return [("p", mp.p, f9), ("x", mp.points[:, 0], f9), ("y", mp.points[:, 1], f9),
+            ("z", mp.points[:, 2], f9), ("nx", mp.normals[:, 0], f12), ("ny", mp.normals[:, 1], f12),
+            ("nz", mp.normals[:, 2], f12), ("tx", mp.tangents[:, 0], f12),
+            ("ty", mp.tangents[:, 1], f12), ("tz", mp.tangents[:, 2], f12),
+            ("kappa_g", mp.kappa_g, "%.12e"), ("lateral", mp.lateral, f9),
+            ("geodesic", mp.geodesic, f9), ("face", mp.faces, "%d")]
+
+
+def map_manifest(tape: Tape, mesh: SurfaceMesh, mp: MappedPath, timings: dict, files: dict) -> dict:
+    """The ``NAME.path.json`` manifest of a mapped tape."""
+    st = mp.start
+    return {
+        "kind": "tapeplan.path",
+        "tool": {"name": "tapeplan", "version": __version__},
+        "units": {"length": "mm", "angle": "rad", "curvature": "1/mm", "time": "s"},
+        "tape": {"name": tape.name, "source": _rel(tape.source), "sha256": tape.sha256,
+                 "width_mm": tape.width_mm, "planar_length_mm": tape.path.total_length,
+                 "path": tape.path_report, "strain_limit": tape.strain_limit},
+        "object": {"source": mesh.source, "sha256": mesh.sha256, "units": mesh.units,
+                   "vertices": int(len(mesh.vertices)), "faces": mesh.n_faces, "repairs": mesh.repairs},
+        "surface": mp.surface,
+        "step_mm": mp.step_mm,
+        "length_mm": mp.length_mm,
+        "samples": int(len(mp.p)),
+        "start": {"requested_mm": tape.placement.start_mm, "point_mm": st.point, "face": st.face,
+                  "on": st.on, "distance_mm": st.distance_mm, "direction": st.direction,
+                  "normal": mp.normals[0]},
+        "end": {"point_mm": mp.points[-1], "face": int(mp.faces[-1]), "normal": mp.normals[-1]},
+        "faces_crossed": mp.trace.faces_crossed,
+        "vertex_hits": mp.trace.vertex_hits,
+        "files": files,
+        "timings": timings,
+    }
+
+
+def summary_of(manifest: dict, keys=("tape", "surface", "length_mm", "faces_crossed", "files", "timings")) -> dict:
+    out = {"format_version": FORMAT_VERSION, "kind": manifest["kind"]}
+    for k in keys:
+        v = manifest[k]
+        out[k] = v["name"] if k == "tape" else v
+    out["start_mm"] = manifest["start"]["point_mm"]
+    out["end_mm"] = manifest["end"]["point_mm"]
+    out["repairs"] = manifest["object"]["repairs"]
+    return out
+
+
+def run_map(tape_file: Path, object_file: Path | None = None, surface: str = DEFAULT_SURFACE,
+            step_mm: float = 4.0, out_dir: Path | None = None, units: str = "mm",
+            flip_normals: bool = False, step_tolerance_mm: float = 0.01) -> dict:
+    """``tapeplan map``: tape + mesh → NAME.path.csv and NAME.path.json in out_dir."""
+    t0 = time.perf_counter()
+    tape = load_tape(Path(tape_file))
+    mesh_file = Path(object_file) if object_file is not None else tape.placement.object_path
+    if mesh_file is None:
+        raise InputError(f"{tape_file}: placement.object is missing and no --object was given")
+    if not step_mm > 0 or not np.isfinite(step_mm):
+        raise InputError(f"--step must be a positive number of mm (got {step_mm})")
+    t1 = time.perf_counter()
+    mesh = load_mesh(mesh_file, units=units, flip_normals=flip_normals, step_tolerance_mm=step_tolerance_mm)
+    t2 = time.perf_counter()
+    start = find_start(mesh, tape.placement.start_mm, tape.placement.direction,
+                       tape.placement.tolerance_mm, where=f"{tape_file}: placement")
+    t3 = time.perf_counter()
+    mp = map_path(mesh, tape.path, start, step_mm=step_mm, surface=surface)
+    t4 = time.perf_counter()
+    out_dir = Path(out_dir) if out_dir is not None else Path(".")
+    files = {"path_csv": f"{tape.name}.path.csv", "manifest": f"{tape.name}.path.json"}
+    timings = {"read_tape_s": t1 - t0, "load_s": t2 - t1, "prepare_s": t3 - t2, "map_s": t4 - t3}
+    with AtomicOutputs(out_dir) as out:
+        write_csv(out.path(files["path_csv"]), path_csv_columns(mp), PATH_CSV_COMMENT)
+        timings["write_s"] = time.perf_counter() - t4
+        manifest = map_manifest(tape, mesh, mp, {k: round(v, 6) for k, v in timings.items()}, files)
+        write_json(out.path(files["manifest"]), manifest)
+    summary = summary_of(manifest)
+    summary["out_dir"] = out_dir.as_posix()
+    return summary
+
+
+def run_unroll(path_csv: Path, object_file: Path, out_yaml: Path, dxf: Path | None = None,
+               width_mm: float | None = None, name: str | None = None, units: str = "mm",
+               flip_normals: bool = False, spacing_mm: float = 1.0, surface: str = DEFAULT_SURFACE) -> dict:
+    """``tapeplan unroll``: 3D path CSV (x, y, z) on a mesh → planar tape YAML (+ DXF outline)."""
+    from .unroll import outline_polygon, unroll_points, unroll_points_flat, write_outline_dxf
+
+    path_csv = Path(path_csv)
+    cols = read_csv_columns(path_csv)
+    missing = [c for c in ("x", "y", "z") if c not in cols]
+    if missing:
+        raise InputError(f"{path_csv}: column {missing[0]} is missing (needs x, y, z)")
+    if width_mm is not None and not (width_mm > 0 and np.isfinite(width_mm)):
+        raise InputError(f"--width must be a positive number of mm (got {width_mm})")
+    if dxf is not None and width_mm is None:
+        raise InputError("--dxf needs --width (the tape width in mm) for the cut outline")
+    mesh = load_mesh(object_file, units=units, flip_normals=flip_normals)
+    pts = np.column_stack((cols["x"], cols["y"], cols["z"]))
+    try:
+        planar, report = (unroll_points_flat if surface == "flat" else unroll_points)(mesh, pts)
+    except (InputError, GeometryError) as exc:
+        raise type(exc)(f"{path_csv}: {exc}")
+    L = planar.total_length
+    p = np.linspace(0.0, L, max(2, int(np.ceil(L / spacing_mm)) + 1))
+    centre = planar.position(p)
+    name = name or Path(out_yaml).name.split(".")[0]
+    doc = tape_document(name, width_mm if width_mm is not None else 20.0, centre)
+    doc["unrolled"] = {"from": path_csv.as_posix(), "object": Path(object_file).as_posix(),
+                       "object_sha256": mesh.sha256, "surface": surface, "format_version": FORMAT_VERSION}
+    out_yaml = Path(out_yaml)
+    with AtomicOutputs(out_yaml.parent) as out:
+        tmp = out.path(out_yaml.name)
+        tmp.write_text("# tapeplan unroll: planar tape path (mm) from " + path_csv.as_posix() + "\n"
+                       + yaml.safe_dump(doc, sort_keys=False, default_flow_style=None))
+        if dxf is not None:
+            write_outline_dxf(out.path(Path(dxf)), outline_polygon(planar, width_mm), centre, name)
+    return {"format_version": FORMAT_VERSION, "kind": "tapeplan.unroll", "tape": name, "surface": surface,
+            "length_mm": L, "points": int(len(p)), "max_abs_kappa_g": report["max_abs_kappa_g"],
+            "files": [f.as_posix() for f in out.finals]}
+
+
+def bundled_example() -> Path:
+    """The demo tape (the repository's tapes/dome-mixed.yaml)."""
+    root = Path(__file__).resolve().parent.parent
+    tape = root / "tapes" / "dome-mixed.yaml"
+    if not tape.exists():
+        raise InputError(f"{tape}: the bundled example is missing (run from a source checkout)")
+    return tape
+
+
+def run_demo(out_dir: Path | None = None) -> dict:
+    """``tapeplan demo``: the pipeline on the bundled example (so far: map)."""
+    out_dir = Path(out_dir) if out_dir is not None else Path("tapeplan-demo")
+    summary = run_map(bundled_example(), out_dir=out_dir)
+    return {"format_version": FORMAT_VERSION, "kind": "tapeplan.demo", "map": summary,
+            "out_dir": out_dir.as_posix()}

@@ -1,0 +1,224 @@
+"""Tape files: YAML in mm and degrees, validated field by field.
+
+```yaml
+name: curved-01            # optional, defaults to the file stem
+width: 20                  # mm
+strain_limit: 0.5          # percent, optional (default 0.5)
+path:
+  segments:
+    - line: 60
+    - arc: {radius: 150, angle: 40}               # degrees, positive turns left
+    - clothoid: {length: 50, k0: 0.0, k1: -0.01}  # curvature 1/mm, linear in arc length
+  # or: points: [[x, y], ...]                      # mm, fitted smoothly
+placement:
+  object: ../objects/dome.stl   # relative to the tape file
+  start: [0, 0, 80]             # mm, object frame; the closest surface point is used
+  tolerance: 2                  # mm
+  direction: [1, 0, 0]          # projected onto the tangent plane at the start
+```
+
+Every value is converted once here to the internal units (mm, rad); messages name
+the file and the field.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from .errors import InputError
+from .planar import PlanarPath, planar_path_from_pieces, planar_path_from_points
+
+DEFAULT_TOLERANCE_MM = 2.0
+DEFAULT_STRAIN_LIMIT_PERCENT = 0.5
+
+
+@dataclass(frozen=True)
+class Placement:
+    """Where the tape starts on the object (object frame, mm)."""
+
+    object_path: Path | None
+    start_mm: np.ndarray
+    direction: np.ndarray
+    tolerance_mm: float = DEFAULT_TOLERANCE_MM
+
+
+@dataclass(frozen=True)
+class Tape:
+    """A pre-cut tape: its planar application path and where it goes on the part."""
+
+    name: str
+    width_mm: float
+    path: PlanarPath
+    placement: Placement
+    strain_limit: float = DEFAULT_STRAIN_LIMIT_PERCENT / 100.0
+    source: Path | None = None
+    sha256: str | None = None
+    path_report: dict = field(default_factory=dict)
+
+
+def sha256_file(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+class _Fields:
+    """Field access that raises InputError naming the file and the dotted field path."""
+
+    def __init__(self, where: str):
+        self.where = where
+
+    def fail(self, field_name: str, what: str):
+        raise InputError(f"{self.where}: {field_name} {what}")
+
+    def mapping(self, value, name: str, allowed: set[str], required: set[str] = frozenset()) -> dict:
+        if not isinstance(value, dict):
+            self.fail(name, f"must be a mapping (got {type(value).__name__})")
+        unknown = sorted(set(map(str, value)) - allowed)
+        if unknown:
+            self.fail(f"{name}.{unknown[0]}" if name else unknown[0],
+                      f"is not a known field (known: {', '.join(sorted(allowed))})")
+        for key in sorted(required):
+            if key not in value:
+                self.fail(f"{name}.{key}" if name else key, "is missing")
+        return value
+
+    def number(self, value, name: str, positive=False, nonzero=False, nonnegative=False) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            self.fail(name, f"must be a number (got {value!r})")
+        x = float(value)
+        if not math.isfinite(x):
+            self.fail(name, f"must be finite (got {value!r})")
+        if positive and x <= 0:
+            self.fail(name, f"must be positive (got {value!r})")
+        if nonnegative and x < 0:
+            self.fail(name, f"must not be negative (got {value!r})")
+        if nonzero and x == 0:
+            self.fail(name, "must not be zero")
+        return x
+
+    def vector(self, value, name: str, n: int) -> np.ndarray:
+        if not isinstance(value, (list, tuple)) or len(value) != n:
+            self.fail(name, f"must be a list of {n} numbers (got {value!r})")
+        return np.array([self.number(v, f"{name}[{i}]") for i, v in enumerate(value)])
+
+
+def _segments(f: _Fields, segs) -> tuple[list, list, list]:
+    if not isinstance(segs, list) or not segs:
+        f.fail("path.segments", "must be a non-empty list")
+    lengths, k0s, k1s = [], [], []
+    for i, seg in enumerate(segs):
+        name = f"path.segments[{i}]"
+        seg = f.mapping(seg, name, {"line", "arc", "clothoid"})
+        if len(seg) != 1:
+            f.fail(name, "must have exactly one of line, arc, clothoid")
+        (kind, spec), = seg.items()
+        if kind == "line":
+            lengths.append(f.number(spec, f"{name}.line", positive=True))
+            k0s.append(0.0)
+            k1s.append(0.0)
+        elif kind == "arc":
+            spec = f.mapping(spec, f"{name}.arc", {"radius", "angle"}, {"radius", "angle"})
+            radius = f.number(spec["radius"], f"{name}.arc.radius", positive=True)
+            angle = math.radians(f.number(spec["angle"], f"{name}.arc.angle", nonzero=True))
+            lengths.append(radius * abs(angle))
+            k0s.append(math.copysign(1.0 / radius, angle))
+            k1s.append(k0s[-1])
+        else:
+            spec = f.mapping(spec, f"{name}.clothoid", {"length", "k0", "k1"}, {"length", "k0", "k1"})
+            lengths.append(f.number(spec["length"], f"{name}.clothoid.length", positive=True))
+            k0s.append(f.number(spec["k0"], f"{name}.clothoid.k0"))
+            k1s.append(f.number(spec["k1"], f"{name}.clothoid.k1"))
+        # A curvature radius below 1 mm is not a tape path; most likely m/mm confusion.
+        if max(abs(k0s[-1]), abs(k1s[-1])) > 1.0:
+            f.fail(name, "has a curvature above 1/mm (radius below 1 mm); curvatures are in 1/mm")
+    return lengths, k0s, k1s
+
+
+def parse_tape(data, where: str, base_dir: Path | None = None, stem: str = "tape") -> Tape:
+    """Validate a tape document (already parsed YAML) and convert it to internal units."""
+    f = _Fields(where)
+    # "unrolled" is provenance written by `tapeplan unroll`; it is not read.
+    data = f.mapping(data, "", {"name", "width", "path", "placement", "strain_limit", "unrolled"},
+                     {"width", "path", "placement"})
+    name = data.get("name", stem)
+    if not isinstance(name, str) or not name or any(c in name for c in "/\\\0") or name.strip() != name:
+        f.fail("name", f"must be a non-empty file-name-safe string (got {name!r})")
+    width = f.number(data["width"], "width", positive=True)
+    strain_limit = f.number(data.get("strain_limit", DEFAULT_STRAIN_LIMIT_PERCENT),
+                            "strain_limit", positive=True) / 100.0
+
+    path_spec = f.mapping(data["path"], "path", {"segments", "points"})
+    if ("segments" in path_spec) == ("points" in path_spec):
+        f.fail("path", "must have exactly one of segments, points")
+    if "segments" in path_spec:
+        path = planar_path_from_pieces(*_segments(f, path_spec["segments"]))
+        report = {"kind": "segments", "count": len(path_spec["segments"])}
+    else:
+        pts = path_spec["points"]
+        if not isinstance(pts, list) or len(pts) < 2:
+            f.fail("path.points", "must be a list of at least two [x, y] points")
+        arr = np.array([f.vector(p, f"path.points[{i}]", 2) for i, p in enumerate(pts)])
+        try:
+            path, report = planar_path_from_points(arr)
+        except ValueError as exc:
+            f.fail("path.points", str(exc))
+        report = {"kind": "points", "count": len(pts), **report}
+    if path.total_length < 1e-6:
+        f.fail("path", "has zero length")
+
+    pl = f.mapping(data["placement"], "placement", {"object", "start", "tolerance", "direction"},
+                   {"start", "direction"})
+    obj = pl.get("object")
+    obj_path = None
+    if obj is not None:
+        if not isinstance(obj, str) or not obj:
+            f.fail("placement.object", f"must be a file path (got {obj!r})")
+        obj_path = Path(obj) if base_dir is None else (base_dir / obj)
+    start = f.vector(pl["start"], "placement.start", 3)
+    direction = f.vector(pl["direction"], "placement.direction", 3)
+    if np.linalg.norm(direction) < 1e-12:
+        f.fail("placement.direction", "must not be the zero vector")
+    tolerance = f.number(pl.get("tolerance", DEFAULT_TOLERANCE_MM), "placement.tolerance", positive=True)
+    placement = Placement(obj_path, start, direction / np.linalg.norm(direction), tolerance)
+    return Tape(name=name, width_mm=width, path=path, placement=placement,
+                strain_limit=strain_limit, path_report=report)
+
+
+def load_tape(path: Path) -> Tape:
+    """Read and validate a tape YAML file (mm, degrees)."""
+    path = Path(path)
+    try:
+        text = path.read_bytes()
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such file")
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read ({exc.strerror})")
+    try:
+        data = yaml.safe_load(text.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise InputError(f"{path}: not a UTF-8 text file")
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        at = f" at line {mark.line + 1}" if mark is not None else ""
+        raise InputError(f"{path}: not valid YAML{at}")
+    tape = parse_tape(data, str(path), base_dir=path.parent, stem=path.stem)
+    return Tape(**{**tape.__dict__, "source": path,
+                   "sha256": hashlib.sha256(text).hexdigest()})
+
+
+def tape_document(name: str, width_mm: float, points_mm: np.ndarray, placement: dict | None = None) -> dict:
+    """A tape file document with a ``path.points`` polyline (as written by ``unroll``)."""
+    doc = {"name": name, "width": float(width_mm),
+           "path": {"points": [[round(float(x), 6), round(float(y), 6)] for x, y in points_mm]}}
+    if placement:
+        doc["placement"] = placement
+    return doc

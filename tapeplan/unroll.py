@@ -1,0 +1,188 @@
+"""Unroll a 3D path on the part into its planar tape (paper Remark 3).
+
+Two surface models, as for mapping:
+
+* ``flat`` (exact on the polyhedron): consecutive samples are joined by the
+  straightest geodesic between them (a 2-parameter shooting on the exact tracer),
+  and the strip of triangles is developed into the plane; the developed samples are
+  the planar path's samples, the inverse of Algorithm 1.
+* ``smooth``: Remark 3 on a smooth interpolation, below.
+
+Given an arc-length parametrised path π(p) on the surface, its geodesic curvature is
+
+    κg(p) = σ_n(s(p)) · (π′(p) × π″(p))                          (Remark 3)
+
+and the planar tape path follows from eqs. (9)–(11).  The sampled 3D points are
+interpolated by a quintic spline (C⁴), whose derivatives give π′ and π″; σ_n is the
+smooth normal field of the mesh (barycentric interpolation of the angle-weighted
+vertex normals), so that the normal components of π″ that come from sampling a
+polyhedron do not leak into κg.  The planar path is the clothoid chain through κg
+sampled every ``spacing`` mm, integrated exactly (:mod:`tapeplan.planar`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import InputError
+from .mesh import SurfaceMesh, barycentric
+from .planar import PlanarPath, planar_path_from_pieces
+
+_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(8)
+
+
+def smooth_normals(mesh: SurfaceMesh, points: np.ndarray) -> np.ndarray:
+    """Unit normals of the mesh's smooth normal field at the closest surface points."""
+    out = np.empty_like(points)
+    for i, x in enumerate(points):
+        face, q, _ = mesh.closest_point(x)
+        b = np.clip(barycentric(mesh, face, q), 0.0, 1.0)
+        n = b @ mesh.vertex_normals[mesh.faces[face]]
+        out[i] = n / np.linalg.norm(n)
+    return out
+
+
+def unroll_points(mesh: SurfaceMesh, points, spacing: float = 0.5) -> tuple[PlanarPath, dict]:
+    """Planar tape path of a 3D path (points (n, 3), mm, in order along the path).
+
+    Returns the planar path (starting at the origin heading +x) and a report with
+    the 3D length and the largest |κg|.
+    """
+    from scipy.interpolate import make_interp_spline
+
+    pts = np.asarray(points, dtype=float)
+    keep = np.concatenate(([True], np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-9))
+    pts = pts[keep]
+    if len(pts) < 4:
+        raise InputError("the path needs at least four distinct points")
+    chord = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))))
+    spline = make_interp_spline(chord, pts, k=5 if len(pts) >= 6 else 3)
+    d1, d2 = spline.derivative(1), spline.derivative(2)
+    # Arc length of the spline: Gauss–Legendre per knot interval.
+    ta, tb = chord[:-1], chord[1:]
+    u = 0.5 * (ta + tb)[:, None] + 0.5 * (tb - ta)[:, None] * _GL_NODES[None, :]
+    speed = np.linalg.norm(d1(u.ravel()), axis=1).reshape(u.shape)
+    arc = np.concatenate(([0.0], np.cumsum(np.sum(0.5 * (tb - ta)[:, None] * _GL_WEIGHTS * speed, axis=1))))
+    total = float(arc[-1])
+    n = max(2, int(np.ceil(total / spacing)) + 1)
+    s = np.linspace(0.0, total, n)
+    # Invert arc length: interpolate on the knots, then Newton on each sample.
+    t = np.interp(s, arc, chord)
+    for _ in range(3):
+        idx = np.clip(np.searchsorted(chord, t, side="right") - 1, 0, len(chord) - 2)
+        a = chord[idx]
+        uu = a[:, None] + 0.5 * (t - a)[:, None] * (1 + _GL_NODES[None, :])
+        sp = np.linalg.norm(d1(uu.ravel()), axis=1).reshape(uu.shape)
+        s_t = arc[idx] + np.sum(0.5 * (t - a)[:, None] * _GL_WEIGHTS * sp, axis=1)
+        t = t - (s_t - s) / np.linalg.norm(d1(t), axis=1)
+    r1, r2 = d1(t), d2(t)
+    normals = smooth_normals(mesh, spline(t))
+    kappa_g = np.einsum("ij,ij->i", normals, np.cross(r1, r2)) / np.linalg.norm(r1, axis=1) ** 3
+    path = planar_path_from_pieces(np.diff(s), kappa_g[:-1], kappa_g[1:])
+    return path, {"length_mm": total, "max_abs_kappa_g": float(np.max(np.abs(kappa_g))),
+                  "input_points": int(len(pts))}
+
+
+def _rotate_into_plane(v, n_from, n_to):
+    """Rotate ``v`` by the smallest rotation taking n_from to n_to (unfolds about a shared edge)."""
+    axis = np.cross(n_from, n_to)
+    s, c = np.linalg.norm(axis), float(n_from @ n_to)
+    if s < 1e-15:
+        return v
+    k = axis / s
+    return v * c + np.cross(k, v) * s + k * (k @ v) * (1 - c)
+
+
+def develop_points(mesh: SurfaceMesh, points, tolerance_mm: float = 0.01, max_iter: int = 20) -> tuple[np.ndarray, dict]:
+    """Develop a path given by samples on the polyhedron into the plane (mm).
+
+    Each pair of consecutive samples is joined by the straightest geodesic that hits
+    the next sample (Newton on start angle and length: the end point moves by
+    dℓ·t + ℓ·dψ·(n × t)); the turn between consecutive geodesics at a sample is
+    measured in the sample's face.  Returns (n, 2) developed samples, the first at
+    the origin with the first chord along +x, and a report.
+    """
+    from .flat import trace_flat
+    from .mapping import find_start
+    from .trace_types import OK, SurfaceStart
+
+    pts = np.asarray(points, dtype=float)
+    chords, d_out, t_in, n_out, n_in = [], [], [], [], []
+    worst = 0.0
+    for a, b in zip(pts[:-1], pts[1:]):
+        start = find_start(mesh, a, b - a, tolerance_mm, where="path")
+        direction, length = start.direction, float(np.linalg.norm(b - a))
+        n0 = mesh.face_normals[start.face]
+        for _ in range(max_iter):
+            res = trace_flat(mesh, planar_path_from_pieces([length], [0.0], [0.0]),
+                             SurfaceStart(start.face, start.point, direction), np.array([length]))
+            if res.status != OK:
+                raise InputError(f"the path leaves the surface between samples near {np.round(a, 3).tolist()} mm")
+            e, t, n = res.points[-1], res.tangents[-1], res.normals[-1]
+            r = b - e
+            r -= (r @ n) * n
+            if np.linalg.norm(r) < 1e-11:
+                break
+            dpsi = (r @ np.cross(n, t)) / length
+            length += r @ t
+            direction = direction * np.cos(dpsi) + np.cross(n0, direction) * np.sin(dpsi)
+        worst = max(worst, float(np.linalg.norm(r)))
+        chords.append(length)
+        d_out.append(direction)
+        n_out.append(n0)
+        t_in.append(t)
+        n_in.append(n)
+    heading = [0.0]
+    for k in range(1, len(chords)):
+        incoming = _rotate_into_plane(t_in[k - 1], n_in[k - 1], n_out[k])
+        turn = np.arctan2(np.cross(incoming, d_out[k]) @ n_out[k], incoming @ d_out[k])
+        heading.append(heading[-1] + float(turn))
+    heading = np.array(heading)
+    steps = np.column_stack((np.cos(heading), np.sin(heading))) * np.array(chords)[:, None]
+    developed = np.vstack(([0.0, 0.0], np.cumsum(steps, axis=0)))
+    return developed, {"max_shooting_residual_mm": worst}
+
+
+def unroll_points_flat(mesh: SurfaceMesh, points) -> tuple[PlanarPath, dict]:
+    """Planar tape path of samples on the polyhedron, by development (``--surface flat``)."""
+    from .planar import planar_path_from_points
+
+    pts = np.asarray(points, dtype=float)
+    keep = np.concatenate(([True], np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-9))
+    pts = pts[keep]
+    if len(pts) < 2:
+        raise InputError("the path needs at least two distinct points")
+    developed, report = develop_points(mesh, pts)
+    path, fit = planar_path_from_points(developed)
+    return path, {**report, **fit, "length_mm": path.total_length, "input_points": int(len(pts)),
+                  "max_abs_kappa_g": float(np.max(np.abs(np.concatenate((path.k0, path.k1)))))}
+
+
+def outline_polygon(path: PlanarPath, width_mm: float, spacing: float = 1.0) -> np.ndarray:
+    """Closed cut outline (m, 2) of a tape of width ``width_mm`` centred on the planar path."""
+    L = path.total_length
+    p = np.linspace(0.0, L, max(2, int(np.ceil(L / spacing)) + 1))
+    xy = path.position(p)
+    th = path.heading(p)
+    nrm = np.column_stack((-np.sin(th), np.cos(th)))
+    left = xy + 0.5 * width_mm * nrm
+    right = xy - 0.5 * width_mm * nrm
+    return np.vstack((right, left[::-1]))
+
+
+def write_outline_dxf(path_out, outline: np.ndarray, centre: np.ndarray, name: str) -> None:
+    """DXF (R2010, mm) with the closed cut outline and the centre line on their own layers."""
+    import ezdxf
+
+    doc = ezdxf.new("R2010", setup=False)
+    doc.header["$INSUNITS"] = 4  # millimetres
+    doc.header["$MEASUREMENT"] = 1
+    # Fixed handles/dates make the file reproducible for identical inputs.
+    doc.header["$TDCREATE"] = 2451545.0
+    doc.header["$TDUPDATE"] = 2451545.0
+    doc.layers.add("CUT", color=1)
+    doc.layers.add("CENTRE", color=5)
+    msp = doc.modelspace()
+    msp.add_lwpolyline([tuple(map(float, q)) for q in outline], close=True, dxfattribs={"layer": "CUT"})
+    msp.add_lwpolyline([tuple(map(float, q)) for q in centre], dxfattribs={"layer": "CENTRE"})
+    doc.saveas(path_out)
