@@ -21,6 +21,8 @@ SURFACE_MODELS = ("flat", "smooth")
 DEFAULT_SURFACE = "flat"
 #: A start within this barycentric margin of an edge or vertex counts as on it.
 ON_EDGE_BARY = 1e-9
+#: The start direction must lean at least this much (sine of the angle) into the tangent plane.
+MIN_TANGENTIAL = 0.01
 
 
 @dataclass(frozen=True)
@@ -107,10 +109,14 @@ def find_start(mesh: SurfaceMesh, point, direction, tolerance_mm: float, where: 
             if direction @ inward < 0:
                 candidates = [g]
     f0 = candidates[0]
+    # The direction must have a clear tangential part w.r.t. the smooth normal there.
+    smooth_n = np.clip(barycentric(mesh, f0, q), 0, 1) @ mesh.vertex_normals[mesh.faces[f0]]
+    smooth_n /= np.linalg.norm(smooth_n)
+    unit = direction / np.linalg.norm(direction)
+    if np.linalg.norm(unit - (unit @ smooth_n) * smooth_n) < MIN_TANGENTIAL:
+        raise InputError(f"{where}.direction is (almost) normal to the surface at the start")
     n = mesh.face_normals[f0]
     t = direction - (direction @ n) * n
-    if np.linalg.norm(t) < 1e-6 * np.linalg.norm(direction):
-        raise InputError(f"{where}.direction is normal to the surface at the start")
     return SurfaceStart(face=f0, point=q, direction=t / np.linalg.norm(t), distance_mm=dist, on=on)
 
 

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import InputError
+from .errors import GeometryError, InputError
 from .mesh import SurfaceMesh, barycentric
 from .planar import PlanarPath, planar_path_from_pieces
 
@@ -109,8 +109,13 @@ def develop_points(mesh: SurfaceMesh, points, tolerance_mm: float = 0.01, max_it
     pts = np.asarray(points, dtype=float)
     chords, d_out, t_in, n_out, n_in = [], [], [], [], []
     worst = 0.0
-    for a, b in zip(pts[:-1], pts[1:]):
-        start = find_start(mesh, a, b - a, tolerance_mm, where="path")
+    for k, (a, b) in enumerate(zip(pts[:-1], pts[1:])):
+        try:
+            start = find_start(mesh, a, b - a, tolerance_mm, where="path")
+        except GeometryError:
+            _, _, dist = mesh.closest_point(a)
+            raise InputError(f"row {k + 1} ({np.round(a, 3).tolist()} mm) is {dist:.3f} mm off the "
+                             f"surface (tolerance {tolerance_mm} mm): is this the mesh the path was mapped on?")
         direction, length = start.direction, float(np.linalg.norm(b - a))
         n0 = mesh.face_normals[start.face]
         for _ in range(max_iter):

@@ -1,0 +1,113 @@
+"""Benchmarks of `tapeplan map` (run: python bench/bench_map.py).
+
+1. The flat tracer against potpourri3d's GeodesicTracer (geometry-central), the same
+   250 mm geodesic from the same start on the same 81,920-face icosphere (R = 100 mm),
+   in one process: median times and their ratio, for the trace alone and for
+   `map_path` (trace + samples every 4 mm), and for the one-off preparation.
+2. Wall time of the whole `tapeplan map` command (process start to exit) on a
+   1,310,720-face binary STL (icosphere, subdivision 8), generated into bench/out/.
+
+Prints one line per measurement; nothing here is asserted.
+"""
+
+from __future__ import annotations
+
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+OUT = Path(__file__).resolve().parent / "out"
+
+
+def median_time(fn, repeat=30):
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times)
+
+
+def bench_against_potpourri3d():
+    import potpourri3d as pp3d
+
+    from tapeplan.flat import trace_flat
+    from tapeplan.mapping import map_path
+    from tapeplan.mesh import prepare_mesh
+    from tapeplan.planar import planar_path_from_pieces
+    from tapeplan.trace_types import SurfaceStart
+
+    sphere = trimesh.creation.icosphere(subdivisions=6, radius=100.0)
+    t = time.perf_counter()
+    tracer = pp3d.GeodesicTracer(sphere.vertices, sphere.faces)
+    build_ref = time.perf_counter() - t
+    t = time.perf_counter()
+    mesh = prepare_mesh(sphere.vertices, sphere.faces)
+    mesh.mean_edge_length
+    build_ours = time.perf_counter() - t
+
+    rng = np.random.default_rng(1)
+    rows = []
+    for _ in range(5):
+        face = int(rng.integers(mesh.n_faces))
+        bary = rng.dirichlet([2, 2, 2])
+        point = bary @ mesh.vertices[mesh.faces[face]]
+        d = np.cross(mesh.face_normals[face], rng.normal(size=3))
+        d /= np.linalg.norm(d)
+        start = SurfaceStart(face, point, d)
+        line = planar_path_from_pieces([250.0], [0.0], [0.0])
+        ref = median_time(lambda: tracer.trace_geodesic_from_face(face, bary, d * 250.0))
+        ours = median_time(lambda: trace_flat(mesh, line, start, np.array([0.0, 250.0])))
+        mapped = median_time(lambda: map_path(mesh, line, start, step_mm=4.0))
+        end_ref = tracer.trace_geodesic_from_face(face, bary, d * 250.0)[-1]
+        end = trace_flat(mesh, line, start, np.array([0.0, 250.0])).points[-1]
+        rows.append((ref, ours, mapped, float(np.linalg.norm(end - end_ref))))
+    ref, ours, mapped, dev = (np.median([r[k] for r in rows]) for k in range(4))
+    print(f"81,920-face icosphere, 250 mm geodesic, median of 5 starts x 30 runs:")
+    print(f"  potpourri3d trace   {ref * 1e3:8.3f} ms")
+    print(f"  tapeplan trace_flat {ours * 1e3:8.3f} ms   ratio {ours / ref:6.1f}x")
+    print(f"  tapeplan map_path   {mapped * 1e3:8.3f} ms   ratio {mapped / ref:6.1f}x  (trace + 4 mm samples)")
+    print(f"  end points differ by {dev:.2e} mm (median)")
+    print(f"  preparation: potpourri3d tracer {build_ref * 1e3:.1f} ms, tapeplan prepare_mesh "
+          f"{build_ours * 1e3:.1f} ms, ratio {build_ours / build_ref:.1f}x")
+
+
+def bench_large_stl():
+    OUT.mkdir(exist_ok=True)
+    stl = OUT / "icosphere-1.3M.stl"
+    if not stl.exists():
+        trimesh.creation.icosphere(subdivisions=8, radius=100.0).export(stl)
+    tape = OUT / "large.yaml"
+    tape.write_text(f"""name: large
+width: 20
+path:
+  segments:
+    - line: 100
+    - arc: {{radius: 150, angle: 40}}
+    - clothoid: {{length: 50, k0: 0.0066667, k1: -0.01}}
+placement:
+  object: {stl.name}
+  start: [0, 0, 100]
+  direction: [1, 0.2, 0]
+""")
+    exe = Path(sys.executable).with_name("tapeplan")
+    walls = []
+    for _ in range(3):
+        t = time.perf_counter()
+        subprocess.run([str(exe), "map", str(tape), "--out", str(OUT)], check=True, capture_output=True)
+        walls.append(time.perf_counter() - t)
+    import json
+
+    timings = json.loads((OUT / "large.path.json").read_text())["timings"]
+    print(f"tapeplan map on a 1,310,720-face STL ({stl.stat().st_size / 1e6:.0f} MB): wall "
+          f"{min(walls):.2f} s best of 3 (median {statistics.median(walls):.2f} s); stages {timings}")
+
+
+if __name__ == "__main__":
+    bench_against_potpourri3d()
+    bench_large_stl()

@@ -1,0 +1,76 @@
+"""Acceptance 4: map → unroll reproduces the planar path (Remark 3 / development)."""
+
+import math
+
+import numpy as np
+import pytest
+import yaml
+
+from tapeplan.cli import main
+from tapeplan.mapping import find_start, map_path
+from tapeplan.planar import planar_path_from_pieces
+from tapeplan.tape import load_tape
+from tapeplan.unroll import unroll_points_flat
+from shapes import height_field, prism_cylinder
+
+MIXED = planar_path_from_pieces([60, 100, 80, 100], [0, 1 / 150, 1 / 150, 0], [0, 1 / 150, -0.01, -0.005])
+CURVED = planar_path_from_pieces([40, 60, 50], [0, 1 / 120, 1 / 120], [0, 1 / 120, -0.008])
+
+
+def _roundtrip_error(mesh, path, start, step):
+    mp = map_path(mesh, path, start, step_mm=step)
+    planar, _ = unroll_points_flat(mesh, mp.points)
+    assert planar.total_length == pytest.approx(path.total_length, abs=1e-3)
+    p = np.linspace(0.0, path.total_length, 400)
+    return float(np.abs(planar.position(p) - path.position(p)).max())
+
+
+@pytest.mark.parametrize("step", [4.0, 1.0])
+def test_roundtrip_prism(step):
+    mesh = prism_cylinder(80.0, 200, height=400, rings=41)
+    start = find_start(mesh, [80.0, 0.5, 60], [0, 1, 0.35], 1.0)
+    assert _roundtrip_error(mesh, MIXED, start, step) < 0.01
+
+
+@pytest.mark.parametrize("step", [4.0, 1.0])
+def test_roundtrip_freeform(step):
+    mesh = height_field(nx=90, ny=70, jitter=0.35, seed=11)
+    start = find_start(mesh, [-60, -20, 100], [1, 0.3, 0], 200.0)
+    assert _roundtrip_error(mesh, CURVED, start, step) < 0.05
+
+
+def test_roundtrip_through_the_cli_on_the_bundled_dome(tmp_path, capsys):
+    """map the demo tape, unroll its path.csv, map the unrolled tape again: same 3D path."""
+    import pathlib
+
+    root = pathlib.Path(__file__).resolve().parent.parent
+    tape_file = root / "tapes" / "dome-mixed.yaml"
+    assert main(["map", str(tape_file), "--out", str(tmp_path)]) == 0
+    tape = load_tape(tape_file)
+    csv = tmp_path / f"{tape.name}.path.csv"
+    out_yaml = tmp_path / "unrolled.yaml"
+    dxf = tmp_path / "unrolled.dxf"
+    assert main(["unroll", str(csv), "--object", str(tape.placement.object_path), "-o", str(out_yaml),
+                 "--dxf", str(dxf), "--width", "20"]) == 0
+    capsys.readouterr()
+    unrolled = load_tape_points(out_yaml, tape)
+    p = np.linspace(0.0, tape.path.total_length, 300)
+    assert np.abs(unrolled.path.position(p) - tape.path.position(p)).max() < 0.05
+    import ezdxf
+
+    doc = ezdxf.readfile(dxf)
+    cut = [e for e in doc.modelspace() if e.dxf.layer == "CUT"]
+    assert len(cut) == 1 and cut[0].closed
+    pts = np.array([q[:2] for q in cut[0].get_points()])
+    # The outline is the centre line offset by ±w/2: its width across is 20 mm.
+    assert np.ptp(pts[:, 1]) > 20 and doc.header["$INSUNITS"] == 4
+
+
+def load_tape_points(path, original):
+    """The unrolled tape file, completed with the original placement, loaded as a tape."""
+    doc = yaml.safe_load(path.read_text())
+    assert "points" in doc["path"]
+    doc["placement"] = {"object": str(original.placement.object_path), "start": original.placement.start_mm.tolist(),
+                        "direction": original.placement.direction.tolist()}
+    path.write_text(yaml.safe_dump(doc))
+    return load_tape(path)
