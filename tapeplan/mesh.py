@@ -84,24 +84,34 @@ class SurfaceMesh:
     def vertex_faces(self, v: int) -> np.ndarray:
         return self.vertex_face_list[self.vertex_face_ptr[v]:self.vertex_face_ptr[v + 1]]
 
+    @cached_property
+    def _face_boxes(self) -> tuple[np.ndarray, np.ndarray]:
+        tri = self.vertices[self.faces]
+        return tri.min(axis=1), tri.max(axis=1)
+
     def closest_point(self, point) -> tuple[int, np.ndarray, float]:
         """Closest surface point to ``point`` (mm): (face, point, distance).
 
-        Exact: every triangle within reach has a vertex no farther than the nearest
-        vertex plus the longest edge, so only those triangles are tested.
+        Exact: the faces around the nearest vertex give an upper bound d on the
+        distance, and every face whose bounding box comes within d is tested.
         """
         import trimesh
 
         point = np.asarray(point, dtype=float)
-        d_vertex, _ = self._vertex_tree.query(point)
-        near = self._vertex_tree.query_ball_point(point, d_vertex + self.max_edge_length + 1e-9)
-        ptr, lst = self.vertex_face_ptr, self.vertex_face_list
-        cand = np.unique(np.concatenate([lst[ptr[v]:ptr[v + 1]] for v in near]))
-        tri = self.vertices[self.faces[cand]]
-        cp = trimesh.triangles.closest_point(tri, np.repeat(point[None], len(cand), axis=0))
-        dist = np.linalg.norm(cp - point, axis=1)
-        k = int(np.argmin(dist))
-        return int(cand[k]), cp[k], float(dist[k])
+
+        def nearest_on(cand):
+            tri = self.vertices[self.faces[cand]]
+            cp = trimesh.triangles.closest_point(tri, np.repeat(point[None], len(cand), axis=0))
+            dist = np.linalg.norm(cp - point, axis=1)
+            k = int(np.argmin(dist))
+            return int(cand[k]), cp[k], float(dist[k])
+
+        _, v = self._vertex_tree.query(point)
+        _, _, bound = nearest_on(self.vertex_faces(int(v)))
+        lo, hi = self._face_boxes
+        reach = bound * (1 + 1e-12) + 1e-12
+        cand = np.flatnonzero(np.all((lo <= point + reach) & (hi >= point - reach), axis=1))
+        return nearest_on(cand)
 
 
 def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
