@@ -340,14 +340,35 @@ def load_mesh(path, units: str = "mm", flip_normals: bool = False,
             vertices, faces = stl
             vertices = vertices * UNIT_SCALE_MM[units]
         elif suffix in (".step", ".stp"):
-            from trimesh.exchange.cascade import load_step
-            import io
+            # OpenCASCADE (cascadio) reads the B-rep, converts it from the length unit
+            # the file declares (mm, m, inch, ...) to its working unit, mm, and
+            # tessellates it there: ``step_tolerance_mm`` is passed as is, and ``units``
+            # does not apply (a STEP file always declares its unit).  The mesh is
+            # recorded as mm.  cascadio's STEP->GLB route (what trimesh.load uses)
+            # rescales to metres in float32 as glTF prescribes, 100 mm coming back as
+            # 100.0000015 mm; its OBJ export stays in mm, written to 1e-6 mm.
+            import os
+            import tempfile
 
-            # STEP is in mm by definition of its units; cascadio tessellates in mm.
-            kwargs = load_step(io.BytesIO(data), tol_linear=step_tolerance_mm / UNIT_SCALE_MM[units])
-            loaded = trimesh.load(kwargs, force="mesh", process=False) if not isinstance(kwargs, trimesh.Trimesh) else kwargs
-            vertices = np.asarray(loaded.vertices, dtype=np.float64) * UNIT_SCALE_MM[units]
-            faces = np.asarray(loaded.faces, dtype=np.int64)
+            try:
+                import cascadio
+            except ImportError:
+                raise ImportError("install the optional cascadio package: pip install 'tapeplan[step]'")
+            tol = float(step_tolerance_mm)
+            if not (np.isfinite(tol) and tol > 0):  # NaN hangs OpenCASCADE, <= 0 raises
+                raise ValueError(f"the STEP tolerance must be a positive number of mm, not {step_tolerance_mm}")
+            with tempfile.TemporaryDirectory(prefix="tapeplan-step-") as tmp:
+                # OpenCASCADE reports parse errors naming this copy: give it the file's name.
+                src = os.path.join(tmp, path.name if path.name.isascii() else "part" + suffix)
+                obj = os.path.join(tmp, "part.obj")
+                with open(src, "wb") as fh:
+                    fh.write(data)
+                if cascadio.step_to_obj(src, obj, tol_linear=tol) != 0 or not os.path.exists(obj):
+                    raise ValueError("OpenCASCADE could not read it")
+                loaded = trimesh.load(obj, file_type="obj", force="mesh", process=False)
+            vertices = np.asarray(loaded.vertices, dtype=np.float64)
+            faces = np.asarray(loaded.faces, dtype=np.int64).reshape(-1, 3)
+            units = "mm"
         else:
             import io
 

@@ -85,6 +85,8 @@ def run_map(tape_file: Path, object_file: Path | None = None, surface: str = DEF
         raise InputError(f"{tape_file}: placement.object is missing and no --object was given")
     if not step_mm > 0 or not np.isfinite(step_mm):
         raise InputError(f"--step must be a positive number of mm (got {step_mm})")
+    if not step_tolerance_mm > 0 or not np.isfinite(step_tolerance_mm):
+        raise InputError(f"--step-tolerance must be a positive number of mm (got {step_tolerance_mm})")
     t1 = time.perf_counter()
     mesh = load_mesh(mesh_file, units=units, flip_normals=flip_normals, step_tolerance_mm=step_tolerance_mm)
     t2 = time.perf_counter()
