@@ -24,7 +24,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.optimize import brentq
 
 from .mesh import BOUNDARY as MESH_BOUNDARY, SurfaceMesh
 from .planar import PlanarPath, piece_position
@@ -161,6 +160,8 @@ def _first_exit(piece: _Piece, s0: float, s1: float, U):
                     break
                 db = dist(b)
                 if db > EPS_OUTSIDE_MM and db > da:
+                    from scipy.optimize import brentq  # only curved pieces need it
+
                     s = a if da >= 0.0 else brentq(dist, a, b, xtol=XTOL_MM, rtol=1e-15)
                     break
                 da = db

@@ -10,6 +10,7 @@ point to.
 from __future__ import annotations
 
 import hashlib
+import math
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -76,42 +77,67 @@ class SurfaceMesh:
         return float(np.max(np.linalg.norm(v - np.roll(v, 1, axis=1), axis=2)))
 
     @cached_property
-    def _vertex_tree(self):
-        from scipy.spatial import cKDTree
-
-        return cKDTree(self.vertices)
-
-    def vertex_faces(self, v: int) -> np.ndarray:
-        return self.vertex_face_list[self.vertex_face_ptr[v]:self.vertex_face_ptr[v + 1]]
-
-    @cached_property
     def _face_boxes(self) -> tuple[np.ndarray, np.ndarray]:
         tri = self.vertices[self.faces]
         return tri.min(axis=1), tri.max(axis=1)
 
+    def vertex_faces(self, v: int) -> np.ndarray:
+        return self.vertex_face_list[self.vertex_face_ptr[v]:self.vertex_face_ptr[v + 1]]
+
     def closest_point(self, point) -> tuple[int, np.ndarray, float]:
         """Closest surface point to ``point`` (mm): (face, point, distance).
 
-        Exact: the faces around the nearest vertex give an upper bound d on the
-        distance, and every face whose bounding box comes within d is tested.
+        Exact: the nearest vertex bounds the distance, and every face whose bounding
+        box comes within that bound is tested.  Brute force over the arrays (a few ms
+        on a million faces) beats building a spatial index for the one query a map
+        needs.
         """
-        import trimesh
-
         point = np.asarray(point, dtype=float)
-
-        def nearest_on(cand):
-            tri = self.vertices[self.faces[cand]]
-            cp = trimesh.triangles.closest_point(tri, np.repeat(point[None], len(cand), axis=0))
-            dist = np.linalg.norm(cp - point, axis=1)
-            k = int(np.argmin(dist))
-            return int(cand[k]), cp[k], float(dist[k])
-
-        _, v = self._vertex_tree.query(point)
-        _, _, bound = nearest_on(self.vertex_faces(int(v)))
+        d2 = np.einsum("ij,ij->i", self.vertices - point, self.vertices - point)
+        reach = math.sqrt(float(d2.min())) * (1 + 1e-12) + 1e-12
         lo, hi = self._face_boxes
-        reach = bound * (1 + 1e-12) + 1e-12
         cand = np.flatnonzero(np.all((lo <= point + reach) & (hi >= point - reach), axis=1))
-        return nearest_on(cand)
+        cp = closest_points_on_triangles(self.vertices[self.faces[cand]], point)
+        dist = np.linalg.norm(cp - point, axis=1)
+        k = int(np.argmin(dist))
+        return int(cand[k]), cp[k], float(dist[k])
+
+
+def closest_points_on_triangles(tri: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Closest point to ``p`` (3,) on each triangle (n, 3, 3), by Voronoi regions.
+
+    Ericson, Real-Time Collision Detection, Sec. 5.1.5, vectorised; written here
+    because importing trimesh for it costs a second on every start.
+    """
+    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+    ab, ac, ap = b - a, c - a, p - a
+    dot = lambda u, v: np.einsum("ij,ij->i", u, v)
+    d1, d2 = dot(ab, ap), dot(ac, ap)
+    bp, cp = p - b, p - c
+    d3, d4 = dot(ab, bp), dot(ac, bp)
+    d5, d6 = dot(ab, cp), dot(ac, cp)
+    va = d3 * d6 - d5 * d4
+    vb = d5 * d2 - d1 * d6
+    vc = d1 * d4 - d3 * d2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        denom = 1.0 / (va + vb + vc)
+        v_in, w_in = vb * denom, vc * denom
+        out = a + ab * v_in[:, None] + ac * w_in[:, None]  # interior
+        # Edge regions (later assignments take precedence over the interior).
+        t_ab = d1 / (d1 - d3)
+        on_ab = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
+        out[on_ab] = (a + ab * t_ab[:, None])[on_ab]
+        t_ac = d2 / (d2 - d6)
+        on_ac = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
+        out[on_ac] = (a + ac * t_ac[:, None])[on_ac]
+        t_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+        on_bc = (va <= 0) & ((d4 - d3) >= 0) & ((d5 - d6) >= 0)
+        out[on_bc] = (b + (c - b) * t_bc[:, None])[on_bc]
+    # Vertex regions.
+    out[(d1 <= 0) & (d2 <= 0)] = a[(d1 <= 0) & (d2 <= 0)]
+    out[(d3 >= 0) & (d4 <= d3)] = b[(d3 >= 0) & (d4 <= d3)]
+    out[(d6 >= 0) & (d5 <= d6)] = c[(d6 >= 0) & (d5 <= d6)]
+    return out
 
 
 def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -141,16 +167,16 @@ def prepare_mesh(vertices, faces, *, repairs: dict | None = None, source=None, s
     vertices = np.ascontiguousarray(vertices, dtype=np.float64)
     faces = np.ascontiguousarray(faces, dtype=np.int64)
     n_v, n_f = len(vertices), len(faces)
-    tri = vertices[faces]
-    cross = cross3(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    face_normals = cross / np.linalg.norm(cross, axis=1)[:, None]
+    P0, P1, P2 = (vertices[faces[:, k]] for k in range(3))
+    e01, e12, e20 = P1 - P0, P2 - P1, P0 - P2
+    cross = cross3(e01, -e20)
+    double_area = np.sqrt(np.einsum("ij,ij->i", cross, cross))
+    face_normals = cross / double_area[:, None]
 
-    # Corner angles from the two edges leaving each corner.
-    e_next = np.roll(tri, -1, axis=1) - tri
-    e_prev = np.roll(tri, 1, axis=1) - tri
-    cos = np.einsum("ijk,ijk->ij", e_next, e_prev)
-    sin = np.linalg.norm(cross3(e_next, e_prev), axis=2)
-    corner_angles = np.arctan2(sin, cos)
+    # Corner angles: |e_a × e_b| is twice the area at every corner, only the dot differs.
+    dots = np.column_stack((-np.einsum("ij,ij->i", e01, e20), -np.einsum("ij,ij->i", e12, e01),
+                            -np.einsum("ij,ij->i", e20, e12)))
+    corner_angles = np.arctan2(double_area[:, None], dots)
 
     flat_v = faces.ravel()
     vertex_angle_sum = np.bincount(flat_v, weights=corner_angles.ravel(), minlength=n_v)
@@ -206,17 +232,24 @@ def edge_adjacency(faces: np.ndarray, n_vertices: int):
 
 
 def _group_rows(keys: np.ndarray, rows: np.ndarray):
-    """Unique rows via a 64-bit key per row: (first index per group, inverse).
+    """Unique rows via a 64-bit key per row: (one index per group, inverse).
 
-    ``keys`` must be equal for equal rows; groups whose rows differ (a key collision)
-    are split with an exact row-wise unique.
+    ``keys`` must be equal for equal rows; if two different rows share a key (a hash
+    collision) an exact row-wise unique is used instead.  Groups come in key order.
     """
-    _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
-    inverse = inverse.ravel()
-    if not np.array_equal(rows[first][inverse], rows):  # a collision: fall back to exact
+    order = np.argsort(keys)
+    k_sorted = keys[order]
+    new_group = np.empty(len(keys), dtype=bool)
+    new_group[0] = True
+    np.not_equal(k_sorted[1:], k_sorted[:-1], out=new_group[1:])
+    r_sorted = rows[order]
+    same_rows = np.all(r_sorted[1:] == r_sorted[:-1], axis=1)
+    if np.any(~new_group[1:] & ~same_rows):  # a collision: fall back to exact
         _, first, inverse = np.unique(rows, axis=0, return_index=True, return_inverse=True)
-        inverse = inverse.ravel()
-    return first, inverse
+        return first, inverse.ravel()
+    inverse = np.empty(len(keys), dtype=np.int64)
+    inverse[order] = np.cumsum(new_group) - 1
+    return order[new_group], inverse
 
 
 def _row_hash(rows: np.ndarray) -> np.ndarray:
@@ -234,10 +267,8 @@ def repair_arrays(vertices, faces):
     """Merge duplicate vertices, drop degenerate/duplicate faces, make winding consistent.
 
     Returns (vertices, faces, report, adjacency) with adjacency the result of
-    :func:`edge_adjacency` on the returned faces.
+    :func:`edge_adjacency` on the returned faces (None if it must be recomputed).
     """
-    import trimesh
-
     report = {}
     v = np.ascontiguousarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
@@ -262,11 +293,17 @@ def repair_arrays(vertices, faces):
     f = f[~bad]
     if len(f) == 0:
         raise ValueError("every triangle is degenerate")
-    fs = np.sort(f, axis=1)
-    keep, _ = _group_rows(_row_hash(fs), fs)
-    report["duplicate_faces_removed"] = int(len(f) - len(keep))
-    if len(keep) != len(f):
-        f = f[np.sort(keep)]
+    # Duplicate faces share all three edges, so they show up as non-manifold edges or
+    # as a neighbour with the same three vertices; only then is the full search needed.
+    adjacency = edge_adjacency(f, len(v))
+    report["duplicate_faces_removed"] = 0
+    if np.any(adjacency[0] == NON_MANIFOLD) or _has_twin_neighbour(f, adjacency[0]):
+        fs = np.sort(f, axis=1)
+        keep, _ = _group_rows(_row_hash(fs), fs)
+        report["duplicate_faces_removed"] = int(len(f) - len(keep))
+        if len(keep) != len(f):
+            f = f[np.sort(keep)]
+            adjacency = None
     # Unreferenced vertices.
     used = np.zeros(len(v), dtype=bool)
     used[f.ravel()] = True
@@ -274,10 +311,14 @@ def repair_arrays(vertices, faces):
     if not used.all():
         remap = np.cumsum(used) - 1
         v, f = v[used], remap[f]
+        adjacency = None
     # Winding: fix only when an interior edge is traversed twice in the same direction.
-    adjacency = edge_adjacency(f, len(v))
+    if adjacency is None:
+        adjacency = edge_adjacency(f, len(v))
     report["winding_fixed"] = False
     if not adjacency[2].all():
+        import trimesh
+
         tm = trimesh.Trimesh(v, f, process=False)
         trimesh.repair.fix_winding(tm)
         report["winding_fixed"] = True
@@ -299,6 +340,17 @@ def repair_arrays(vertices, faces):
     return v, f, report, adjacency
 
 
+def _has_twin_neighbour(faces: np.ndarray, neighbors: np.ndarray) -> bool:
+    """Whether some face has a neighbour made of the same three vertices."""
+    g = neighbors[:, 0]
+    has = g >= 0
+    if not np.any(has):
+        return False
+    a = np.sort(faces[has], axis=1)
+    b = np.sort(faces[g[has]], axis=1)
+    return bool(np.any(np.all(a == b, axis=1)))
+
+
 def _read_binary_stl(data: bytes):
     """Triangles of a binary STL, or None if the data is not one (then trimesh reads it)."""
     if len(data) < 84:
@@ -318,8 +370,6 @@ def load_mesh(path, units: str = "mm", flip_normals: bool = False,
     ``units`` is the length unit the file's coordinates are in (mm, m, in);
     ``step_tolerance_mm`` is the linear tessellation tolerance for STEP files.
     """
-    import trimesh
-
     path = Path(path)
     if units not in UNIT_SCALE_MM:
         raise InputError(f"{path}: unknown mesh units {units!r} (use one of {', '.join(UNIT_SCALE_MM)})")
@@ -340,6 +390,8 @@ def load_mesh(path, units: str = "mm", flip_normals: bool = False,
             vertices, faces = stl
             vertices = vertices * UNIT_SCALE_MM[units]
         elif suffix in (".step", ".stp"):
+            import trimesh
+
             # OpenCASCADE (cascadio) reads the B-rep, converts it from the length unit
             # the file declares (mm, m, inch, ...) to its working unit, mm, and
             # tessellates it there: ``step_tolerance_mm`` is passed as is, and ``units``
@@ -371,6 +423,8 @@ def load_mesh(path, units: str = "mm", flip_normals: bool = False,
             units = "mm"
         else:
             import io
+
+            import trimesh
 
             loaded = trimesh.load(io.BytesIO(data), file_type=suffix[1:], force="mesh", process=False)
             vertices = np.asarray(loaded.vertices, dtype=np.float64) * UNIT_SCALE_MM[units]

@@ -115,3 +115,14 @@ def test_demo_runs(tmp_path, capsys):
     summary = json.loads(capsys.readouterr().out)
     assert summary["map"]["length_mm"] == pytest.approx(322.0, abs=0.01)
     assert (tmp_path / "demo.path.csv").exists()
+
+
+def test_closest_points_on_triangles_match_trimesh():
+    from tapeplan.mesh import closest_points_on_triangles
+
+    rng = np.random.default_rng(3)
+    tri = rng.normal(size=(2000, 3, 3)) * [1, 1, 0.2]
+    for p in rng.normal(size=(20, 3)) * 2:
+        ours = closest_points_on_triangles(tri, p)
+        ref = trimesh.triangles.closest_point(tri, np.repeat(p[None], len(tri), axis=0))
+        assert np.abs(ours - ref).max() < 1e-9
