@@ -12,11 +12,14 @@ Event location is exact and robust to grazing: the outward distance d(s) of the
 curve to an edge has d′(s) = −sin(θ(s) − φ_edge), so its extrema lie where the
 heading θ(s) (a quadratic) equals φ_edge + mπ — found by solving quadratics.
 Between those points d is monotone and holds at most one root, bracketed and
-solved with Brent's method (linear interpolation, exact, for lines).
+solved by the Illinois (modified regula falsi) method; for lines by one division.
 
 At a vertex the straightest-geodesic rule (Polthier & Schmies) applies: the path
 leaves so that the angles on both sides are equal, half the vertex's total angle
 Θ; with κg ≠ 0 the curve carries on from there with its curvature.
+
+The walk over the triangles is compiled with numba (one transition costs well
+under a microsecond, against several in Python); the sampling around it is numpy.
 """
 
 from __future__ import annotations
@@ -24,9 +27,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
-from .mesh import BOUNDARY as MESH_BOUNDARY, SurfaceMesh
-from .planar import PlanarPath, piece_position
+from .mesh import SurfaceMesh
+from .planar import PlanarPath
 from .trace_types import BOUNDARY, ITERATION_CAP, NON_MANIFOLD, OK, SurfaceStart, TraceResult
 
 #: The curve counts as outside an edge only beyond this distance (mm): numerical noise
@@ -36,140 +40,294 @@ EPS_OUTSIDE_MM = 1e-9
 EPS_VERTEX_MM = 1e-7
 #: Root tolerance of the exit location, in arc length (mm).
 XTOL_MM = 1e-13
+#: Clothoid quadrature: sub-intervals turning at most this much (rad), see planar.py.
+MAX_TURN_PER_SUBINTERVAL = 0.25
+#: Most faces around one vertex the fan walk visits before it gives up.
+MAX_FAN = 4096
+
+_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(16)
+
+# Walk status codes (kernel) → TraceResult status.
+_OK, _BOUNDARY, _NON_MANIFOLD, _CAP = 0, 1, 2, 3
+_STATUS = {_OK: OK, _BOUNDARY: BOUNDARY, _NON_MANIFOLD: NON_MANIFOLD, _CAP: ITERATION_CAP}
+# Piece kinds.
+_LINE, _ARC, _CLOTHOID = 0, 1, 2
 
 
-def _cross2(ax, ay, bx, by):
-    return ax * by - ay * bx
+def _pieces(path: PlanarPath) -> np.ndarray:
+    """(n, 10) rows: kind, p_start, length, x0, y0, θ0, k0, c, arc centre x, y."""
+    c = (path.k1 - path.k0) / path.length
+    kind = np.where((path.k0 == 0) & (c == 0), _LINE, np.where(c == 0, _ARC, _CLOTHOID))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cx = np.where(kind == _ARC, path.x0 - np.sin(path.theta0) / path.k0, 0.0)
+        cy = np.where(kind == _ARC, path.y0 + np.cos(path.theta0) / path.k0, 0.0)
+    return np.column_stack((kind, path.p_start, path.length, path.x0, path.y0, path.theta0,
+                            path.k0, c, cx, cy)).astype(np.float64)
 
 
-def _heading_crossings(theta0, k0, c, s0, s1, target_mod_pi) -> list[float]:
-    """Arc lengths in (s0, s1) where θ(s) = target + mπ for some integer m."""
-    cands = [s0, s1]
+@njit(cache=True)
+def _xy(pc, s):
+    """Point at local arc length s of piece row pc (see _pieces), mm."""
+    kind = int(pc[0])
+    x0, y0, th0, k0, c = pc[3], pc[4], pc[5], pc[6], pc[7]
+    if kind == _LINE:
+        return x0 + s * math.cos(th0), y0 + s * math.sin(th0)
+    if kind == _ARC:
+        th = th0 + k0 * s
+        return pc[8] + math.sin(th) / k0, pc[9] - math.cos(th) / k0
+    turn = abs(k0) * s + 0.5 * abs(c) * s * s
+    n_sub = max(1, int(math.ceil(turn / MAX_TURN_PER_SUBINTERVAL)))
+    h = s / n_sub
+    x, y = x0, y0
+    for j in range(n_sub):
+        a = j * h
+        for q in range(16):
+            u = a + 0.5 * h * (1.0 + _GL_NODES[q])
+            th = th0 + k0 * u + 0.5 * c * u * u
+            w = 0.5 * h * _GL_WEIGHTS[q]
+            x += w * math.cos(th)
+            y += w * math.sin(th)
+    return x, y
+
+
+@njit(cache=True)
+def _heading(pc, s):
+    return pc[5] + pc[6] * s + 0.5 * pc[7] * s * s
+
+
+@njit(cache=True)
+def _dist(pc, s, ax, ay, ex, ey, elen):
+    """Outward distance of the piece point at s from edge A + t·E (interior on the left)."""
+    px, py = _xy(pc, s)
+    return -(ex * (py - ay) - ey * (px - ax)) / elen
+
+
+@njit(cache=True)
+def _next_knot(pc, a, s1, phi):
+    """Next s in (a, s1] where θ(s) ≡ φ (mod π) or θ has its extremum; s1 if none."""
+    th0, k0, c = pc[5], pc[6], pc[7]
+    b = s1
     if c != 0.0:
         s_star = -k0 / c
-        if s0 < s_star < s1:
-            cands.append(s_star)
-    cands.sort()
-    out = []
-    for a, b in zip(cands[:-1], cands[1:]):
-        ta = theta0 + k0 * a + 0.5 * c * a * a
-        tb = theta0 + k0 * b + 0.5 * c * b * b
-        lo, hi = min(ta, tb), max(ta, tb)
-        m0 = math.ceil((lo - target_mod_pi) / math.pi)
-        m1 = math.floor((hi - target_mod_pi) / math.pi)
-        for m in range(m0, m1 + 1):
-            target = target_mod_pi + m * math.pi
-            s = _solve_heading(theta0 - target, k0, c, a, b)
-            if s is not None and s0 < s < s1:
-                out.append(s)
-    return out
-
-
-def _solve_heading(q0, k0, c, a, b):
-    """Root of q0 + k0 s + ½ c s² in [a, b] (θ monotone there, so at most one)."""
+        if a + 1e-15 < s_star < b:
+            b = s_star
+    slope = k0 + c * a  # θ′ at a; θ is monotone on [a, b]
+    if slope == 0.0:
+        slope = k0 + c * b
+    if slope == 0.0:
+        return b
+    th_a = th0 + k0 * a + 0.5 * c * a * a
+    m = (th_a - phi) / math.pi
+    target = phi + (math.floor(m) + 1.0) * math.pi if slope > 0 else phi + (math.ceil(m) - 1.0) * math.pi
+    # Solve th0 + k0 s + c s²/2 = target on [a, b].
+    q0 = th0 - target
     if c == 0.0:
-        if k0 == 0.0:
-            return None
-        return -q0 / k0
-    disc = k0 * k0 - 2.0 * c * q0
-    if disc < 0:
-        disc = 0.0
-    sq = math.sqrt(disc)
-    # Stable quadratic roots.
-    qq = -0.5 * (k0 + math.copysign(sq, k0)) if k0 != 0 else -0.5 * sq
-    roots = []
-    if qq != 0:
-        roots.append(qq / (0.5 * c))
-        roots.append(q0 / qq)
+        s = -q0 / k0
     else:
-        roots.append(0.0)
-    best = None
-    for r in roots:
-        if a - 1e-12 <= r <= b + 1e-12:
-            r = min(max(r, a), b)
-            if best is None or abs(r - 0.5 * (a + b)) < abs(best - 0.5 * (a + b)):
-                best = r
-    return best
+        disc = k0 * k0 - 2.0 * c * q0
+        if disc < 0.0:
+            return b
+        sq = math.sqrt(disc)
+        r1 = (-k0 + sq) / c
+        r2 = (-k0 - sq) / c
+        s = b
+        if a < r1 <= b:
+            s = r1
+        if a < r2 <= b and r2 < s:
+            s = r2
+        return s
+    if a < s < b:
+        return s
+    return b
 
 
-class _Piece:
-    """One constant-dκ/ds piece of the planar path, evaluated in local arc length s."""
-
-    __slots__ = ("x0", "y0", "theta0", "k0", "c", "p_start", "length", "kind", "cx", "cy", "r")
-
-    def __init__(self, path: PlanarPath, j: int):
-        self.x0, self.y0 = float(path.x0[j]), float(path.y0[j])
-        self.theta0, self.k0 = float(path.theta0[j]), float(path.k0[j])
-        self.length = float(path.length[j])
-        self.c = float((path.k1[j] - path.k0[j]) / path.length[j])
-        self.p_start = float(path.p_start[j])
-        self.kind = "line" if self.k0 == 0.0 and self.c == 0.0 else "arc" if self.c == 0.0 else "clothoid"
-        if self.kind == "arc":  # centre and radius, for a closed-form point
-            self.cx = self.x0 - math.sin(self.theta0) / self.k0
-            self.cy = self.y0 + math.cos(self.theta0) / self.k0
-
-    def xy(self, s: float) -> tuple[float, float]:
-        if self.kind == "line":
-            return self.x0 + s * math.cos(self.theta0), self.y0 + s * math.sin(self.theta0)
-        if self.kind == "arc":
-            th = self.theta0 + self.k0 * s
-            return self.cx + math.sin(th) / self.k0, self.cy - math.cos(th) / self.k0
-        x, y = piece_position(self.x0, self.y0, self.theta0, self.k0, self.c, s)[0]
-        return float(x), float(y)
-
-    def heading(self, s):
-        return self.theta0 + self.k0 * s + 0.5 * self.c * s * s
+@njit(cache=True)
+def _root(pc, a, b, da, db, ax, ay, ex, ey, elen):
+    """Root of the outward distance in [a, b] with da ≤ 0 < db (Illinois method)."""
+    fa, fb = da, db
+    side = 0
+    for _ in range(200):
+        if b - a <= XTOL_MM:
+            break
+        x = (a * fb - b * fa) / (fb - fa)
+        if not (a < x < b):
+            x = 0.5 * (a + b)
+        fx = _dist(pc, x, ax, ay, ex, ey, elen)
+        if fx > 0.0:
+            b, fb = x, fx
+            if side == -1:
+                fa *= 0.5
+            side = -1
+        elif fx < 0.0:
+            a, fa = x, fx
+            if side == 1:
+                fb *= 0.5
+            side = 1
+        else:
+            return x
+    return b if fb <= -fa else a
 
 
-def _first_exit(piece: _Piece, s0: float, s1: float, U):
-    """First local arc length in (s0, s1] where the piece leaves triangle U (CCW).
+@njit(cache=True)
+def _first_exit(pc, s0, s1, U):
+    """First local arc length in (s0, s1] where the piece leaves triangle U (3×2, CCW).
 
-    ``U`` is ((x, y), (x, y), (x, y)).  Returns (s, edge) or None.
+    Returns (s, edge), edge −1 if the piece stays inside.
     """
-    best_s, best_e = None, -1
-    straight = piece.kind == "line"
-    if straight:
-        c, sn = math.cos(piece.theta0), math.sin(piece.theta0)
+    best_s, best_e = 1e300, -1
+    kind = int(pc[0])
     for e in range(3):
-        ax, ay = U[e]
-        bx, by = U[(e + 1) % 3]
-        ex, ey = bx - ax, by - ay
+        ax, ay = U[e, 0], U[e, 1]
+        ex, ey = U[(e + 1) % 3, 0] - ax, U[(e + 1) % 3, 1] - ay
         elen = math.hypot(ex, ey)
-        if straight:
-            # d(s) = d(0) + s d′, linear: the exit is where it reaches 0 going out.
+        if kind == _LINE:
+            c, sn = math.cos(pc[5]), math.sin(pc[5])
             dprime = -(ex * sn - ey * c) / elen
             if dprime <= 0.0:
                 continue
-            px, py = piece.x0 + s0 * c, piece.y0 + s0 * sn
-            d0 = -(ex * (py - ay) - ey * (px - ax)) / elen
-            d1 = d0 + (s1 - s0) * dprime
-            if d1 <= EPS_OUTSIDE_MM:
+            d0 = _dist(pc, s0, ax, ay, ex, ey, elen)
+            if d0 + (s1 - s0) * dprime <= EPS_OUTSIDE_MM:
                 continue
             s = s0 if d0 >= 0.0 else s0 - d0 / dprime
         else:
-            def dist(s, ax=ax, ay=ay, ex=ex, ey=ey, elen=elen):
-                px, py = piece.xy(s)
-                return -(ex * (py - ay) - ey * (px - ax)) / elen
-
-            knots = [s0] + sorted(_heading_crossings(piece.theta0, piece.k0, piece.c, s0, s1,
-                                                     math.atan2(ey, ex))) + [s1]
-            s = None
-            da = dist(knots[0])
-            for a, b in zip(knots[:-1], knots[1:]):
-                if best_s is not None and a >= best_s:
-                    break
-                db = dist(b)
+            phi = math.atan2(ey, ex)
+            a = s0
+            da = _dist(pc, a, ax, ay, ex, ey, elen)
+            s = -1.0
+            while a < s1 and a < best_s:
+                b = _next_knot(pc, a, s1, phi)
+                db = _dist(pc, b, ax, ay, ex, ey, elen)
                 if db > EPS_OUTSIDE_MM and db > da:
-                    from scipy.optimize import brentq  # only curved pieces need it
-
-                    s = a if da >= 0.0 else brentq(dist, a, b, xtol=XTOL_MM, rtol=1e-15)
+                    s = a if da >= 0.0 else _root(pc, a, b, da, db, ax, ay, ex, ey, elen)
                     break
-                da = db
-            if s is None:
+                a, da = b, db
+            if s < 0.0:
                 continue
-        if best_s is None or s < best_s:
+        if s < best_s:
             best_s, best_e = s, e
-    return None if best_s is None else (best_s, best_e)
+    return best_s, best_e
+
+
+@njit(cache=True)
+def _local_index(F, f, v):
+    for k in range(3):
+        if F[f, k] == v:
+            return k
+    return -1
+
+
+@njit(cache=True)
+def _walk(V, F, NB, NE, CA, pieces, face0, U0, max_transitions, vis_face, vis_U, vis_p, vis_via):
+    """Walk the triangles along the unfolded planar path (Algorithm 1, lines 4–11).
+
+    Fills, per visited face k: vis_face[k], its unfolding vis_U[k] (3×2) and the arc
+    length vis_p[k] where the path enters it, vis_via[k] = 1 if through a vertex.
+    Returns (visits, status, end_p, vertex_hits).
+    """
+    L = pieces[-1, 1] + pieces[-1, 2]
+    f = face0
+    U = U0.copy()
+    k = 0
+    vis_face[0] = f
+    vis_U[0, :, :] = U
+    vis_p[0] = 0.0
+    vis_via[0] = 0
+    j = 0
+    p_cur = 0.0
+    vertex_hits = 0
+    fan = np.empty(MAX_FAN, dtype=np.int64)
+    corners = np.empty(MAX_FAN)
+    while True:
+        s, e = 0.0, -1
+        while j < pieces.shape[0]:
+            pc = pieces[j]
+            s, e = _first_exit(pc, max(p_cur - pc[1], 0.0), pc[2], U)
+            if e >= 0:
+                break
+            j += 1
+        if e < 0 or pieces[j, 1] + s >= L:
+            return k + 1, _OK, L, vertex_hits
+        pc = pieces[j]
+        p_hit = pc[1] + s
+        if k + 1 > max_transitions:
+            return k + 1, _CAP, p_hit, vertex_hits
+        X, Y = _xy(pc, s)
+        a_loc, b_loc = e, (e + 1) % 3
+        da = math.hypot(X - U[a_loc, 0], Y - U[a_loc, 1])
+        db = math.hypot(X - U[b_loc, 0], Y - U[b_loc, 1])
+        if min(da, db) < EPS_VERTEX_MM:
+            # Vertex: leave with equal angles Θ/2 on both sides (straightest geodesic).
+            iv = a_loc if da <= db else b_loc
+            v = F[f, iv]
+            n_fan = 0
+            g = f
+            closed = False
+            while n_fan < MAX_FAN:
+                gi = _local_index(F, g, v)
+                fan[n_fan] = g
+                corners[n_fan] = CA[g, gi]
+                n_fan += 1
+                g = NB[g, (gi + 2) % 3]
+                if g < 0:
+                    break
+                if g == f:
+                    closed = True
+                    break
+            if not closed:
+                return k + 1, (_NON_MANIFOLD if g == -2 else _BOUNDARY), p_hit, vertex_hits
+            total = 0.0
+            for q in range(n_fan):
+                total += corners[q]
+            heading = _heading(pc, s)
+            nx_, ny_ = U[(iv + 1) % 3, 0] - U[iv, 0], U[(iv + 1) % 3, 1] - U[iv, 1]
+            alpha_back = (heading + math.pi - math.atan2(ny_, nx_)) % (2.0 * math.pi)
+            if alpha_back > corners[0]:  # numerical noise just outside the corner
+                alpha_back = corners[0] if alpha_back - corners[0] < math.pi else 0.0
+            a_out = (alpha_back + 0.5 * total) % total
+            q, acc = 0, 0.0
+            while q < n_fan - 1 and acc + corners[q] <= a_out:
+                acc += corners[q]
+                q += 1
+            g = fan[q]
+            gi = _local_index(F, g, v)
+            first = heading - (a_out - acc)
+            nxt, prv = (gi + 1) % 3, (gi + 2) % 3
+            ln = math.sqrt(((V[F[g, nxt]] - V[v]) ** 2).sum())
+            lp = math.sqrt(((V[F[g, prv]] - V[v]) ** 2).sum())
+            U[gi, 0], U[gi, 1] = X, Y
+            U[nxt, 0], U[nxt, 1] = X + ln * math.cos(first), Y + ln * math.sin(first)
+            U[prv, 0] = X + lp * math.cos(first + CA[g, gi])
+            U[prv, 1] = Y + lp * math.sin(first + CA[g, gi])
+            f = g
+            vertex_hits += 1
+            via = 1
+        else:
+            g = NB[f, e]
+            if g < 0:
+                return k + 1, (_NON_MANIFOLD if g == -2 else _BOUNDARY), p_hit, vertex_hits
+            jg = NE[f, e]
+            Ax, Ay, Bx, By = U[b_loc, 0], U[b_loc, 1], U[a_loc, 0], U[a_loc, 1]
+            # Third vertex of g from its 3D shape: C = A + t (B − A) + h ⊥(B − A).
+            PA, PB, PC = V[F[g, jg]], V[F[g, (jg + 1) % 3]], V[F[g, (jg + 2) % 3]]
+            E3, R3 = PB - PA, PC - PA
+            l2 = (E3 * E3).sum()
+            t = (R3 * E3).sum() / l2
+            cx = E3[1] * R3[2] - E3[2] * R3[1]
+            cy = E3[2] * R3[0] - E3[0] * R3[2]
+            cz = E3[0] * R3[1] - E3[1] * R3[0]
+            h = math.sqrt(cx * cx + cy * cy + cz * cz) / l2
+            ex, ey = Bx - Ax, By - Ay
+            U[jg, 0], U[jg, 1] = Ax, Ay
+            U[(jg + 1) % 3, 0], U[(jg + 1) % 3, 1] = Bx, By
+            U[(jg + 2) % 3, 0], U[(jg + 2) % 3, 1] = Ax + t * ex - h * ey, Ay + t * ey + h * ex
+            f = g
+            via = 0
+        k += 1
+        vis_face[k] = f
+        vis_U[k, :, :] = U
+        vis_p[k] = p_hit
+        vis_via[k] = via
+        p_cur = p_hit
 
 
 def unfold_face(mesh: SurfaceMesh, face: int, origin3, x_axis3):
@@ -182,68 +340,22 @@ def unfold_face(mesh: SurfaceMesh, face: int, origin3, x_axis3):
     return np.column_stack((rel @ x, rel @ y))
 
 
-def _vertex_fan(mesh: SurfaceMesh, v: int, f: int):
-    """Faces around vertex v, counter-clockwise from f, with corner angles; None if open."""
-    fan, angles = [], []
-    g = f
-    for _ in range(len(mesh.vertex_faces(v)) + 1):
-        iv = int(np.flatnonzero(mesh.faces[g] == v)[0])
-        fan.append(g)
-        angles.append(float(mesh.corner_angles[g, iv]))
-        g = int(mesh.neighbors[g, (iv + 2) % 3])
-        if g < 0:
-            return None, g
-        if g == f:
-            return (fan, np.array(angles)), 0
-    return None, MESH_BOUNDARY
-
-
-def _unfold_at_vertex(mesh: SurfaceMesh, g: int, v: int, X, first_edge_angle):
-    """2D coordinates of face g with vertex v at X and edge v→next(v) at the given angle."""
-    iv = int(np.flatnonzero(mesh.faces[g] == v)[0])
-    P = mesh.vertices[mesh.faces[g]]
-    nxt, prv = (iv + 1) % 3, (iv + 2) % 3
-    corner = mesh.corner_angles[g, iv]
-    U = np.empty((3, 2))
-    U[iv] = X
-    ln = np.linalg.norm(P[nxt] - P[iv])
-    lp = np.linalg.norm(P[prv] - P[iv])
-    U[nxt] = X + ln * np.array([math.cos(first_edge_angle), math.sin(first_edge_angle)])
-    U[prv] = X + lp * np.array([math.cos(first_edge_angle + corner), math.sin(first_edge_angle + corner)])
-    return U
-
-
-def _face_map(mesh: SurfaceMesh, face: int, U: np.ndarray):
-    """Affine map from the unfolded 2D triangle to 3D: (origin2, origin3, D (3×2))."""
-    P = mesh.vertices[mesh.faces[face]]
-    M2 = np.column_stack((U[1] - U[0], U[2] - U[0]))
-    M3 = np.column_stack((P[1] - P[0], P[2] - P[0]))
-    D = M3 @ np.linalg.inv(M2)
-    return U[0], P[0], D
-
-
-def _opposite_in_edge_frame(vflat, fflat, g: int, jg: int) -> tuple[float, float]:
-    """Vertex C opposite edge jg (A→B) of face g as C = A + t (B − A) + h ⊥(B − A).
-
-    Scale-free and intrinsic, so it places C in any unfolding of A and B; scalar
-    arithmetic because it runs once per triangle transition.
-    """
-    ia, ib, ic = (fflat.item(3 * g + (jg + k) % 3) for k in range(3))
-    ax, ay, az = vflat.item(3 * ia), vflat.item(3 * ia + 1), vflat.item(3 * ia + 2)
-    ex, ey, ez = vflat.item(3 * ib) - ax, vflat.item(3 * ib + 1) - ay, vflat.item(3 * ib + 2) - az
-    rx, ry, rz = vflat.item(3 * ic) - ax, vflat.item(3 * ic + 1) - ay, vflat.item(3 * ic + 2) - az
-    l2 = ex * ex + ey * ey + ez * ez
-    cx, cy, cz = ey * rz - ez * ry, ez * rx - ex * rz, ex * ry - ey * rx
-    return (rx * ex + ry * ey + rz * ez) / l2, math.sqrt(cx * cx + cy * cy + cz * cz) / l2
-
-
-def _bary2(U, x, y):
-    """Barycentric coordinates of (x, y) in the 2D triangle U."""
-    (ax, ay), (bx, by), (cx, cy) = U
-    det = (bx - ax) * (cy - ay) - (cx - ax) * (by - ay)
-    l1 = ((x - ax) * (cy - ay) - (cx - ax) * (y - ay)) / det
-    l2 = ((bx - ax) * (y - ay) - (x - ax) * (by - ay)) / det
-    return 1.0 - l1 - l2, l1, l2
+def _map_to_3d(mesh: SurfaceMesh, faces, U, xy, direction2):
+    """Points and unit directions on the faces from their unfolded 2D triangles (vectorised)."""
+    P = mesh.vertices[mesh.faces[faces]]
+    m00, m10 = U[:, 1, 0] - U[:, 0, 0], U[:, 1, 1] - U[:, 0, 1]
+    m01, m11 = U[:, 2, 0] - U[:, 0, 0], U[:, 2, 1] - U[:, 0, 1]
+    det = m00 * m11 - m01 * m10
+    rx, ry = xy[:, 0] - U[:, 0, 0], xy[:, 1] - U[:, 0, 1]
+    l1 = (m11 * rx - m01 * ry) / det
+    l2 = (-m10 * rx + m00 * ry) / det
+    E1, E2 = P[:, 1] - P[:, 0], P[:, 2] - P[:, 0]
+    points = P[:, 0] + l1[:, None] * E1 + l2[:, None] * E2
+    if direction2 is None:
+        return points, None
+    dx, dy = direction2[:, 0], direction2[:, 1]
+    t = ((m11 * dx - m01 * dy) / det)[:, None] * E1 + ((-m10 * dx + m00 * dy) / det)[:, None] * E2
+    return points, t / np.linalg.norm(t, axis=1)[:, None]
 
 
 def trace_flat(mesh: SurfaceMesh, path: PlanarPath, start: SurfaceStart, sample_p,
@@ -251,120 +363,36 @@ def trace_flat(mesh: SurfaceMesh, path: PlanarPath, start: SurfaceStart, sample_
     """Map ``path`` onto the polyhedron from ``start`` (Algorithm 1, exact).
 
     ``sample_p`` (ascending, mm) are the arc lengths where the result is sampled.
-    The loop is capped at ``max_transitions`` triangle transitions.
+    The walk is capped at ``max_transitions`` triangle transitions.
     """
     sample_p = np.asarray(sample_p, dtype=float)
     L = path.total_length
     if max_transitions is None:
         max_transitions = int(100 * L / max(mesh.mean_edge_length, 1e-9)) + 10_000
-    pieces = [_Piece(path, j) for j in range(path.n_pieces)]
-    # Flat views with .item(): Python scalars without numpy's per-index overhead.
-    neighbors, neighbor_edge = mesh.neighbors.ravel(), mesh.neighbor_edge.ravel()
-    vflat = mesh.vertices.ravel()
-    fflat = mesh.faces.ravel()
+    cap = max_transitions + 2
+    vis_face = np.empty(cap, dtype=np.int64)
+    vis_U = np.empty((cap, 3, 2))
+    vis_p = np.empty(cap)
+    vis_via = np.empty(cap, dtype=np.int8)
+    U0 = unfold_face(mesh, start.face, start.point, start.direction)
+    n, code, end_p, vertex_hits = _walk(
+        mesh.vertices, mesh.faces, mesh.neighbors, mesh.neighbor_edge, mesh.corner_angles,
+        _pieces(path), start.face, U0, max_transitions, vis_face, vis_U, vis_p, vis_via)
+    vis_face, vis_U, vis_p = vis_face[:n], vis_U[:n], vis_p[:n]
 
-    f = start.face
-    U = tuple(map(tuple, unfold_face(mesh, f, start.point, start.direction).tolist()))
-    p_cur = 0.0
-    j = 0
-    node_p, node_face, node_bary = [0.0], [f], [_bary2(U, 0.0, 0.0)]
-    out = {"p": [], "pts": [], "tan": [], "nrm": [], "face": []}
-    k_sample = 0
-    n_samples = len(sample_p)
-    transitions = vertex_hits = 0
-    status = OK
-
-    def emit(f, U, p_hi):
-        nonlocal k_sample
-        if k_sample >= n_samples or sample_p[k_sample] > p_hi:
-            return
-        hi = np.searchsorted(sample_p, p_hi, side="right")
-        if hi <= k_sample:
-            return
-        ps = sample_p[k_sample:hi]
-        xy, th = path.position(ps), path.heading(ps)
-        o2, o3, D = _face_map(mesh, f, np.array(U))
-        t = np.column_stack((np.cos(th), np.sin(th))) @ D.T
-        out["p"].append(ps)
-        out["pts"].append(o3 + (xy - o2) @ D.T)
-        out["tan"].append(t / np.linalg.norm(t, axis=1)[:, None])
-        out["nrm"].append(np.repeat(mesh.face_normals[f][None], len(ps), axis=0))
-        out["face"].append(np.full(len(ps), f))
-        k_sample = hi
-
-    while True:
-        # First exit from the current face over the remaining pieces.
-        hit = None
-        while j < len(pieces):
-            pc = pieces[j]
-            hit = _first_exit(pc, max(p_cur - pc.p_start, 0.0), pc.length, U)
-            if hit is not None:
-                break
-            j += 1
-        if hit is None or pieces[j].p_start + hit[0] >= L:
-            emit(f, U, L)
-            x, y = path.position(L)
-            node_p.append(L), node_face.append(f), node_bary.append(_bary2(U, x, y))
-            break
-        s, e = hit
-        pc = pieces[j]
-        p_hit = pc.p_start + s
-        emit(f, U, p_hit)
-        X = pc.xy(s)
-        node_p.append(p_hit), node_face.append(f), node_bary.append(_bary2(U, *X))
-        transitions += 1
-        if transitions > max_transitions:
-            status, p_cur = ITERATION_CAP, p_hit
-            break
-
-        a_loc, b_loc = e, (e + 1) % 3
-        da = math.hypot(X[0] - U[a_loc][0], X[1] - U[a_loc][1])
-        db = math.hypot(X[0] - U[b_loc][0], X[1] - U[b_loc][1])
-        if min(da, db) < EPS_VERTEX_MM:
-            # Vertex transition: straightest-geodesic rule, angles Θ/2 on both sides.
-            iv = a_loc if da <= db else b_loc
-            v = int(mesh.faces[f][iv])
-            fan, why = _vertex_fan(mesh, v, f)
-            if fan is None:
-                status, p_cur = (NON_MANIFOLD if why == -2 else BOUNDARY), p_hit
-                break
-            faces_fan, corners = fan
-            cum = np.concatenate(([0.0], np.cumsum(corners)))
-            total = cum[-1]
-            heading = float(pc.heading(s))
-            first = (U[(iv + 1) % 3][0] - U[iv][0], U[(iv + 1) % 3][1] - U[iv][1])
-            alpha_back = (heading + math.pi - math.atan2(first[1], first[0])) % (2 * math.pi)
-            if alpha_back > corners[0]:  # numerical noise just outside the corner
-                alpha_back = corners[0] if alpha_back - corners[0] < math.pi else 0.0
-            a_out = (alpha_back + 0.5 * total) % total
-            k = int(np.clip(np.searchsorted(cum, a_out, side="right") - 1, 0, len(faces_fan) - 1))
-            f = faces_fan[k]
-            Uv = _unfold_at_vertex(mesh, f, v, np.array(X), heading - (a_out - cum[k]))
-            U = tuple(map(tuple, Uv.tolist()))
-            vertex_hits += 1
-        else:
-            g = neighbors.item(3 * f + e)
-            if g < 0:
-                status, p_cur = (NON_MANIFOLD if g == -2 else BOUNDARY), p_hit
-                break
-            jg = neighbor_edge.item(3 * f + e)
-            A, B = U[b_loc], U[a_loc]  # the shared edge runs the other way in g
-            t, h = _opposite_in_edge_frame(vflat, fflat, g, jg)
-            ex, ey = B[0] - A[0], B[1] - A[1]
-            C = (A[0] + t * ex - h * ey, A[1] + t * ey + h * ex)
-            Ug = [None, None, None]
-            Ug[jg], Ug[(jg + 1) % 3], Ug[(jg + 2) % 3] = A, B, C
-            U, f = tuple(Ug), g
-        p_cur = p_hit
-
-    if status != OK:
-        emit(f, U, p_cur)
-    end_p = L if status == OK else p_cur
-    nb = np.array(node_bary)
-    node_points = np.einsum("ij,ijk->ik", nb, mesh.vertices[mesh.faces[np.array(node_face)]])
-    cat = (lambda xs, shape: np.concatenate(xs) if xs else np.zeros(shape))
+    ps = sample_p[sample_p <= end_p]
+    # A sample belongs to the last face entered at or before it.
+    k = np.clip(np.searchsorted(vis_p, ps, side="right") - 1, 0, n - 1)
+    th = path.heading(ps)
+    points, tangents = _map_to_3d(mesh, vis_face[k], vis_U[k], path.position(ps),
+                                  np.column_stack((np.cos(th), np.sin(th))))
+    # Nodes: where the path enters each face, and where it ends.
+    node_p = np.append(vis_p, end_p)
+    node_face = np.append(vis_face, vis_face[-1])
+    node_U = np.concatenate((vis_U, vis_U[-1:]))
+    node_points, _ = _map_to_3d(mesh, node_face, node_U, path.position(node_p), None)
     return TraceResult(
-        p=cat(out["p"], (0,)), points=cat(out["pts"], (0, 3)), tangents=cat(out["tan"], (0, 3)),
-        normals=cat(out["nrm"], (0, 3)), faces=cat(out["face"], (0,)).astype(np.int64),
-        node_p=np.array(node_p), node_points=node_points,
-        faces_crossed=transitions, vertex_hits=vertex_hits, status=status, end_p=float(end_p))
+        p=ps, points=points, tangents=tangents, normals=mesh.face_normals[vis_face[k]],
+        faces=vis_face[k].astype(np.int64), node_p=node_p, node_points=node_points,
+        faces_crossed=int(n - 1), vertex_hits=int(vertex_hits), status=_STATUS[int(code)],
+        end_p=float(end_p))
