@@ -55,14 +55,11 @@ _LINE, _ARC, _CLOTHOID = 0, 1, 2
 
 
 def _pieces(path: PlanarPath) -> np.ndarray:
-    """(n, 10) rows: kind, p_start, length, x0, y0, θ0, k0, c, arc centre x, y."""
+    """(n, 8) rows: kind, p_start, length, x0, y0, θ0, k0, c."""
     c = (path.k1 - path.k0) / path.length
     kind = np.where((path.k0 == 0) & (c == 0), _LINE, np.where(c == 0, _ARC, _CLOTHOID))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        cx = np.where(kind == _ARC, path.x0 - np.sin(path.theta0) / path.k0, 0.0)
-        cy = np.where(kind == _ARC, path.y0 + np.cos(path.theta0) / path.k0, 0.0)
     return np.column_stack((kind, path.p_start, path.length, path.x0, path.y0, path.theta0,
-                            path.k0, c, cx, cy)).astype(np.float64)
+                            path.k0, c)).astype(np.float64)
 
 
 @njit(cache=True)
@@ -72,9 +69,10 @@ def _xy(pc, s):
     x0, y0, th0, k0, c = pc[3], pc[4], pc[5], pc[6], pc[7]
     if kind == _LINE:
         return x0 + s * math.cos(th0), y0 + s * math.sin(th0)
-    if kind == _ARC:
-        th = th0 + k0 * s
-        return pc[8] + math.sin(th) / k0, pc[9] - math.cos(th) / k0
+    if kind == _ARC:  # chord form: accurate however small k0 s is
+        half = 0.5 * k0 * s
+        chord = math.sin(half) / (0.5 * k0)
+        return x0 + chord * math.cos(th0 + half), y0 + chord * math.sin(th0 + half)
     turn = abs(k0) * s + 0.5 * abs(c) * s * s
     n_sub = max(1, int(math.ceil(turn / MAX_TURN_PER_SUBINTERVAL)))
     h = s / n_sub
