@@ -1,0 +1,941 @@
+"""Algorithm 1 on a smooth surface fitted to the mesh (``--surface smooth``).
+
+The polyhedron's own geodesics err by the order of the edge length times the surface
+curvature, and that error only falls linearly with the edge length.  Here the path is
+traced on a smooth surface through the mesh vertices instead.  Every triangle f carries
+a Phong tessellation patch (Boubekeur & Alexa 2008) built from its corner positions
+P_i and vertex normals n_i,
+
+.. math::
+
+    \\sigma_f(b) = p(b) + \\alpha \\sum_i b_i \\,((P_i - p(b))\\cdot n_i)\\, n_i,
+    \\qquad p(b) = \\sum_i b_i P_i ,
+
+in the barycentric coordinates b = (1 − u − v, u, v) with the surface parameters
+s = (u, v).  With α = 1/2 and exact normals the offset is the height of the surface's
+osculating quadric over the triangle, i.e. the patch matches the surface to second
+order (Boubekeur & Alexa's α = 3/4 overshoots).  σ_f is a quadratic polynomial in (u, v); neighbouring patches agree
+along shared edges (C0), and where all normals are equal (a plane) the patch *is* the
+triangle.  The vertex normals come from a local cubic fit (:func:`fitted_vertex_normals`):
+the Phong surface inherits the normals' error times the edge length, and the fit is
+~30–60× more accurate than angle weighting on smooth surfaces.
+
+On a patch, eq. (12) (D π′/dp = κg σ_n × π′) with (13) gives eq. (14); with
+J = [σ_u σ_v] and G = JᵀJ the Christoffel terms Γ^i_jk s′^j s′^k are
+G⁻¹ Jᵀ σ_jk s′^j s′^k, so eq. (14) reads
+
+.. math::
+
+    s'' = G^{-1} J^T \\left(\\kappa_g(p)\\, \\sigma_n \\times J s' - \\sigma_{jk} s'^j s'^k\\right).
+
+It is integrated with the 8th-order Dormand–Prince Runge–Kutta formula at fixed
+steps that never cross a path breakpoint (κg may jump there) and land on every
+requested sample.  Where a barycentric coordinate reaches 0 the exact exit is found
+by root-finding over the length of the last step (so the exit is itself an RK step,
+accurate to ~1e-13 mm), also when the curve only dips out and back within a step.
+Across an edge the 3D tangent keeps its angle to the shared edge (line 10 of
+Algorithm 1); at a vertex the fan face whose corner contains the tangent is taken.
+
+Units: mm, rad, 1/mm.  The tape lies on the side the face normals point to; κg > 0
+turns left seen from there.  The inner loops are compiled with numba when it is
+installed (cached on disk); without it the same code runs in Python, ~100× slower.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+# The Dormand–Prince 8(5,3) tableau, as scipy's DOP853 uses it.
+from scipy.integrate import DOP853 as _DOP853
+
+try:
+    from numba import njit
+except ImportError:  # pragma: no cover - same results, pure Python speed
+    def njit(*args, **kwargs):
+        return args[0] if args and callable(args[0]) else (lambda fn: fn)
+
+from .mesh import NON_MANIFOLD as MESH_NON_MANIFOLD, SurfaceMesh, barycentric
+from .planar import PlanarPath
+from .trace_types import BOUNDARY, ITERATION_CAP, NON_MANIFOLD, OK, SurfaceStart, TraceResult
+
+#: Phong shape factor α: with 1/2 the patch matches the surface to second order (module docstring).
+PHONG_ALPHA = 0.5
+#: The curve has left a triangle only once a barycentric coordinate is below −EPS_OUTSIDE:
+#: noise on a path running exactly along an edge must not make it leave (≈ 1e-12 × edge mm).
+EPS_OUTSIDE = 1e-12
+#: An exit whose nearer corner has barycentric coordinate > 1 − EPS_VERTEX is a vertex transition.
+EPS_VERTEX = 1e-9
+#: A start within this barycentric margin of an edge lies on it (as ``mapping.ON_EDGE_BARY``).
+EPS_START = 1e-9
+#: Exit location tolerance, arc length (mm).
+ROOT_TOL_MM = 1e-13
+#: A step turns the tangent (κg) or the surface normal (patch curvature) by at most this (rad);
+#: with the 8th-order formula the local error is ~1e-12 of the radius of curvature.
+STEP_TURN_RAD = 0.1
+#: A step moves the barycentric coordinates by at most this much.
+STEP_BARY = 1.0
+#: A vertex fan face is rejected when the tangent leaves its corner by more than this
+#: (normalised sector coordinate); only decides BOUNDARY at an open or non-manifold vertex.
+SECTOR_TOL = 1e-6
+#: An edge attracting the curve from both faces is slid along when the curve's hop into
+#: the neighbour would be shorter than this fraction of the edge (see _attracting_edge);
+#: while sliding, the decision is revisited after every SLIDE_CHUNK_FRACTION of the edge.
+SLIDE_HOP_FRACTION = 0.25
+SLIDE_CHUNK_FRACTION = 0.25
+MIN_SLIDE_CHUNK_MM = 1e-3
+#: Default transition cap: this many transitions per shortest edge of path length, plus the base.
+CAP_PER_EDGE = 20
+CAP_BASE = 1000
+#: Integration steps allowed in one call of the in-face integrator.
+MAX_STEPS_PER_FACE = 1_000_000
+
+#: Vertex normals: cubic fit over this many rings of neighbours, fitted this many times
+#: in the frame of the previous estimate (a refit changed nothing measurable); rejected
+#: when turned more than this from the area-weighted normal (rad); Cholesky pivots below
+#: this relative size mean "not determined".
+JET_RINGS = 2
+JET_ITERATIONS = 1
+JET_MAX_DEVIATION_RAD = 0.25
+JET_PIVOT_TOL = 1e-10
+
+# Dormand–Prince 8(5,3) (Hairer, Nørsett & Wanner), its 12 stages used at a fixed step.
+# scipy's public DOP853 class carries the 12-stage tableau as class attributes.
+_RK_A = np.ascontiguousarray(_DOP853.A[:_DOP853.n_stages, :_DOP853.n_stages], dtype=np.float64)
+_RK_B = np.ascontiguousarray(_DOP853.B, dtype=np.float64)
+_RK_C = np.ascontiguousarray(_DOP853.C[:_DOP853.n_stages], dtype=np.float64)
+
+# Kernel return codes.
+_REACHED, _EXITED, _STEP_CAP, _FAILED = 0, 1, 2, 3
+
+
+# --------------------------------------------------------------------------- patches
+
+
+@dataclass(frozen=True, eq=False)
+class SmoothGeometry:
+    """Per-face Phong patches of a mesh, in monomial form.
+
+    Attributes:
+        coef: (F, 6, 3) rows (a, b, c, d, e, g) of σ_f(u, v) = a + b u + c v + d u² + e uv + g v², mm.
+        step_mm: (F,) longest integration step on the face (curvature bound), mm.
+        min_edge_mm: shortest edge of the mesh, mm.
+    """
+
+    coef: np.ndarray
+    step_mm: np.ndarray
+    min_edge_mm: float
+
+
+def phong_coefficients(P: np.ndarray, n: np.ndarray, alpha: float = PHONG_ALPHA) -> np.ndarray:
+    """Monomial coefficients of Phong patches.
+
+    Args:
+        P: (F, 3, 3) corner positions, mm.  n: (F, 3, 3) unit corner normals.
+    Returns:
+        (F, 6, 3) rows (a, b, c, d, e, g) of σ = a + b u + c v + d u² + e uv + g v² with
+        (u, v) = (b1, b2).  Expanding the module docstring's σ with
+        (P_i − p)·n_i = m_i − u (e1·n_i) − v (e2·n_i), e_k = P_k − P0, m_i = (P_i − P0)·n_i.
+    """
+    e1 = P[:, 1] - P[:, 0]
+    e2 = P[:, 2] - P[:, 0]
+    n0, n1, n2 = n[:, 0], n[:, 1], n[:, 2]
+    dot = lambda x, y: np.einsum("ij,ij->i", x, y)[:, None]
+    a01, a02 = dot(e1, n0), dot(e2, n0)
+    m11, m12 = dot(e1, n1), dot(e2, n1)
+    m21, m22 = dot(e1, n2), dot(e2, n2)
+    coef = np.empty((len(P), 6, 3))
+    coef[:, 0] = P[:, 0]
+    coef[:, 1] = e1 + alpha * (-a01 * n0 + m11 * n1)
+    coef[:, 2] = e2 + alpha * (-a02 * n0 + m22 * n2)
+    coef[:, 3] = alpha * (a01 * n0 - m11 * n1)
+    coef[:, 4] = alpha * ((a01 + a02) * n0 - m12 * n1 - m21 * n2)
+    coef[:, 5] = alpha * (a02 * n0 - m22 * n2)
+    return coef
+
+
+def face_step_lengths(P: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """Longest step per face (mm): STEP_TURN_RAD / normal curvature of the patch.
+
+    The normal curvature is estimated as max |n_i − n_j| / |P_i − P_j| over the edges.
+    """
+    edge = np.linalg.norm(P - np.roll(P, 1, axis=1), axis=2)
+    turn = np.linalg.norm(n - np.roll(n, 1, axis=1), axis=2)
+    curv = np.max(turn / np.maximum(edge, 1e-300), axis=1)
+    return STEP_TURN_RAD / np.maximum(curv, 1e-300)
+
+
+# --------------------------------------------------------------------------- normals
+
+
+def _vertex_rings(faces: np.ndarray, n_vertices: int, rings: int):
+    """CSR (ptr, idx) of the vertices within ``rings`` edges of each vertex (itself included)."""
+    import scipy.sparse as sp
+
+    a = faces.ravel()
+    b = np.roll(faces, -1, axis=1).ravel()
+    adj = sp.csr_matrix((np.ones(2 * len(a)), (np.concatenate((a, b)), np.concatenate((b, a)))),
+                        shape=(n_vertices, n_vertices)) + sp.identity(n_vertices, format="csr")
+    reach = adj
+    for _ in range(rings - 1):
+        reach = reach @ adj
+    reach = reach.tocsr()
+    reach.sort_indices()
+    return reach.indptr.astype(np.int64), reach.indices.astype(np.int64)
+
+
+@njit(cache=True)
+def _solve_spd(N, r, m):
+    """Cholesky solve of the leading m×m block of N x = r; None-like (ok=False) if not well posed."""
+    Lc = np.zeros((m, m))
+    ok = True
+    scale = 0.0
+    for i in range(m):
+        scale = max(scale, N[i, i])
+    for j in range(m):
+        d = N[j, j]
+        for k in range(j):
+            d -= Lc[j, k] * Lc[j, k]
+        if d <= JET_PIVOT_TOL * scale:
+            ok = False
+            break
+        Lc[j, j] = math.sqrt(d)
+        for i in range(j + 1, m):
+            s = N[i, j]
+            for k in range(j):
+                s -= Lc[i, k] * Lc[j, k]
+            Lc[i, j] = s / Lc[j, j]
+    x = np.zeros(m)
+    if not ok:
+        return x, False
+    z = np.zeros(m)
+    for i in range(m):
+        s = r[i]
+        for k in range(i):
+            s -= Lc[i, k] * z[k]
+        z[i] = s / Lc[i, i]
+    for i in range(m - 1, -1, -1):
+        s = z[i]
+        for k in range(i + 1, m):
+            s -= Lc[k, i] * x[k]
+        x[i] = s / Lc[i, i]
+    return x, True
+
+
+@njit(cache=True)
+def _jet_normals(V, n0, ptr, idx, n_iter, max_dev_cos):
+    """Normals of a least-squares cubic height function over each vertex's neighbourhood.
+
+    z(x, y) = c1 x + c2 y + quadratic + cubic terms through the vertex, in a frame whose
+    z axis is the current normal estimate (the osculating jet of Cazals & Pouget); the
+    fitted normal is (−c1, −c2, 1).  Residuals are weighted by 1/r² (r the in-plane
+    distance): of the weights 1, 1/r, …, 1/r⁴ this gave the smallest normal errors on
+    regular and irregular meshes of spheres, ellipsoids and tori.
+    n0 is the first frame.  Falls back to a quadratic fit, then to n0, when the
+    neighbourhood does not determine the cubic, and to n0 when the fit turns away from
+    it by more than arccos(max_dev_cos) (a crease, not a smooth surface).
+    """
+    nv = V.shape[0]
+    n = n0.copy()
+    row = np.empty(9)
+    for _ in range(n_iter):
+        out = np.empty_like(n)
+        for v in range(nv):
+            zx, zy, zz = n[v, 0], n[v, 1], n[v, 2]
+            # Frame (a, b, z): a ⟂ z from the coordinate axis least aligned with z.
+            if abs(zx) < 0.9:
+                ax, ay, az = 0.0, zz, -zy
+            else:
+                ax, ay, az = -zz, 0.0, zx
+            la = math.sqrt(ax * ax + ay * ay + az * az)
+            ax, ay, az = ax / la, ay / la, az / la
+            bx, by, bz = zy * az - zz * ay, zz * ax - zx * az, zx * ay - zy * ax
+            # Length scale of the neighbourhood, for conditioning.
+            ell, cnt = 0.0, 0
+            for q in range(ptr[v], ptr[v + 1]):
+                w = idx[q]
+                if w != v:
+                    dx, dy, dz = V[w, 0] - V[v, 0], V[w, 1] - V[v, 1], V[w, 2] - V[v, 2]
+                    ell += math.sqrt(dx * dx + dy * dy + dz * dz)
+                    cnt += 1
+            if cnt < 5:
+                out[v] = n0[v]
+                continue
+            ell /= cnt
+            N = np.zeros((9, 9))
+            r = np.zeros(9)
+            for q in range(ptr[v], ptr[v + 1]):
+                w = idx[q]
+                if w == v:
+                    continue
+                dx, dy, dz = V[w, 0] - V[v, 0], V[w, 1] - V[v, 1], V[w, 2] - V[v, 2]
+                x = (dx * ax + dy * ay + dz * az) / ell
+                y = (dx * bx + dy * by + dz * bz) / ell
+                h = (dx * zx + dy * zy + dz * zz) / ell
+                r2 = x * x + y * y
+                wt = 1.0 / (r2 * r2 + 1e-300)
+                row[0], row[1], row[2], row[3], row[4] = x, y, x * x, x * y, y * y
+                row[5], row[6], row[7], row[8] = x * x * x, x * x * y, x * y * y, y * y * y
+                for i in range(9):
+                    r[i] += wt * row[i] * h
+                    for j in range(i + 1):
+                        N[i, j] += wt * row[i] * row[j]
+            for i in range(9):
+                for j in range(i + 1, 9):
+                    N[i, j] = N[j, i]
+            c, ok = _solve_spd(N, r, 9) if cnt >= 12 else _solve_spd(N, r, 5)
+            if not ok:
+                c, ok = _solve_spd(N, r, 5)
+            if not ok:
+                out[v] = n0[v]
+                continue
+            mx = zx - c[0] * ax - c[1] * bx
+            my = zy - c[0] * ay - c[1] * by
+            mz = zz - c[0] * az - c[1] * bz
+            lm = math.sqrt(mx * mx + my * my + mz * mz)
+            mx, my, mz = mx / lm, my / lm, mz / lm
+            if mx * n0[v, 0] + my * n0[v, 1] + mz * n0[v, 2] < max_dev_cos:
+                out[v] = n0[v]
+            else:
+                out[v, 0], out[v, 1], out[v, 2] = mx, my, mz
+        n = out
+    return n
+
+
+def fitted_vertex_normals(mesh: SurfaceMesh) -> np.ndarray:
+    """(V, 3) unit vertex normals from a cubic fit over each vertex's 2-ring.
+
+    On smooth surfaces these are ~30× (regular meshes) to ~60× (irregular meshes) closer
+    to the true normals than the angle-weighted ones, whose error is second order in
+    the edge length (and first order on irregular meshes); the Phong surface inherits
+    that error as position error ~ edge × normal error.
+    """
+    ptr, idx = _vertex_rings(mesh.faces, len(mesh.vertices), JET_RINGS)
+    return _jet_normals(mesh.vertices, area_weighted_normals(mesh), ptr, idx,
+                        JET_ITERATIONS, math.cos(JET_MAX_DEVIATION_RAD))
+
+
+def area_weighted_normals(mesh: SurfaceMesh) -> np.ndarray:
+    """(V, 3) unit area-weighted vertex normals: the fit's frame and fallback.
+
+    Unlike angle weights, area weights give a folded-over sliver (a corner angle near π,
+    next to no area) next to no say, so the frame stays usable on such defects.
+    """
+    tri = mesh.vertices[mesh.faces]
+    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    corners = mesh.faces.ravel()
+    n = np.column_stack([np.bincount(corners, weights=np.repeat(cross[:, c], 3), minlength=len(mesh.vertices))
+                         for c in range(3)])
+    norm = np.linalg.norm(n, axis=1)
+    bad = norm <= 0.0
+    n[bad] = mesh.vertex_normals[bad]
+    norm[bad] = 1.0
+    return np.ascontiguousarray(n / norm[:, None])
+
+
+def build_smooth_geometry(mesh: SurfaceMesh) -> SmoothGeometry:
+    """The mesh's Phong patches (use ``mesh.smooth_geometry``, which builds them once)."""
+    P = mesh.vertices[mesh.faces]
+    n = fitted_vertex_normals(mesh)[mesh.faces]
+    edge = np.linalg.norm(P - np.roll(P, 1, axis=1), axis=2)
+    return SmoothGeometry(coef=np.ascontiguousarray(phong_coefficients(P, n)),
+                          step_mm=face_step_lengths(P, n), min_edge_mm=float(edge.min()))
+
+
+def smooth_geometry(mesh: SurfaceMesh) -> SmoothGeometry:
+    """The mesh's Phong patches, built on first use and kept on the mesh."""
+    return mesh.smooth_geometry
+
+
+# --------------------------------------------------------------------------- kernels
+
+
+@njit(cache=True)
+def _patch_frame(cf, u, v):
+    """Point σ, tangents σ_u, σ_v and unit normal σ_n (eq. (2)) of a patch at (u, v)."""
+    x = cf[0] + cf[1] * u + cf[2] * v + cf[3] * (u * u) + cf[4] * (u * v) + cf[5] * (v * v)
+    su = cf[1] + 2.0 * cf[3] * u + cf[4] * v
+    sv = cf[2] + cf[4] * u + 2.0 * cf[5] * v
+    nrm = np.cross(su, sv)
+    nrm /= math.sqrt(nrm[0] ** 2 + nrm[1] ** 2 + nrm[2] ** 2)
+    return x, su, sv, nrm
+
+
+@njit(cache=True)
+def _rhs(cf, u, v, du, dv, kappa):
+    """Eq. (14) with (13): s″ = G⁻¹ Jᵀ(κg σ_n × J s′ − σ_jk s′^j s′^k)."""
+    sux = cf[1, 0] + 2.0 * cf[3, 0] * u + cf[4, 0] * v
+    suy = cf[1, 1] + 2.0 * cf[3, 1] * u + cf[4, 1] * v
+    suz = cf[1, 2] + 2.0 * cf[3, 2] * u + cf[4, 2] * v
+    svx = cf[2, 0] + cf[4, 0] * u + 2.0 * cf[5, 0] * v
+    svy = cf[2, 1] + cf[4, 1] * u + 2.0 * cf[5, 1] * v
+    svz = cf[2, 2] + cf[4, 2] * u + 2.0 * cf[5, 2] * v
+    tx = sux * du + svx * dv
+    ty = suy * du + svy * dv
+    tz = suz * du + svz * dv
+    nx = suy * svz - suz * svy
+    ny = suz * svx - sux * svz
+    nz = sux * svy - suy * svx
+    inv_nn = 1.0 / math.sqrt(nx * nx + ny * ny + nz * nz)
+    nx *= inv_nn
+    ny *= inv_nn
+    nz *= inv_nn
+    # σ_jk s′^j s′^k with σ_uu = 2d, σ_uv = e, σ_vv = 2g.
+    w_uu, w_uv, w_vv = 2.0 * du * du, 2.0 * du * dv, 2.0 * dv * dv
+    qx = cf[3, 0] * w_uu + cf[4, 0] * w_uv + cf[5, 0] * w_vv
+    qy = cf[3, 1] * w_uu + cf[4, 1] * w_uv + cf[5, 1] * w_vv
+    qz = cf[3, 2] * w_uu + cf[4, 2] * w_uv + cf[5, 2] * w_vv
+    gx = kappa * (ny * tz - nz * ty) - qx
+    gy = kappa * (nz * tx - nx * tz) - qy
+    gz = kappa * (nx * ty - ny * tx) - qz
+    r1 = sux * gx + suy * gy + suz * gz
+    r2 = svx * gx + svy * gy + svz * gz
+    g11 = sux * sux + suy * suy + suz * suz
+    g12 = sux * svx + suy * svy + suz * svz
+    g22 = svx * svx + svy * svy + svz * svz
+    inv_det = 1.0 / (g11 * g22 - g12 * g12)
+    return (g22 * r1 - g12 * r2) * inv_det, (g11 * r2 - g12 * r1) * inv_det
+
+
+@njit(cache=True)
+def _rk_step(cf, y, p, h, k0, kc, pk, A, B, C, K, out):
+    """One explicit Runge–Kutta step of length h (mm) of y = (u, v, u′, v′) from arc length p.
+
+    κg(p) = k0 + kc (p − pk) within the current path piece.  K is (stages, 4) scratch.
+    """
+    ns = B.shape[0]
+    for i in range(ns):
+        yu, yv, ydu, ydv = y[0], y[1], y[2], y[3]
+        for j in range(i):
+            a = A[i, j] * h
+            if a != 0.0:
+                yu += a * K[j, 0]
+                yv += a * K[j, 1]
+                ydu += a * K[j, 2]
+                ydv += a * K[j, 3]
+        kap = k0 + kc * (p + C[i] * h - pk)
+        ddu, ddv = _rhs(cf, yu, yv, ydu, ydv, kap)
+        K[i, 0] = ydu
+        K[i, 1] = ydv
+        K[i, 2] = ddu
+        K[i, 3] = ddv
+    for m in range(4):
+        acc = 0.0
+        for i in range(ns):
+            acc += B[i] * K[i, m]
+        out[m] = y[m] + h * acc
+
+
+@njit(cache=True)
+def _bary(y, i):
+    """Barycentric coordinate i of the state, b = (1 − u − v, u, v)."""
+    if i == 0:
+        return 1.0 - y[0] - y[1]
+    return y[i - 1]
+
+
+@njit(cache=True)
+def _dbary(y, i):
+    """d b_i / dp of the state."""
+    if i == 0:
+        return -y[2] - y[3]
+    return y[i + 1]
+
+
+@njit(cache=True)
+def _locate_exit(cf, y, p, s_hi, i, k0, kc, pk, A, B, C, K, tmp):
+    """Step length in (0, s_hi] where b_i of the RK step from y reaches 0 (b_i(y) ≥ 0 > b_i(s_hi)).
+
+    Safeguarded Newton on the step length: the derivative is db_i/dp of the stepped state.
+    """
+    s_lo, f_lo = 0.0, _bary(y, i)
+    _rk_step(cf, y, p, s_hi, k0, kc, pk, A, B, C, K, tmp)
+    f_hi = _bary(tmp, i)
+    best_s, best_f = s_hi, f_hi
+    # First guess by linear interpolation; from an edge (f_lo = 0) the midpoint, so as
+    # not to return the trivial root at s = 0 when the curve first comes in and then out.
+    s = s_lo + (s_hi - s_lo) * f_lo / (f_lo - f_hi) if f_lo > 0.0 else 0.5 * s_hi
+    for _ in range(100):
+        _rk_step(cf, y, p, s, k0, kc, pk, A, B, C, K, tmp)
+        f = _bary(tmp, i)
+        if abs(f) <= abs(best_f):
+            best_s, best_f = s, f
+        if f >= 0.0:
+            s_lo, f_lo = s, f
+        else:
+            s_hi, f_hi = s, f
+        if f == 0.0 or s_hi - s_lo <= ROOT_TOL_MM:
+            break
+        d = _dbary(tmp, i)
+        s_new = s - f / d if d != 0.0 else -1.0
+        if not (s_lo < s_new < s_hi):
+            s_new = 0.5 * (s_lo + s_hi)
+        if abs(s_new - s) <= 0.25 * ROOT_TOL_MM:
+            break  # Newton has converged below the tolerance
+        s = s_new
+    return best_s
+
+
+@njit(cache=True)
+def _dip_minimum(b0, b1, d0, d1, h):
+    """Step fraction and value of the minimum of the cubic Hermite interpolant of b over a step.
+
+    Used to catch a curve that leaves a triangle and comes back within one step (grazing).
+    Returns (-1, 0) when the minimum is at an end.
+    """
+    # b(t) = h00 b0 + h10 h d0 + h01 b1 + h11 h d1, t ∈ [0, 1]; b'(t) = α t² + β t + γ.
+    m0, m1 = h * d0, h * d1
+    alpha = 6.0 * b0 + 3.0 * m0 - 6.0 * b1 + 3.0 * m1
+    beta = -6.0 * b0 - 4.0 * m0 + 6.0 * b1 - 2.0 * m1
+    gamma = m0
+    roots = np.empty(2)
+    nr = 0
+    if abs(alpha) < 1e-300:
+        if beta != 0.0:
+            roots[0] = -gamma / beta
+            nr = 1
+    else:
+        disc = beta * beta - 4.0 * alpha * gamma
+        if disc >= 0.0:
+            sq = math.sqrt(disc)
+            roots[0] = (-beta - sq) / (2.0 * alpha)
+            roots[1] = (-beta + sq) / (2.0 * alpha)
+            nr = 2
+    best_t, best_v = -1.0, 0.0
+    for r in range(nr):
+        t = roots[r]
+        if 0.0 < t < 1.0:
+            t2, t3 = t * t, t * t * t
+            val = ((2 * t3 - 3 * t2 + 1) * b0 + (t3 - 2 * t2 + t) * m0
+                   + (-2 * t3 + 3 * t2) * b1 + (t3 - t2) * m1)
+            if best_t < 0.0 or val < best_v:
+                best_t, best_v = t, val
+    return best_t, best_v
+
+
+@njit(cache=True)
+def _snap_to_edge(y, i):
+    """Put the state exactly on the edge b_i = 0 (moving it by the residual of b_i only)."""
+    if i == 1:
+        y[0] = 0.0
+    elif i == 2:
+        y[1] = 0.0
+    else:
+        excess = 0.5 * (1.0 - y[0] - y[1])
+        y[0] += excess
+        y[1] += excess
+
+
+@njit(cache=True)
+def _slide_project(cf, y, i):
+    """Constrain the state to the edge b_i = 0: snap the point, turn s′ along the edge.
+
+    The velocity becomes the unit edge tangent in the direction of travel.
+    """
+    _snap_to_edge(y, i)
+    # Edge direction in (u, v): from corner i+1 to corner i+2 (both on the edge).
+    ia, ib = (i + 1) % 3, (i + 2) % 3
+    du = (1.0 if ib == 1 else 0.0) - (1.0 if ia == 1 else 0.0)
+    dv = (1.0 if ib == 2 else 0.0) - (1.0 if ia == 2 else 0.0)
+    _, su, sv, _ = _patch_frame(cf, y[0], y[1])
+    e = su * du + sv * dv
+    t = su * y[2] + sv * y[3]
+    along = e[0] * t[0] + e[1] * t[1] + e[2] * t[2]
+    # Unit speed, in the direction of travel (either way for a tangent across the edge).
+    scale = (1.0 if along >= 0.0 else -1.0) / math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
+    y[2], y[3] = du * scale, dv * scale
+
+
+@njit(cache=True)
+def _emit(cf, y, face, k, out_pts, out_tan, out_nrm, out_face):
+    """Write sample k: point, unit tangent J s′ and unit normal of the patch."""
+    x, su, sv, nrm = _patch_frame(cf, y[0], y[1])
+    t = su * y[2] + sv * y[3]
+    t /= math.sqrt(t[0] ** 2 + t[1] ** 2 + t[2] ** 2)
+    out_pts[k] = x
+    out_tan[k] = t
+    out_nrm[k] = nrm
+    out_face[k] = face
+
+
+@njit(cache=True)
+def _advance(cf, y, p, p_stop, h_max, k0, kc, pk, A, B, C, sample_p, k, face,
+             out_p, out_pts, out_tan, out_nrm, out_face, max_steps, slide_i):
+    """Integrate eq. (14) on one patch from arc length p to p_stop or the first exit.
+
+    Steps end on every sample in sample_p (written to the out arrays from index k) and
+    at p_stop.  y is updated in place.  Returns (code, p, k, exit_index) where
+    exit_index is the barycentric coordinate that reached 0 (code _EXITED; that
+    coordinate is then exactly 0).  With slide_i ≥ 0 the curve may not leave through
+    the edge b_slide_i = 0: a step ending beyond it is put back on it and turned along
+    it (sliding, see :func:`_attracting_edge`); a step ending inside releases it.
+    """
+    ns = B.shape[0]
+    K = np.empty((ns, 4))
+    y1 = np.empty(4)
+    tmp = np.empty(4)
+    n_samples = sample_p.shape[0]
+    while k < n_samples and sample_p[k] <= p:
+        out_p[k] = sample_p[k]
+        _emit(cf, y, face, k, out_pts, out_tan, out_nrm, out_face)
+        k += 1
+    for _ in range(max_steps):
+        if p >= p_stop:
+            return _REACHED, p, k, -1
+        target = p_stop
+        if k < n_samples and sample_p[k] < target:
+            target = sample_p[k]
+        h = target - p
+        # Neither longer than h_max nor moving more than STEP_BARY in barycentric terms, so
+        # the patch is never evaluated far outside its triangle (slivers!).
+        speed = max(abs(y[2]), abs(y[3]), abs(y[2] + y[3]))
+        h_cap = min(h_max, STEP_BARY / speed) if speed > 0.0 else h_max
+        if h > h_cap:
+            h = h_cap
+            target = p + h
+        _rk_step(cf, y, p, h, k0, kc, pk, A, B, C, K, y1)
+        if not (np.isfinite(y1[0]) and np.isfinite(y1[1]) and np.isfinite(y1[2]) and np.isfinite(y1[3])):
+            return _FAILED, p, k, -1
+        best_s, best_i = h + 1.0, -1
+        for i in range(3):
+            if i == slide_i:
+                continue
+            b_start, b_end = _bary(y, i), _bary(y1, i)
+            s_i = -1.0
+            if b_end < -EPS_OUTSIDE:
+                # Already (within tolerance) outside and moving out: exit right here.
+                if b_start < 0.0 and _dbary(y, i) <= 0.0:
+                    s_i = 0.0
+                else:
+                    s_i = _locate_exit(cf, y, p, h, i, k0, kc, pk, A, B, C, K, tmp)
+            elif b_start >= 0.0:
+                d0, d1 = _dbary(y, i), _dbary(y1, i)
+                if d0 < 0.0 and d1 > 0.0:
+                    t_m, v_m = _dip_minimum(b_start, b_end, d0, d1, h)
+                    if t_m > 0.0 and v_m < -EPS_OUTSIDE:
+                        _rk_step(cf, y, p, t_m * h, k0, kc, pk, A, B, C, K, tmp)
+                        if _bary(tmp, i) < -EPS_OUTSIDE:
+                            s_i = _locate_exit(cf, y, p, t_m * h, i, k0, kc, pk, A, B, C, K, tmp)
+            if s_i >= 0.0 and s_i < best_s:
+                best_s, best_i = s_i, i
+        if best_i >= 0:
+            if best_s > 0.0:
+                _rk_step(cf, y, p, best_s, k0, kc, pk, A, B, C, K, tmp)
+                y[:] = tmp
+            _snap_to_edge(y, best_i)  # moves it by < 1e-12 of the edge
+            return _EXITED, p + best_s, k, best_i
+        y[:] = y1
+        if slide_i >= 0 and _bary(y, slide_i) < 0.0:
+            _slide_project(cf, y, slide_i)
+        p = target
+        while k < n_samples and sample_p[k] <= p:
+            out_p[k] = sample_p[k]
+            _emit(cf, y, face, k, out_pts, out_tan, out_nrm, out_face)
+            k += 1
+    return _STEP_CAP, p, k, -1
+
+
+# --------------------------------------------------------------------------- transitions
+
+
+def _unit(x: np.ndarray) -> np.ndarray:
+    return x / np.linalg.norm(x)
+
+
+def _param_velocity(su: np.ndarray, sv: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Parameter velocity s′ = G⁻¹ Jᵀ t of a tangent t, scaled so |J s′| = 1."""
+    J = np.column_stack((su, sv))
+    ds = np.linalg.solve(J.T @ J, J.T @ t)
+    return ds / np.linalg.norm(J @ ds)
+
+
+#: (u, v) of the triangle's corners 0, 1, 2 (b = (1 − u − v, u, v)).
+_CORNER_UV = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+
+
+def _bary_direction(i_from: int, i_to: int) -> np.ndarray:
+    """(du, dv) of moving from corner i_from towards corner i_to."""
+    return _CORNER_UV[i_to] - _CORNER_UV[i_from]
+
+
+def _state_bary(y: np.ndarray) -> np.ndarray:
+    return np.array([1.0 - y[0] - y[1], y[0], y[1]])
+
+
+def transfer_tangent(t: np.ndarray, edge: np.ndarray, n_from: np.ndarray, n_to: np.ndarray) -> np.ndarray:
+    """Carry a tangent across an edge keeping its angle to the edge (Algorithm 1, line 10).
+
+    ``edge`` is the unit edge tangent (common to both patches, which meet C0 there);
+    the component across the edge turns from n_from × edge to n_to × edge.
+    """
+    return (t @ edge) * edge + (t @ np.cross(n_from, edge)) * np.cross(n_to, edge)
+
+
+def _cross_edge(mesh: SurfaceMesh, coef: np.ndarray, f: int, y: np.ndarray, i_exit: int):
+    """The neighbour across the edge where b_{i_exit} = 0 and the state there.
+
+    Returns (face, y, i_entry) with b_{i_entry} = 0 in the neighbour, or (code, None, -1)
+    at a boundary or non-manifold edge.
+    """
+    e = (i_exit + 1) % 3  # edge e = (corner e, corner e+1) is opposite corner i_exit
+    g = int(mesh.neighbors[f, e])
+    if g < 0:
+        return g, None, -1
+    ia, ib = e, (e + 1) % 3
+    b = _state_bary(y)
+    _, su, sv, n_f = _patch_frame(coef[f], y[0], y[1])
+    t = su * y[2] + sv * y[3]
+    du, dv = _bary_direction(ia, ib)
+    edge = _unit(su * du + sv * dv)
+    fv, gv = mesh.faces[f], mesh.faces[g]
+    ja = int(np.flatnonzero(gv == fv[ia])[0])
+    jb = int(np.flatnonzero(gv == fv[ib])[0])
+    bg = np.zeros(3)
+    bg[ja], bg[jb] = b[ia], b[ib]
+    _, su_g, sv_g, n_g = _patch_frame(coef[g], bg[1], bg[2])
+    ds = _param_velocity(su_g, sv_g, transfer_tangent(t, edge, n_f, n_g))
+    return g, np.array([bg[1], bg[2], ds[0], ds[1]]), 3 - ja - jb
+
+
+def _edge_state(coef_f: np.ndarray, y: np.ndarray, i: int) -> np.ndarray:
+    """The state on edge b_i = 0 with its velocity turned along the edge (the sliding limit)."""
+    y_edge = y.copy()
+    _slide_project(coef_f, y_edge, i)
+    return y_edge
+
+
+def _push_out(coef_f: np.ndarray, y: np.ndarray, i: int, kappa: float) -> float:
+    """d²b_i/dp² (1/mm²) of the curve leaving edge b_i = 0 along it: < 0 pushes it out of the face."""
+    ddu, ddv = _rhs(coef_f, y[0], y[1], y[2], y[3], kappa)
+    return (-ddu - ddv, ddu, ddv)[i]
+
+
+def _attracting_edge(coef: np.ndarray, f: int, y: np.ndarray, i: int, g: int, y_g: np.ndarray, i_g: int,
+                     kappa: float) -> tuple[bool, bool, float]:
+    """How the curve at edge b_i = 0 of face f (y_g: the same in neighbour g) would move.
+
+    Patches meet only C0, so an edge can attract the curve from both sides: each patch
+    turns a curve tangent to the edge towards the other face.  A curve crossing such
+    an edge bounces from face to face in ever shorter hops (a Filippov sliding mode)
+    whose limit is the edge itself.  Returns (f pushes out, g pushes out, hop length in
+    g, mm: how far the curve would run in g before it is pushed back).
+    """
+    out_f = _push_out(coef[f], _edge_state(coef[f], y, i), i, kappa) < 0.0
+    acc_g = _push_out(coef[g], _edge_state(coef[g], y_g, i_g), i_g, kappa)
+    rate_in = max((-y_g[2] - y_g[3], y_g[2], y_g[3])[i_g], 0.0)  # db/dp into g
+    hop = 2.0 * rate_in / -acc_g if acc_g < 0.0 else math.inf
+    return out_f, acc_g < 0.0, hop
+
+
+def _edge_length(mesh: SurfaceMesh, f: int, i: int) -> float:
+    """Length (mm) of the edge b_i = 0 of face f, the one opposite corner i."""
+    P = mesh.vertices[mesh.faces[f]]
+    return float(np.linalg.norm(P[(i + 1) % 3] - P[(i + 2) % 3]))
+
+
+def _through_vertex(mesh: SurfaceMesh, coef: np.ndarray, v: int, t: np.ndarray, n_ref: np.ndarray):
+    """Leave vertex v along tangent t into the fan face whose corner contains it.
+
+    In every fan face the tangent is projected on the patch's tangent plane at v and
+    written in the two corner edge directions, t = α E_a + β E_b; the face with the
+    largest min(α, β)/(|α| + |β|) is taken.  Returns (face, y) or (None, None) when no
+    face's corner contains t (an open or non-manifold vertex).
+    """
+    best = None
+    for h in mesh.vertex_faces(v):
+        h = int(h)
+        iv = int(np.flatnonzero(mesh.faces[h] == v)[0])
+        u0, v0 = _CORNER_UV[iv]
+        _, su, sv, n_h = _patch_frame(coef[h], u0, v0)
+        if n_h @ n_ref <= 0.0:  # another sheet folded over (non-manifold fan)
+            continue
+        da, db = _bary_direction(iv, (iv + 1) % 3), _bary_direction(iv, (iv + 2) % 3)
+        E = np.column_stack((su * da[0] + sv * da[1], su * db[0] + sv * db[1]))
+        tp = t - (t @ n_h) * n_h
+        ab = np.linalg.solve(E.T @ E, E.T @ tp)
+        score = float(ab.min() / np.abs(ab).sum())
+        if best is None or score > best[0]:
+            best = (score, h, u0, v0, su, sv, da, db, ab)
+    if best is None or (best[0] < -SECTOR_TOL and mesh.boundary_vertex[v]):
+        return None, None
+    _, h, u0, v0, su, sv, da, db, ab = best
+    ab = np.maximum(ab, 0.0)  # on the corner's edge at worst, never outside
+    ds = ab[0] * da + ab[1] * db
+    ds = ds / np.linalg.norm((su * ds[0] + sv * ds[1]))
+    return h, np.array([u0, v0, ds[0], ds[1]])
+
+
+def _on_non_manifold_edge(mesh: SurfaceMesh, v: int) -> bool:
+    """Whether vertex v lies on an edge shared by more than two faces."""
+    for h in mesh.vertex_faces(v):
+        iv = int(np.flatnonzero(mesh.faces[h] == v)[0])
+        if mesh.neighbors[h, iv] == MESH_NON_MANIFOLD or mesh.neighbors[h, (iv + 2) % 3] == MESH_NON_MANIFOLD:
+            return True
+    return False
+
+
+def _start_state(mesh: SurfaceMesh, coef: np.ndarray, start: SurfaceStart) -> np.ndarray:
+    """Initial values (7) on the start face's patch: y = (u, v, u′, v′).
+
+    The flat start point is lifted to the patch at the same barycentric coordinates;
+    the start direction is projected on the patch's tangent plane there.
+    """
+    b = np.clip(barycentric(mesh, start.face, start.point), 0.0, None)
+    b = np.where(b < EPS_START, 0.0, b)
+    b /= b.sum()
+    if b.max() > 1.0 - EPS_START:
+        b = (b == b.max()).astype(float)
+    _, su, sv, nrm = _patch_frame(coef[start.face], b[1], b[2])
+    d = np.asarray(start.direction, dtype=float)
+    t = _unit(d - (d @ nrm) * nrm)
+    ds = _param_velocity(su, sv, t)
+    return np.array([b[1], b[2], ds[0], ds[1]])
+
+
+def default_transition_cap(path_length_mm: float, geo: SmoothGeometry) -> int:
+    """Generous cap on face transitions: CAP_PER_EDGE per shortest edge of path, plus CAP_BASE."""
+    return int(CAP_PER_EDGE * path_length_mm / max(geo.min_edge_mm, 1e-9)) + CAP_BASE
+
+
+# --------------------------------------------------------------------------- tracer
+
+
+def trace_smooth(mesh: SurfaceMesh, path: PlanarPath, start: SurfaceStart, sample_p: np.ndarray,
+                 max_transitions: int | None = None) -> TraceResult:
+    """Map ``path`` onto the smooth (Phong) surface of ``mesh`` from ``start`` (Algorithm 1).
+
+    Solves eq. (14) with the imposed geodesic curvature κg(p) = path.curvature(p)
+    (1/mm) from the start point lifted onto the smooth surface, with the start
+    direction projected on its tangent plane.  Arc length p (mm) is measured on the
+    smooth surface.
+
+    Args:
+        sample_p: ascending arc lengths in [0, L] (mm) where the result is sampled.
+        max_transitions: cap on face transitions (default :func:`default_transition_cap`).
+
+    Returns:
+        TraceResult with samples at every requested p up to end_p; when the trace stops
+        early (BOUNDARY, NON_MANIFOLD, ITERATION_CAP) a last sample is added at end_p,
+        the stop.  Nodes are the start, every edge or vertex reached (also the one the
+        trace stops at) and the end.  As in the flat model, the transition that exceeds
+        the cap is counted in faces_crossed.  A degenerate patch (the integration fails)
+        also stops with ITERATION_CAP.
+    """
+    geo = smooth_geometry(mesh)
+    coef = geo.coef
+    sample_p = np.ascontiguousarray(sample_p, dtype=np.float64)
+    L = path.total_length
+    if max_transitions is None:
+        max_transitions = default_transition_cap(L, geo)
+    n_out = len(sample_p) + 1
+    out_p, out_face = np.empty(n_out), np.empty(n_out, dtype=np.int64)
+    out_pts, out_tan, out_nrm = np.empty((n_out, 3)), np.empty((n_out, 3)), np.empty((n_out, 3))
+    kappa_slope = (path.k1 - path.k0) / path.length
+    p_end_piece = path.p_start + path.length
+    p_end_piece[-1] = L
+
+    f = int(start.face)
+    y = _start_state(mesh, coef, start)
+    x0 = _patch_frame(coef[f], y[0], y[1])[0]
+    node_p, node_pts = [0.0], [x0]
+    p, k, j = 0.0, 0, 0
+    transitions = vertex_hits = 0
+    last_vertex, p_last_vertex = -1, -1.0
+    slide_i = -1  # ≥ 0 while sliding along edge b_slide_i = 0 of face f
+    status = OK
+    # Every pass of the loop makes a transition, ends a piece or slides a chunk of at
+    # least MIN_SLIDE_CHUNK_MM: so many passes can only mean something spins.
+    max_passes = 4 * max_transitions + 4 * path.n_pieces + int(L / MIN_SLIDE_CHUNK_MM) + 100
+    for _ in range(max_passes):
+        h_max = geo.step_mm[f]
+        kappa_max = max(abs(path.k0[j]), abs(path.k1[j]))
+        if kappa_max > 0.0:
+            h_max = min(h_max, STEP_TURN_RAD / kappa_max)
+        p_stop = p_end_piece[j]
+        if slide_i >= 0:  # revisit the sliding decision now and then
+            p_stop = min(p_stop, p + max(SLIDE_CHUNK_FRACTION * _edge_length(mesh, f, slide_i), MIN_SLIDE_CHUNK_MM))
+        code, p, k, i_exit = _advance(coef[f], y, p, p_stop, h_max, path.k0[j], kappa_slope[j],
+                                      path.p_start[j], _RK_A, _RK_B, _RK_C, sample_p, k, f,
+                                      out_p, out_pts, out_tan, out_nrm, out_face, MAX_STEPS_PER_FACE, slide_i)
+        if code == _REACHED:
+            if p >= p_end_piece[j]:
+                if j + 1 == path.n_pieces:
+                    break
+                j += 1
+            if slide_i >= 0:
+                if _bary(y, slide_i) > 0.0:
+                    slide_i = -1  # the curve has turned into f by itself
+                    continue
+                kappa = float(path.curvature(p))
+                g, y_g, i_g = _cross_edge(mesh, coef, f, y, slide_i)
+                out_f, out_g, _ = _attracting_edge(coef, f, y, slide_i, g, y_g, i_g, kappa)
+                if not out_f:
+                    slide_i = -1  # f takes the curve: integrate on freely
+                elif not out_g:  # g takes it: cross, along the edge
+                    node_p.append(p)
+                    node_pts.append(_patch_frame(coef[f], y[0], y[1])[0])
+                    transitions += 1
+                    f, y, slide_i = g, y_g, -1
+                    if transitions > max_transitions:
+                        status = ITERATION_CAP
+                        break
+            continue
+        slide_i = -1
+        if code != _EXITED:
+            status = ITERATION_CAP
+            break
+        x, su, sv, nrm = _patch_frame(coef[f], y[0], y[1])
+        b = _state_bary(y)
+        e = (i_exit + 1) % 3
+        corner = e if b[e] >= b[(e + 1) % 3] else (e + 1) % 3
+        v = int(mesh.faces[f, corner])
+        # A vertex transition, unless the last one left this same vertex without progress
+        # (the tangent ran along the chosen corner's edge and curved out): then cross the edge.
+        at_vertex = b[corner] > 1.0 - EPS_VERTEX and not (v == last_vertex and p - p_last_vertex <= ROOT_TOL_MM)
+        if not at_vertex:
+            g, y_g, i_g = _cross_edge(mesh, coef, f, y, i_exit)
+            if y_g is not None:
+                out_f, out_g, hop = _attracting_edge(coef, f, y, i_exit, g, y_g, i_g, float(path.curvature(p)))
+                if out_f and out_g and hop < SLIDE_HOP_FRACTION * _edge_length(mesh, f, i_exit):
+                    y, slide_i = _edge_state(coef[f], y, i_exit), i_exit  # slide on in f
+                    continue
+        node_p.append(p)
+        node_pts.append(x)
+        transitions += 1
+        if transitions > max_transitions:
+            status = ITERATION_CAP
+            break
+        if at_vertex:
+            g, y_g = _through_vertex(mesh, coef, v, su * y[2] + sv * y[3], nrm)
+            if g is None:
+                status = NON_MANIFOLD if _on_non_manifold_edge(mesh, v) else BOUNDARY
+                break
+            vertex_hits += 1
+            last_vertex, p_last_vertex = v, p
+        elif y_g is None:
+            status = NON_MANIFOLD if g == MESH_NON_MANIFOLD else BOUNDARY
+            break
+        f, y = g, y_g
+    else:
+        status = ITERATION_CAP
+
+    end_p = L if status == OK else p
+    if status != OK:
+        # Samples up to the stop, then the stop itself (TraceResult: p[-1] = end_p).
+        while k < len(sample_p) and sample_p[k] <= end_p:
+            out_p[k] = sample_p[k]
+            _emit(coef[f], y, f, k, out_pts, out_tan, out_nrm, out_face)
+            k += 1
+        if k == 0 or out_p[k - 1] < end_p:
+            out_p[k] = end_p
+            _emit(coef[f], y, f, k, out_pts, out_tan, out_nrm, out_face)
+            k += 1
+    if node_p[-1] != end_p or len(node_p) == 1:  # a stop at an edge is already a node
+        node_p.append(end_p)
+        node_pts.append(_patch_frame(coef[f], y[0], y[1])[0])
+    return TraceResult(p=out_p[:k].copy(), points=out_pts[:k].copy(), tangents=out_tan[:k].copy(),
+                       normals=out_nrm[:k].copy(), faces=out_face[:k].copy(),
+                       node_p=np.array(node_p), node_points=np.array(node_pts),
+                       faces_crossed=transitions, vertex_hits=vertex_hits, status=status,
+                       end_p=float(end_p))
