@@ -58,9 +58,10 @@ def map_cmd(
     tape: Path = typer.Argument(..., help="Tape file (YAML, mm and degrees)."),
     object: Optional[Path] = typer.Option(None, "--object", help="Mesh of the part (STL, OBJ, PLY, GLB, STEP); "
                                           "default: placement.object of the tape file."),
-    surface: Surface = typer.Option("flat", "--surface", help="Surface model: 'flat' is exact on the "
-                                    "polyhedron (the paper's method); 'smooth' maps onto a smooth surface "
-                                    "fitted to the mesh's vertex normals."),
+    surface: Surface = typer.Option("smooth", "--surface", help="Surface model: 'smooth' maps onto a "
+                                    "smooth surface fitted to the mesh (Phong patches on fitted vertex "
+                                    "normals; more accurate against the design surface); 'flat' is exact "
+                                    "on the polyhedron (the paper's method)."),
     step: float = typer.Option(4.0, "--step", help="Sample spacing along the path, mm (the paper uses 4)."),
     out: Path = typer.Option(Path("."), "--out", help="Output directory."),
     units: Units = typer.Option("mm", "--units", help="Length unit of the mesh file's coordinates."),
@@ -88,9 +89,11 @@ def unroll_cmd(
     dxf: Optional[Path] = typer.Option(None, "--dxf", help="Also write the cut outline as DXF (mm); needs --width."),
     width: Optional[float] = typer.Option(None, "--width", help="Tape width for the outline, mm."),
     name: Optional[str] = typer.Option(None, "--name", help="Tape name (default: the output file stem)."),
-    surface: Surface = typer.Option("flat", "--surface", help="Surface model the path lies on: 'flat' "
-                                    "develops the polyhedron (exact inverse of map --surface flat); "
-                                    "'smooth' uses Remark 3 with the smooth normal field."),
+    surface: Surface = typer.Option("smooth", "--surface", help="Surface model the path lies on: "
+                                    "'smooth' uses Remark 3 with the smooth model's normals (inverse of "
+                                    "map --surface smooth); 'flat' develops the polyhedron (exact inverse "
+                                    "of map --surface flat)."),
+    tolerance: float = typer.Option(0.5, "--tolerance", help="How far a path point may lie from the mesh, mm."),
     units: Units = typer.Option("mm", "--units", help="Length unit of the mesh file's coordinates."),
     flip_normals: bool = typer.Option(False, "--flip-normals", help="The path lies on the other side of the faces."),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
@@ -99,7 +102,7 @@ def unroll_cmd(
     from .run import run_unroll
 
     s = run_unroll(path_csv, object, output, dxf, width, name, units.value, flip_normals,
-                   surface=surface.value)
+                   surface=surface.value, tolerance_mm=tolerance)
     _print(s, as_json, [f"unrolled {s['tape']}: {s['length_mm']:.3f} mm, max |kappa_g| "
                         f"{s['max_abs_kappa_g']:.6f} 1/mm", "wrote " + ", ".join(s["files"])])
 

@@ -18,7 +18,9 @@ from .planar import PlanarPath
 from .trace_types import BOUNDARY, ITERATION_CAP, NON_MANIFOLD, OK, SurfaceStart, TraceResult
 
 SURFACE_MODELS = ("flat", "smooth")
-DEFAULT_SURFACE = "flat"
+#: The smooth model is more accurate against the true surface on every reference
+#: (sphere, prism cylinder and cone, freeform; docs/accuracy.md), so it is the default.
+DEFAULT_SURFACE = "smooth"
 #: A start within this barycentric margin of an edge or vertex counts as on it.
 ON_EDGE_BARY = 1e-9
 #: The start direction must lean at least this much (sine of the angle) into the tangent plane.
@@ -117,7 +119,8 @@ def find_start(mesh: SurfaceMesh, point, direction, tolerance_mm: float, where: 
         raise InputError(f"{where}.direction is (almost) normal to the surface at the start")
     n = mesh.face_normals[f0]
     t = direction - (direction @ n) * n
-    return SurfaceStart(face=f0, point=q, direction=t / np.linalg.norm(t), distance_mm=dist, on=on)
+    return SurfaceStart(face=f0, point=q, direction=t / np.linalg.norm(t), distance_mm=dist, on=on,
+                        requested_direction=unit)
 
 
 def trace(mesh: SurfaceMesh, path: PlanarPath, start: SurfaceStart, sample_p, surface: str) -> TraceResult:

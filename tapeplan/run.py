@@ -110,7 +110,8 @@ def run_map(tape_file: Path, object_file: Path | None = None, surface: str = DEF
 
 def run_unroll(path_csv: Path, object_file: Path, out_yaml: Path, dxf: Path | None = None,
                width_mm: float | None = None, name: str | None = None, units: str = "mm",
-               flip_normals: bool = False, spacing_mm: float = 1.0, surface: str = DEFAULT_SURFACE) -> dict:
+               flip_normals: bool = False, spacing_mm: float = 1.0, surface: str = DEFAULT_SURFACE,
+               tolerance_mm: float = 0.5) -> dict:
     """``tapeplan unroll``: 3D path CSV (x, y, z) on a mesh → planar tape YAML (+ DXF outline)."""
     from .unroll import outline_polygon, unroll_points, unroll_points_flat, write_outline_dxf
 
@@ -121,12 +122,15 @@ def run_unroll(path_csv: Path, object_file: Path, out_yaml: Path, dxf: Path | No
         raise InputError(f"{path_csv}: column {missing[0]} is missing (needs x, y, z)")
     if width_mm is not None and not (width_mm > 0 and np.isfinite(width_mm)):
         raise InputError(f"--width must be a positive number of mm (got {width_mm})")
+    if not (tolerance_mm > 0 and np.isfinite(tolerance_mm)):
+        raise InputError(f"--tolerance must be a positive number of mm (got {tolerance_mm})")
     if dxf is not None and width_mm is None:
         raise InputError("--dxf needs --width (the tape width in mm) for the cut outline")
     mesh = load_mesh(object_file, units=units, flip_normals=flip_normals)
     pts = np.column_stack((cols["x"], cols["y"], cols["z"]))
     try:
-        planar, report = (unroll_points_flat if surface == "flat" else unroll_points)(mesh, pts)
+        planar, report = (unroll_points_flat if surface == "flat" else unroll_points)(
+            mesh, pts, tolerance_mm=tolerance_mm)
     except (InputError, GeometryError) as exc:
         raise type(exc)(f"{path_csv}: {exc}")
     L = planar.total_length

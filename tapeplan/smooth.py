@@ -779,7 +779,8 @@ def _start_state(mesh: SurfaceMesh, coef: np.ndarray, start: SurfaceStart) -> np
     """Initial values (7) on the start face's patch: y = (u, v, u′, v′).
 
     The flat start point is lifted to the patch at the same barycentric coordinates;
-    the start direction is projected on the patch's tangent plane there.
+    the start direction (as requested, if known) is projected on the patch's tangent
+    plane there.
     """
     b = np.clip(barycentric(mesh, start.face, start.point), 0.0, None)
     b = np.where(b < EPS_START, 0.0, b)
@@ -787,10 +788,17 @@ def _start_state(mesh: SurfaceMesh, coef: np.ndarray, start: SurfaceStart) -> np
     if b.max() > 1.0 - EPS_START:
         b = (b == b.max()).astype(float)
     _, su, sv, nrm = _patch_frame(coef[start.face], b[1], b[2])
-    d = np.asarray(start.direction, dtype=float)
+    d = np.asarray(start.direction if start.requested_direction is None else start.requested_direction,
+                   dtype=float)
     t = _unit(d - (d @ nrm) * nrm)
     ds = _param_velocity(su, sv, t)
     return np.array([b[1], b[2], ds[0], ds[1]])
+
+
+def surface_normal(mesh: SurfaceMesh, face: int, bary) -> np.ndarray:
+    """Unit normal σ_n of the smooth surface on ``face`` at barycentric coordinates ``bary``."""
+    b = np.asarray(bary, dtype=float)
+    return _patch_frame(mesh.smooth_geometry.coef[face], float(b[1]), float(b[2]))[3]
 
 
 def default_transition_cap(path_length_mm: float, geo: SmoothGeometry) -> int:

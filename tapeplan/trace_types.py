@@ -23,6 +23,10 @@ class SurfaceStart:
         direction: (3,) unit start tangent t0 in the plane of ``face``.
         distance_mm: distance from the requested start to ``point``.
         on: "face", "edge" or "vertex" (where on the triangle the start lies).
+        requested_direction: (3,) unit direction as the user gave it, before projection;
+            a smooth surface model projects it onto its own tangent plane (projecting
+            the face-plane direction again would add an error of the order of the
+            squared angle between the planes).
     """
 
     face: int
@@ -30,6 +34,7 @@ class SurfaceStart:
     direction: np.ndarray
     distance_mm: float = 0.0
     on: str = "face"
+    requested_direction: np.ndarray | None = None
 
 
 @dataclass(frozen=True)

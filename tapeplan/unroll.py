@@ -14,9 +14,9 @@ Given an arc-length parametrised path π(p) on the surface, its geodesic curvatu
 
 and the planar tape path follows from eqs. (9)–(11).  The sampled 3D points are
 interpolated by a quintic spline (C⁴), whose derivatives give π′ and π″; σ_n is the
-smooth normal field of the mesh (barycentric interpolation of the angle-weighted
-vertex normals), so that the normal components of π″ that come from sampling a
-polyhedron do not leak into κg.  The planar path is the clothoid chain through κg
+normal of the smooth surface model (the Phong patches of :mod:`tapeplan.smooth`), so
+that map → unroll is consistent and the normal components of π″ that come from
+sampling a polyhedron do not leak into κg.  The planar path is the clothoid chain through κg
 sampled every ``spacing`` mm, integrated exactly (:mod:`tapeplan.planar`).
 """
 
@@ -31,18 +31,34 @@ from .planar import PlanarPath, planar_path_from_pieces
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(8)
 
 
-def smooth_normals(mesh: SurfaceMesh, points: np.ndarray) -> np.ndarray:
-    """Unit normals of the mesh's smooth normal field at the closest surface points."""
+#: Default: how far (mm) a path point may lie from the mesh (tessellation, smooth lift).
+DEFAULT_TOLERANCE_MM = 0.5
+
+
+def _off_surface(k: int, x, dist: float, tolerance_mm: float) -> InputError:
+    return InputError(f"row {k + 1} ({np.round(x, 3).tolist()} mm) is {dist:.3f} mm off the surface "
+                      f"(tolerance {tolerance_mm:g} mm): is this the mesh the path was mapped on?")
+
+
+def smooth_normals(mesh: SurfaceMesh, points: np.ndarray, tolerance_mm: float = DEFAULT_TOLERANCE_MM) -> np.ndarray:
+    """Unit normals σ_n of the smooth surface model (``--surface smooth``) at the points.
+
+    The same patches the smooth tracer integrates on, at the barycentric coordinates
+    of the closest mesh point, so that map → unroll is consistent.
+    """
+    from .smooth import surface_normal
+
     out = np.empty_like(points)
     for i, x in enumerate(points):
-        face, q, _ = mesh.closest_point(x)
-        b = np.clip(barycentric(mesh, face, q), 0.0, 1.0)
-        n = b @ mesh.vertex_normals[mesh.faces[face]]
-        out[i] = n / np.linalg.norm(n)
+        face, q, dist = mesh.closest_point(x)
+        if dist > tolerance_mm:
+            raise _off_surface(i, x, dist, tolerance_mm)
+        out[i] = surface_normal(mesh, face, np.clip(barycentric(mesh, face, q), 0.0, 1.0))
     return out
 
 
-def unroll_points(mesh: SurfaceMesh, points, spacing: float = 0.5) -> tuple[PlanarPath, dict]:
+def unroll_points(mesh: SurfaceMesh, points, spacing: float = 0.5,
+                  tolerance_mm: float = DEFAULT_TOLERANCE_MM) -> tuple[PlanarPath, dict]:
     """Planar tape path of a 3D path (points (n, 3), mm, in order along the path).
 
     Returns the planar path (starting at the origin heading +x) and a report with
@@ -76,7 +92,9 @@ def unroll_points(mesh: SurfaceMesh, points, spacing: float = 0.5) -> tuple[Plan
         s_t = arc[idx] + np.sum(0.5 * (t - a)[:, None] * _GL_WEIGHTS * sp, axis=1)
         t = t - (s_t - s) / np.linalg.norm(d1(t), axis=1)
     r1, r2 = d1(t), d2(t)
-    normals = smooth_normals(mesh, spline(t))
+    # Every input point must lie on the part; then normals along the spline.
+    smooth_normals(mesh, pts, tolerance_mm)
+    normals = smooth_normals(mesh, spline(t), np.inf)
     kappa_g = np.einsum("ij,ij->i", normals, np.cross(r1, r2)) / np.linalg.norm(r1, axis=1) ** 3
     path = planar_path_from_pieces(np.diff(s), kappa_g[:-1], kappa_g[1:])
     return path, {"length_mm": total, "max_abs_kappa_g": float(np.max(np.abs(kappa_g))),
@@ -93,7 +111,8 @@ def _rotate_into_plane(v, n_from, n_to):
     return v * c + np.cross(k, v) * s + k * (k @ v) * (1 - c)
 
 
-def develop_points(mesh: SurfaceMesh, points, tolerance_mm: float = 0.01, max_iter: int = 20) -> tuple[np.ndarray, dict]:
+def develop_points(mesh: SurfaceMesh, points, tolerance_mm: float = DEFAULT_TOLERANCE_MM,
+                   max_iter: int = 20) -> tuple[np.ndarray, dict]:
     """Develop a path given by samples on the polyhedron into the plane (mm).
 
     Each pair of consecutive samples is joined by the straightest geodesic that hits
@@ -113,9 +132,7 @@ def develop_points(mesh: SurfaceMesh, points, tolerance_mm: float = 0.01, max_it
         try:
             start = find_start(mesh, a, b - a, tolerance_mm, where="path")
         except GeometryError:
-            _, _, dist = mesh.closest_point(a)
-            raise InputError(f"row {k + 1} ({np.round(a, 3).tolist()} mm) is {dist:.3f} mm off the "
-                             f"surface (tolerance {tolerance_mm} mm): is this the mesh the path was mapped on?")
+            raise _off_surface(k, a, mesh.closest_point(a)[2], tolerance_mm)
         direction, length = start.direction, float(np.linalg.norm(b - a))
         n0 = mesh.face_normals[start.face]
         for _ in range(max_iter):
@@ -148,7 +165,8 @@ def develop_points(mesh: SurfaceMesh, points, tolerance_mm: float = 0.01, max_it
     return developed, {"max_shooting_residual_mm": worst}
 
 
-def unroll_points_flat(mesh: SurfaceMesh, points) -> tuple[PlanarPath, dict]:
+def unroll_points_flat(mesh: SurfaceMesh, points,
+                       tolerance_mm: float = DEFAULT_TOLERANCE_MM) -> tuple[PlanarPath, dict]:
     """Planar tape path of samples on the polyhedron, by development (``--surface flat``)."""
     from .planar import planar_path_from_points
 
@@ -157,7 +175,7 @@ def unroll_points_flat(mesh: SurfaceMesh, points) -> tuple[PlanarPath, dict]:
     pts = pts[keep]
     if len(pts) < 2:
         raise InputError("the path needs at least two distinct points")
-    developed, report = develop_points(mesh, pts)
+    developed, report = develop_points(mesh, pts, tolerance_mm)
     path, fit = planar_path_from_points(developed)
     return path, {**report, **fit, "length_mm": path.total_length, "input_points": int(len(pts)),
                   "max_abs_kappa_g": float(np.max(np.abs(np.concatenate((path.k0, path.k1)))))}

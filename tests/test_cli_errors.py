@@ -153,8 +153,11 @@ def test_non_manifold_edge_on_the_way(workdir, capsys):
     doc = _deep(GOOD, "placement.object", "fin.stl")
     doc = _deep(doc, "placement.start", [-20, 3, 0])
     doc = _deep(doc, "path.segments", [{"line": 60}])
-    code, _, err = run(capsys, "map", write_tape(workdir, doc), "--out", workdir / "out")
+    code, _, err = run(capsys, "map", write_tape(workdir, doc), "--out", workdir / "out", "--surface", "flat")
     assert_clean_failure(code, err, 3, "non-manifold edge at p = 20.000", workdir / "out")
+    # The smooth surface bends towards the fin's averaged normals, so it gets there a bit earlier.
+    code, _, err = run(capsys, "map", write_tape(workdir, doc), "--out", workdir / "out")
+    assert_clean_failure(code, err, 3, "non-manifold edge at p = 19.", workdir / "out")
 
 
 def test_unroll_errors(workdir, capsys):

@@ -10,33 +10,35 @@ from tapeplan.cli import main
 from tapeplan.mapping import find_start, map_path
 from tapeplan.planar import planar_path_from_pieces
 from tapeplan.tape import load_tape
-from tapeplan.unroll import unroll_points_flat
+from tapeplan.unroll import unroll_points, unroll_points_flat
 from shapes import height_field, prism_cylinder
 
 MIXED = planar_path_from_pieces([60, 100, 80, 100], [0, 1 / 150, 1 / 150, 0], [0, 1 / 150, -0.01, -0.005])
 CURVED = planar_path_from_pieces([40, 60, 50], [0, 1 / 120, 1 / 120], [0, 1 / 120, -0.008])
 
 
-def _roundtrip_error(mesh, path, start, step):
-    mp = map_path(mesh, path, start, step_mm=step)
-    planar, _ = unroll_points_flat(mesh, mp.points)
+def _roundtrip_error(mesh, path, start, step, surface):
+    mp = map_path(mesh, path, start, step_mm=step, surface=surface)
+    planar, _ = (unroll_points_flat if surface == "flat" else unroll_points)(mesh, mp.points)
     assert planar.total_length == pytest.approx(path.total_length, abs=1e-3)
     p = np.linspace(0.0, path.total_length, 400)
     return float(np.abs(planar.position(p) - path.position(p)).max())
 
 
+@pytest.mark.parametrize("surface", ["flat", "smooth"])
 @pytest.mark.parametrize("step", [4.0, 1.0])
-def test_roundtrip_prism(step):
+def test_roundtrip_prism(step, surface):
     mesh = prism_cylinder(80.0, 200, height=400, rings=41)
     start = find_start(mesh, [80.0, 0.5, 60], [0, 1, 0.35], 1.0)
-    assert _roundtrip_error(mesh, MIXED, start, step) < 0.01
+    assert _roundtrip_error(mesh, MIXED, start, step, surface) < 0.01
 
 
+@pytest.mark.parametrize("surface", ["flat", "smooth"])
 @pytest.mark.parametrize("step", [4.0, 1.0])
-def test_roundtrip_freeform(step):
+def test_roundtrip_freeform(step, surface):
     mesh = height_field(nx=90, ny=70, jitter=0.35, seed=11)
     start = find_start(mesh, [-60, -20, 100], [1, 0.3, 0], 200.0)
-    assert _roundtrip_error(mesh, CURVED, start, step) < 0.05
+    assert _roundtrip_error(mesh, CURVED, start, step, surface) < 0.05
 
 
 def test_roundtrip_through_the_cli_on_the_bundled_dome(tmp_path, capsys):
