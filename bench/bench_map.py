@@ -50,6 +50,9 @@ def bench_against_potpourri3d():
     mesh = prepare_mesh(sphere.vertices, sphere.faces)
     mesh.mean_edge_length
     build_ours = time.perf_counter() - t
+    t = time.perf_counter()
+    mesh.smooth_geometry
+    build_smooth = time.perf_counter() - t
 
     rng = np.random.default_rng(1)
     rows = []
@@ -63,18 +66,21 @@ def bench_against_potpourri3d():
         line = planar_path_from_pieces([250.0], [0.0], [0.0])
         ref = median_time(lambda: tracer.trace_geodesic_from_face(face, bary, d * 250.0))
         ours = median_time(lambda: trace_flat(mesh, line, start, np.array([0.0, 250.0])))
-        mapped = median_time(lambda: map_path(mesh, line, start, step_mm=4.0))
+        mapped = median_time(lambda: map_path(mesh, line, start, step_mm=4.0, surface="flat"))
+        smooth = median_time(lambda: map_path(mesh, line, start, step_mm=4.0, surface="smooth"), repeat=5)
         end_ref = tracer.trace_geodesic_from_face(face, bary, d * 250.0)[-1]
         end = trace_flat(mesh, line, start, np.array([0.0, 250.0])).points[-1]
-        rows.append((ref, ours, mapped, float(np.linalg.norm(end - end_ref))))
-    ref, ours, mapped, dev = (np.median([r[k] for r in rows]) for k in range(4))
+        rows.append((ref, ours, mapped, float(np.linalg.norm(end - end_ref)), smooth))
+    ref, ours, mapped, dev, smooth = (np.median([r[k] for r in rows]) for k in range(5))
     print(f"81,920-face icosphere, 250 mm geodesic, median of 5 starts x 30 runs:")
     print(f"  potpourri3d trace   {ref * 1e3:8.3f} ms")
     print(f"  tapeplan trace_flat {ours * 1e3:8.3f} ms   ratio {ours / ref:6.1f}x")
     print(f"  tapeplan map_path   {mapped * 1e3:8.3f} ms   ratio {mapped / ref:6.1f}x  (trace + 4 mm samples)")
-    print(f"  end points differ by {dev:.2e} mm (median)")
+    print(f"  tapeplan map_path --surface smooth {smooth * 1e3:8.3f} ms   ratio {smooth / ref:6.1f}x")
+    print(f"  flat and potpourri3d end points differ by {dev:.2e} mm (median)")
     print(f"  preparation: potpourri3d tracer {build_ref * 1e3:.1f} ms, tapeplan prepare_mesh "
-          f"{build_ours * 1e3:.1f} ms, ratio {build_ours / build_ref:.1f}x")
+          f"{build_ours * 1e3:.1f} ms, ratio {build_ours / build_ref:.1f}x; smooth patches "
+          f"{build_smooth * 1e3:.1f} ms more")
 
 
 def bench_large_stl():
@@ -96,16 +102,18 @@ placement:
   direction: [1, 0.2, 0]
 """)
     exe = Path(sys.executable).with_name("tapeplan")
-    walls = []
-    for _ in range(3):
-        t = time.perf_counter()
-        subprocess.run([str(exe), "map", str(tape), "--out", str(OUT)], check=True, capture_output=True)
-        walls.append(time.perf_counter() - t)
     import json
 
-    timings = json.loads((OUT / "large.path.json").read_text())["timings"]
-    print(f"tapeplan map on a 1,310,720-face STL ({stl.stat().st_size / 1e6:.0f} MB): wall "
-          f"{min(walls):.2f} s best of 3 (median {statistics.median(walls):.2f} s); stages {timings}")
+    for surface in ("flat", "smooth"):
+        walls = []
+        for _ in range(3):
+            t = time.perf_counter()
+            subprocess.run([str(exe), "map", str(tape), "--out", str(OUT), "--surface", surface],
+                           check=True, capture_output=True)
+            walls.append(time.perf_counter() - t)
+        timings = json.loads((OUT / "large.path.json").read_text())["timings"]
+        print(f"tapeplan map --surface {surface} on a 1,310,720-face STL ({stl.stat().st_size / 1e6:.0f} MB): "
+              f"wall {min(walls):.2f} s best of 3 (median {statistics.median(walls):.2f} s); stages {timings}")
 
 
 if __name__ == "__main__":

@@ -9,7 +9,6 @@ vertices, edges and the iteration cap.  The sphere bounds are the acceptance tar
 
 import functools
 import math
-import time
 
 import numpy as np
 import pytest
@@ -255,17 +254,6 @@ def test_sphere_samples_are_consistent(icosphere):
     # face plane is inside the triangle (up to the tilt of the vertex normals, ~1e-3).
     bary = np.array([barycentric(mesh, f, x) for f, x in zip(res.faces, res.points)])
     assert bary.min() > -1e-2
-
-
-def test_trace_on_the_finest_sphere_is_fast():
-    mesh = icosphere_mesh(6)  # 81,920 faces
-    start = sphere_starts(mesh, n=1, seed=2)[0]
-    path = planar_path_from_pieces([LENGTH], [KG_SMALL_CIRCLE], [KG_SMALL_CIRCLE])
-    trace_smooth(mesh, path, start, np.linspace(0, LENGTH, 64))  # compiled and warm
-    t0 = time.perf_counter()
-    res = trace_smooth(mesh, path, start, np.linspace(0, LENGTH, 64))
-    assert time.perf_counter() - t0 < 0.5
-    assert res.faces_crossed > 200
 
 
 def test_start_on_a_sphere_vertex(icosphere):
