@@ -46,7 +46,7 @@ def _root(debug: bool = typer.Option(False, "--debug", help="Show a traceback on
 
 def _print(summary: dict, as_json: bool, lines: list[str]) -> None:
     if as_json:
-        from .outputs import to_jsonable
+        from .fileio import to_jsonable
 
         print(json.dumps(to_jsonable(summary), sort_keys=False))
     else:

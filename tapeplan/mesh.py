@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
+from .fileio import read_input_bytes
 
 #: Length of one mesh unit in mm.
 UNIT_SCALE_MM = {"mm": 1.0, "m": 1000.0, "in": 25.4}
@@ -380,12 +381,7 @@ def load_mesh(path, units: str = "mm", flip_normals: bool = False,
     path = Path(path)
     if units not in UNIT_SCALE_MM:
         raise InputError(f"{path}: unknown mesh units {units!r} (use one of {', '.join(UNIT_SCALE_MM)})")
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such file")
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read ({exc.strerror})")
+    data = read_input_bytes(path)
     suffix = path.suffix.lower()
     if suffix not in MESH_SUFFIXES:
         raise InputError(f"{path}: unsupported mesh format {suffix or '(none)'} "

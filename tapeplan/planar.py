@@ -151,15 +151,15 @@ def planar_path_from_pieces(lengths, k0s, k1s) -> PlanarPath:
     return PlanarPath(p_start, lengths, k0s, k1s, theta0, x0, y0)
 
 
-def planar_path_from_points(points, spacing: float = 0.5) -> tuple[PlanarPath, dict]:
-    """Fit a smooth planar path through a polyline (mm) and express it as clothoid pieces.
+def arc_length_resample(points, spacing: float):
+    """Interpolating spline through points (n, d), sampled equidistantly in its arc length.
 
-    The polyline is moved rigidly so that it starts at the origin heading +x (the tape
-    frame A convention).  A quintic interpolating spline (cubic for fewer than six
-    points) over chord length gives the curvature; the path is the G² clothoid chain
-    through that curvature sampled every ``spacing`` mm of arc length.
-
-    Returns the path and a report with the fit's largest distance to the input points.
+    The spline (quintic for six or more points, else the highest degree the points
+    allow) runs over chord length; its arc length is integrated by Gauss–Legendre
+    quadrature per knot interval and inverted by Newton's method.  Returns
+    (s, t, spline, chord): s (m,) arc lengths 0 … length about ``spacing`` apart (mm),
+    t (m,) the spline parameters there, and the chord-length knots of the points.
+    Consecutive duplicate points are dropped first.
     """
     from scipy.interpolate import make_interp_spline
 
@@ -169,29 +169,49 @@ def planar_path_from_points(points, spacing: float = 0.5) -> tuple[PlanarPath, d
     if len(pts) < 2:
         raise ValueError("needs at least two distinct points")
     chord = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))))
-    if len(pts) == 2:
-        return planar_path_from_pieces([chord[-1]], [0.0], [0.0]), {"fit_max_deviation_mm": 0.0}
-    degree = 5 if len(pts) >= 6 else 3 if len(pts) >= 4 else 2 if len(pts) == 3 else 1
+    degree = min(5 if len(pts) >= 6 else 3, len(pts) - 1)
     spline = make_interp_spline(chord, pts, k=degree)
-    d1, d2 = spline.derivative(1), spline.derivative(2)
-    # Arc length of the fit, by dense Gauss–Legendre quadrature per chord interval.
-    t_dense = np.linspace(0.0, chord[-1], max(200, 40 * len(pts)))
-    ta, tb = t_dense[:-1], t_dense[1:]
-    u = 0.5 * (ta + tb)[:, None] + 0.5 * (tb - ta)[:, None] * _GL_NODES[None, :]
-    speed = np.linalg.norm(d1(u.ravel()), axis=1).reshape(u.shape)
-    arc = np.concatenate(([0.0], np.cumsum(np.sum(0.5 * (tb - ta)[:, None] * _GL_WEIGHTS * speed, axis=1))))
-    total = arc[-1]
-    n = max(2, int(np.ceil(total / spacing)) + 1)
-    s_samples = np.linspace(0.0, total, n)
-    t_samples = np.interp(s_samples, arc, t_dense)
-    v, a = d1(t_samples), d2(t_samples)
+    d1 = spline.derivative(1)
+    gl_x, gl_w = np.polynomial.legendre.leggauss(8)
+
+    def arc_to(t, idx):
+        a = chord[idx]
+        u = a[:, None] + 0.5 * (t - a)[:, None] * (1 + gl_x[None, :])
+        speed = np.linalg.norm(d1(u.ravel()), axis=1).reshape(u.shape)
+        return np.sum(0.5 * (t - a)[:, None] * gl_w * speed, axis=1)
+
+    knots = np.arange(len(chord) - 1)
+    arc = np.concatenate(([0.0], np.cumsum(arc_to(chord[1:], knots))))
+    total = float(arc[-1])
+    s = np.linspace(0.0, total, max(2, int(np.ceil(total / spacing)) + 1))
+    t = np.interp(s, arc, chord)
+    for _ in range(4):
+        idx = np.clip(np.searchsorted(chord, t, side="right") - 1, 0, len(chord) - 2)
+        t = t - (arc[idx] + arc_to(t, idx) - s) / np.linalg.norm(d1(t), axis=1)
+    return s, np.clip(t, 0.0, chord[-1]), spline, chord
+
+
+def planar_path_from_points(points, spacing: float = 0.5) -> tuple[PlanarPath, dict]:
+    """Fit a smooth planar path through a polyline (mm) and express it as clothoid pieces.
+
+    The polyline is moved rigidly so that it starts at the origin heading +x (the tape
+    frame A convention).  The interpolating spline of :func:`arc_length_resample` gives
+    the curvature; the path is the G² clothoid chain through that curvature sampled
+    every ``spacing`` mm of arc length.
+
+    Returns the path and a report with the fit's largest distance to the input points.
+    """
+    s_samples, t_samples, spline, chord = arc_length_resample(points, spacing)
+    if spline.k == 1:
+        return planar_path_from_pieces([s_samples[-1]], [0.0], [0.0]), {"fit_max_deviation_mm": 0.0}
+    v, a = spline.derivative(1)(t_samples), spline.derivative(2)(t_samples)
     kappa = (v[:, 0] * a[:, 1] - v[:, 1] * a[:, 0]) / np.linalg.norm(v, axis=1) ** 3
-    lengths = np.diff(s_samples)
-    path = planar_path_from_pieces(lengths, kappa[:-1], kappa[1:])
+    path = planar_path_from_pieces(np.diff(s_samples), kappa[:-1], kappa[1:])
     # Rigid placement: start at origin heading +x; measure the fit against the points.
+    pts = spline(chord)
     heading0 = np.arctan2(v[0, 1], v[0, 0])
     rot = np.array([[np.cos(heading0), np.sin(heading0)], [-np.sin(heading0), np.cos(heading0)]])
     local_pts = (pts - pts[0]) @ rot.T
-    s_at_pts = np.interp(chord, t_dense, arc)
+    s_at_pts = np.interp(chord, t_samples, s_samples)
     deviation = np.linalg.norm(path.position(s_at_pts) - local_pts, axis=1)
-    return path, {"fit_max_deviation_mm": float(deviation.max()), "fit_degree": degree}
+    return path, {"fit_max_deviation_mm": float(deviation.max()), "fit_degree": int(spline.k)}

@@ -15,7 +15,7 @@ from . import FORMAT_VERSION, __version__
 from .errors import GeometryError, InputError
 from .mapping import DEFAULT_SURFACE, MappedPath, find_start, map_path
 from .mesh import SurfaceMesh, load_mesh
-from .outputs import AtomicOutputs, read_csv_columns, write_csv, write_json
+from .fileio import AtomicOutputs, read_csv_columns, write_csv, write_json
 from .tape import Tape, load_tape, tape_document
 
 PATH_CSV_COMMENT = (f"tapeplan path.csv format_version={FORMAT_VERSION}; units: p,x,y,z,lateral,"

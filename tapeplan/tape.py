@@ -32,6 +32,7 @@ import numpy as np
 import yaml
 
 from .errors import InputError
+from .fileio import read_input_bytes
 from .planar import PlanarPath, planar_path_from_pieces, planar_path_from_points
 
 DEFAULT_TOLERANCE_MM = 2.0
@@ -196,12 +197,7 @@ def parse_tape(data, where: str, base_dir: Path | None = None, stem: str = "tape
 def load_tape(path: Path) -> Tape:
     """Read and validate a tape YAML file (mm, degrees)."""
     path = Path(path)
-    try:
-        text = path.read_bytes()
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such file")
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read ({exc.strerror})")
+    text = read_input_bytes(path)
     try:
         data = yaml.safe_load(text.decode("utf-8"))
     except UnicodeDecodeError:

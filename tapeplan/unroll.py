@@ -26,10 +26,7 @@ import numpy as np
 
 from .errors import GeometryError, InputError
 from .mesh import SurfaceMesh, barycentric
-from .planar import PlanarPath, planar_path_from_pieces
-
-_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(8)
-
+from .planar import PlanarPath, arc_length_resample, planar_path_from_pieces
 
 #: Default: how far (mm) a path point may lie from the mesh (tessellation, smooth lift).
 DEFAULT_TOLERANCE_MM = 0.5
@@ -64,33 +61,13 @@ def unroll_points(mesh: SurfaceMesh, points, spacing: float = 0.5,
     Returns the planar path (starting at the origin heading +x) and a report with
     the 3D length and the largest |κg|.
     """
-    from scipy.interpolate import make_interp_spline
-
     pts = np.asarray(points, dtype=float)
-    keep = np.concatenate(([True], np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-9))
-    pts = pts[keep]
+    pts = pts[np.concatenate(([True], np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-9))]
     if len(pts) < 4:
         raise InputError("the path needs at least four distinct points")
-    chord = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))))
-    spline = make_interp_spline(chord, pts, k=5 if len(pts) >= 6 else 3)
+    s, t, spline, _ = arc_length_resample(pts, spacing)
+    total = float(s[-1])
     d1, d2 = spline.derivative(1), spline.derivative(2)
-    # Arc length of the spline: Gauss–Legendre per knot interval.
-    ta, tb = chord[:-1], chord[1:]
-    u = 0.5 * (ta + tb)[:, None] + 0.5 * (tb - ta)[:, None] * _GL_NODES[None, :]
-    speed = np.linalg.norm(d1(u.ravel()), axis=1).reshape(u.shape)
-    arc = np.concatenate(([0.0], np.cumsum(np.sum(0.5 * (tb - ta)[:, None] * _GL_WEIGHTS * speed, axis=1))))
-    total = float(arc[-1])
-    n = max(2, int(np.ceil(total / spacing)) + 1)
-    s = np.linspace(0.0, total, n)
-    # Invert arc length: interpolate on the knots, then Newton on each sample.
-    t = np.interp(s, arc, chord)
-    for _ in range(3):
-        idx = np.clip(np.searchsorted(chord, t, side="right") - 1, 0, len(chord) - 2)
-        a = chord[idx]
-        uu = a[:, None] + 0.5 * (t - a)[:, None] * (1 + _GL_NODES[None, :])
-        sp = np.linalg.norm(d1(uu.ravel()), axis=1).reshape(uu.shape)
-        s_t = arc[idx] + np.sum(0.5 * (t - a)[:, None] * _GL_WEIGHTS * sp, axis=1)
-        t = t - (s_t - s) / np.linalg.norm(d1(t), axis=1)
     r1, r2 = d1(t), d2(t)
     # Every input point must lie on the part; then normals along the spline.
     smooth_normals(mesh, pts, tolerance_mm)

@@ -1,4 +1,4 @@
-"""Writing output files: atomically, deterministically, with units in their headers."""
+"""Reading input files and writing output files (atomically, deterministically, with units)."""
 
 from __future__ import annotations
 
@@ -10,6 +10,21 @@ from pathlib import Path
 import numpy as np
 
 from . import FORMAT_VERSION
+
+
+def read_input_bytes(path: Path) -> bytes:
+    """The bytes of an input file; InputError naming the file if it cannot be read."""
+    from .errors import InputError
+
+    path = Path(path)
+    try:
+        return path.read_bytes()
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such file")
+    except IsADirectoryError:
+        raise InputError(f"{path}: is a directory, not a file")
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read ({exc.strerror})")
 
 
 class AtomicOutputs:
