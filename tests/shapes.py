@@ -88,3 +88,31 @@ def height_field(nx=60, ny=45, size=(240.0, 180.0), jitter=0.3, seed=7, closed=F
             a, b, c, d = i * ny + j, (i + 1) * ny + j, (i + 1) * ny + j + 1, i * ny + j + 1
             faces += [(a, b, c), (a, c, d)] if (i + j) % 2 == 0 else [(a, b, d), (b, c, d)]
     return prepare_mesh(verts, np.array(faces))
+
+
+def _circle_frame(x0, t0, kg, radius):
+    """Angular radius ρ, axis c, in-plane unit a and tangent t0 of a constant-κg sphere curve."""
+    n = x0 / np.linalg.norm(x0)
+    t0 = t0 - (t0 @ n) * n
+    t0 = t0 / np.linalg.norm(t0)
+    rho = math.atan2(1.0, kg * radius)
+    c = math.cos(rho) * n + math.sin(rho) * np.cross(n, t0)
+    return rho, c, (n - math.cos(rho) * c) / math.sin(rho), t0
+
+
+def sphere_circle(x0, t0, kg, s, radius=100.0):
+    """Point at arc length s on the sphere curve of constant geodesic curvature kg (1/mm).
+
+    A small circle of angular radius ρ = arccot(kg R) about c = cos ρ x̂0 + sin ρ (x̂0 × t0),
+    turning left seen from outside; kg = 0 is the great circle.
+    """
+    rho, c, a, t0 = _circle_frame(x0, t0, kg, radius)
+    phi = np.asarray(s)[..., None] / (radius * math.sin(rho))
+    return radius * (math.cos(rho) * c + math.sin(rho) * (np.cos(phi) * a + np.sin(phi) * t0))
+
+
+def sphere_circle_tangent(x0, t0, kg, s, radius=100.0):
+    """Unit tangent at arc length s of :func:`sphere_circle`."""
+    rho, c, a, t0 = _circle_frame(x0, t0, kg, radius)
+    phi = s / (radius * math.sin(rho))
+    return -math.sin(phi) * a + math.cos(phi) * t0

@@ -19,7 +19,7 @@ from tapeplan.planar import planar_path_from_pieces
 from tapeplan.smooth import (fitted_vertex_normals, phong_coefficients, smooth_geometry, trace_smooth,
                              transfer_tangent)
 from tapeplan.trace_types import BOUNDARY, ITERATION_CAP, NON_MANIFOLD, OK, SurfaceStart
-from shapes import prism_cylinder
+from shapes import sphere_circle, sphere_circle_tangent, prism_cylinder
 
 R_SPHERE = 100.0  # mm
 LENGTH = 250.0  # mm
@@ -58,34 +58,6 @@ def icosphere_mesh(subdivisions):
 @pytest.fixture(scope="module", params=[4, 5, 6])
 def icosphere(request):
     return request.param, icosphere_mesh(request.param)
-
-
-def sphere_circle(x0, t0, kg, s):
-    """Point at arc length s on the sphere curve of constant geodesic curvature kg (1/mm).
-
-    A small circle of angular radius ρ = arccot(kg R) about c = cos ρ x̂0 + sin ρ (x̂0 × t0),
-    turning left seen from outside; kg = 0 is the great circle.
-    """
-    n = x0 / np.linalg.norm(x0)
-    t0 = t0 - (t0 @ n) * n
-    t0 = t0 / np.linalg.norm(t0)
-    rho = math.atan2(1.0, kg * R_SPHERE)
-    c = math.cos(rho) * n + math.sin(rho) * np.cross(n, t0)
-    a = (n - math.cos(rho) * c) / math.sin(rho)
-    phi = np.asarray(s)[..., None] / (R_SPHERE * math.sin(rho))
-    return R_SPHERE * (math.cos(rho) * c + math.sin(rho) * (np.cos(phi) * a + np.sin(phi) * t0))
-
-
-def sphere_circle_tangent(x0, t0, kg, s):
-    """Unit tangent at arc length s of :func:`sphere_circle`."""
-    n = x0 / np.linalg.norm(x0)
-    t0 = t0 - (t0 @ n) * n
-    t0 = t0 / np.linalg.norm(t0)
-    rho = math.atan2(1.0, kg * R_SPHERE)
-    c = math.cos(rho) * n + math.sin(rho) * np.cross(n, t0)
-    a = (n - math.cos(rho) * c) / math.sin(rho)
-    phi = s / (R_SPHERE * math.sin(rho))
-    return -math.sin(phi) * a + math.cos(phi) * t0
 
 
 def sphere_starts(mesh, n=4, seed=0):

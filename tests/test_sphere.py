@@ -14,18 +14,11 @@ import trimesh
 from tapeplan.mapping import find_start, map_path
 from tapeplan.mesh import prepare_mesh
 from tapeplan.planar import planar_path_from_pieces
+from shapes import sphere_circle
 
 R = 100.0
 POLYHEDRAL_REFERENCE_MM = {4: 0.49, 5: 0.25, 6: 0.12}
 LENGTH = 250.0
-
-
-def small_circle_point(x0, t0, rho, s):
-    """Exact point at arc length s on the small circle of angular radius ρ turning left."""
-    n0 = x0 / np.linalg.norm(x0)
-    axis = math.cos(rho) * n0 + math.sin(rho) * np.cross(n0, t0)
-    w = s / (R * math.sin(rho))
-    return (x0 * math.cos(w) + np.cross(axis, x0) * math.sin(w) + axis * (axis @ x0) * (1 - math.cos(w)))
 
 
 @pytest.fixture(scope="module", params=[4, 5, 6])
@@ -48,7 +41,7 @@ def end_errors(mesh, rho, starts):
             n0 = x0 / R
             t0 = mp.tangents[0] - (mp.tangents[0] @ n0) * n0
             t0 /= np.linalg.norm(t0)
-            errs.append(float(np.linalg.norm(mp.points[-1] - small_circle_point(x0, t0, rho, LENGTH))))
+            errs.append(float(np.linalg.norm(mp.points[-1] - sphere_circle(x0, t0, kappa, LENGTH, R))))
         out[surface] = max(errs)
     return out
 
