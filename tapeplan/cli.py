@@ -73,7 +73,7 @@ def map_cmd(
     from .run import run_map
 
     s = run_map(tape, object, surface.value, step, out, units.value, flip_normals, step_tolerance)
-    _print(s, as_json, [
+    _print(s, as_json, _repair_lines(s["repairs"]) + [
         f"mapped {s['tape']}: {s['length_mm']:.3f} mm on the {s['surface']} surface, "
         f"{s['faces_crossed']} triangle transitions",
         f"start {_fmt3(s['start_mm'])} mm, end {_fmt3(s['end_mm'])} mm",
@@ -129,6 +129,19 @@ def demo_cmd(
         f"  wrote           {Path(m['out_dir']) / m['files']['path_csv']}, "
         f"{Path(m['out_dir']) / m['files']['manifest']}",
     ])
+
+
+def _repair_lines(repairs: dict) -> list[str]:
+    """One line saying what the mesh loader repaired, if anything."""
+    said = [f"{repairs[k]} {what}" for k, what in (
+        ("merged_vertices", "duplicate vertices merged"), ("degenerate_faces_removed", "degenerate faces dropped"),
+        ("duplicate_faces_removed", "duplicate faces dropped"),
+        ("unreferenced_vertices_removed", "unused vertices dropped")) if repairs.get(k)]
+    if repairs.get("winding_fixed"):
+        said.append(f"winding made consistent ({repairs.get('faces_reversed', 0)} faces reversed)")
+    if repairs.get("inverted_to_outward"):
+        said.append("normals turned outward")
+    return ["mesh repaired: " + ", ".join(said)] if said else []
 
 
 def _fmt3(v) -> str:
