@@ -134,7 +134,7 @@ def demo_cmd(
 def _repair_lines(repairs: dict) -> list[str]:
     """One line saying what the mesh loader repaired, if anything."""
     said = [f"{repairs[k]} {what}" for k, what in (
-        ("merged_vertices", "duplicate vertices merged"), ("degenerate_faces_removed", "degenerate faces dropped"),
+        ("merged_vertices" if repairs.get("shared_vertices_in_file", True) else "", "duplicate vertices merged"), ("degenerate_faces_removed", "degenerate faces dropped"),
         ("duplicate_faces_removed", "duplicate faces dropped"),
         ("unreferenced_vertices_removed", "unused vertices dropped")) if repairs.get(k)]
     if repairs.get("winding_fixed"):

@@ -447,5 +447,8 @@ def load_mesh(path, units: str = "mm", flip_normals: bool = False,
         faces = faces[:, ::-1].copy()
         adjacency = None
     report["flipped_normals"] = bool(flip_normals)
+    # STL (and tessellated STEP) store every triangle's corners: merging them is reading,
+    # not repairing, in those formats.
+    report["shared_vertices_in_file"] = suffix not in (".stl", ".step", ".stp")
     return prepare_mesh(vertices, faces, repairs=report, source=path.as_posix(), sha256=sha, units=units,
                         adjacency=adjacency)
