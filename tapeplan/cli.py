@@ -133,10 +133,12 @@ def demo_cmd(
 
 def _repair_lines(repairs: dict) -> list[str]:
     """One line saying what the mesh loader repaired, if anything."""
-    said = [f"{repairs[k]} {what}" for k, what in (
-        ("merged_vertices" if repairs.get("shared_vertices_in_file", True) else "", "duplicate vertices merged"), ("degenerate_faces_removed", "degenerate faces dropped"),
-        ("duplicate_faces_removed", "duplicate faces dropped"),
-        ("unreferenced_vertices_removed", "unused vertices dropped")) if repairs.get(k)]
+    counts = [("degenerate_faces_removed", "degenerate faces dropped"),
+              ("duplicate_faces_removed", "duplicate faces dropped"),
+              ("unreferenced_vertices_removed", "unused vertices dropped")]
+    if repairs.get("shared_vertices_in_file", True):  # in STL, merging corners is just reading
+        counts.insert(0, ("merged_vertices", "duplicate vertices merged"))
+    said = [f"{repairs[k]} {what}" for k, what in counts if repairs.get(k)]
     if repairs.get("winding_fixed"):
         said.append(f"winding made consistent ({repairs.get('faces_reversed', 0)} faces reversed)")
     if repairs.get("inverted_to_outward"):
