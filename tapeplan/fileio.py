@@ -55,7 +55,10 @@ class AtomicOutputs:
 
     def __exit__(self, exc_type, exc, tb):
         if exc_type is None:
+            umask = os.umask(0)
+            os.umask(umask)
             for tmp, final in self._pending:
+                os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; outputs are ordinary files
                 os.replace(tmp, final)
         else:
             for tmp, _ in self._pending:

@@ -18,6 +18,8 @@ from .mesh import SurfaceMesh, load_mesh
 from .fileio import AtomicOutputs, read_csv_columns, write_csv, write_json
 from .tape import Tape, load_tape, tape_document
 
+FRAMES_CSV_COMMENT = (f"tapeplan frames.csv format_version={FORMAT_VERSION}; units: p,x,y,z,lateral,geodesic "
+                      "in mm; e1,e2,e3 (parallel contact frame, eq. (16)/(38)) unit; kappa_g in 1/mm; phi in rad")
 PATH_CSV_COMMENT = (f"tapeplan path.csv format_version={FORMAT_VERSION}; units: p,x,y,z,lateral,"
                     "geodesic in mm; kappa_g in 1/mm; n (surface normal), t (tangent) unit; face index")
 
@@ -34,6 +36,33 @@ def path_csv_columns(mp: MappedPath) -> list:
             ("ty", mp.tangents[:, 1], f12), ("tz", mp.tangents[:, 2], f12),
             ("kappa_g", mp.kappa_g, "%.12e"), ("lateral", mp.lateral, f9),
             ("geodesic", mp.geodesic, f9), ("face", mp.faces, "%d")]
+
+
+def controller_stage(mesh: SurfaceMesh, tape: Tape, start, mp: MappedPath):
+    """Controller path of a mapped tape (Sec. V-B): spline, frames every 1 mm, quality.
+
+    The quality is measured against the same tape mapped with four times finer samples,
+    i.e. between the samples the spline interpolates.
+    """
+    from .controller_path import (controller_path, interpolation_quality, parallel_contact_frame,
+                                  path_quantities, spline_document)
+
+    cpath = controller_path(mp.p, mp.points, mp.normals)
+    s = np.append(np.arange(0.0, cpath.length_mm, 1.0), cpath.length_mm)
+    frame = parallel_contact_frame(cpath, s)
+    q = path_quantities(cpath, s, frame)
+    x = cpath.position(s)
+    f9, f12 = "%.9f", "%.12f"
+    cols = [("p", s, f9), ("x", x[:, 0], f9), ("y", x[:, 1], f9), ("z", x[:, 2], f9)]
+    for i, e in enumerate(("e1", "e2", "e3")):
+        cols += [(f"{e}{c}", frame[:, i, k], f12) for k, c in enumerate("xyz")]
+    cols += [("kappa_g", q["kappa_g"], "%.12e"), ("phi", q["phi"], f12), ("lateral", q["lateral"], f9),
+             ("geodesic", q["geodesic"], f9)]
+    fine = map_path(mesh, tape.path, start, step_mm=mp.step_mm / 4, surface=mp.surface)
+    quality = interpolation_quality(cpath, fine.p, fine.points, fine.normals)
+    return cpath, cols, {"controller_path": spline_document(cpath), "quality": quality,
+                         "lateral_range_mm": [float(q["lateral"].min()), float(q["lateral"].max())],
+                         "max_abs_phi_rad": float(np.abs(q["phi"]).max())}
 
 
 def map_manifest(tape: Tape, mesh: SurfaceMesh, mp: MappedPath, timings: dict, files: dict) -> dict:
@@ -69,6 +98,8 @@ def summary_of(manifest: dict, keys=("tape", "surface", "length_mm", "faces_cros
         v = manifest[k]
         out[k] = v["name"] if k == "tape" else v
     out["start_mm"] = manifest["start"]["point_mm"]
+    if "quality" in manifest:
+        out["quality"] = manifest["quality"]
     out["end_mm"] = manifest["end"]["point_mm"]
     out["repairs"] = manifest["object"]["repairs"]
     return out
@@ -95,13 +126,19 @@ def run_map(tape_file: Path, object_file: Path | None = None, surface: str = DEF
     t3 = time.perf_counter()
     mp = map_path(mesh, tape.path, start, step_mm=step_mm, surface=surface)
     t4 = time.perf_counter()
+    cpath, frames_cols, extra = controller_stage(mesh, tape, start, mp)
+    t5 = time.perf_counter()
     out_dir = Path(out_dir) if out_dir is not None else Path(".")
-    files = {"path_csv": f"{tape.name}.path.csv", "manifest": f"{tape.name}.path.json"}
-    timings = {"read_tape_s": t1 - t0, "load_s": t2 - t1, "prepare_s": t3 - t2, "map_s": t4 - t3}
+    files = {"path_csv": f"{tape.name}.path.csv", "frames_csv": f"{tape.name}.frames.csv",
+             "manifest": f"{tape.name}.path.json"}
+    timings = {"read_tape_s": t1 - t0, "load_s": t2 - t1, "prepare_s": t3 - t2, "map_s": t4 - t3,
+               "controller_path_s": t5 - t4}
     with AtomicOutputs(out_dir) as out:
         write_csv(out.path(files["path_csv"]), path_csv_columns(mp), PATH_CSV_COMMENT)
-        timings["write_s"] = time.perf_counter() - t4
+        write_csv(out.path(files["frames_csv"]), frames_cols, FRAMES_CSV_COMMENT)
+        timings["write_s"] = time.perf_counter() - t5
         manifest = map_manifest(tape, mesh, mp, {k: round(v, 6) for k, v in timings.items()}, files)
+        manifest.update(extra)
         write_json(out.path(files["manifest"]), manifest)
     summary = summary_of(manifest)
     summary["out_dir"] = out_dir.as_posix()

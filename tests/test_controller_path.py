@@ -1,0 +1,100 @@
+"""Issue 3, acceptance 1–3: the controller path's spline, normals and parallel contact frame."""
+
+import math
+import pathlib
+
+import numpy as np
+import pytest
+
+from tapeplan.controller_path import (controller_path, interpolation_quality, parallel_contact_frame,
+                                      path_quantities)
+from tapeplan.mapping import find_start, map_path
+from tapeplan.mesh import load_mesh
+from tapeplan.planar import planar_path_from_pieces
+from tapeplan.tape import load_tape
+from shapes import prism_cylinder
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+
+
+def _mapped(tape_name, step):
+    tape = load_tape(ROOT / "tapes" / tape_name)
+    mesh = load_mesh(tape.placement.object_path)
+    start = find_start(mesh, tape.placement.start_mm, tape.placement.direction, 2.0)
+    return mesh, tape, start, map_path(mesh, tape.path, start, step_mm=step)
+
+
+@pytest.mark.parametrize("tape_name", ["dome-mixed.yaml", "sphere-arc.yaml"])
+def test_interpolation_errors(tape_name):
+    errors = {}
+    for step in (4.0, 1.0):
+        mesh, tape, start, mp = _mapped(tape_name, step)
+        cp = controller_path(mp.p, mp.points, mp.normals)
+        fine = map_path(mesh, tape.path, start, step_mm=0.5)  # between the samples
+        errors[step] = interpolation_quality(cp, fine.p, fine.points, fine.normals)
+        speed = np.linalg.norm(cp.position.derivative(1)(np.linspace(0, cp.length_mm, 4001)), axis=1)
+        assert np.abs(speed - 1).max() < 1e-9  # arc-length parametrised
+    # The paper's figures are 0.1 mm and 50 mrad; the goal is 10x better.
+    assert errors[4.0]["max_position_error_mm"] < 0.01
+    assert errors[4.0]["max_orientation_error_mrad"] < 5.0
+    # Smaller steps do not make it worse (10 % slack for the mapped normals' own C0 jumps).
+    assert errors[1.0]["max_position_error_mm"] <= 1.1 * errors[4.0]["max_position_error_mm"]
+    assert errors[1.0]["max_orientation_error_mrad"] <= 1.1 * errors[4.0]["max_orientation_error_mrad"]
+
+
+@pytest.mark.parametrize("tape_name", sorted(p.name for p in (ROOT / "tapes").glob("*.yaml")))
+def test_frame_is_parallel(tape_name):
+    _, _, _, mp = _mapped(tape_name, 4.0)
+    cp = controller_path(mp.p, mp.points, mp.normals)
+    h = 0.05
+    s = np.arange(0.0, cp.length_mm - h, h)
+    f = parallel_contact_frame(cp, s)
+    de1 = np.diff(f[:, 0], axis=0) / h
+    assert np.abs(np.einsum("ij,ij->i", de1, f[:-1, 1])).max() < 1e-3  # rad/mm
+    e1, e2, e3 = f[:, 0], f[:, 1], f[:, 2]
+    assert np.abs(np.linalg.norm(e3, axis=1) - 1).max() < 1e-9
+    assert np.abs(np.einsum("ij,ij->i", e3, e1)).max() < 1e-9
+    assert np.abs(np.einsum("ij,ij->i", e3, e2)).max() < 1e-9
+    # A Frenet-like tangent frame turns about e3 with κg: it would fail where κg ≠ 0.
+    q = path_quantities(cp, s, f)
+    if np.abs(q["kappa_g"]).max() > 2e-3:
+        t = cp.position.derivative(1)(s)
+        dt = np.diff(t, axis=0) / h
+        assert np.abs(np.einsum("ij,ij->i", dt, f[:-1, 1])).max() > 1e-3
+
+
+def test_parallel_frame_matches_the_continuous_transport_eq15():
+    """Eq. (38) against eq. (15) integrated as de1/ds = −(e1 · ẽ3′) ẽ3 with RK4."""
+    _, _, _, mp = _mapped("dome-mixed.yaml", 4.0)
+    cp = controller_path(mp.p, mp.points, mp.normals)
+    h = 0.1
+    s = np.arange(0.0, cp.length_mm - 1.0, h)
+    e3 = lambda x: cp.orthonormal_frame(np.atleast_1d(x))[:, 2]
+    de3 = lambda x: (e3(x + 1e-5) - e3(x - 1e-5)) / 2e-5
+    rhs = lambda x, e1: -(e1 @ de3(x)[0]) * e3(x)[0]
+    e1 = cp.orthonormal_frame(s[:1])[0, 0]
+    out = [e1]
+    for x in s[:-1]:
+        k1 = rhs(x, e1)
+        k2 = rhs(x + h / 2, e1 + h / 2 * k1)
+        k3 = rhs(x + h / 2, e1 + h / 2 * k2)
+        k4 = rhs(x + h, e1 + h * k3)
+        e1 = e1 + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        out.append(e1)
+    discrete = parallel_contact_frame(cp, s)[:, 0]
+    assert np.abs(np.array(out) - discrete).max() < 1e-3
+
+
+def test_constant_kappa_on_a_prism_cylinder():
+    """Lateral position R(1 − cos(p/R)) and ξ1 = R sin(p/R) of a constant-κg arc."""
+    mesh = prism_cylinder(80.0, 200, height=400, rings=41)
+    Ra = 150.0
+    path = planar_path_from_pieces([200.0], [1 / Ra], [1 / Ra])
+    start = find_start(mesh, [80.0, 0.5, 100.0], [0, 1, 0.2], 1.0)
+    mp = map_path(mesh, path, start, step_mm=4.0)
+    cp = controller_path(mp.p, mp.points, mp.normals)
+    s = np.arange(0.0, cp.length_mm, 1.0)
+    q = path_quantities(cp, s, parallel_contact_frame(cp, s))
+    assert np.abs(q["lateral"] - Ra * (1 - np.cos(s / Ra))).max() < 0.01
+    assert np.abs(q["xi1"] - Ra * np.sin(s / Ra)).max() < 0.01
+    assert np.abs(q["phi"] - s / Ra).max() < 1e-3
