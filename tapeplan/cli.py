@@ -77,6 +77,11 @@ def map_cmd(
         f"mapped {s['tape']}: {s['length_mm']:.3f} mm on the {s['surface']} surface, "
         f"{s['faces_crossed']} triangle transitions",
         f"start {_fmt3(s['start_mm'])} mm, end {_fmt3(s['end_mm'])} mm",
+        f"controller path: position error {s['quality']['max_position_error_mm']:.2e} mm, orientation "
+        f"{s['quality']['max_orientation_error_mrad']:.3f} mrad; max edge strain "
+        f"{100 * s['strain']['max_abs_strain']:.3f} % (limit {100 * s['strain']['limit']:.2f} %)",
+    ] + [f"warning: edge strain {100 * w['max_abs_strain']:.2f} % ({w['kind']}) from p = {w['from_mm']:.0f} "
+         f"to {w['to_mm']:.0f} mm" for w in s["strain"]["warnings"]] + [
         f"wrote {Path(s['out_dir']) / s['files']['path_csv']} and {Path(s['out_dir']) / s['files']['manifest']}",
     ])
 

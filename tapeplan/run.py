@@ -19,7 +19,8 @@ from .fileio import AtomicOutputs, read_csv_columns, write_csv, write_json
 from .tape import Tape, load_tape, tape_document
 
 FRAMES_CSV_COMMENT = (f"tapeplan frames.csv format_version={FORMAT_VERSION}; units: p,x,y,z,lateral,geodesic "
-                      "in mm; e1,e2,e3 (parallel contact frame, eq. (16)/(38)) unit; kappa_g in 1/mm; phi in rad")
+                      "in mm; e1,e2,e3 (parallel contact frame, eq. (16)/(38)) unit; kappa_g in 1/mm; phi in rad; "
+                      "strain_left/right (tape edges at +e2/-e2) dimensionless")
 PATH_CSV_COMMENT = (f"tapeplan path.csv format_version={FORMAT_VERSION}; units: p,x,y,z,lateral,"
                     "geodesic in mm; kappa_g in 1/mm; n (surface normal), t (tangent) unit; face index")
 
@@ -58,9 +59,15 @@ def controller_stage(mesh: SurfaceMesh, tape: Tape, start, mp: MappedPath):
         cols += [(f"{e}{c}", frame[:, i, k], f12) for k, c in enumerate("xyz")]
     cols += [("kappa_g", q["kappa_g"], "%.12e"), ("phi", q["phi"], f12), ("lateral", q["lateral"], f9),
              ("geodesic", q["geodesic"], f9)]
+    from .strain import edge_points, edge_strain, strain_summary
+
+    left, right = edge_points(mesh, mp.surface, x, frame[:, 1], 0.5 * tape.width_mm)
+    eps_left, eps_right = edge_strain(s, left, right)
+    cols += [("strain_left", eps_left, "%.9e"), ("strain_right", eps_right, "%.9e")]
+    strain = strain_summary(eps_left, eps_right, s, tape.strain_limit)
     fine = map_path(mesh, tape.path, start, step_mm=mp.step_mm / 4, surface=mp.surface)
     quality = interpolation_quality(cpath, fine.p, fine.points, fine.normals)
-    return cpath, cols, {"controller_path": spline_document(cpath), "quality": quality,
+    return cpath, cols, {"controller_path": spline_document(cpath), "quality": quality, "strain": strain,
                          "lateral_range_mm": [float(q["lateral"].min()), float(q["lateral"].max())],
                          "max_abs_phi_rad": float(np.abs(q["phi"]).max())}
 
@@ -98,8 +105,9 @@ def summary_of(manifest: dict, keys=("tape", "surface", "length_mm", "faces_cros
         v = manifest[k]
         out[k] = v["name"] if k == "tape" else v
     out["start_mm"] = manifest["start"]["point_mm"]
-    if "quality" in manifest:
-        out["quality"] = manifest["quality"]
+    for key in ("quality", "strain"):
+        if key in manifest:
+            out[key] = manifest[key]
     out["end_mm"] = manifest["end"]["point_mm"]
     out["repairs"] = manifest["object"]["repairs"]
     return out

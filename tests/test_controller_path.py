@@ -98,3 +98,41 @@ def test_constant_kappa_on_a_prism_cylinder():
     assert np.abs(q["lateral"] - Ra * (1 - np.cos(s / Ra))).max() < 0.01
     assert np.abs(q["xi1"] - Ra * np.sin(s / Ra)).max() < 0.01
     assert np.abs(q["phi"] - s / Ra).max() < 1e-3
+
+
+def _strain(mesh, path, point, direction, width):
+    from tapeplan.strain import edge_points, edge_strain
+
+    start = find_start(mesh, point, direction, 2.0)
+    mp = map_path(mesh, path, start, step_mm=4.0)
+    cp = controller_path(mp.p, mp.points, mp.normals)
+    s = np.append(np.arange(0.0, cp.length_mm, 1.0), cp.length_mm)
+    frame = parallel_contact_frame(cp, s)
+    return edge_strain(s, *edge_points(mesh, "smooth", cp.position(s), frame[:, 1], width / 2))
+
+
+MIXED = planar_path_from_pieces([60, 100, 80, 100], [0, 1 / 150, 1 / 150, 0], [0, 1 / 150, -0.01, -0.005])
+
+
+def test_strain_is_zero_on_developable_parts():
+    from shapes import prism_cone
+
+    for mesh, point, direction in [(prism_cylinder(80.0, 200, 400, 41), [80, 0.5, 60], [0, 1, 0.35]),
+                                   (prism_cone(120, 40, 240, 200, 41), [106.6, 1, 40], [0, 1, 0.4])]:
+        left, right = _strain(mesh, MIXED, point, direction, 20.0)
+        assert np.abs(left).max() < 1e-4 and np.abs(right).max() < 1e-4
+
+
+def test_strain_on_a_sphere_is_that_of_geodesic_parallels():
+    import trimesh
+
+    from tapeplan.mesh import prepare_mesh
+
+    R, w = 100.0, 20.0
+    m = trimesh.creation.icosphere(subdivisions=6, radius=R)
+    left, right = _strain(prepare_mesh(m.vertices, m.faces), planar_path_from_pieces([200.0], [0.0], [0.0]),
+                          [31, 62, 71], [1, 0.2, -0.3], w)
+    exact = math.cos(w / (2 * R)) - 1.0  # edges are geodesic parallels of the great circle
+    for eps in (left, right):
+        assert abs(np.mean(eps) - exact) < 0.05 * abs(exact)
+        assert np.abs(eps - exact).max() < 0.05 * abs(exact)
