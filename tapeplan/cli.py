@@ -67,19 +67,25 @@ def map_cmd(
     units: Units = typer.Option("mm", "--units", help="Length unit of the mesh file's coordinates."),
     flip_normals: bool = typer.Option(False, "--flip-normals", help="Put the tape on the other side of the faces."),
     step_tolerance: float = typer.Option(0.01, "--step-tolerance", help="Tessellation tolerance for STEP files, mm."),
+    cell: Optional[Path] = typer.Option(None, "--cell", help="Work cell file (YAML, mm): the draping roll; "
+                                        "default: the cell shipped with tapeplan."),
+    max_phi: float = typer.Option(60.0, "--max-phi", help="Split a part before the path turns more than this "
+                                  "from the part's start direction (Remark 5), degrees."),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
 ):
-    """Map a tape's planar path onto the part: writes NAME.path.csv and NAME.path.json."""
+    """Map a tape onto the part: NAME.path.csv, NAME.frames.csv (controller path) and NAME.path.json."""
     from .run import run_map
 
-    s = run_map(tape, object, surface.value, step, out, units.value, flip_normals, step_tolerance)
+    s = run_map(tape, object, surface.value, step, out, units.value, flip_normals, step_tolerance,
+                cell_file=cell, max_phi_deg=max_phi)
     _print(s, as_json, _repair_lines(s["repairs"]) + [
         f"mapped {s['tape']}: {s['length_mm']:.3f} mm on the {s['surface']} surface, "
         f"{s['faces_crossed']} triangle transitions",
         f"start {_fmt3(s['start_mm'])} mm, end {_fmt3(s['end_mm'])} mm",
         f"controller path: position error {s['quality']['max_position_error_mm']:.2e} mm, orientation "
         f"{s['quality']['max_orientation_error_mrad']:.3f} mrad; max edge strain "
-        f"{100 * s['strain']['max_abs_strain']:.3f} % (limit {100 * s['strain']['limit']:.2f} %)",
+        f"{100 * s['strain']['max_abs_strain']:.3f} % (limit {100 * s['strain']['limit']:.2f} %); "
+        f"{s['parts']} part{'s' if s['parts'] > 1 else ''}",
     ] + [f"warning: edge strain {100 * w['max_abs_strain']:.2f} % ({w['kind']}) from p = {w['from_mm']:.0f} "
          f"to {w['to_mm']:.0f} mm" for w in s["strain"]["warnings"]] + [
         f"wrote {Path(s['out_dir']) / s['files']['path_csv']} and {Path(s['out_dir']) / s['files']['manifest']}",

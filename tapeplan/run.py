@@ -39,16 +39,11 @@ def path_csv_columns(mp: MappedPath) -> list:
             ("geodesic", mp.geodesic, f9), ("face", mp.faces, "%d")]
 
 
-def controller_stage(mesh: SurfaceMesh, tape: Tape, start, mp: MappedPath):
-    """Controller path of a mapped tape (Sec. V-B): spline, frames every 1 mm, quality.
+def frames_table(mesh: SurfaceMesh, surface: str, tape: Tape, cpath) -> tuple[list, dict, dict]:
+    """frames.csv columns (1 mm rows), path quantities and the strain summary of a controller path."""
+    from .controller_path import parallel_contact_frame, path_quantities
+    from .strain import edge_points, edge_strain, strain_summary
 
-    The quality is measured against the same tape mapped with four times finer samples,
-    i.e. between the samples the spline interpolates.
-    """
-    from .controller_path import (controller_path, interpolation_quality, parallel_contact_frame,
-                                  path_quantities, spline_document)
-
-    cpath = controller_path(mp.p, mp.points, mp.normals)
     s = np.append(np.arange(0.0, cpath.length_mm, 1.0), cpath.length_mm)
     frame = parallel_contact_frame(cpath, s)
     q = path_quantities(cpath, s, frame)
@@ -59,17 +54,55 @@ def controller_stage(mesh: SurfaceMesh, tape: Tape, start, mp: MappedPath):
         cols += [(f"{e}{c}", frame[:, i, k], f12) for k, c in enumerate("xyz")]
     cols += [("kappa_g", q["kappa_g"], "%.12e"), ("phi", q["phi"], f12), ("lateral", q["lateral"], f9),
              ("geodesic", q["geodesic"], f9)]
-    from .strain import edge_points, edge_strain, strain_summary
-
-    left, right = edge_points(mesh, mp.surface, x, frame[:, 1], 0.5 * tape.width_mm)
+    left, right = edge_points(mesh, surface, x, frame[:, 1], 0.5 * tape.width_mm)
     eps_left, eps_right = edge_strain(s, left, right)
     cols += [("strain_left", eps_left, "%.9e"), ("strain_right", eps_right, "%.9e")]
-    strain = strain_summary(eps_left, eps_right, s, tape.strain_limit)
+    q["s"] = s
+    return cols, q, strain_summary(eps_left, eps_right, s, tape.strain_limit)
+
+
+def controller_stage(mesh: SurfaceMesh, tape: Tape, start, mp: MappedPath, cell, max_phi_rad: float):
+    """Controller path of a mapped tape (Sec. V-B), its frames, strain and parts.
+
+    The quality is measured against the same tape mapped with four times finer samples,
+    i.e. between the samples the spline interpolates.  Where the roll cannot apply the
+    tape in one go (Remarks 1, 5) it is split; each part is a controller path of its
+    own, re-fitted to the whole path's spline sampled every millimetre.
+    """
+    from .controller_path import controller_path, interpolation_quality, spline_document
+    from .splitting import split_path
+
+    cpath = controller_path(mp.p, mp.points, mp.normals)
+    cols, q, strain = frames_table(mesh, mp.surface, tape, cpath)
     fine = map_path(mesh, tape.path, start, step_mm=mp.step_mm / 4, surface=mp.surface)
     quality = interpolation_quality(cpath, fine.p, fine.points, fine.normals)
-    return cpath, cols, {"controller_path": spline_document(cpath), "quality": quality, "strain": strain,
-                         "lateral_range_mm": [float(q["lateral"].min()), float(q["lateral"].max())],
-                         "max_abs_phi_rad": float(np.abs(q["phi"]).max())}
+    usable = cell.roll.length_mm - tape.width_mm
+    if usable <= 0:
+        raise GeometryError(f"the tape ({tape.width_mm:g} mm) is wider than the roll ({cell.roll.length_mm:g} mm)")
+    parts = split_path(q["s"], q["phi"], usable, max_phi_rad)
+    part_tables = []
+    if len(parts) > 1:
+        for part in parts:
+            a, b = part["from_mm"], part["to_mm"]
+            # Resampled at ≤ 1 mm (the whole path's spline is the better source than the
+            # coarse mapped samples) and at least 2·degree samples for a short part.
+            ps = np.linspace(a, b, max(int(np.ceil((b - a) / min(mp.step_mm, 1.0))) + 1, 11))
+            sub = controller_path(ps - a, cpath.position(ps), cpath.normal.normal(ps))
+            pcols, pq, pstrain = frames_table(mesh, mp.surface, tape, sub)
+            part.update({"length_mm": sub.length_mm,
+                         "lateral_range_mm": [float(pq["lateral"].min()), float(pq["lateral"].max())],
+                         "max_abs_phi_rad": float(np.abs(pq["phi"]).max()), "strain": pstrain,
+                         "controller_path": spline_document(sub)})
+            part_tables.append(pcols)
+    for part in parts:
+        part.pop("rows")
+    extra = {"controller_path": spline_document(cpath), "quality": quality, "strain": strain,
+             "lateral_range_mm": [float(q["lateral"].min()), float(q["lateral"].max())],
+             "max_abs_phi_rad": float(np.abs(q["phi"]).max()),
+             "splitting": {"roll": {"length_mm": cell.roll.length_mm, "radius_mm": cell.roll.radius_mm},
+                           "cell": cell.source, "usable_lateral_mm": usable,
+                           "max_phi_rad": max_phi_rad, "parts": parts}}
+    return cpath, cols, part_tables, extra
 
 
 def map_manifest(tape: Tape, mesh: SurfaceMesh, mp: MappedPath, timings: dict, files: dict) -> dict:
@@ -105,6 +138,8 @@ def summary_of(manifest: dict, keys=("tape", "surface", "length_mm", "faces_cros
         v = manifest[k]
         out[k] = v["name"] if k == "tape" else v
     out["start_mm"] = manifest["start"]["point_mm"]
+    if "splitting" in manifest:
+        out["parts"] = len(manifest["splitting"]["parts"])
     for key in ("quality", "strain"):
         if key in manifest:
             out[key] = manifest[key]
@@ -115,10 +150,16 @@ def summary_of(manifest: dict, keys=("tape", "surface", "length_mm", "faces_cros
 
 def run_map(tape_file: Path, object_file: Path | None = None, surface: str = DEFAULT_SURFACE,
             step_mm: float = 4.0, out_dir: Path | None = None, units: str = "mm",
-            flip_normals: bool = False, step_tolerance_mm: float = 0.01) -> dict:
+            flip_normals: bool = False, step_tolerance_mm: float = 0.01, cell_file: Path | None = None,
+            max_phi_deg: float = 60.0) -> dict:
     """``tapeplan map``: tape + mesh → NAME.path.csv and NAME.path.json in out_dir."""
     t0 = time.perf_counter()
+    from .cell import load_cell
+
     tape = load_tape(Path(tape_file))
+    cell = load_cell(cell_file)
+    if not (0 < max_phi_deg < 90):
+        raise InputError(f"--max-phi must be between 0 and 90 degrees (got {max_phi_deg})")
     mesh_file = Path(object_file) if object_file is not None else tape.placement.object_path
     if mesh_file is None:
         raise InputError(f"{tape_file}: placement.object is missing and no --object was given")
@@ -134,7 +175,8 @@ def run_map(tape_file: Path, object_file: Path | None = None, surface: str = DEF
     t3 = time.perf_counter()
     mp = map_path(mesh, tape.path, start, step_mm=step_mm, surface=surface)
     t4 = time.perf_counter()
-    cpath, frames_cols, extra = controller_stage(mesh, tape, start, mp)
+    cpath, frames_cols, part_tables, extra = controller_stage(mesh, tape, start, mp, cell,
+                                                               np.radians(max_phi_deg))
     t5 = time.perf_counter()
     out_dir = Path(out_dir) if out_dir is not None else Path(".")
     files = {"path_csv": f"{tape.name}.path.csv", "frames_csv": f"{tape.name}.frames.csv",
@@ -144,6 +186,9 @@ def run_map(tape_file: Path, object_file: Path | None = None, surface: str = DEF
     with AtomicOutputs(out_dir) as out:
         write_csv(out.path(files["path_csv"]), path_csv_columns(mp), PATH_CSV_COMMENT)
         write_csv(out.path(files["frames_csv"]), frames_cols, FRAMES_CSV_COMMENT)
+        for k, (part, cols) in enumerate(zip(extra["splitting"]["parts"], part_tables), start=1):
+            part["frames_csv"] = f"{tape.name}.part{k}.frames.csv"
+            write_csv(out.path(part["frames_csv"]), cols, FRAMES_CSV_COMMENT)
         timings["write_s"] = time.perf_counter() - t5
         manifest = map_manifest(tape, mesh, mp, {k: round(v, 6) for k, v in timings.items()}, files)
         manifest.update(extra)
