@@ -88,7 +88,9 @@ def map_cmd(
         f"{s['parts']} part{'s' if s['parts'] > 1 else ''}",
     ] + [f"warning: edge strain {100 * w['max_abs_strain']:.2f} % ({w['kind']}) from p = {w['from_mm']:.0f} "
          f"to {w['to_mm']:.0f} mm" for w in s["strain"]["warnings"]] + [
-        f"wrote {Path(s['out_dir']) / s['files']['path_csv']} and {Path(s['out_dir']) / s['files']['manifest']}",
+        f"warning: the roll's core hits the part (valley deeper than the roll reaches, Remark 2) from "
+        f"p = {r['from_mm']:.0f} to {r['to_mm']:.0f} mm" for r in s["roll_reach"]["unreachable"]] + [
+        "wrote " + ", ".join(str(Path(s["out_dir"]) / f) for f in s["written"]),
     ])
 
 

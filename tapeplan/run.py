@@ -57,7 +57,7 @@ def frames_table(mesh: SurfaceMesh, surface: str, tape: Tape, cpath) -> tuple[li
     left, right = edge_points(mesh, surface, x, frame[:, 1], 0.5 * tape.width_mm)
     eps_left, eps_right = edge_strain(s, left, right)
     cols += [("strain_left", eps_left, "%.9e"), ("strain_right", eps_right, "%.9e")]
-    q["s"] = s
+    q["s"], q["points"], q["frame"] = s, x, frame
     return cols, q, strain_summary(eps_left, eps_right, s, tape.strain_limit)
 
 
@@ -76,6 +76,12 @@ def controller_stage(mesh: SurfaceMesh, tape: Tape, start, mp: MappedPath, cell,
     cols, q, strain = frames_table(mesh, mp.surface, tape, cpath)
     fine = map_path(mesh, tape.path, start, step_mm=mp.step_mm / 4, surface=mp.surface)
     quality = interpolation_quality(cpath, fine.p, fine.points, fine.normals)
+    from .roll_reach import core_collisions, reach_summary
+
+    roll = cell.roll
+    hits = core_collisions(mesh, roll.radius_mm, roll.length_mm, roll.layer_thickness_mm, q["points"],
+                           q["frame"][:, 1], q["frame"][:, 2])
+    reach = reach_summary(q["s"], hits, roll)
     usable = cell.roll.length_mm - tape.width_mm
     if usable <= 0:
         raise GeometryError(f"the tape ({tape.width_mm:g} mm) is wider than the roll ({cell.roll.length_mm:g} mm)")
@@ -97,6 +103,7 @@ def controller_stage(mesh: SurfaceMesh, tape: Tape, start, mp: MappedPath, cell,
     for part in parts:
         part.pop("rows")
     extra = {"controller_path": spline_document(cpath), "quality": quality, "strain": strain,
+             "roll_reach": reach,
              "lateral_range_mm": [float(q["lateral"].min()), float(q["lateral"].max())],
              "max_abs_phi_rad": float(np.abs(q["phi"]).max()),
              "splitting": {"roll": {"length_mm": cell.roll.length_mm, "radius_mm": cell.roll.radius_mm},
@@ -140,7 +147,7 @@ def summary_of(manifest: dict, keys=("tape", "surface", "length_mm", "faces_cros
     out["start_mm"] = manifest["start"]["point_mm"]
     if "splitting" in manifest:
         out["parts"] = len(manifest["splitting"]["parts"])
-    for key in ("quality", "strain"):
+    for key in ("quality", "strain", "roll_reach"):
         if key in manifest:
             out[key] = manifest[key]
     out["end_mm"] = manifest["end"]["point_mm"]
@@ -195,6 +202,7 @@ def run_map(tape_file: Path, object_file: Path | None = None, surface: str = DEF
         write_json(out.path(files["manifest"]), manifest)
     summary = summary_of(manifest)
     summary["out_dir"] = out_dir.as_posix()
+    summary["written"] = [f.name for f in out.finals]
     return summary
 
 

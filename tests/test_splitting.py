@@ -67,3 +67,20 @@ def test_a_tape_that_fits_is_one_part(plate, capsys):
     summary, manifest = _map(capsys, plate, [{"line": 200}])
     assert summary["parts"] == 1 and len(manifest["splitting"]["parts"]) == 1
     assert "frames_csv" not in manifest["splitting"]["parts"][0]
+
+
+@pytest.mark.parametrize("tube_radius,expect_unreachable", [(200.0, False), (40.0, True)])
+def test_roll_reach_inside_a_tube(tmp_path, capsys, tube_radius, expect_unreachable):
+    """Inside a tube the roll (R 25, 60 long, 5 mm layer) fits a wide one but not a narrow one."""
+    from shapes import _rings
+
+    verts, faces = _rings(np.full(21, tube_radius), np.linspace(0, 300, 21), 200)
+    trimesh.Trimesh(verts, faces[:, ::-1], process=False).export(tmp_path / "plate.stl")  # inward normals
+    doc = {"name": "t", "width": 20, "path": {"segments": [{"line": 150}]},
+           "placement": {"object": "plate.stl", "start": [tube_radius, 0.0, 60.0], "direction": [0, 0, 1]}}
+    (tmp_path / "t.yaml").write_text(yaml.safe_dump(doc))
+    assert main(["map", str(tmp_path / "t.yaml"), "--out", str(tmp_path / "out"), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["roll_reach"]["ok"] is (not expect_unreachable)
+    if expect_unreachable:
+        assert summary["roll_reach"]["unreachable"][0]["from_mm"] == 0.0
