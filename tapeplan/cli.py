@@ -71,13 +71,15 @@ def map_cmd(
                                         "default: the cell shipped with tapeplan."),
     max_phi: float = typer.Option(60.0, "--max-phi", help="Split a part before the path turns more than this "
                                   "from the part's start direction (Remark 5), degrees."),
+    plot: bool = typer.Option(False, "--plot", help="Also write NAME.png: the tape on the part, coloured by "
+                              "edge strain, and kappa_g, phi, lateral position and strain over p."),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
 ):
     """Map a tape onto the part: NAME.path.csv, NAME.frames.csv (controller path) and NAME.path.json."""
     from .run import run_map
 
     s = run_map(tape, object, surface.value, step, out, units.value, flip_normals, step_tolerance,
-                cell_file=cell, max_phi_deg=max_phi)
+                cell_file=cell, max_phi_deg=max_phi, plot=plot)
     _print(s, as_json, _repair_lines(s["repairs"]) + [
         f"mapped {s['tape']}: {s['length_mm']:.3f} mm on the {s['surface']} surface, "
         f"{s['faces_crossed']} triangle transitions",

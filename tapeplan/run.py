@@ -58,6 +58,7 @@ def frames_table(mesh: SurfaceMesh, surface: str, tape: Tape, cpath) -> tuple[li
     eps_left, eps_right = edge_strain(s, left, right)
     cols += [("strain_left", eps_left, "%.9e"), ("strain_right", eps_right, "%.9e")]
     q["s"], q["points"], q["frame"] = s, x, frame
+    q["edges"] = (left, right, eps_left, eps_right)
     return cols, q, strain_summary(eps_left, eps_right, s, tape.strain_limit)
 
 
@@ -109,6 +110,7 @@ def controller_stage(mesh: SurfaceMesh, tape: Tape, start, mp: MappedPath, cell,
              "splitting": {"roll": {"length_mm": cell.roll.length_mm, "radius_mm": cell.roll.radius_mm},
                            "cell": cell.source, "usable_lateral_mm": usable,
                            "max_phi_rad": max_phi_rad, "parts": parts}}
+    extra["_plot"] = q
     return cpath, cols, part_tables, extra
 
 
@@ -158,7 +160,7 @@ def summary_of(manifest: dict, keys=("tape", "surface", "length_mm", "faces_cros
 def run_map(tape_file: Path, object_file: Path | None = None, surface: str = DEFAULT_SURFACE,
             step_mm: float = 4.0, out_dir: Path | None = None, units: str = "mm",
             flip_normals: bool = False, step_tolerance_mm: float = 0.01, cell_file: Path | None = None,
-            max_phi_deg: float = 60.0) -> dict:
+            max_phi_deg: float = 60.0, plot: bool = False) -> dict:
     """``tapeplan map``: tape + mesh → NAME.path.csv and NAME.path.json in out_dir."""
     t0 = time.perf_counter()
     from .cell import load_cell
@@ -196,6 +198,13 @@ def run_map(tape_file: Path, object_file: Path | None = None, surface: str = DEF
         for k, (part, cols) in enumerate(zip(extra["splitting"]["parts"], part_tables), start=1):
             part["frames_csv"] = f"{tape.name}.part{k}.frames.csv"
             write_csv(out.path(part["frames_csv"]), cols, FRAMES_CSV_COMMENT)
+        q = extra.pop("_plot")
+        if plot:
+            from .plot import plot_tape
+
+            files["plot_png"] = f"{tape.name}.png"
+            plot_tape(out.path(files["plot_png"]), mesh, tape.name, tape.width_mm, q, *q["edges"],
+                      [p["from_mm"] for p in extra["splitting"]["parts"][1:]], tape.strain_limit)
         timings["write_s"] = time.perf_counter() - t5
         manifest = map_manifest(tape, mesh, mp, {k: round(v, 6) for k, v in timings.items()}, files)
         manifest.update(extra)

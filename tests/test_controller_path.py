@@ -136,3 +136,12 @@ def test_strain_on_a_sphere_is_that_of_geodesic_parallels():
     for eps in (left, right):
         assert abs(np.mean(eps) - exact) < 0.05 * abs(exact)
         assert np.abs(eps - exact).max() < 0.05 * abs(exact)
+
+
+def test_plot_writes_a_png(tmp_path, capsys):
+    from tapeplan.cli import main
+
+    assert main(["map", str(ROOT / "tapes" / "sphere-arc.yaml"), "--out", str(tmp_path), "--plot"]) == 0
+    capsys.readouterr()
+    data = (tmp_path / "sphere-arc.png").read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000

@@ -1,0 +1,71 @@
+"""``map --plot``: a picture of the mapped tape and its controller-path quantities.
+
+Left, the part near the tape (faces within 1.5 tape widths of the centre line), the
+tape edges coloured by edge strain and the split points; right, κg, φ, the lateral
+position and the edge strains over p.  matplotlib with the Agg backend (no screen).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .mesh import SurfaceMesh
+
+
+def plot_tape(path_png: Path, mesh: SurfaceMesh, name: str, width_mm: float, q: dict, left: np.ndarray,
+              right: np.ndarray, eps_left: np.ndarray, eps_right: np.ndarray, split_mm: list[float],
+              strain_limit: float) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
+
+    s, x = q["s"], q["points"]
+    fig = plt.figure(figsize=(14, 7), dpi=110)
+    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    centres = mesh.vertices[mesh.faces].mean(axis=1)
+    from scipy.spatial import cKDTree
+
+    near = cKDTree(x).query(centres, distance_upper_bound=1.5 * width_mm)[0] < np.inf
+    tri = mesh.vertices[mesh.faces[near]]
+    shade = 0.35 + 0.5 * np.abs(mesh.face_normals[near] @ np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8]))
+    ax.add_collection3d(Poly3DCollection(tri, facecolors=np.column_stack((shade, shade, shade, np.ones_like(shade))),
+                                         edgecolor="none"))
+    norm = plt.Normalize(-max(strain_limit, np.nanmax(np.abs(eps_left)), np.nanmax(np.abs(eps_right))),
+                         max(strain_limit, np.nanmax(np.abs(eps_left)), np.nanmax(np.abs(eps_right))))
+    for edge, eps in ((left, eps_left), (right, eps_right)):
+        seg = np.stack((edge[:-1], edge[1:]), axis=1)
+        lc = Line3DCollection(seg, cmap="coolwarm", norm=norm, linewidths=2.5)
+        lc.set_array(0.5 * (eps[:-1] + eps[1:]))
+        ax.add_collection3d(lc)
+    ax.plot(*x.T, color="k", lw=0.8)
+    for p in split_mm:
+        k = int(np.argmin(np.abs(s - p)))
+        ax.scatter(*x[k], color="k", s=40, marker="o")
+    pts = np.vstack((tri.reshape(-1, 3), left, right))
+    mid, half = pts.mean(axis=0), np.ptp(pts, axis=0).max() / 2
+    ax.set(xlim=(mid[0] - half, mid[0] + half), ylim=(mid[1] - half, mid[1] + half),
+           zlim=(mid[2] - half, mid[2] + half), xlabel="x (mm)", ylabel="y (mm)", zlabel="z (mm)")
+    ax.set_title(f"{name}: tape edges coloured by strain, split points ●")
+    fig.colorbar(lc, ax=ax, shrink=0.6, label="edge strain (–)")
+    panels = [("κg (1/mm)", [q["kappa_g"]]), ("φ (rad)", [q["phi"]]), ("lateral π_l (mm)", [q["lateral"]]),
+              ("edge strain (%)", [100 * eps_left, 100 * eps_right])]
+    for i, (label, ys) in enumerate(panels):
+        a = fig.add_subplot(4, 2, 2 * i + 2)
+        for y, style in zip(ys, ("-", "--")):
+            a.plot(s, y, style, lw=1.2)
+        for p in split_mm:
+            a.axvline(p, color="k", lw=0.6, ls=":")
+        if i == 3:
+            a.axhline(100 * strain_limit, color="r", lw=0.6)
+            a.axhline(-100 * strain_limit, color="r", lw=0.6)
+            a.legend(["left (+e2)", "right (−e2)"], fontsize=7)
+        a.set_ylabel(label, fontsize=8)
+        a.tick_params(labelsize=7)
+    a.set_xlabel("p (mm)")
+    fig.tight_layout()
+    fig.savefig(path_png, format="png")
+    plt.close(fig)
