@@ -135,14 +135,17 @@ def demo_cmd(
     t = m["timings"]
     _print(s, as_json, [
         "tapeplan demo: bundled example",
-        f"  tape            {m['tape']}",
-        f"  length          {m['length_mm']:.3f} mm",
-        f"  surface model   {m['surface']}",
-        f"  transitions     {m['faces_crossed']}",
-        f"  start / end     {_fmt3(m['start_mm'])} / {_fmt3(m['end_mm'])} mm",
-        f"  time            load {t['load_s']:.3f} s, map {t['map_s']:.3f} s",
-        f"  wrote           {Path(m['out_dir']) / m['files']['path_csv']}, "
-        f"{Path(m['out_dir']) / m['files']['manifest']}",
+        f"  tape              {m['tape']}",
+        f"  length            {m['length_mm']:.3f} mm on the {m['surface']} surface model",
+        f"  start / end       {_fmt3(m['start_mm'])} / {_fmt3(m['end_mm'])} mm",
+        f"  controller path   position error {m['quality']['max_position_error_mm']:.2e} mm, "
+        f"orientation {m['quality']['max_orientation_error_mrad']:.3f} mrad",
+        f"  parts             {m['parts']} (roll length and turning points)",
+        f"  max edge strain   {100 * m['strain']['max_abs_strain']:.3f} % (limit {100 * m['strain']['limit']:.2f} %)",
+        f"  roll reach        {'ok' if m['roll_reach']['ok'] else 'valleys deeper than the roll'}",
+        f"  time              load {t['load_s']:.2f} s, map {t['map_s']:.2f} s, "
+        f"controller path {t['controller_path_s']:.2f} s",
+        "  wrote             " + ", ".join(str(Path(m["out_dir"]) / f) for f in m["written"]),
     ])
 
 

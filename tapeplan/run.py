@@ -269,8 +269,8 @@ def bundled_example() -> Path:
 
 
 def run_demo(out_dir: Path | None = None) -> dict:
-    """``tapeplan demo``: the pipeline on the bundled example (so far: map)."""
+    """``tapeplan demo``: the pipeline on the bundled example (so far: map, with its picture)."""
     out_dir = Path(out_dir) if out_dir is not None else Path("tapeplan-demo")
-    summary = run_map(bundled_example(), out_dir=out_dir)
+    summary = run_map(bundled_example(), out_dir=out_dir, plot=True)
     return {"format_version": FORMAT_VERSION, "kind": "tapeplan.demo", "map": summary,
             "out_dir": out_dir.as_posix()}

@@ -145,3 +145,36 @@ def test_plot_writes_a_png(tmp_path, capsys):
     capsys.readouterr()
     data = (tmp_path / "sphere-arc.png").read_bytes()
     assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
+
+
+def test_normal_derivative_is_analytic_and_the_json_spline_evaluates_the_same(tmp_path, capsys):
+    import json
+
+    from scipy.interpolate import BSpline
+    from scipy.spatial.transform import Rotation
+
+    from tapeplan.cli import main
+
+    _, _, _, mp = _mapped("dome-mixed.yaml", 4.0)
+    cp = controller_path(mp.p, mp.points, mp.normals)
+    s = np.linspace(1.0, cp.length_mm - 1.0, 200)
+    h = 1e-4
+    fd = (cp.normal.normal(s + h) - cp.normal.normal(s - h)) / (2 * h)
+    assert np.abs(cp.normal.normal_derivative(s) - fd).max() < 1e-7
+    # A controller rebuilding both splines from the manifest gets the same path and normals.
+    assert main(["map", str(ROOT / "tapes" / "dome-mixed.yaml"), "--out", str(tmp_path)]) == 0
+    capsys.readouterr()
+    doc = json.loads((tmp_path / "demo.path.json").read_text())["controller_path"]
+    pos = BSpline(np.array(doc["position"]["knots"]), np.array(doc["position"]["coefficients"]),
+                  doc["position"]["degree"])
+    assert np.abs(pos(s) - cp.position(s)).max() < 1e-8
+    for nu in (1, 2, 3):  # π′, π″, π‴
+        assert np.abs(pos.derivative(nu)(s) - cp.position.derivative(nu)(s)).max() < 1e-6
+    nd = doc["normal"]
+    knots, k = np.array(nd["knots"]), nd["degree"]
+    basis = BSpline(knots, np.eye(len(knots) - k - 1), k)(s)
+    cumulative = np.cumsum(basis[:, ::-1], axis=1)[:, ::-1][:, 1:]
+    r = Rotation.from_quat(np.repeat([nd["q0_xyzw"]], len(s), axis=0))
+    for i, w in enumerate(np.array(nd["omega_rotvec"])):
+        r = r * Rotation.from_rotvec(cumulative[:, i:i + 1] * w)
+    assert np.abs(r.apply([0, 0, 1]) - cp.normal.normal(s)).max() < 1e-9
