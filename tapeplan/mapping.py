@@ -77,14 +77,15 @@ def _direction_angle_in_corner(mesh: SurfaceMesh, face: int, v: int, direction) 
     return min(alpha - corner, 2 * math.pi - alpha)
 
 
-def find_start(mesh: SurfaceMesh, point, direction, tolerance_mm: float, where: str = "placement") -> SurfaceStart:
+def find_start(mesh: SurfaceMesh, point, direction, tolerance_mm: float, where: str = "placement",
+               hint_face: int | None = None) -> SurfaceStart:
     """The surface start closest to ``point`` and the face the start direction points into.
 
     Raises GeometryError when the point is farther than ``tolerance_mm`` from the
     surface, InputError when the direction is normal to the surface there.
     """
     point = np.asarray(point, dtype=float)
-    face, q, dist = mesh.closest_point(point)
+    face, q, dist = mesh.closest_point(point, hint_face)
     if dist > tolerance_mm:
         raise GeometryError(f"{where}.start is {dist:.3f} mm from the surface (tolerance "
                             f"{tolerance_mm:g} mm); is it in the mesh's units and frame?", p=0.0)

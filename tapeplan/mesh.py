@@ -92,15 +92,21 @@ class SurfaceMesh:
     def vertex_faces(self, v: int) -> np.ndarray:
         return self.vertex_face_list[self.vertex_face_ptr[v]:self.vertex_face_ptr[v + 1]]
 
-    def closest_point(self, point) -> tuple[int, np.ndarray, float]:
+    def closest_point(self, point, hint_face: int | None = None) -> tuple[int, np.ndarray, float]:
         """Closest surface point to ``point`` (mm): (face, point, distance).
 
-        Exact: the nearest vertex bounds the distance, and every face whose bounding
-        box comes within that bound is tested.  Brute force over the arrays (a few ms
-        on a million faces) beats building a spatial index for the one query a map
-        needs.
+        Without a hint, exact by brute force: the nearest vertex bounds the distance,
+        and every face whose bounding box comes within that bound is tested (a few ms
+        on a million faces; cheaper than building an index for the one query a map
+        needs).  With ``hint_face`` (a face near the point, e.g. from the path), a
+        local search walks the face neighbourhood outward while faces come within the
+        best distance so far: the closest point of a connected patch around the hint.
         """
         point = np.asarray(point, dtype=float)
+        if hint_face is not None:
+            found = self._closest_near(point, int(hint_face))
+            if found is not None:
+                return found
         d2 = np.einsum("ij,ij->i", self.vertices - point, self.vertices - point)
         reach = math.sqrt(float(d2.min())) * (1 + 1e-12) + 1e-12
         lo, hi = self._face_boxes
@@ -109,6 +115,31 @@ class SurfaceMesh:
         dist = np.linalg.norm(cp - point, axis=1)
         k = int(np.argmin(dist))
         return int(cand[k]), cp[k], float(dist[k])
+
+    def _closest_near(self, point, hint: int, max_faces: int = 4096):
+        """Local closest-point search from a hint face (None if it grew too large)."""
+        seen = {hint}
+        frontier = [hint]
+        best = (None, None, np.inf)
+        while frontier:
+            faces = np.array(frontier)
+            cp = closest_points_on_triangles(self.vertices[self.faces[faces]], point)
+            dist = np.linalg.norm(cp - point, axis=1)
+            k = int(np.argmin(dist))
+            if dist[k] < best[2]:
+                best = (int(faces[k]), cp[k], float(dist[k]))
+            # Grow only from faces that come within the best distance (plus their size).
+            grow = faces[dist <= best[2] + 1e-9] if len(seen) > 1 else faces
+            nxt = []
+            for f in grow:
+                for g in self.neighbors[f]:
+                    if g >= 0 and g not in seen:
+                        seen.add(int(g))
+                        nxt.append(int(g))
+            if len(seen) > max_faces:
+                return None
+            frontier = nxt
+        return best
 
 
 def closest_points_on_triangles(tri: np.ndarray, p: np.ndarray) -> np.ndarray:

@@ -16,13 +16,21 @@ import numpy as np
 from .mesh import SurfaceMesh
 
 
-def part_bvh(mesh: SurfaceMesh):
-    """python-fcl collision object of the part mesh (mm)."""
+def part_bvh(mesh: SurfaceMesh, near: np.ndarray | None = None, reach_mm: float = np.inf):
+    """python-fcl collision object of the part (mm): the faces within ``reach_mm`` of the
+    points ``near`` (all faces if None) — building the BVH costs ~4 µs a face."""
     import fcl
+    from scipy.spatial import cKDTree
 
+    faces = mesh.faces
+    if near is not None and np.isfinite(reach_mm):
+        centres = mesh.vertices[faces].mean(axis=1)
+        d, _ = cKDTree(near).query(centres, distance_upper_bound=reach_mm)
+        faces = faces[np.isfinite(d)]
+    used, inverse = np.unique(faces, return_inverse=True)
     model = fcl.BVHModel()
-    model.beginModel(len(mesh.vertices), len(mesh.faces))
-    model.addSubModel(mesh.vertices, mesh.faces.astype(np.int32))
+    model.beginModel(len(used), len(faces))
+    model.addSubModel(mesh.vertices[used], inverse.reshape(-1, 3).astype(np.int32))
     model.endModel()
     return fcl.CollisionObject(model, fcl.Transform())
 
@@ -32,7 +40,10 @@ def core_collisions(mesh: SurfaceMesh, radius_mm: float, length_mm: float, layer
     """Per contact point: does the roll's rigid core hit the part? (bool array)."""
     import fcl
 
-    part = part_bvh(mesh)
+    # Faces the core can touch: within its farthest point from the contact point (plus a
+    # face's size, as faces are selected by their centres).
+    reach = float(np.hypot(0.5 * length_mm, 2.0 * radius_mm)) + mesh.max_edge_length + 1.0
+    part = part_bvh(mesh, points, reach)
     core = fcl.Cylinder(radius_mm - layer_mm, length_mm)  # fcl cylinders run along their z axis
     hits = np.zeros(len(points), dtype=bool)
     request = fcl.CollisionRequest()

@@ -39,8 +39,13 @@ def path_csv_columns(mp: MappedPath) -> list:
             ("geodesic", mp.geodesic, f9), ("face", mp.faces, "%d")]
 
 
-def frames_table(mesh: SurfaceMesh, surface: str, tape: Tape, cpath) -> tuple[list, dict, dict]:
-    """frames.csv columns (1 mm rows), path quantities and the strain summary of a controller path."""
+def frames_table(mesh: SurfaceMesh, surface: str, tape: Tape, cpath, mp: MappedPath) -> tuple[list, dict, dict]:
+    """frames.csv columns (1 mm rows), path quantities and the strain summary of a controller path.
+
+    The mapped path ``mp`` gives each row a nearby face, so surface look-ups stay local.
+    """
+    from scipy.spatial import cKDTree
+
     from .controller_path import parallel_contact_frame, path_quantities
     from .strain import edge_points, edge_strain, strain_summary
 
@@ -54,7 +59,8 @@ def frames_table(mesh: SurfaceMesh, surface: str, tape: Tape, cpath) -> tuple[li
         cols += [(f"{e}{c}", frame[:, i, k], f12) for k, c in enumerate("xyz")]
     cols += [("kappa_g", q["kappa_g"], "%.12e"), ("phi", q["phi"], f12), ("lateral", q["lateral"], f9),
              ("geodesic", q["geodesic"], f9)]
-    left, right = edge_points(mesh, surface, x, frame[:, 1], 0.5 * tape.width_mm)
+    hints = mp.faces[cKDTree(mp.points).query(x)[1]]
+    left, right = edge_points(mesh, surface, x, frame[:, 1], 0.5 * tape.width_mm, hints)
     eps_left, eps_right = edge_strain(s, left, right)
     cols += [("strain_left", eps_left, "%.9e"), ("strain_right", eps_right, "%.9e")]
     q["s"], q["points"], q["frame"] = s, x, frame
@@ -74,7 +80,7 @@ def controller_stage(mesh: SurfaceMesh, tape: Tape, start, mp: MappedPath, cell,
     from .splitting import split_path
 
     cpath = controller_path(mp.p, mp.points, mp.normals)
-    cols, q, strain = frames_table(mesh, mp.surface, tape, cpath)
+    cols, q, strain = frames_table(mesh, mp.surface, tape, cpath, mp)
     fine = map_path(mesh, tape.path, start, step_mm=mp.step_mm / 4, surface=mp.surface)
     quality = interpolation_quality(cpath, fine.p, fine.points, fine.normals)
     from .roll_reach import core_collisions, reach_summary
@@ -95,7 +101,7 @@ def controller_stage(mesh: SurfaceMesh, tape: Tape, start, mp: MappedPath, cell,
             # coarse mapped samples) and at least 2·degree samples for a short part.
             ps = np.linspace(a, b, max(int(np.ceil((b - a) / min(mp.step_mm, 1.0))) + 1, 11))
             sub = controller_path(ps - a, cpath.position(ps), cpath.normal.normal(ps))
-            pcols, pq, pstrain = frames_table(mesh, mp.surface, tape, sub)
+            pcols, pq, pstrain = frames_table(mesh, mp.surface, tape, sub, mp)
             part.update({"length_mm": sub.length_mm,
                          "lateral_range_mm": [float(pq["lateral"].min()), float(pq["lateral"].max())],
                          "max_abs_phi_rad": float(np.abs(pq["phi"]).max()), "strain": pstrain,

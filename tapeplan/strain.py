@@ -24,14 +24,18 @@ from .trace_types import OK
 
 
 def edge_points(mesh: SurfaceMesh, surface: str, points: np.ndarray, e2: np.ndarray,
-                half_width_mm: float) -> tuple[np.ndarray, np.ndarray]:
-    """Left (+e2) and right (−e2) tape edge points (n, 3) for centre points and roll axes."""
+                half_width_mm: float, hint_faces=None) -> tuple[np.ndarray, np.ndarray]:
+    """Left (+e2) and right (−e2) tape edge points (n, 3) for centre points and roll axes.
+
+    ``hint_faces`` (n,), faces near each centre point, make the start search local.
+    """
     line = planar_path_from_pieces([half_width_mm], [0.0], [0.0])
     out = []
     for sign in (1.0, -1.0):
         edge = np.empty_like(points)
         for k, (x, d) in enumerate(zip(points, e2)):
-            start = find_start(mesh, x, sign * d, 1.0, where="tape edge")
+            hint = None if hint_faces is None else int(hint_faces[k])
+            start = find_start(mesh, x, sign * d, 1.0, where="tape edge", hint_face=hint)
             res = trace(mesh, line, start, np.array([half_width_mm]), surface)
             edge[k] = res.points[-1] if res.status == OK else np.nan
         out.append(edge)
