@@ -116,8 +116,7 @@ def controller_stage(mesh: SurfaceMesh, tape: Tape, start, mp: MappedPath, cell,
              "splitting": {"roll": {"length_mm": cell.roll.length_mm, "radius_mm": cell.roll.radius_mm},
                            "cell": cell.source, "usable_lateral_mm": usable,
                            "max_phi_rad": max_phi_rad, "parts": parts}}
-    extra["_plot"] = q
-    return cpath, cols, part_tables, extra
+    return cpath, cols, part_tables, extra, q
 
 
 def map_manifest(tape: Tape, mesh: SurfaceMesh, mp: MappedPath, timings: dict, files: dict) -> dict:
@@ -190,8 +189,8 @@ def run_map(tape_file: Path, object_file: Path | None = None, surface: str = DEF
     t3 = time.perf_counter()
     mp = map_path(mesh, tape.path, start, step_mm=step_mm, surface=surface)
     t4 = time.perf_counter()
-    cpath, frames_cols, part_tables, extra = controller_stage(mesh, tape, start, mp, cell,
-                                                               np.radians(max_phi_deg))
+    cpath, frames_cols, part_tables, extra, q = controller_stage(mesh, tape, start, mp, cell,
+                                                                  np.radians(max_phi_deg))
     t5 = time.perf_counter()
     out_dir = Path(out_dir) if out_dir is not None else Path(".")
     files = {"path_csv": f"{tape.name}.path.csv", "frames_csv": f"{tape.name}.frames.csv",
@@ -204,7 +203,6 @@ def run_map(tape_file: Path, object_file: Path | None = None, surface: str = DEF
         for k, (part, cols) in enumerate(zip(extra["splitting"]["parts"], part_tables), start=1):
             part["frames_csv"] = f"{tape.name}.part{k}.frames.csv"
             write_csv(out.path(part["frames_csv"]), cols, FRAMES_CSV_COMMENT)
-        q = extra.pop("_plot")
         if plot:
             from .plot import plot_tape
 
