@@ -1,0 +1,30 @@
+"""Issue 4 (first part): the iiwa 14 R820 model against its DH chain and the datasheet."""
+
+import math
+
+import numpy as np
+
+from tapeplan.robot import dh_flange_pose, flange_pose, load_robot
+
+
+def test_forward_kinematics_matches_the_dh_chain():
+    robot = load_robot()
+    rng = np.random.default_rng(4)
+    offsets = []
+    for q in rng.uniform(robot.q_lower, robot.q_upper, size=(50, 7)):
+        T, D = flange_pose(robot, q), dh_flange_pose(q)
+        assert np.linalg.norm(T[:3, 3] - D[:3, 3]) < 1e-12
+        offsets.append(D[:3, :3].T @ T[:3, :3])
+    # The flange axes differ from the DH frame by one constant rotation.
+    assert np.abs(np.array(offsets) - offsets[0]).max() < 1e-12
+
+
+def test_datasheet_numbers():
+    robot = load_robot()
+    T = flange_pose(robot, np.zeros(7))
+    assert np.allclose(T[:3, 3], [0, 0, 1.306], atol=1e-12)  # KUKA: 360 + 420 + 400 + 126 mm
+    assert np.allclose(np.degrees(robot.q_upper), [170, 120, 170, 120, 170, 120, 175])
+    assert np.allclose(np.degrees(robot.velocity_limit), [85, 85, 100, 75, 130, 135, 135])
+    assert np.allclose(robot.torque_limit, [320, 320, 176, 176, 110, 40, 40])
+    masses = [inertia.mass for inertia in robot.model.inertias][1:]
+    assert math.isclose(sum(masses), 5.76 + 6.35 + 3.5 * 3 + 1.8 + 1.2)
