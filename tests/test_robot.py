@@ -28,3 +28,18 @@ def test_datasheet_numbers():
     assert np.allclose(robot.torque_limit, [320, 320, 176, 176, 110, 40, 40])
     masses = [inertia.mass for inertia in robot.model.inertias][1:]
     assert math.isclose(sum(masses), 5.76 + 6.35 + 3.5 * 3 + 1.8 + 1.2)
+
+
+def test_numeric_ik_round_trip():
+    from tapeplan.ik import solve_ik
+
+    robot = load_robot()
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        q_true = rng.uniform(0.6 * robot.q_lower, 0.6 * robot.q_upper)  # a local solver: start nearby
+        target = flange_pose(robot, q_true)
+        res = solve_ik(robot, target, q_true + rng.normal(scale=0.15, size=7))
+        assert res.converged, res
+        assert np.linalg.norm(flange_pose(robot, res.q)[:3, 3] - target[:3, 3]) < 1e-9
+        assert np.abs(flange_pose(robot, res.q)[:3, :3] - target[:3, :3]).max() < 1e-9
+        assert np.all(res.q >= robot.q_lower) and np.all(res.q <= robot.q_upper)
