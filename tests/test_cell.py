@@ -1,0 +1,43 @@
+"""The cell file: the shipped default loads in SI; bad fields are named."""
+
+import math
+
+import numpy as np
+import pytest
+import yaml
+
+from tapeplan.cell import DEFAULT_CELL, load_cell
+from tapeplan.errors import InputError
+
+
+def test_default_cell_in_si():
+    cell = load_cell()
+    assert cell.roll.radius_mm == 25 and cell.roll.length_mm == 60
+    assert np.allclose(cell.tool_pose[:3, 3], [0.65, 0.0, 0.55])
+    assert cell.joint_limit_margin_rad == pytest.approx(math.radians(5))
+    assert {b.name for b in cell.obstacles} == {"table", "wall", "roll stand"}
+    assert cell.sensor.height_m == pytest.approx(0.01225)
+
+
+@pytest.mark.parametrize("edit,fragment", [
+    (lambda d: d["roll"].update(radius=-1), "roll.radius must be positive"),
+    (lambda d: d["tool"].update(xyz=[1, 2]), "tool.xyz must be a list of 3 numbers"),
+    (lambda d: d["obstacles"][0].update(size=[1, 0, 1]), "obstacles[0].size must be positive"),
+    (lambda d: d.update(gripper={}), "gripper is not a known field"),
+    (lambda d: d["roll"].update(layer_thickness=30), "roll.layer_thickness must be smaller"),
+])
+def test_bad_cell_fields_are_named(tmp_path, edit, fragment):
+    doc = yaml.safe_load(DEFAULT_CELL.read_text())
+    edit(doc)
+    path = tmp_path / "cell.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    with pytest.raises(InputError, match=fragment.replace("[", r"\[").replace("]", r"\]")):
+        load_cell(path)
+
+
+def test_rpy_is_degrees_in_urdf_order():
+    from tapeplan.cell import pose_from_mm_deg
+
+    T = pose_from_mm_deg([10, 20, 30], [90, 0, 0])
+    assert np.allclose(T[:3, 3], [0.01, 0.02, 0.03])
+    assert np.allclose(T[:3, :3] @ [0, 1, 0], [0, 0, 1])  # rotating y about x by 90° gives z
