@@ -72,7 +72,7 @@ def bench_against_potpourri3d():
         end = trace_flat(mesh, line, start, np.array([0.0, 250.0])).points[-1]
         rows.append((ref, ours, mapped, float(np.linalg.norm(end - end_ref)), smooth))
     ref, ours, mapped, dev, smooth = (np.median([r[k] for r in rows]) for k in range(5))
-    print(f"81,920-face icosphere, 250 mm geodesic, median of 5 starts x 30 runs:")
+    print("81,920-face icosphere, 250 mm geodesic, median of 5 starts x 30 runs:")
     print(f"  potpourri3d trace   {ref * 1e3:8.3f} ms")
     print(f"  tapeplan trace_flat {ours * 1e3:8.3f} ms   ratio {ours / ref:6.1f}x")
     print(f"  tapeplan map_path   {mapped * 1e3:8.3f} ms   ratio {mapped / ref:6.1f}x  (trace + 4 mm samples)")

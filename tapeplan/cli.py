@@ -102,7 +102,7 @@ def unroll_cmd(
     object: Path = typer.Option(..., "--object", help="Mesh of the part the path lies on."),
     output: Path = typer.Option(..., "-o", "--output", help="Tape file to write (YAML with path.points, mm)."),
     dxf: Optional[Path] = typer.Option(None, "--dxf", help="Also write the cut outline as DXF (mm); needs --width."),
-    width: Optional[float] = typer.Option(None, "--width", help="Tape width for the outline, mm."),
+    width: Optional[float] = typer.Option(None, "--width", help="Tape width, mm: written to the tape file (20 if not given) and needed for the DXF outline."),
     name: Optional[str] = typer.Option(None, "--name", help="Tape name (default: the output file stem)."),
     surface: Surface = typer.Option("smooth", "--surface", help="Surface model the path lies on: "
                                     "'smooth' uses Remark 3 with the smooth model's normals (inverse of "

@@ -68,7 +68,6 @@ def _direction_angle_in_corner(mesh: SurfaceMesh, face: int, v: int, direction) 
     iv = int(np.flatnonzero(mesh.faces[face] == v)[0])
     P = mesh.vertices[mesh.faces[face]]
     a = P[(iv + 1) % 3] - P[iv]
-    b = P[(iv + 2) % 3] - P[iv]
     ang = lambda u: math.atan2(np.cross(a, u) @ n, a @ u) % (2 * math.pi)
     alpha = ang(d)
     corner = mesh.corner_angles[face, iv]

@@ -205,7 +205,7 @@ def prepare_mesh(vertices, faces, *, repairs: dict | None = None, source=None, s
     """
     vertices = np.ascontiguousarray(vertices, dtype=np.float64)
     faces = np.ascontiguousarray(faces, dtype=np.int64)
-    n_v, n_f = len(vertices), len(faces)
+    n_v = len(vertices)
     P0, P1, P2 = (vertices[faces[:, k]] for k in range(3))
     e01, e12, e20 = P1 - P0, P2 - P1, P0 - P2
     cross = cross3(e01, -e20)

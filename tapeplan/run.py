@@ -25,6 +25,10 @@ PATH_CSV_COMMENT = (f"tapeplan path.csv format_version={FORMAT_VERSION}; units: 
                     "geodesic in mm; kappa_g in 1/mm; n (surface normal), t (tangent) unit; face index")
 
 
+#: Width written to an unrolled tape file when --width is not given (the file needs one), mm.
+DEFAULT_UNROLL_WIDTH_MM = 20.0
+
+
 def _rel(path: Path | None) -> str | None:
     return None if path is None else Path(path).as_posix()
 
@@ -248,7 +252,7 @@ def run_unroll(path_csv: Path, object_file: Path, out_yaml: Path, dxf: Path | No
     p = np.linspace(0.0, L, max(2, int(np.ceil(L / spacing_mm)) + 1))
     centre = planar.position(p)
     name = name or Path(out_yaml).name.split(".")[0]
-    doc = tape_document(name, width_mm if width_mm is not None else 20.0, centre)
+    doc = tape_document(name, width_mm if width_mm is not None else DEFAULT_UNROLL_WIDTH_MM, centre)
     doc["unrolled"] = {"from": path_csv.as_posix(), "object": Path(object_file).as_posix(),
                        "object_sha256": mesh.sha256, "surface": surface, "format_version": FORMAT_VERSION}
     out_yaml = Path(out_yaml)

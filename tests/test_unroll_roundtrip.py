@@ -1,7 +1,5 @@
 """Acceptance 4: map → unroll reproduces the planar path (Remark 3 / development)."""
 
-import math
-
 import numpy as np
 import pytest
 import yaml
