@@ -27,6 +27,8 @@ class Roll:
     length_mm: float
     layer_thickness_mm: float
     layer_stiffness_n_per_mm2: float
+    layer_damping_ns_per_mm2: float = 0.0
+    rolling_resistance: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -38,6 +40,27 @@ class Sensor:
     mass_kg: float
     adapter_thickness_m: float
     adapter_mass_kg: float
+
+
+@dataclass(frozen=True)
+class Process:
+    """The application's phases (paper Sec. VI): mm, mm/s, s."""
+
+    speed_mm_s: float
+    approach_distance_mm: float
+    contact_distance_mm: float
+    approach_time_s: float
+    ramp_time_s: float
+    sample_time_s: float
+
+
+@dataclass(frozen=True)
+class Impedance:
+    """Diagonal M^d, D^d, K^d of eq. (35) in SI, per coordinate ξ1 … ξ6."""
+
+    mass: np.ndarray
+    damping: np.ndarray
+    stiffness: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -61,6 +84,19 @@ class Cell:
     nullspace_stiffness: float
     nullspace_damping: float
     source: str
+    home_q: np.ndarray = None           # rad
+    object_mass_kg: float = 0.0
+    object_com_m: np.ndarray = None     # in O
+    process: Process = None
+    impedance: Impedance = None
+    document: dict = None               # the file as read (mm, deg), for the plan's resolved copy
+
+    @property
+    def flange_to_object(self) -> np.ndarray:
+        """4×4 (m): the object frame O in the flange frame — sensor and adapter, then the mount."""
+        T = np.eye(4)
+        T[2, 3] = self.sensor.height_m + self.sensor.adapter_thickness_m
+        return T @ self.mount_pose
 
 
 def pose_from_mm_deg(xyz_mm, rpy_deg) -> np.ndarray:
@@ -86,16 +122,27 @@ def load_cell(path: Path | None = None) -> Cell:
     except (UnicodeDecodeError, yaml.YAMLError):
         raise InputError(f"{path}: not a valid YAML text file")
     f = _Fields(str(path))
-    keys = {"robot", "tool", "roll", "sensor", "mount", "obstacles", "nullspace"}
-    data = f.mapping(data, "", keys, keys - {"obstacles"})
-    robot = f.mapping(data["robot"], "robot", {"base", "joint_limit_margin"}, {"base"})
+    keys = {"robot", "tool", "roll", "sensor", "mount", "obstacles", "nullspace", "process", "impedance"}
+    data = f.mapping(data, "", keys, {"robot", "tool", "roll", "sensor", "mount", "nullspace"})
+    robot = f.mapping(data["robot"], "robot", {"base", "home", "joint_limit_margin"}, {"base"})
     margin = f.number(robot.get("joint_limit_margin", 5.0), "robot.joint_limit_margin", nonnegative=True)
-    r = f.mapping(data["roll"], "roll", {"radius", "length", "layer_thickness", "layer_stiffness"},
+    home = np.radians(f.vector(robot.get("home", DEFAULT_HOME_DEG), "robot.home", 7))
+    from .robot import load_robot
+
+    rb = load_robot()
+    if np.any(home < rb.q_lower + np.radians(margin)) or np.any(home > rb.q_upper - np.radians(margin)):
+        f.fail("robot.home", "must lie inside the joint limits minus robot.joint_limit_margin")
+    r = f.mapping(data["roll"], "roll", {"radius", "length", "layer_thickness", "layer_stiffness",
+                                         "layer_damping", "rolling_resistance"},
                   {"radius", "length", "layer_thickness", "layer_stiffness"})
     roll = Roll(radius_mm=f.number(r["radius"], "roll.radius", positive=True),
                 length_mm=f.number(r["length"], "roll.length", positive=True),
                 layer_thickness_mm=f.number(r["layer_thickness"], "roll.layer_thickness", nonnegative=True),
-                layer_stiffness_n_per_mm2=f.number(r["layer_stiffness"], "roll.layer_stiffness", positive=True))
+                layer_stiffness_n_per_mm2=f.number(r["layer_stiffness"], "roll.layer_stiffness", positive=True),
+                layer_damping_ns_per_mm2=f.number(r.get("layer_damping", 0.0), "roll.layer_damping",
+                                                  nonnegative=True),
+                rolling_resistance=f.number(r.get("rolling_resistance", 0.0), "roll.rolling_resistance",
+                                            nonnegative=True))
     if roll.layer_thickness_mm >= roll.radius_mm:
         f.fail("roll.layer_thickness", "must be smaller than roll.radius")
     sk = {"diameter", "height", "mass", "adapter_thickness", "adapter_mass"}
@@ -120,9 +167,44 @@ def load_cell(path: Path | None = None) -> Cell:
                          pose=pose_from_mm_deg(f.vector(ob["xyz"], f"{name}.xyz", 3),
                                                f.vector(ob["rpy"], f"{name}.rpy", 3))))
     ns = f.mapping(data["nullspace"], "nullspace", {"stiffness", "damping"}, {"stiffness", "damping"})
+    mount = f.mapping(data["mount"], "mount", {"xyz", "rpy", "mass", "com"}, {"xyz", "rpy"})
+    process = _process(f, data.get("process") or {})
+    impedance = _impedance(f, data.get("impedance") or {})
+    if process.contact_distance_mm >= process.approach_distance_mm:
+        f.fail("process.contact_distance", "must be smaller than process.approach_distance")
     return Cell(base_pose=_pose(f, robot["base"], "robot.base"), tool_pose=_pose(f, data["tool"], "tool"),
-                mount_pose=_pose(f, data["mount"], "mount"), roll=roll, sensor=sensor, obstacles=tuple(boxes),
+                mount_pose=_pose(f, {"xyz": mount["xyz"], "rpy": mount["rpy"]}, "mount"), roll=roll,
+                sensor=sensor, obstacles=tuple(boxes),
                 joint_limit_margin_rad=float(np.radians(margin)),
                 nullspace_stiffness=f.number(ns["stiffness"], "nullspace.stiffness", positive=True),
                 nullspace_damping=f.number(ns["damping"], "nullspace.damping", positive=True),
-                source=path.as_posix())
+                source=path.as_posix(), home_q=home,
+                object_mass_kg=f.number(mount.get("mass", 0.0), "mount.mass", nonnegative=True),
+                object_com_m=f.vector(mount.get("com", [0, 0, 0]), "mount.com", 3) / 1000,
+                process=process, impedance=impedance, document=data)
+
+
+DEFAULT_HOME_DEG = [0, -20, 0, 75, 0, -60, 0]
+DEFAULT_PROCESS = {"speed": 30.0, "approach_distance": 30.0, "contact_distance": 14.0, "approach_time": 2.0,
+                   "ramp_time": 0.5, "sample_time": 0.000125}
+DEFAULT_IMPEDANCE = {"mass": [2.0, 2.0, 2.0, 0.02, 0.02, 0.02], "damping": [80, 80, 40, 1.0, 1.0, 1.0],
+                     "stiffness": [1500, 1500, 3000, 30, 30, 30]}
+
+
+def _process(f: _Fields, spec) -> Process:
+    spec = f.mapping(spec, "process", set(DEFAULT_PROCESS), set())
+    v = {k: f.number(spec.get(k, d), f"process.{k}", positive=True) for k, d in DEFAULT_PROCESS.items()}
+    return Process(speed_mm_s=v["speed"], approach_distance_mm=v["approach_distance"],
+                   contact_distance_mm=v["contact_distance"], approach_time_s=v["approach_time"],
+                   ramp_time_s=v["ramp_time"], sample_time_s=v["sample_time"])
+
+
+def _impedance(f: _Fields, spec) -> Impedance:
+    spec = f.mapping(spec, "impedance", set(DEFAULT_IMPEDANCE), set())
+    vals = {}
+    for k, d in DEFAULT_IMPEDANCE.items():
+        vec = f.vector(spec.get(k, d), f"impedance.{k}", 6)
+        if np.any(vec <= 0):
+            f.fail(f"impedance.{k}", "must be positive for every coordinate (stability of eq. (35))")
+        vals[k] = vec
+    return Impedance(**vals)

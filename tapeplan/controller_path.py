@@ -303,3 +303,12 @@ def interpolation_quality(path: ControllerPath, p, points, normals) -> dict:
     e3 = path.orthonormal_frame(s)[:, 2]
     ang = np.arccos(np.clip(np.einsum("ij,ij->i", e3, normals / np.linalg.norm(normals, axis=1)[:, None]), -1, 1))
     return {"max_position_error_mm": float(pos.max()), "max_orientation_error_mrad": float(ang.max() * 1e3)}
+
+
+def controller_path_from_document(doc: dict) -> ControllerPath:
+    """The inverse of ``spline_document``: rebuild the controller path from its JSON form."""
+    pos, nrm = doc["position"], doc["normal"]
+    position = BSpline(np.asarray(pos["knots"], float), np.asarray(pos["coefficients"], float), int(pos["degree"]))
+    normal = QuaternionSpline(q0=np.asarray(nrm["q0_xyzw"], float), omega=np.asarray(nrm["omega_rotvec"], float),
+                              knots=np.asarray(nrm["knots"], float), degree=int(nrm["degree"]))
+    return ControllerPath(position=position, normal=normal, length_mm=float(doc["length_mm"]))

@@ -62,3 +62,89 @@ def solve_ik(robot: Robot, target: np.ndarray, q0: np.ndarray, max_iterations: i
             free &= ~blocked
         q = np.clip(q + dq, robot.q_lower, robot.q_upper)
     return IKResult(q, False, max_iterations, float(np.linalg.norm(err[:3])), float(np.linalg.norm(err[3:])))
+
+
+#: The eight IK branches of the SRS arm: signs of the shoulder (A2), elbow (A4) and wrist (A6).
+BRANCHES = tuple((s, e, w) for s in (1, -1) for e in (1, -1) for w in (1, -1))
+
+
+def _dh_flange_offset(robot: Robot) -> np.ndarray:
+    """Constant rotation from the DH end frame to the URDF flange frame (FK at q = 0)."""
+    from .robot import dh_flange_pose, flange_pose
+
+    return dh_flange_pose(np.zeros(7))[:3, :3].T @ flange_pose(robot, np.zeros(7))[:3, :3]
+
+
+def _spherical(u: np.ndarray, sign: int) -> tuple[float, float]:
+    """Angles (a, b) with u = (cos a sin b, sin a sin b, cos b) and sign(b) = sign."""
+    b = sign * np.arccos(np.clip(u[2], -1.0, 1.0))
+    if abs(np.sin(b)) < 1e-12:  # on the axis: a is free, keep it 0
+        return 0.0, float(b)
+    return float(np.arctan2(u[1] / np.sin(b), u[0] / np.sin(b))), float(b)
+
+
+def _wrap_into(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """q shifted by multiples of 2π into [lower, upper] where that is possible."""
+    q = (q + np.pi) % (2 * np.pi) - np.pi
+    q = np.where(q < lower, q + 2 * np.pi, q)
+    return np.where(q > upper, q - 2 * np.pi, q)
+
+
+def srs_ik(robot: Robot, target: np.ndarray, arm_angle: float, branch=(1, 1, 1),
+           flange_offset: np.ndarray | None = None) -> np.ndarray | None:
+    """Closed-form IK of the iiwa's SRS chain at a given arm angle (after Shimizu et al. 2008).
+
+    ``target`` is the flange pose (4×4, m, base frame).  The elbow lies on the circle
+    of points 0.42 m from the shoulder S and 0.40 m from the wrist centre W; the arm
+    angle ψ (rad) places it on that circle, measured about S→W from the half-plane that
+    contains the base z axis (ψ = 0: elbow up).  ``branch`` picks the signs of A2, A4
+    and A6.  Returns the 7 joint angles (rad, wrapped into the limits where a 2π shift
+    reaches them), or None where the pose is out of reach.  Not clipped: the caller
+    checks the limits.
+    """
+    from .robot import DH_D
+
+    d_bs, d_se, d_ew, d_wf = DH_D[0], DH_D[2], DH_D[4], DH_D[6]
+    off = _dh_flange_offset(robot) if flange_offset is None else flange_offset
+    R = np.asarray(target, dtype=float)[:3, :3] @ off.T  # the DH end frame's orientation
+    p_w = np.asarray(target, dtype=float)[:3, 3] - d_wf * R[:, 2]
+    x_sw = p_w - np.array([0.0, 0.0, d_bs])
+    dist = np.linalg.norm(x_sw)
+    if not (abs(d_se - d_ew) < dist < d_se + d_ew):
+        return None
+    u = x_sw / dist
+    cos_a = (d_se**2 + dist**2 - d_ew**2) / (2 * d_se * dist)  # angle at the shoulder
+    ref = np.array([0.0, 0.0, 1.0]) - u[2] * u
+    if np.linalg.norm(ref) < 1e-9:  # wrist straight above or below the shoulder
+        ref = np.array([1.0, 0.0, 0.0]) - u[0] * u
+    ref /= np.linalg.norm(ref)
+    radial = np.cos(arm_angle) * ref + np.sin(arm_angle) * np.cross(u, ref)
+    elbow = d_se * (cos_a * u + np.sqrt(max(1.0 - cos_a**2, 0.0)) * radial)  # from the shoulder
+    shoulder, elbow_sign, wrist = branch
+    # A1, A2: the upper arm is z2 = (c1 s2, s1 s2, c2) of the DH chain.
+    q1, q2 = _spherical(elbow / d_se, shoulder)
+    # A4 from the triangle S–E–W (law of cosines); its sign is the elbow branch.
+    c4 = (dist**2 - d_se**2 - d_ew**2) / (2 * d_se * d_ew)
+    q4 = elbow_sign * np.arccos(np.clip(c4, -1.0, 1.0))
+    # A3: the forearm in frame 2 is (−c3 s4, −s3 s4, c4).
+    from .robot import DH_ALPHA
+
+    def rot(q, alpha):
+        c, s, ca, sa = np.cos(q), np.sin(q), np.cos(alpha), np.sin(alpha)
+        return np.array([[c, -s * ca, s * sa], [s, c * ca, -c * sa], [0.0, sa, ca]])
+
+    R02 = rot(q1, DH_ALPHA[0]) @ rot(q2, DH_ALPHA[1])
+    fore = R02.T @ (x_sw - elbow) / d_ew
+    s4 = np.sin(q4)
+    if abs(s4) < 1e-12:  # arm stretched: A3 is free
+        q3 = 0.0
+    else:
+        q3 = float(np.arctan2(-fore[1] / s4, -fore[0] / s4))
+    R04 = R02 @ rot(q3, DH_ALPHA[2]) @ rot(q4, DH_ALPHA[3])
+    R47 = R04.T @ R
+    # A5, A6: z7 in frame 4 is (c5 s6, s5 s6, c6); A7 from what remains.
+    q5, q6 = _spherical(R47[:, 2], wrist)
+    R67 = (rot(q5, DH_ALPHA[4]) @ rot(q6, DH_ALPHA[5])).T @ R47
+    q7 = float(np.arctan2(R67[1, 0], R67[0, 0]))
+    q = np.array([q1, q2, q3, q4, q5, q6, q7])
+    return _wrap_into(q, robot.q_lower, robot.q_upper)

@@ -1,16 +1,20 @@
-# The default work cell (mm, degrees), after the paper's Fig. 1: a wall-mounted draping roll
-# in front of a floor-mounted iiwa 14 R820 that holds the part on a 6-axis F/T sensor.
+# The default work cell (mm, degrees, kg, N, s), after the paper's Fig. 1: a draping roll on a
+# stand in front of a table-mounted iiwa 14 R820 that holds the part on a 6-axis F/T sensor and
+# presses it down onto the roll.  Drawing and field reference: docs/cell.md.
 robot:
   base: {xyz: [0, 0, 0], rpy: [0, 0, 0]}          # robot base frame B in the world W
+  home: [0, -20, 0, 75, 0, -60, 0]                 # deg, where every motion starts and ends
   joint_limit_margin: 5                            # deg, kept from every joint limit
-tool:                                              # tool frame T: on the roll's contact line, y along the roll axis
-  xyz: [650, 0, 550]
-  rpy: [0, 0, 0]                                   # z of T points from the roll towards the part (up)
+tool:                                              # tool frame T, fixed in W: its origin on the roll axis
+  xyz: [600, 0, 350]                               # below the middle of the contact line, y along the
+  rpy: [180, 0, 0]                                 # roll axis, z from the part into the roll (down)
 roll:
-  radius: 25              # mm, outer radius of the compliant roll
+  radius: 15              # mm, outer radius of the compliant roll (ξ3 = radius at first touch)
   length: 60              # mm, axial length of the roll
-  layer_thickness: 5      # mm, compliant layer on the roll's core
-  layer_stiffness: 1.5    # N/mm per mm of axial contact length
+  layer_thickness: 5      # mm, compliant layer on the roll's rigid core
+  layer_stiffness: 0.2    # N/mm per mm of axial contact length
+  layer_damping: 0.002    # N·s/mm per mm of axial contact length
+  rolling_resistance: 0.0 # tangential force / normal force
 sensor:                   # ATI Mini40 with adapter plates, between flange and part
   diameter: 40            # mm
   height: 12.25           # mm
@@ -20,10 +24,23 @@ sensor:                   # ATI Mini40 with adapter plates, between flange and p
 mount:                    # object frame O on the sensor's tool side
   xyz: [0, 0, 0]
   rpy: [0, 0, 0]
+  mass: 0.3               # kg, the part
+  com: [0, 0, 20]         # mm, its centre of mass in O
 obstacles:                # boxes (mm, deg): size, centre and orientation in W
   - {name: table, size: [1200, 1200, 40], xyz: [300, 0, -20], rpy: [0, 0, 0]}
-  - {name: wall, size: [40, 1200, 1400], xyz: [900, 0, 700], rpy: [0, 0, 0]}
-  - {name: roll stand, size: [80, 120, 480], xyz: [650, 0, 285], rpy: [0, 0, 0]}
+  - {name: wall, size: [40, 1200, 1400], xyz: [1050, 0, 700], rpy: [0, 0, 0]}
+  - {name: roll stand, size: [20, 40, 305], xyz: [600, 0, 177.5], rpy: [0, 0, 0]}
+process:                  # the three phases of the paper's Sec. VI
+  speed: 30               # mm/s along ξ1
+  approach_distance: 30   # mm, ξ3 where contact establishment starts and release ends
+  contact_distance: 14    # mm, ξ3^d while the tape is applied
+  approach_time: 2.0      # s, each of contact establishment and release
+  ramp_time: 0.5          # s, ξ1 speeds up and slows down (C² in time)
+  sample_time: 0.000125   # s, Ts of the controller
+impedance:                # eq. (35), per coordinate ξ1 … ξ6 (mm and rad)
+  mass: [2.0, 2.0, 2.0, 0.02, 0.02, 0.02]          # kg (ξ1–ξ3), kg·m² (ξ4–ξ6)
+  damping: [80, 80, 40, 1.0, 1.0, 1.0]             # N·s/m, N·m·s/rad
+  stiffness: [1500, 1500, 3000, 30, 30, 30]        # N/m, N·m/rad
 nullspace:                # PD law of eq. (36) on the arm's redundancy
   stiffness: 10           # 1/s²
   damping: 6              # 1/s

@@ -1,0 +1,231 @@
+"""Collision and clearance in the cell with python-fcl (SI, robot base frame).
+
+Moving bodies: the arm's links (the URDF's cylinders and spheres), the F/T sensor with
+its adapters (a cylinder on the flange) and the part (a BVH of its whole mesh, for the
+exact collision test).  Fixed bodies: the obstacle boxes (table, wall, the roll's
+stand), the roll itself for the robot and sensor, and the roll's rigid core for the part
+— the compliant layer is where the part is meant to be.
+
+A boolean collision test against the mesh costs ~1.5 µs but a distance query ~4 ms
+(measured), so clearance is measured against the part's convex hull: a conservative
+number, never larger than the true one.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .cell import Cell
+from .kinematics import Setup
+from .mesh import SurfaceMesh
+from .robot import URDF
+
+#: Links the part and the sensor may touch (they are next to or part of the wrist).
+PART_NEIGHBOURS = {"link_7", "flange"}
+#: Links bolted to the table: their contact with it is the mounting, not a collision.
+BASE_LINKS = {"link_0"}
+#: Self-collision pairs among the links (the rest are neighbours or cannot meet).
+LINK_PAIRS = [("link_7", "link_0"), ("link_7", "link_1"), ("link_7", "link_2"), ("link_7", "link_3"),
+              ("link_6", "link_0"), ("link_6", "link_1"), ("link_6", "link_2"), ("link_5", "link_0"),
+              ("link_5", "link_1")]
+
+
+def _transform(T: np.ndarray):
+    import fcl
+
+    return fcl.Transform(T[:3, :3], T[:3, 3])
+
+
+def _origin(el) -> np.ndarray:
+    from .cell import pose_from_mm_deg
+
+    o = el.find("origin")
+    xyz = [float(v) for v in o.get("xyz", "0 0 0").split()] if o is not None else [0, 0, 0]
+    rpy = [float(v) for v in o.get("rpy", "0 0 0").split()] if o is not None else [0, 0, 0]
+    return pose_from_mm_deg(np.array(xyz) * 1000, np.degrees(rpy))
+
+
+def link_shapes(urdf=URDF) -> list[tuple[str, object, np.ndarray]]:
+    """(link name, fcl geometry, pose in the link frame) for every URDF collision element."""
+    import fcl
+
+    shapes = []
+    for link in ET.parse(urdf).getroot().iter("link"):
+        for col in link.iter("collision"):
+            g = col.find("geometry")[0]
+            if g.tag == "cylinder":
+                geom = fcl.Cylinder(float(g.get("radius")), float(g.get("length")))
+            elif g.tag == "sphere":
+                geom = fcl.Sphere(float(g.get("radius")))
+            elif g.tag == "capsule":
+                geom = fcl.Capsule(float(g.get("radius")), float(g.get("length")))
+            elif g.tag == "box":
+                geom = fcl.Box(*[float(v) for v in g.get("size").split()])
+            else:
+                continue
+            shapes.append((link.get("name"), geom, _origin(col)))
+    return shapes
+
+
+def _bvh(vertices: np.ndarray, faces: np.ndarray):
+    import fcl
+
+    model = fcl.BVHModel()
+    model.beginModel(len(vertices), len(faces))
+    model.addSubModel(np.ascontiguousarray(vertices, dtype=float), np.ascontiguousarray(faces, dtype=np.int32))
+    model.endModel()
+    return model
+
+
+@dataclass
+class Body:
+    name: str
+    obj: object            # fcl.CollisionObject
+    frame: int | None      # pinocchio frame it rides on (None: fixed, or the part)
+    offset: np.ndarray     # its pose in that frame
+
+
+@dataclass
+class CollisionWorld:
+    """The cell's bodies; ``check`` and ``clearance`` place the moving ones at q."""
+
+    robot_bodies: list
+    sensor: Body
+    part: Body
+    part_hull: Body
+    fixed_for_robot: list
+    fixed_for_part: list
+    setup: Setup
+    link_pairs: list = field(default_factory=list)
+    _managers: dict | None = None
+    _direct: list = field(default_factory=list)
+
+    def place(self, data) -> None:
+        """Move every moving body to the kinematics already computed in ``data``."""
+        for b in self.robot_bodies + [self.sensor]:
+            b.obj.setTransform(_transform(data.oMf[b.frame].homogeneous @ b.offset))
+        T_bo = data.oMf[self.setup.robot.flange_frame].homogeneous @ self.setup.object_in_flange
+        self.part.obj.setTransform(_transform(T_bo))
+        self.part_hull.obj.setTransform(_transform(T_bo))
+
+    def collides(self, data) -> bool:
+        """Is any pair in collision?  One broad-phase query per group (python-fcl managers)."""
+        import fcl
+
+        self.place(data)
+        if self._managers is None:
+            self._managers = self._build_managers()
+        for m in self._managers["moving"]:
+            m.update()
+        for a, b in self._managers["pairs"]:
+            cdata = fcl.CollisionData(request=fcl.CollisionRequest())
+            a.collide(b, cdata, fcl.defaultCollisionCallback)
+            if cdata.result.is_collision:
+                return True
+        req = fcl.CollisionRequest()
+        return any(fcl.collide(a.obj, b.obj, req, fcl.CollisionResult()) for a, b in self._direct)
+
+    def _build_managers(self) -> dict:
+        import fcl
+
+        def manager(bodies):
+            m = fcl.DynamicAABBTreeCollisionManager()
+            m.registerObjects([b.obj for b in bodies])
+            m.setup()
+            return m
+
+        movers = [b for b in self.robot_bodies + [self.sensor] if b.name not in BASE_LINKS]
+        arm = [b for b in self.robot_bodies if b.name not in PART_NEIGHBOURS | {"link_6"}]
+        m_movers, m_part, m_arm = manager(movers), manager([self.part, self.sensor]), manager(arm)
+        pairs = [(m_movers, manager(self.fixed_for_robot)), (manager([self.part]), manager(self.fixed_for_part)),
+                 (m_part, m_arm)]
+        self._direct = [(self.part, b) for b in self.robot_bodies if b.name == "link_6"] + list(self.link_pairs)
+        return {"moving": [m_movers, m_part, m_arm, pairs[1][0]], "pairs": pairs}
+
+    def collisions(self, data) -> list[str]:
+        """Names of the colliding pairs (empty if free) at the placed configuration."""
+        import fcl
+
+        if not self.collides(data):
+            return []
+        req, hits = fcl.CollisionRequest(), []
+        moving_vs_fixed = [(b, self.fixed_for_robot) for b in self.robot_bodies + [self.sensor]
+                           if b.name not in BASE_LINKS]
+        moving_vs_fixed.append((self.part, self.fixed_for_part))
+        for body, fixed in moving_vs_fixed:
+            for f in fixed:
+                if fcl.collide(body.obj, f.obj, req, fcl.CollisionResult()):
+                    hits.append(f"{body.name} / {f.name}")
+        for b in self.robot_bodies:
+            if b.name in PART_NEIGHBOURS:
+                continue
+            for mover in (self.part, self.sensor):
+                if mover is self.sensor and b.name == "link_6":
+                    continue
+                if fcl.collide(mover.obj, b.obj, req, fcl.CollisionResult()):
+                    hits.append(f"{mover.name} / {b.name}")
+        for a, b in self.link_pairs:
+            if fcl.collide(a.obj, b.obj, req, fcl.CollisionResult()):
+                hits.append(f"{a.name} / {b.name}")
+        return hits
+
+    def clearance(self, data) -> tuple[float, str]:
+        """Smallest distance (m) between bodies that must not touch, and the pair.
+
+        The part counts with its convex hull (conservative); the part against the roll
+        is not counted — touching it is the process.
+        """
+        import fcl
+
+        self.place(data)
+        best, pair = np.inf, ""
+        req = fcl.DistanceRequest()
+        groups = [(b, self.fixed_for_robot) for b in self.robot_bodies + [self.sensor] if b.name not in BASE_LINKS]
+        groups.append((self.part_hull, [f for f in self.fixed_for_part if not f.name.startswith("roll")]))
+        groups.append((self.part_hull, [b for b in self.robot_bodies if b.name not in PART_NEIGHBOURS]))
+        for body, others in groups:
+            for o in others:
+                d = fcl.distance(body.obj, o.obj, req, fcl.DistanceResult())
+                if d < best:
+                    best, pair = d, f"{body.name} / {o.name}"
+        return float(max(best, 0.0)), pair
+
+
+def collision_world(cell: Cell, mesh: SurfaceMesh, setup: Setup) -> CollisionWorld:
+    """Build the cell's bodies (the part's mesh converted from mm to m)."""
+    import fcl
+    import trimesh
+
+    model = setup.robot.model
+    robot_bodies = []
+    for name, geom, offset in link_shapes():
+        robot_bodies.append(Body(name, fcl.CollisionObject(geom, fcl.Transform()), model.getFrameId(name), offset))
+    stack = cell.sensor.height_m + cell.sensor.adapter_thickness_m
+    sensor_offset = np.eye(4)
+    sensor_offset[2, 3] = 0.5 * stack
+    sensor = Body("sensor", fcl.CollisionObject(fcl.Cylinder(0.5 * cell.sensor.diameter_m, stack), fcl.Transform()),
+                  setup.robot.flange_frame, sensor_offset)
+    vertices = mesh.vertices / 1000.0
+    part = Body("part", fcl.CollisionObject(_bvh(vertices, mesh.faces), fcl.Transform()), None, np.eye(4))
+    hull = trimesh.Trimesh(vertices, mesh.faces, process=False).convex_hull
+    part_hull = Body("part", fcl.CollisionObject(_bvh(hull.vertices, hull.faces), fcl.Transform()), None, np.eye(4))
+    base_inv = np.linalg.inv(cell.base_pose)
+    boxes = [Body(b.name, fcl.CollisionObject(fcl.Box(*b.size_m), _transform(base_inv @ b.pose)), None, b.pose)
+             for b in cell.obstacles]
+    # The roll: a cylinder along T's y axis through T's origin (fcl cylinders run along z).
+    axis = np.eye(4)
+    axis[:3, :3] = [[1, 0, 0], [0, 0, -1], [0, 1, 0]]  # z of the cylinder = y of T
+    roll_pose = base_inv @ cell.tool_pose @ axis
+    r, length = cell.roll.radius_mm / 1000, cell.roll.length_mm / 1000
+    core = (cell.roll.radius_mm - cell.roll.layer_thickness_mm) / 1000
+    roll = Body("roll", fcl.CollisionObject(fcl.Cylinder(r, length), _transform(roll_pose)), None, roll_pose)
+    roll_core = Body("roll core", fcl.CollisionObject(fcl.Cylinder(core, length), _transform(roll_pose)), None,
+                     roll_pose)
+    by_name = {b.name: b for b in robot_bodies}
+    pairs = [(by_name[a], by_name[b]) for a, b in LINK_PAIRS if a in by_name and b in by_name]
+    return CollisionWorld(robot_bodies=robot_bodies, sensor=sensor, part=part, part_hull=part_hull,
+                          fixed_for_robot=boxes + [roll], fixed_for_part=boxes + [roll_core], setup=setup,
+                          link_pairs=pairs)

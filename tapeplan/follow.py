@@ -1,0 +1,60 @@
+"""Kinematic path following: the joint motion that keeps the output on desired path coordinates.
+
+A position-level version of the paper's controller for planning: at each sample the
+coordinates ξ(q) are measured as in (25)–(32) (projection (39), ξ1 by (26)), and one
+Newton step of the task, δq = Ĵ⁺ (ξ^d − ξ) with Ĵ = L J and the right pseudo-inverse
+Ĵ⁺ = Ĵᵀ(ĴĴᵀ)⁻¹ of (33), moves q; the one-dimensional nullspace is held near q0 by
+the projected PD law (36).  Kinematically (no dynamics) the PD law's slow mode is a
+first-order pull with rate K_n/D_n, so the nullspace step is
+(I − Ĵ⁺Ĵ)(−(K_n/D_n) Δt (q − q0)).  SI: m, rad, s.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from .kinematics import Setup, output_jacobian, output_pose
+from .path_coordinates import PathTable, coordinate_map, coordinates, project, rotation_matrix, rotation_vector
+
+
+@dataclass
+class FollowState:
+    """Where the follower is: q (rad), s* (m) and the pinocchio data it computed with."""
+
+    q: np.ndarray
+    s_star: float
+    data: object
+
+
+def coordinate_error(xi_d: np.ndarray, xi: np.ndarray) -> np.ndarray:
+    """ξ^d − ξ with the orientation part as the rotation vector between the two orientations."""
+    return _coordinate_error(np.asarray(xi_d, dtype=float), np.asarray(xi, dtype=float))
+
+
+@njit(cache=True)
+def _coordinate_error(xi_d, xi):
+    err = xi_d - xi
+    err[3:] = rotation_vector(rotation_matrix(xi_d[3:]) @ rotation_matrix(xi[3:]).T)
+    return err
+
+
+def measure(setup: Setup, table: PathTable, state: FollowState):
+    """FK at state.q, the projection s* (warm-started) and ξ; returns (T_ot, ξ)."""
+    T = output_pose(setup, state.data, state.q)
+    state.s_star = project(table, T[:3, 3], state.s_star)
+    return T, coordinates(table, T, state.s_star)
+
+
+def task_jacobian(setup: Setup, table: PathTable, state: FollowState, T: np.ndarray) -> np.ndarray:
+    """Ĵ = L(q) J(q) of eq. (32) (6×7) at the measured state."""
+    return coordinate_map(table, T[:3, 3], state.s_star) @ output_jacobian(setup, state.data, state.q, T)
+
+
+def newton_step(J: np.ndarray, err: np.ndarray, q: np.ndarray, q0: np.ndarray, pull: float) -> np.ndarray:
+    """δq = Ĵ⁺ e + (I − Ĵ⁺Ĵ)(−pull (q − q0)), the right pseudo-inverse of (33), (36)."""
+    Jp = J.T @ np.linalg.solve(J @ J.T, np.eye(6))
+    z = -pull * (q - q0)
+    return Jp @ err + z - Jp @ (J @ z)

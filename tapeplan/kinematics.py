@@ -1,0 +1,84 @@
+"""Relative kinematics of the cell: the output y = h(q), eq. (18), and its Jacobian (19).
+
+The part is carried by the robot and the roll is fixed, so the output is the pose of
+the (fixed) tool frame T seen from the (moving) object frame O.  A ``Setup`` holds what
+the start-pose search varies besides q: the roll angle γ (the object turned about the
+roll axis, i.e. the contact point moved round the roll) and the mounting rotation δ of
+the object about the flange axis.  SI throughout (m, rad), all poses in the robot base B.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .cell import Cell
+from .robot import Robot
+
+
+def _rot_y(a: float) -> np.ndarray:
+    T = np.eye(4)
+    c, s = np.cos(a), np.sin(a)
+    T[:3, :3] = [[c, 0, s], [0, 1, 0], [-s, 0, c]]
+    return T
+
+
+def _rot_z(a: float) -> np.ndarray:
+    T = np.eye(4)
+    c, s = np.cos(a), np.sin(a)
+    T[:3, :3] = [[c, -s, 0], [s, c, 0], [0, 0, 1]]
+    return T
+
+
+@dataclass(frozen=True)
+class Setup:
+    """One arrangement of the cell: T in B (with the roll angle) and O in the flange (4×4, m)."""
+
+    robot: Robot
+    tool_in_base: np.ndarray
+    object_in_flange: np.ndarray
+    roll_angle: float
+    mount_angle: float
+
+
+def make_setup(robot: Robot, cell: Cell, roll_angle: float = 0.0, mount_angle: float = 0.0) -> Setup:
+    """T_BT = B⁻¹ T_WT R_y(γ) (T turned about the roll axis, its y); T_FO = S R_z(δ) M."""
+    tool = np.linalg.inv(cell.base_pose) @ cell.tool_pose @ _rot_y(roll_angle)
+    sensor = cell.flange_to_object @ np.linalg.inv(cell.mount_pose)  # the sensor stack alone
+    return Setup(robot=robot, tool_in_base=tool, object_in_flange=sensor @ _rot_z(mount_angle) @ cell.mount_pose,
+                 roll_angle=float(roll_angle), mount_angle=float(mount_angle))
+
+
+def object_pose(setup: Setup, data, q: np.ndarray) -> np.ndarray:
+    """T_BO(q) (4×4, m): forward kinematics to the flange, then the sensor and the mount."""
+    import pinocchio as pin
+
+    pin.framesForwardKinematics(setup.robot.model, data, q)
+    return data.oMf[setup.robot.flange_frame].homogeneous @ setup.object_in_flange
+
+
+def output_pose(setup: Setup, data, q: np.ndarray) -> np.ndarray:
+    """y = h(q), eq. (18): the pose of T in O (4×4, m)."""
+    return np.linalg.inv(object_pose(setup, data, q)) @ setup.tool_in_base
+
+
+def output_jacobian(setup: Setup, data, q: np.ndarray, T_ot: np.ndarray) -> np.ndarray:
+    """J(q), eq. (19): (ẏ_p, ω_y) = J q̇ in O coordinates (6×7), for y = ``T_ot``.
+
+    With the object's body twist (v_O, ω_O), T fixed in B seen from O moves as
+    ẏ_p = −(v_O + ω_O × y_p), ω_y = −ω_O.  pinocchio gives the flange's body Jacobian;
+    the twist is carried to O by the adjoint of the constant T_FO.
+    Call after ``output_pose`` (it uses the kinematics computed there).
+    """
+    import pinocchio as pin
+
+    model = setup.robot.model
+    J_f = pin.computeFrameJacobian(model, data, q, setup.robot.flange_frame, pin.ReferenceFrame.LOCAL)
+    J_o = pin.SE3(setup.object_in_flange).inverse().action @ J_f
+    y = T_ot[:3, 3]
+    skew = np.array([[0, -y[2], y[1]], [y[2], 0, -y[0]], [-y[1], y[0], 0]])
+    out = np.empty_like(J_o)
+    out[:3] = -(J_o[:3] - skew @ J_o[3:])
+    out[3:] = -J_o[3:]
+    return out

@@ -1,0 +1,205 @@
+"""Path coordinates ξ1 … ξ6 of the robot's output relative to the tape path (paper Sec. IV).
+
+The part moves with the flange and the roll stands still, so the output y = h(q) is
+the pose of the tool frame T in the object frame O (18).  Along the path the parallel
+contact frame C(p) = (e1, e2, e3) of eq. (38) is tabulated on the controller path's
+0.05 mm grid; between grid points it is interpolated linearly and re-orthonormalised.
+Everything here is SI: lengths in m, the path parameter s in m of arc length.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+from scipy.spatial.transform import Rotation
+
+from .controller_path import FRAME_STEP_MM, ControllerPath, parallel_contact_frame, path_quantities
+
+PROJECTION_TOL_M = 1e-12
+PROJECTION_ITERATIONS = 8
+
+
+@dataclass(frozen=True)
+class PathTable:
+    """The controller path on a fine grid (SI).
+
+    ``s`` (n,) m; ``position`` π(s) (n,3) m; ``frame`` (n,3,3) rows e1, e2, e3;
+    ``tangent`` π′(s); ``frame_rate`` de_i/ds (n,3,3) in 1/m; ``omega`` the frame's
+    angular velocity per unit s, π_o′ (n,3) rad/m; ``xi1`` the geodesic position (26)
+    and ``lateral`` π_l, both m.
+    """
+
+    s: np.ndarray
+    position: np.ndarray
+    frame: np.ndarray
+    tangent: np.ndarray
+    frame_rate: np.ndarray
+    omega: np.ndarray
+    xi1: np.ndarray
+    lateral: np.ndarray
+
+    @property
+    def length(self) -> float:
+        return float(self.s[-1])
+
+    def evaluate(self, s: float):
+        """π, (e1, e2, e3) as rows, π′, de/ds, π_o′ at s (linear between grid points, s clamped)."""
+        return _evaluate(self.s, self.position, self.frame, self.tangent, self.frame_rate, self.omega, float(s))
+
+    def s_at_xi1(self, xi1: float) -> float:
+        """The path parameter where the geodesic position is xi1 (ξ1 grows with s, Remark 5)."""
+        return float(np.interp(xi1, self.xi1, self.s))
+
+    def lateral_at_xi1(self, xi1) -> np.ndarray:
+        return np.interp(xi1, self.xi1, self.lateral)
+
+
+def path_table(path: ControllerPath) -> PathTable:
+    """Tabulate a controller path (mm) in SI on its FRAME_STEP_MM grid."""
+    s_mm = np.union1d(np.arange(0.0, path.length_mm, FRAME_STEP_MM), [path.length_mm])
+    frame = parallel_contact_frame(path, s_mm)
+    q = path_quantities(path, s_mm, frame)
+    tangent = path.position.derivative(1)(s_mm)
+    s = s_mm / 1000.0
+    rate = np.gradient(frame, s, axis=0)
+    # Angular velocity of the frame: ω = ½ Σ e_i × e_i′ (exact for a rigid frame).
+    omega = 0.5 * np.cross(frame, rate).sum(axis=1)
+    return PathTable(s=s, position=path.position(s_mm) / 1000.0, frame=frame, tangent=tangent, frame_rate=rate,
+                     omega=omega, xi1=q["xi1"] / 1000.0, lateral=q["lateral"] / 1000.0)
+
+
+def project(table: PathTable, y_p: np.ndarray, s_prev: float) -> float:
+    """The parallel projection operator P(y_p), eq. (22), by Newton's iteration (39).
+
+    f(s) = (y_p − π(s))ᵀ e1(s), f′(s) = −π′ᵀe1 + (y_p − π)ᵀ e1′; started from the
+    previous step's s (warm start), stopped when the step is below PROJECTION_TOL_M.
+    """
+    t = table
+    return _project(t.s, t.position, t.frame, t.tangent, t.frame_rate, t.omega, np.asarray(y_p, dtype=float),
+                    float(s_prev))
+
+
+def coordinates(table: PathTable, T_ot: np.ndarray, s_star: float) -> np.ndarray:
+    """ξ (6,) at the projected s*: ξ1 (26), ξ2, ξ3 (28), ξ_o (30) as the rotation vector
+    of R_y R_C(s*)ᵀ in O (m, rad).  ``T_ot``: pose of T in O (4×4, m)."""
+    t = table
+    return _coordinates(t.s, t.position, t.frame, t.tangent, t.frame_rate, t.omega, t.xi1,
+                        np.ascontiguousarray(T_ot, dtype=float), float(s_star))
+
+
+def coordinate_map(table: PathTable, y_p: np.ndarray, s_star: float) -> np.ndarray:
+    """L of eq. (32): ξ̇ = L ẏ with ẏ = (ẏ_p, ω_y) in O (6×6), using β (24), α_i (29), Λ (31)."""
+    t = table
+    return _coordinate_map(t.s, t.position, t.frame, t.tangent, t.frame_rate, t.omega,
+                           np.asarray(y_p, dtype=float), float(s_star))
+
+
+# -- compiled kernels (the start-pose search calls these a few hundred thousand times) --
+
+@njit(cache=True)
+def _evaluate(grid, position, frame, tangent, rate, omega, s):
+    s = min(max(s, grid[0]), grid[-1])
+    i = min(max(np.searchsorted(grid, s, side="right") - 1, 0), len(grid) - 2)
+    w = (s - grid[i]) / (grid[i + 1] - grid[i])
+    e = (1.0 - w) * frame[i] + w * frame[i + 1]
+    e3 = e[2] / np.sqrt(e[2] @ e[2])
+    e1 = e[0] - (e[0] @ e3) * e3
+    e1 = e1 / np.sqrt(e1 @ e1)
+    out = np.empty((3, 3))
+    out[0] = e1
+    out[1] = np.cross(e3, e1)
+    out[2] = e3
+    return ((1.0 - w) * position[i] + w * position[i + 1], out, (1.0 - w) * tangent[i] + w * tangent[i + 1],
+            (1.0 - w) * rate[i] + w * rate[i + 1], (1.0 - w) * omega[i] + w * omega[i + 1])
+
+
+@njit(cache=True)
+def _project(grid, position, frame, tangent, rate, omega, y_p, s):
+    for _ in range(PROJECTION_ITERATIONS):
+        pi, e, d1, de, _ = _evaluate(grid, position, frame, tangent, rate, omega, s)
+        r = y_p - pi
+        s_new = min(max(s - (r @ e[0]) / (-(d1 @ e[0]) + r @ de[0]), grid[0]), grid[-1])
+        if abs(s_new - s) < PROJECTION_TOL_M:
+            return s_new
+        s = s_new
+    return s
+
+
+@njit(cache=True)
+def rotation_vector(R):
+    """log of a rotation matrix as a rotation vector (rad), stable near 0 and π."""
+    c = min(max(0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0), -1.0), 1.0)
+    angle = np.arccos(c)
+    v = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if angle < 1e-6:
+        return 0.5 * v
+    if angle < np.pi - 1e-4:
+        return angle / (2.0 * np.sin(angle)) * v
+    # near π: R = c I + s [a×] + (1 − c) a aᵀ, so the axis comes from the symmetric
+    # part, by the column of its largest diagonal term.
+    k = np.argmax(np.array([R[0, 0], R[1, 1], R[2, 2]]))
+    a_k = np.sqrt(max((R[k, k] - c) / (1.0 - c), 0.0))
+    a = 0.5 * (R[:, k] + R[k, :]) / ((1.0 - c) * a_k)
+    a[k] = a_k
+    a = a / np.sqrt(a @ a)
+    if a @ v < 0:
+        a = -a
+    return angle * a
+
+
+@njit(cache=True)
+def rotation_matrix(v):
+    """exp of a rotation vector (Rodrigues)."""
+    angle = np.sqrt(v @ v)
+    K = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+    if angle < 1e-9:
+        return np.eye(3) + K
+    return np.eye(3) + np.sin(angle) / angle * K + (1.0 - np.cos(angle)) / angle**2 * (K @ K)
+
+
+@njit(cache=True)
+def _coordinates(grid, position, frame, tangent, rate, omega, xi1_table, T, s):
+    pi, e, _, _, _ = _evaluate(grid, position, frame, tangent, rate, omega, s)
+    r = T[:3, 3] - pi
+    s = min(max(s, grid[0]), grid[-1])
+    i = min(max(np.searchsorted(grid, s, side="right") - 1, 0), len(grid) - 2)
+    w = (s - grid[i]) / (grid[i + 1] - grid[i])
+    out = np.empty(6)
+    out[0] = (1.0 - w) * xi1_table[i] + w * xi1_table[i + 1]
+    out[1] = r @ e[1]
+    out[2] = r @ e[2]
+    out[3:] = rotation_vector(np.ascontiguousarray(T[:3, :3]) @ e)  # R_y R_Cᵀ (e holds R_C's columns as rows)
+    return out
+
+
+@njit(cache=True)
+def _coordinate_map(grid, position, frame, tangent, rate, omega, y_p, s):
+    pi, e, d1, de, om = _evaluate(grid, position, frame, tangent, rate, omega, s)
+    r = y_p - pi
+    beta = 1.0 / (e[0] @ d1 - r @ de[0])
+    L = np.zeros((6, 6))
+    L[0, :3] = (d1 @ e[0]) * beta * e[0]
+    for i in (1, 2):
+        alpha = beta * (de[i] @ r - e[i] @ d1)
+        L[i, :3] = alpha * e[0] + e[i]
+    for a in range(3):
+        for b in range(3):
+            L[3 + a, b] = -beta * om[a] * e[0, b]
+        L[3 + a, 3 + a] = 1.0
+    return L
+
+
+def desired_pose(table: PathTable, xi: np.ndarray) -> tuple[np.ndarray, float]:
+    """The pose of T in O (4×4, m) whose coordinates are ξ, and its s*.
+
+    s* is where the geodesic position is ξ1; T's origin is π(s*) + ξ2 e2 + ξ3 e3, so
+    (22) holds; its orientation is exp(ξ_o) R_C(s*).
+    """
+    s = table.s_at_xi1(xi[0])
+    pi, e, _, _, _ = table.evaluate(s)
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_rotvec(xi[3:]).as_matrix() @ e.T
+    T[:3, 3] = pi + xi[1] * e[1] + xi[2] * e[2]
+    return T, s

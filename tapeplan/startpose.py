@@ -1,0 +1,288 @@
+"""The robot starting pose: a search over the redundancy, each candidate simulated (Sec. II-B (c)).
+
+For the path start the pose of the part is fixed by aligning the contact frame C(p0)
+with the tool frame T at the approach distance ξ3 (paper Sec. VI).  Free are the arm
+angle ψ and the IK branch of the SRS arm, the roll angle γ (the part turned about the
+roll axis — the roll's cylindrical redundancy, Sec. IV-F) and optionally the mounting
+rotation δ of the part about the flange axis.  Every candidate on the grid is followed
+kinematically through the whole application — contact approach, the traverse with
+ξ2 = −π_l, the release — and scored; a plain numeric IK from the home pose is the
+naive start it must beat.  SI inside (m, rad, s); reports in mm and rad.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .cell import Cell
+from .follow import FollowState, coordinate_error, measure, newton_step, task_jacobian
+from .ik import BRANCHES, solve_ik, srs_ik
+from .kinematics import Setup, make_setup
+from .path_coordinates import PathTable, desired_pose
+from .robot import Robot
+
+#: Step along the path (m) of the candidate simulation; joints.csv is done at 1 ms.
+SEARCH_STEP_M = 0.002
+#: Collisions are tested at every COLLISION_EVERY-th sample (4 mm of path: the part moves
+#: less between tests than any body is thick); the chosen plan is tested again at 10 ms.
+COLLISION_EVERY = 2
+#: Clearance is measured at every CLEARANCE_EVERY-th sample (distance queries are dear).
+CLEARANCE_EVERY = 20
+#: A sample whose residual after the Newton step exceeds this cannot be followed (m).
+MAX_TRACKING_RESIDUAL_M = 1e-4
+#: Extra Newton steps on one sample when the residual exceeds these (m, rad).
+CORRECTIONS = 3
+CORRECTION_TOL_M = 1e-5
+CORRECTION_TOL_RAD = 1e-4
+#: Joint acceleration limits (rad/s²) — Drake's values, not KUKA data (unverified).
+ACCELERATION_LIMIT = np.array([8.57, 8.57, 8.74, 11.36, 12.23, 15.72, 15.72])
+#: Reference values that turn each score into a utility in [0, 1) (see ``overall``).
+SCORE_REFERENCES = {"clearance_mm": 50.0, "joint_reserve_rad": 0.5, "manipulability": 0.05}
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One point of the search grid (angles in rad); ``naive`` marks the plain-IK start."""
+
+    index: int
+    arm_angle: float
+    branch: tuple
+    roll_angle: float
+    mount_angle: float
+    naive: bool = False
+
+    def document(self) -> dict:
+        return {"index": self.index, "arm_angle_rad": self.arm_angle, "branch": list(self.branch),
+                "roll_angle_rad": self.roll_angle, "mount_angle_rad": self.mount_angle,
+                "naive": self.naive}
+
+
+@dataclass(frozen=True)
+class SearchGrid:
+    """Resolution of the search (deg): arm angle over a full turn, roll angle ±max, mount angle."""
+
+    arm_angle_step_deg: float = 20.0
+    roll_angle_max_deg: float = 30.0
+    roll_angle_step_deg: float = 15.0
+    mount_angle_step_deg: float = 0.0  # 0: the mount as in the cell file only
+
+    def values(self):
+        arm = np.radians(np.arange(-180.0, 180.0 - 1e-9, self.arm_angle_step_deg))
+        n = int(np.floor(self.roll_angle_max_deg / self.roll_angle_step_deg + 1e-9)) if self.roll_angle_step_deg else 0
+        roll = np.radians(self.roll_angle_step_deg * np.arange(-n, n + 1))
+        roll = roll[np.argsort(np.abs(roll), kind="stable")]
+        mount = (np.radians(np.arange(0.0, 360.0 - 1e-9, self.mount_angle_step_deg))
+                 if self.mount_angle_step_deg > 0 else np.zeros(1))
+        return arm, roll, mount
+
+
+def candidates(grid: SearchGrid) -> list[Candidate]:
+    """The naive start (index 0), then the grid in a fixed order."""
+    arm, roll, mount = grid.values()
+    out = [Candidate(0, float("nan"), (), 0.0, 0.0, naive=True)]
+    for d in mount:
+        for g in roll:
+            for b in BRANCHES:
+                for a in arm:
+                    out.append(Candidate(len(out), float(a), b, float(g), float(d)))
+    return out
+
+
+@dataclass(frozen=True)
+class Phases:
+    """Path-coordinate waypoints of the three phases for the search (m)."""
+
+    approach_xi3: float
+    contact_xi3: float
+    length: float
+
+
+def search_targets(table: PathTable, phases: Phases, step: float = SEARCH_STEP_M):
+    """Desired ξ (n,6) along approach, traverse and release, and the phase of each (1, 2, 3)."""
+    n_app = max(int(np.ceil((phases.approach_xi3 - phases.contact_xi3) / step)), 1)
+    xi3 = np.linspace(phases.approach_xi3, phases.contact_xi3, n_app + 1)
+    n_tr = max(int(np.ceil(phases.length / step)), 1)
+    xi1 = np.linspace(0.0, phases.length, n_tr + 1)
+    rows = [np.array([0.0, 0.0, z, 0, 0, 0]) for z in xi3]
+    rows += [np.array([x, -float(table.lateral_at_xi1(x)), phases.contact_xi3, 0, 0, 0]) for x in xi1[1:]]
+    rows += [np.array([phases.length, -float(table.lateral_at_xi1(phases.length)), z, 0, 0, 0]) for z in xi3[::-1][1:]]
+    phase = np.concatenate((np.ones(n_app + 1), np.full(n_tr, 2), np.full(n_app, 3))).astype(int)
+    return np.array(rows), phase
+
+
+def start_flange_target(setup: Setup, table: PathTable, approach_xi3: float) -> np.ndarray:
+    """Flange pose (4×4, m, base) that puts C(p0) on T at ξ3 = approach distance."""
+    T_ot, _ = desired_pose(table, np.array([0.0, 0.0, approach_xi3, 0, 0, 0]))
+    T_bo = setup.tool_in_base @ np.linalg.inv(T_ot)
+    return T_bo @ np.linalg.inv(setup.object_in_flange)
+
+
+def _limit_violation(robot: Robot, q: np.ndarray, margin: float):
+    low, high = q < robot.q_lower + margin, q > robot.q_upper - margin
+    bad = np.flatnonzero(low | high)
+    return int(bad[0]) if len(bad) else None
+
+
+@dataclass
+class SearchContext:
+    """What every candidate's evaluation needs (built once per process)."""
+
+    robot: Robot
+    cell: Cell
+    table: PathTable
+    phases: Phases
+    speed: float          # m/s along ξ1
+    mesh: object
+    worlds: dict          # (roll, mount) → CollisionWorld, built on demand
+    targets: np.ndarray
+    phase: np.ndarray
+
+    def world(self, setup: Setup):
+        from .collision import collision_world
+
+        key = (setup.roll_angle, setup.mount_angle)
+        if key not in self.worlds:
+            self.worlds[key] = collision_world(self.cell, self.mesh, setup)
+        self.worlds[key].setup = setup
+        return self.worlds[key]
+
+
+def make_context(robot, cell, table, mesh) -> SearchContext:
+    p = cell.process
+    phases = Phases(approach_xi3=p.approach_distance_mm / 1000, contact_xi3=p.contact_distance_mm / 1000,
+                    length=float(table.xi1[-1]))
+    targets, phase = search_targets(table, phases)
+    return SearchContext(robot=robot, cell=cell, table=table, phases=phases, speed=p.speed_mm_s / 1000,
+                         mesh=mesh, worlds={}, targets=targets, phase=phase)
+
+
+def start_configuration(ctx: SearchContext, cand: Candidate):
+    """q_start of a candidate (rad) or the reason there is none."""
+    setup = make_setup(ctx.robot, ctx.cell, cand.roll_angle, cand.mount_angle)
+    target = start_flange_target(setup, ctx.table, ctx.phases.approach_xi3)
+    if cand.naive:
+        res = solve_ik(ctx.robot, target, ctx.cell.home_q)
+        q = res.q if res.converged else None
+    else:
+        q = srs_ik(ctx.robot, target, cand.arm_angle, cand.branch)
+    if q is None:
+        return setup, None, "start pose out of reach"
+    bad = _limit_violation(ctx.robot, q, ctx.cell.joint_limit_margin_rad)
+    if bad is not None:
+        return setup, None, f"A{bad + 1} outside its limits minus the margin at the start"
+    return setup, q, None
+
+
+def evaluate(ctx: SearchContext, cand: Candidate) -> dict:
+    """Follow the whole application from the candidate's start; scores or the rejection reason.
+
+    Scores: minimum clearance (mm), joint-limit reserve (rad, beyond the margin), peak
+    joint speed and peak joint acceleration at the process speed (fractions of the
+    limits; the latter measures smoothness), minimum manipulability √det(ĴĴᵀ).
+    """
+    setup, q, reason = start_configuration(ctx, cand)
+    out = {"candidate": cand.document()}
+    if q is None:
+        return out | {"feasible": False, "reason": reason}
+    out["q_start"] = q
+    robot, cell, table = ctx.robot, ctx.cell, ctx.table
+    world = ctx.world(setup)
+    data = robot.model.createData()
+    state = FollowState(q=q.copy(), s_star=0.0, data=data)
+    margin = cell.joint_limit_margin_rad
+    pull = cell.nullspace_stiffness / cell.nullspace_damping
+    targets, phase = ctx.targets, ctx.phase
+    qs = np.empty((len(targets), 7))
+    reserve, manip, clearance, clear_pair = np.inf, np.inf, np.inf, ""
+    for k in range(len(targets)):
+        T, xi = measure(setup, table, state)
+        where = f"at ξ1 = {xi[0] * 1000:.1f} mm, ξ3 = {xi[2] * 1000:.1f} mm (phase {phase[k]})"
+        if k > 0:
+            # Where one Newton step left a residual (fast turns of the frame), correct
+            # towards the same target before going on.
+            for _ in range(CORRECTIONS):
+                res = coordinate_error(targets[k - 1], xi)
+                if np.linalg.norm(res[:3]) < CORRECTION_TOL_M and np.linalg.norm(res[3:]) < CORRECTION_TOL_RAD:
+                    break
+                J = task_jacobian(setup, table, state, T)
+                state.q = state.q + newton_step(J, res, state.q, q, 0.0)
+                T, xi = measure(setup, table, state)
+            else:
+                res = coordinate_error(targets[k - 1], xi)
+                if np.linalg.norm(res[:3]) > MAX_TRACKING_RESIDUAL_M:
+                    return out | {"feasible": False, "reason": f"cannot follow the path {where} (singular)"}
+        bad = _limit_violation(robot, state.q, margin)
+        if bad is not None:
+            return out | {"feasible": False, "reason": f"A{bad + 1} reaches its limit minus the margin {where}"}
+        last = k == len(targets) - 1
+        if (k % COLLISION_EVERY == 0 or last) and world.collides(data):
+            return out | {"feasible": False, "reason": f"collision {world.collisions(data)[0]} {where}"}
+        if k % CLEARANCE_EVERY == 0 or last:
+            c, pair = world.clearance(data)
+            if c < clearance:
+                clearance, clear_pair = c, pair
+        reserve = min(reserve, float(np.min(np.minimum(state.q - robot.q_lower, robot.q_upper - state.q))) - margin)
+        qs[k] = state.q
+        J = task_jacobian(setup, table, state, T)
+        if phase[k] == 2:
+            manip = min(manip, float(np.sqrt(max(np.linalg.det(J @ J.T), 0.0))))
+        dt = _sample_time(ctx, k)
+        state.q = state.q + newton_step(J, coordinate_error(targets[k], xi), state.q, q, pull * dt)
+    T, xi = measure(setup, table, state)
+    trav = phase == 2
+    dt = SEARCH_STEP_M / ctx.speed
+    qt = qs[trav]
+    vel = np.abs(np.diff(qt, axis=0)) / dt / robot.velocity_limit
+    acc = np.abs(np.diff(qt, 2, axis=0)) / dt**2 / ACCELERATION_LIMIT
+    scores = {"clearance_mm": clearance * 1000, "clearance_pair": clear_pair, "joint_reserve_rad": reserve,
+              "peak_joint_speed": float(vel.max()) if len(vel) else 0.0,
+              "peak_joint_acceleration": float(acc.max()) if len(acc) else 0.0,
+              "manipulability": manip}
+    scores["overall"] = overall(scores)
+    return out | {"feasible": True, "scores": scores}
+
+
+def _sample_time(ctx: SearchContext, k: int) -> float:
+    """Time (s) between the search samples k and k+1 in the planned motion (for the nullspace pull)."""
+    p = ctx.cell.process
+    if ctx.phase[k] == 2:
+        return SEARCH_STEP_M / ctx.speed
+    n_app = int(np.sum(ctx.phase == 1)) - 1
+    return p.approach_time_s / max(n_app, 1)
+
+
+def overall(scores: dict) -> float:
+    """One number to rank feasible candidates (higher is better), each score a utility in [0, 1):
+
+    1 − exp(−x/ref) for clearance, joint reserve and manipulability; 1 − min(r, 1) for
+    the peak speed and acceleration fractions r; the mean of the five.
+    """
+    r = SCORE_REFERENCES
+    u = [1 - np.exp(-max(scores["clearance_mm"], 0.0) / r["clearance_mm"]),
+         1 - np.exp(-max(scores["joint_reserve_rad"], 0.0) / r["joint_reserve_rad"]),
+         1 - np.exp(-max(scores["manipulability"], 0.0) / r["manipulability"]),
+         1 - min(scores["peak_joint_speed"], 1.0), 1 - min(scores["peak_joint_acceleration"], 1.0)]
+    return float(np.mean(u))
+
+
+#: Score keys and whether higher is better — for "at least as good on every score".
+SCORE_SENSE = {"clearance_mm": 1, "joint_reserve_rad": 1, "manipulability": 1, "peak_joint_speed": -1,
+               "peak_joint_acceleration": -1}
+
+
+def at_least_as_good(a: dict, b: dict) -> bool:
+    """Is score set a at least as good as b on every score?"""
+    return all(sense * (a[k] - b[k]) >= 0 for k, sense in SCORE_SENSE.items())
+
+
+def choose(results: list[dict]) -> dict | None:
+    """The feasible candidate with the best overall score among those at least as good on
+    every score as the naive start (when the naive start is feasible); ties: lower index."""
+    feasible = [r for r in results if r["feasible"]]
+    if not feasible:
+        return None
+    naive = next((r for r in feasible if r["candidate"]["naive"]), None)
+    pool = [r for r in feasible if naive is None or at_least_as_good(r["scores"], naive["scores"])]
+    return max(pool, key=lambda r: (r["scores"]["overall"], -r["candidate"]["index"]))
