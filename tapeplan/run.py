@@ -15,7 +15,7 @@ from . import FORMAT_VERSION, __version__
 from .errors import GeometryError, InputError
 from .mapping import DEFAULT_SURFACE, MappedPath, find_start, map_path
 from .mesh import SurfaceMesh, load_mesh
-from .fileio import AtomicOutputs, read_csv_columns, write_csv, write_json
+from .fileio import AtomicOutputs, read_csv_columns, read_input_bytes, write_csv, write_json
 from .tape import Tape, load_tape, tape_document
 
 FRAMES_CSV_COMMENT = (f"tapeplan frames.csv format_version={FORMAT_VERSION}; units: p,x,y,z,lateral,geodesic "
@@ -216,6 +216,7 @@ def run_map(tape_file: Path, object_file: Path | None = None, surface: str = DEF
         timings["write_s"] = time.perf_counter() - t5
         manifest = map_manifest(tape, mesh, mp, {k: round(v, 6) for k, v in timings.items()}, files)
         manifest.update(extra)
+        manifest["object"].update(flip_normals=flip_normals, step_tolerance_mm=step_tolerance_mm)
         write_json(out.path(files["manifest"]), manifest)
     summary = summary_of(manifest)
     summary["out_dir"] = out_dir.as_posix()
@@ -282,3 +283,279 @@ def run_demo(out_dir: Path | None = None) -> dict:
     summary = run_map(bundled_example(), out_dir=out_dir, plot=True)
     return {"format_version": FORMAT_VERSION, "kind": "tapeplan.demo", "map": summary,
             "out_dir": out_dir.as_posix()}
+
+
+# -- tapeplan startpose -------------------------------------------------------------------
+
+TRAJECTORY_CSV_COMMENT = (f"tapeplan trajectory.csv format_version={FORMAT_VERSION}; desired path coordinates at "
+                          "Ts; units: t s, phase 1 contact establishment / 2 application / 3 release, "
+                          "xi1..xi3 mm, xi4..xi6 rad, dxi mm/s and rad/s, ddxi mm/s^2 and rad/s^2")
+JOINTS_CSV_COMMENT = (f"tapeplan joints.csv format_version={FORMAT_VERSION}; kinematically simulated joint "
+                      "trajectory; units: t s, phase 1/2/3, q rad, dq rad/s")
+APPROACH_CSV_COMMENT = (f"tapeplan approach.csv format_version={FORMAT_VERSION}; time-optimal motion from the "
+                        "cell's home pose to q_start; units: t s, q rad, dq rad/s")
+#: The chosen plan's joint trajectory must keep the contact frame this close to the plan (m).
+PLAN_TRACKING_TOL_M = 1e-4
+#: The chosen plan is tested for collisions at every n-th joints.csv sample.
+PLAN_COLLISION_EVERY = 10
+
+
+def read_path_manifest(path_json: Path) -> dict:
+    """A NAME.path.json written by ``tapeplan map``, checked for what startpose needs."""
+    import json
+
+    path_json = Path(path_json)
+    try:
+        doc = json.loads(read_input_bytes(path_json).decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError):
+        raise InputError(f"{path_json}: not a JSON file written by tapeplan map")
+    if not isinstance(doc, dict) or doc.get("kind") != "tapeplan.path":
+        raise InputError(f"{path_json}: not a path manifest (kind must be 'tapeplan.path'); run tapeplan map first")
+    if doc.get("format_version") != FORMAT_VERSION:
+        raise InputError(f"{path_json}: format_version {doc.get('format_version')!r} is not {FORMAT_VERSION}")
+    for key in ("tape", "object", "controller_path", "splitting"):
+        if key not in doc:
+            raise InputError(f"{path_json}: the field {key!r} is missing")
+    return doc
+
+
+def resolve_object(manifest: dict, path_json: Path) -> Path:
+    """The mesh the manifest names: as written, else next to the manifest; sha256 checked."""
+    import hashlib
+
+    src = Path(manifest["object"]["source"])
+    for cand in (src, Path(path_json).parent / src, Path(path_json).parent / src.name):
+        if cand.is_file():
+            sha = hashlib.sha256(read_input_bytes(cand)).hexdigest()
+            if sha != manifest["object"]["sha256"]:
+                raise InputError(f"{cand}: the part's mesh changed since {Path(path_json).name} was mapped "
+                                 "(sha256 mismatch); map the tape again")
+            return cand
+    raise InputError(f"{path_json}: the part's mesh {src} is not found")
+
+
+def _plan_parts(manifest: dict, name: str) -> list[tuple[str, dict]]:
+    parts = manifest["splitting"]["parts"]
+    if len(parts) <= 1:
+        return [(name, manifest["controller_path"])]
+    return [(f"{name}.part{k}", p["controller_path"]) for k, p in enumerate(parts, start=1)]
+
+
+def rejection_summary(results: list[dict]) -> str:
+    """'N× reason, …' over the rejected candidates, most frequent first (positions dropped)."""
+    from collections import Counter
+
+    kinds = Counter(r["reason"].split(" at ξ1")[0].split(" at the start")[0] for r in results if not r["feasible"])
+    return "; ".join(f"{n}× {k}" for k, n in kinds.most_common())
+
+
+def run_startpose(path_json: Path, cell_file: Path | None = None, out_dir: Path | None = None,
+                  grid=None, workers: int = 1, joints_rate_s: float = 0.001, progress=None) -> dict:
+    """``tapeplan startpose``: search the start pose of each part and write NAME[.partK].plan/."""
+    from . import startpose as sp
+    from .cell import load_cell
+    from .kinematics import make_setup
+    from .plan import approach_motion, follow_in_time, payload_model, speed_limits
+    from .trajectory import PHASE_NAMES, desired, lateral_spline, phase_plan
+
+    t0 = time.perf_counter()
+    path_json = Path(path_json)
+    manifest = read_path_manifest(path_json)
+    cell = load_cell(cell_file)
+    if not (joints_rate_s > 0 and np.isfinite(joints_rate_s)):
+        raise InputError(f"--rate must be a positive number of ms (got {joints_rate_s * 1000})")
+    if workers < 1:
+        raise InputError(f"--workers must be at least 1 (got {workers})")
+    grid = grid or sp.SearchGrid()
+    mesh_file = resolve_object(manifest, path_json)
+    obj = manifest["object"]
+    name = manifest["tape"]["name"]
+    out_dir = Path(out_dir) if out_dir is not None else path_json.parent
+    summaries, writes = [], []
+    for label, doc in _plan_parts(manifest, name):
+        build_args = (doc, mesh_file.as_posix(), obj.get("units", "mm"), bool(obj.get("flip_normals", False)),
+                      cell_file)
+        ctx = sp.build_context(*build_args)
+        t1 = time.perf_counter()
+        results = sp.search(ctx, grid, workers, build_args, progress=(lambda d, n, lb=label: progress(lb, d, n))
+                            if progress else None)
+        t2 = time.perf_counter()
+        feasible = sorted((r for r in results if r["feasible"]), key=lambda r: -r["scores"]["overall"])
+        naive = results[0]
+        chosen, motion, joints, verify_notes = None, None, None, []
+        robot, table = ctx.robot, ctx.table
+        margin = cell.joint_limit_margin_rad
+        plan = phase_plan(cell.process, float(table.xi1[-1]))
+        lateral = lateral_spline(table)
+        pull = cell.nullspace_stiffness / cell.nullspace_damping
+        while True:
+            pick = sp.choose([r for r in feasible if r not in verify_notes])
+            if pick is None:
+                break
+            c = pick["candidate"]
+            setup = make_setup(robot, cell, c["roll_angle_rad"], c["mount_angle_rad"])
+            world = ctx.world(setup)
+            jt = follow_in_time(setup, table, plan, lateral, pick["q_start"], pull, joints_rate_s)
+            problem = _verify_joint_trajectory(jt, robot, world, margin)
+            if problem is None:
+                motion = approach_motion(world, setup, table, cell.home_q, pick["q_start"], plan.approach_xi3,
+                                         margin, joints_rate_s)
+                problem = None if motion is not None else "no collision-free motion from the home pose"
+            if problem is None:
+                chosen, joints = pick, jt
+                break
+            pick["feasible"], pick["reason"] = False, f"rejected when planned in time: {problem}"
+            verify_notes.append(pick)
+        if chosen is None:
+            raise GeometryError(f"{path_json}: {label}: no feasible start pose among {len(results)} candidates — "
+                                f"{rejection_summary(results)}")
+        t3 = time.perf_counter()
+        payload = payload_model(robot, cell.sensor.mass_kg + cell.sensor.adapter_mass_kg + cell.object_mass_kg,
+                                (setup.object_in_flange @ np.append(cell.object_com_m, 1.0))[:3])
+        trav = joints.phase == 2
+        x1 = joints.xi_desired[trav, 0]
+        keep = np.concatenate(([True], np.diff(x1) > 1e-6))
+        speed = speed_limits(payload, robot, x1[keep], joints.q[trav][keep], plan.speed)
+        Ts = cell.process.sample_time_s
+        t_ts = np.arange(0.0, plan.boundaries[-1] + 0.5 * Ts, Ts)
+        phase_ts, xi, dxi, ddxi = desired(plan, lateral, t_ts)
+        t4 = time.perf_counter()
+        plan_dir = out_dir / f"{label}.plan"
+        files = {"plan": "plan.json", "trajectory": "trajectory.csv", "joints": "joints.csv",
+                 "approach": "approach.csv"}
+        warnings = []
+        if not speed["admissible"]:
+            warnings.append(f"the process speed {plan.speed * 1000:g} mm/s is not admissible on this path: the "
+                            f"{speed['binding_limit']} limit allows {speed['max_constant_speed_mm_s']:.1f} mm/s")
+        doc_out = _plan_document(manifest, mesh_file, cell, label, doc, chosen, naive, results, plan, speed,
+                                 joints, motion, warnings, Ts, joints_rate_s, grid, workers)
+        doc_out["timings"] = {"prepare_s": round(t1 - t0, 3), "search_s": round(t2 - t1, 3),
+                              "plan_s": round(t3 - t2, 3), "limits_s": round(t4 - t3, 3)}
+        writes.append((plan_dir, files, doc_out, (t_ts, phase_ts, xi, dxi, ddxi), joints, motion))
+        summaries.append(_plan_summary(label, plan_dir, doc_out, len(results), t2 - t1))
+        t0 = time.perf_counter()
+    # All parts planned: only now write (a failure above leaves nothing behind).
+    for plan_dir, files, doc_out, traj, joints, motion in writes:
+        with AtomicOutputs(plan_dir) as out:
+            _write_plan_files(out, files, doc_out, traj, joints, motion)
+    return {"format_version": FORMAT_VERSION, "kind": "tapeplan.startpose", "tape": name,
+            "parts": summaries, "warnings": [w for s in summaries for w in s["warnings"]]}
+
+
+def _verify_joint_trajectory(jt, robot, world, margin) -> str | None:
+    """Why the time-sampled joint trajectory is not acceptable, or None."""
+    import pinocchio as pin
+
+    err = np.linalg.norm(jt.xi[:, :3] - jt.xi_desired[:, :3], axis=1)
+    if err.max() > PLAN_TRACKING_TOL_M:
+        k = int(np.argmax(err))
+        return f"the contact frame leaves the plan by {err[k] * 1000:.3f} mm at t = {jt.t[k]:.3f} s"
+    low = jt.q < robot.q_lower + margin
+    high = jt.q > robot.q_upper - margin
+    if np.any(low | high):
+        k, j = np.argwhere(low | high)[0]
+        return f"A{j + 1} reaches its limit minus the margin at t = {jt.t[k]:.3f} s"
+    over = np.abs(jt.dq) > robot.velocity_limit
+    if np.any(over):
+        k, j = np.argwhere(over)[0]
+        return f"A{j + 1} exceeds its velocity limit at t = {jt.t[k]:.3f} s"
+    data = robot.model.createData()
+    idx = list(range(0, len(jt.t), PLAN_COLLISION_EVERY)) + [len(jt.t) - 1]
+    for k in idx:
+        pin.framesForwardKinematics(robot.model, data, jt.q[k])
+        if world.collides(data):
+            return f"collision {world.collisions(data)[0]} at t = {jt.t[k]:.3f} s"
+    return None
+
+
+def _scores_mm(r: dict) -> dict:
+    return {k: v for k, v in r["scores"].items()} if r.get("feasible") else {}
+
+
+def _plan_document(manifest, mesh_file, cell, label, path_doc, chosen, naive, results, plan, speed, joints,
+                   motion, warnings, Ts, rate, grid, workers) -> dict:
+    from dataclasses import asdict
+
+    from .trajectory import PHASE_NAMES
+
+    b = plan.boundaries
+    imp = cell.impedance
+    t_app, q_app, _, via = motion
+    phases = [{"phase": k, "name": PHASE_NAMES[k], "t_start_s": float(b[k - 1]), "t_end_s": float(b[k])}
+              for k in (1, 2, 3)]
+    phases[0].update(xi3_from_mm=plan.approach_xi3 * 1000, xi3_to_mm=plan.contact_xi3 * 1000)
+    phases[1].update(xi1_from_mm=0.0, xi1_to_mm=plan.length * 1000, speed_mm_s=plan.speed * 1000,
+                     ramp_time_s=plan.ramp_time, xi2="-pi_l(xi1), the lateral position of the path (Sec. IV-E)")
+    phases[2].update(xi3_from_mm=plan.contact_xi3 * 1000, xi3_to_mm=plan.approach_xi3 * 1000)
+    cands = []
+    for r in results:
+        entry = dict(r["candidate"])
+        if r["feasible"]:
+            entry["scores"] = r["scores"]
+            entry["q_start_rad"] = r["q_start"]
+        else:
+            entry["rejected"] = r["reason"]
+        cands.append(entry)
+    return {
+        "kind": "tapeplan.plan",
+        "tool": {"name": "tapeplan", "version": __version__},
+        "units": {"length": "mm", "angle": "rad", "time": "s", "force": "N", "torque": "N·m",
+                  "joint": "rad", "robot_poses": "m"},
+        "tape": {"name": manifest["tape"]["name"], "part": label, "sha256": manifest["tape"]["sha256"],
+                 "width_mm": manifest["tape"]["width_mm"]},
+        "object": {"source": mesh_file.as_posix(), "sha256": manifest["object"]["sha256"],
+                   "units": manifest["object"].get("units", "mm"),
+                   "flip_normals": bool(manifest["object"].get("flip_normals", False))},
+        "cell": {"source": cell.source, "resolved": cell.document},
+        "robot": {"model": "KUKA LBR iiwa 14 R820", "urdf": "tapeplan/data/iiwa14.urdf"},
+        "Ts_s": Ts,
+        "q_start_rad": chosen["q_start"],
+        "q0_nullspace_rad": chosen["q_start"],
+        "setup": {"roll_angle_rad": chosen["candidate"]["roll_angle_rad"],
+                  "mount_angle_rad": chosen["candidate"]["mount_angle_rad"],
+                  "arm_angle_rad": chosen["candidate"]["arm_angle_rad"], "branch": chosen["candidate"]["branch"]},
+        "impedance": {"coordinates": ["xi1", "xi2", "xi3", "xi4", "xi5", "xi6"],
+                      "mass": imp.mass, "damping": imp.damping, "stiffness": imp.stiffness,
+                      "units": "SI: kg, N·s/m, N/m for xi1-xi3; kg·m², N·m·s/rad, N·m/rad for xi4-xi6"},
+        "nullspace": {"stiffness_1_s2": cell.nullspace_stiffness, "damping_1_s": cell.nullspace_damping},
+        "phases": phases,
+        "duration_s": float(b[-1]),
+        "controller_path": path_doc,
+        "speed_limits": speed,
+        "approach": {"duration_s": float(t_app[-1]), "via_rad": via, "home_rad": cell.home_q},
+        "tracking": {"max_position_error_mm": joints.max_position_error_m * 1000,
+                     "max_orientation_error_rad": joints.max_orientation_error_rad},
+        "search": {"grid": asdict(grid), "workers_used": workers, "candidates": len(results),
+                   "feasible": int(sum(r["feasible"] for r in results))},
+        "naive": {"candidate": naive["candidate"], "scores": _scores_mm(naive),
+                  "rejected": None if naive["feasible"] else naive["reason"]},
+        "chosen": {"candidate": chosen["candidate"], "scores": chosen["scores"]},
+        "candidates": cands,
+        "warnings": warnings,
+    }
+
+
+def _plan_summary(label, plan_dir, doc, n, search_s) -> dict:
+    return {"part": label, "plan_dir": plan_dir.as_posix(), "candidates": n, "feasible": doc["search"]["feasible"],
+            "search_s": round(search_s, 3), "chosen": doc["chosen"], "naive": doc["naive"],
+            "q_start_rad": doc["q_start_rad"], "duration_s": doc["duration_s"], "speed_limits": doc["speed_limits"],
+            "tracking": doc["tracking"], "warnings": doc["warnings"]}
+
+
+def _write_plan_files(out, files, doc, traj, joints, motion) -> None:
+    t, phase, xi, dxi, ddxi = traj
+    scale = np.array([1000.0, 1000.0, 1000.0, 1.0, 1.0, 1.0])  # m → mm for ξ1–ξ3
+    cols = [("t", t, "%.6f"), ("phase", phase, "%d")]
+    for pre, arr in (("xi", xi), ("dxi", dxi), ("ddxi", ddxi)):
+        cols += [(f"{pre}{i + 1}", arr[:, i] * scale[i], "%.9g") for i in range(6)]
+    write_csv(out.path(files["trajectory"]), cols, TRAJECTORY_CSV_COMMENT)
+    jcols = [("t", joints.t, "%.6f"), ("phase", joints.phase, "%d")]
+    jcols += [(f"q{i + 1}", joints.q[:, i], "%.10f") for i in range(7)]
+    jcols += [(f"dq{i + 1}", joints.dq[:, i], "%.10f") for i in range(7)]
+    write_csv(out.path(files["joints"]), jcols, JOINTS_CSV_COMMENT)
+    t_app, q_app, dq_app, _ = motion
+    acols = [("t", t_app, "%.6f")] + [(f"q{i + 1}", q_app[:, i], "%.10f") for i in range(7)]
+    acols += [(f"dq{i + 1}", dq_app[:, i], "%.10f") for i in range(7)]
+    write_csv(out.path(files["approach"]), acols, APPROACH_CSV_COMMENT)
+    doc["files"] = files
+    write_json(out.path(files["plan"]), doc)

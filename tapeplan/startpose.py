@@ -286,3 +286,57 @@ def choose(results: list[dict]) -> dict | None:
     naive = next((r for r in feasible if r["candidate"]["naive"]), None)
     pool = [r for r in feasible if naive is None or at_least_as_good(r["scores"], naive["scores"])]
     return max(pool, key=lambda r: (r["scores"]["overall"], -r["candidate"]["index"]))
+
+
+# -- the search over all candidates, in one or several processes --------------------------
+
+_WORKER_CONTEXT: SearchContext | None = None  # one per worker process, set by its initializer
+
+
+def _init_worker(build_args) -> None:
+    global _WORKER_CONTEXT
+    _WORKER_CONTEXT = build_context(*build_args)
+
+
+def _evaluate_chunk(chunk: list[Candidate]) -> list[dict]:
+    return [evaluate(_WORKER_CONTEXT, c) for c in chunk]
+
+
+def build_context(path_doc: dict, mesh_source: str, mesh_units: str, flip_normals: bool, cell_file) -> SearchContext:
+    """Everything a worker needs, from what can be sent to it (the spline document, file names)."""
+    from .cell import load_cell
+    from .controller_path import controller_path_from_document
+    from .mesh import load_mesh
+    from .path_coordinates import path_table
+    from .robot import load_robot
+
+    table = path_table(controller_path_from_document(path_doc))
+    mesh = load_mesh(mesh_source, units=mesh_units, flip_normals=flip_normals)
+    return make_context(load_robot(), load_cell(cell_file), table, mesh)
+
+
+def search(ctx: SearchContext, grid: SearchGrid, workers: int = 1, build_args=None, progress=None) -> list[dict]:
+    """Evaluate every candidate of the grid; the result list is in candidate order whatever
+    ``workers`` is, and each evaluation is deterministic, so the outcome does not depend on it.
+    ``progress(done, total)`` is called as chunks finish."""
+    cands = candidates(grid)
+    chunk = 16
+    chunks = [cands[i:i + chunk] for i in range(0, len(cands), chunk)]
+    results: list[dict] = []
+    if workers <= 1 or build_args is None:
+        for c in chunks:
+            results.extend(evaluate(ctx, x) for x in c)
+            if progress:
+                progress(len(results), len(cands))
+        return results
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
+    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(method), initializer=_init_worker,
+                             initargs=(build_args,)) as pool:
+        for part in pool.map(_evaluate_chunk, chunks):
+            results.extend(part)
+            if progress:
+                progress(len(results), len(cands))
+    return results

@@ -1,0 +1,199 @@
+"""From the chosen start pose to the controller-ready plan: joint motion, time limits, approach.
+
+- ``follow_in_time``: the kinematic joint trajectory that realises the desired
+  path-coordinate trajectory (trajectory.py) at a fixed rate, with its tracking error;
+- ``speed_limits``: the fastest constant process speed the joint velocity, acceleration
+  and torque limits admit along the path, and toppra's time-optimal traverse;
+- ``approach_motion``: a time-optimal (toppra), collision-checked joint motion from the
+  cell's home pose to the start pose — straight in joint space, or through a retreat
+  pose above the start when the straight line collides.
+SI: m, rad, s, N·m.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .follow import FollowState, coordinate_error, measure, newton_step, task_jacobian
+from .kinematics import Setup
+from .path_coordinates import PathTable
+from .robot import Robot
+from .startpose import ACCELERATION_LIMIT, CORRECTION_TOL_M, CORRECTION_TOL_RAD
+from .trajectory import PhasePlan, desired
+
+#: Largest joint step (rad) between collision tests along the approach motion.
+APPROACH_CHECK_STEP_RAD = np.radians(0.5)
+#: How far the retreat pose lifts the part off the start pose along ξ3 (m).
+RETREAT_M = 0.15
+
+
+@dataclass(frozen=True)
+class JointTrajectory:
+    """q(t), q̇(t) (rad, rad/s) at times t (s), the phase of each sample, and the
+    achieved path coordinates ξ(q(t)) next to the desired ones (m, rad)."""
+
+    t: np.ndarray
+    phase: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    xi: np.ndarray
+    xi_desired: np.ndarray
+
+    @property
+    def max_position_error_m(self) -> float:
+        return float(np.max(np.linalg.norm(self.xi[:, :3] - self.xi_desired[:, :3], axis=1)))
+
+    @property
+    def max_orientation_error_rad(self) -> float:
+        return float(np.max(np.linalg.norm(self.xi[:, 3:] - self.xi_desired[:, 3:], axis=1)))
+
+
+def follow_in_time(setup: Setup, table: PathTable, plan: PhasePlan, lateral, q_start: np.ndarray,
+                   nullspace_pull: float, rate_s: float) -> JointTrajectory:
+    """Joint trajectory at ``rate_s`` that keeps ξ(q(t)) on ξ^d(t): Newton steps of (33) on
+    the measured coordinates (32), the nullspace pulled to q_start by (36)."""
+    t = np.arange(0.0, plan.boundaries[-1] + 0.5 * rate_s, rate_s)
+    phase, xi_d, _, _ = desired(plan, lateral, t)
+    data = setup.robot.model.createData()
+    state = FollowState(q=np.array(q_start, dtype=float), s_star=0.0, data=data)
+    qs, xis = np.empty((len(t), 7)), np.empty((len(t), 6))
+    for k in range(len(t)):
+        for it in range(4):
+            T, xi = measure(setup, table, state)
+            err = coordinate_error(xi_d[k], xi)
+            if it and np.linalg.norm(err[:3]) < CORRECTION_TOL_M * 1e-2 and np.linalg.norm(err[3:]) < CORRECTION_TOL_RAD * 1e-2:
+                break
+            J = task_jacobian(setup, table, state, T)
+            state.q = state.q + newton_step(J, err, state.q, q_start, nullspace_pull * rate_s if it == 0 else 0.0)
+        qs[k], xis[k] = state.q, xi
+    return JointTrajectory(t=t, phase=phase, q=qs, dq=np.gradient(qs, t, axis=0), xi=xis, xi_desired=xi_d)
+
+
+def payload_model(robot: Robot, mass_kg: float, com_in_flange: np.ndarray):
+    """A copy of the arm's model with the payload (sensor, adapters, part) on the flange,
+    as a point-like body (the part's inertia about its centre is not in the cell file)."""
+    import pinocchio as pin
+
+    model = pin.Model(robot.model)
+    frame = model.frames[robot.flange_frame]
+    placement = frame.placement * pin.SE3(np.eye(3), np.asarray(com_in_flange, dtype=float))
+    model.appendBodyToJoint(frame.parentJoint, pin.Inertia(mass_kg, np.zeros(3), np.zeros((3, 3))), placement)
+    return model
+
+
+def speed_limits(model, robot: Robot, xi1: np.ndarray, q: np.ndarray, requested_m_s: float) -> dict:
+    """The fastest constant speed along ξ1 (m/s) that the limits admit on the joint path q(ξ1).
+
+    At constant speed v, q̇ = q′v, q̈ = q″v², τ = (M q″ + C(q, q′)q′) v² + g(q):
+    v ≤ q̇_max/|q′|, v² ≤ q̈_max/|q″|, and |a v² + g| ≤ τ_max with a = rnea(q, q′, q″) − g.
+    Also toppra's time-optimal traverse under the same velocity and acceleration limits.
+    """
+    import pinocchio as pin
+    import toppra as ta
+    import toppra.algorithm as algo
+    import toppra.constraint as constraint
+    from scipy.interpolate import make_interp_spline
+
+    # On a uniform 1 mm grid: the time samples crowd at the speed ramps, where a spline
+    # through them would amplify the solver's 1e-9 rad residuals into accelerations.
+    n = max(int(np.ceil((xi1[-1] - xi1[0]) / 0.001)), 6)
+    grid = np.linspace(xi1[0], xi1[-1], n + 1)
+    q = np.column_stack([np.interp(grid, xi1, q[:, j]) for j in range(q.shape[1])])
+    xi1 = grid
+    spline = make_interp_spline(xi1, q, k=5)
+    d1, d2 = spline(xi1, 1), spline(xi1, 2)
+    with np.errstate(divide="ignore"):
+        v_vel = np.min(robot.velocity_limit / np.abs(d1))
+        v_acc = np.sqrt(np.min(ACCELERATION_LIMIT / np.abs(d2)))
+    data = model.createData()
+    v_tau = np.inf
+    for qk, a1, a2 in zip(q[::5], d1[::5], d2[::5]):
+        g = pin.rnea(model, data, qk, np.zeros(7), np.zeros(7)).copy()
+        a = pin.rnea(model, data, qk, a1, a2) - g
+        for aj, gj, tj in zip(a, g, robot.torque_limit):
+            if abs(gj) >= tj:
+                v_tau = 0.0
+            elif aj != 0:
+                bound = (np.sign(aj) * tj - gj) / aj
+                v_tau = min(v_tau, np.sqrt(bound))
+    limit = float(min(v_vel, v_acc, v_tau))
+    binding = ["joint velocity", "joint acceleration", "joint torque"][int(np.argmin([v_vel, v_acc, v_tau]))]
+    path = ta.SplineInterpolator(xi1, q)
+    vlim = np.column_stack((-robot.velocity_limit, robot.velocity_limit))
+    alim = np.column_stack((-ACCELERATION_LIMIT, ACCELERATION_LIMIT))
+    instance = algo.TOPPRA([constraint.JointVelocityConstraint(vlim), constraint.JointAccelerationConstraint(alim)],
+                           path, parametrizer="ParametrizeConstAccel")
+    traj = instance.compute_trajectory(0, 0)
+    return {"max_constant_speed_mm_s": limit * 1000, "binding_limit": binding,
+            "requested_speed_mm_s": requested_m_s * 1000, "admissible": bool(requested_m_s <= limit),
+            "time_optimal_traverse_s": float(traj.duration) if traj is not None else None}
+
+
+def _time_optimal_line(robot: Robot, q_from: np.ndarray, q_to: np.ndarray, rate_s: float):
+    """Rest-to-rest time-optimal motion along the joint-space line (toppra), sampled at rate_s."""
+    import toppra as ta
+    import toppra.algorithm as algo
+    import toppra.constraint as constraint
+
+    if np.allclose(q_from, q_to):
+        return np.zeros(1), q_from[None, :], np.zeros((1, 7))
+    ss = np.linspace(0.0, 1.0, 8)
+    path = ta.SplineInterpolator(ss, q_from + ss[:, None] * (q_to - q_from))
+    vlim = np.column_stack((-robot.velocity_limit, robot.velocity_limit))
+    alim = np.column_stack((-ACCELERATION_LIMIT, ACCELERATION_LIMIT))
+    instance = algo.TOPPRA([constraint.JointVelocityConstraint(vlim), constraint.JointAccelerationConstraint(alim)],
+                           path, gridpoints=np.linspace(0, 1, 201), parametrizer="ParametrizeConstAccel")
+    traj = instance.compute_trajectory(0, 0)
+    t = np.arange(0.0, traj.duration + 0.5 * rate_s, rate_s)
+    t[-1] = min(t[-1], traj.duration)
+    return t, traj(t), traj(t, 1)
+
+
+def line_collides(world, robot: Robot, q_from: np.ndarray, q_to: np.ndarray) -> bool:
+    n = max(int(np.ceil(np.max(np.abs(q_to - q_from)) / APPROACH_CHECK_STEP_RAD)), 1)
+    data = robot.model.createData()
+    import pinocchio as pin
+
+    for u in np.linspace(0.0, 1.0, n + 1):
+        pin.framesForwardKinematics(robot.model, data, q_from + u * (q_to - q_from))
+        if world.collides(data):
+            return True
+    return False
+
+
+def retreat_pose(setup: Setup, table: PathTable, q_start: np.ndarray, approach_xi3: float) -> np.ndarray:
+    """The arm with the part lifted RETREAT_M further off the start along ξ3 (Newton, nullspace at q_start)."""
+    data = setup.robot.model.createData()
+    state = FollowState(q=q_start.copy(), s_star=0.0, data=data)
+    goal = np.array([0.0, 0.0, approach_xi3 + RETREAT_M, 0, 0, 0])
+    for step in np.linspace(0.0, 1.0, 16)[1:]:
+        target = goal * step + np.array([0, 0, approach_xi3, 0, 0, 0]) * (1 - step)
+        for _ in range(3):
+            T, xi = measure(setup, table, state)
+            J = task_jacobian(setup, table, state, T)
+            state.q = state.q + newton_step(J, coordinate_error(target, xi), state.q, q_start, 0.0)
+    return state.q
+
+
+def approach_motion(world, setup: Setup, table: PathTable, home: np.ndarray, q_start: np.ndarray,
+                    approach_xi3: float, margin: float, rate_s: float):
+    """Home → start: (t, q, dq, via) or None when neither route is free of collisions."""
+    robot = setup.robot
+    routes = [[home, q_start]]
+    via = retreat_pose(setup, table, q_start, approach_xi3)
+    if np.all(via > robot.q_lower + margin) and np.all(via < robot.q_upper - margin):
+        routes.append([home, via, q_start])
+    for route in routes:
+        if any(line_collides(world, robot, a, b) for a, b in zip(route[:-1], route[1:])):
+            continue
+        ts, qs, dqs, t0 = [], [], [], 0.0
+        for a, b in zip(route[:-1], route[1:]):
+            t, q, dq = _time_optimal_line(robot, a, b, rate_s)
+            ts.append(t + t0)
+            qs.append(q)
+            dqs.append(dq)
+            t0 += t[-1]
+        return np.concatenate(ts), np.concatenate(qs), np.concatenate(dqs), (route[1] if len(route) == 3 else None)
+    return None
