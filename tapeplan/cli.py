@@ -122,6 +122,83 @@ def unroll_cmd(
                         f"{s['max_abs_kappa_g']:.6f} 1/mm", "wrote " + ", ".join(s["files"])])
 
 
+@app.command("startpose")
+def startpose_cmd(
+    path_json: Path = typer.Argument(..., help="NAME.path.json written by tapeplan map."),
+    cell: Optional[Path] = typer.Option(None, "--cell", help="Work cell file (YAML, mm and degrees); "
+                                        "default: the cell shipped with tapeplan."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Directory for NAME.plan/ (default: next to the "
+                                       "path manifest)."),
+    workers: int = typer.Option(1, "--workers", help="Processes for the search (results are the same for any number)."),
+    arm_angle_step: float = typer.Option(20.0, "--arm-angle-step", help="Grid step of the arm angle, degrees."),
+    roll_angle_max: float = typer.Option(30.0, "--roll-angle-max", help="Largest turn of the part about the roll "
+                                         "axis, degrees (0: contact at the top of the roll only)."),
+    roll_angle_step: float = typer.Option(15.0, "--roll-angle-step", help="Grid step of the roll angle, degrees."),
+    mount_angle_step: float = typer.Option(0.0, "--mount-angle-step", help="Also search the part's rotation "
+                                           "about the flange axis in this step, degrees (0: as mounted)."),
+    rate: float = typer.Option(1.0, "--rate", help="Sample time of joints.csv and approach.csv, ms."),
+    as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
+):
+    """Search a collision-free start pose and write the controller-ready plan NAME.plan/."""
+    from .run import run_startpose
+    from .startpose import SearchGrid
+
+    for opt, v in (("--arm-angle-step", arm_angle_step), ("--roll-angle-step", roll_angle_step)):
+        if not (0 < v <= 360):
+            from .errors import InputError
+
+            raise InputError(f"{opt} must be between 0 and 360 degrees (got {v:g})")
+    if not (0 <= roll_angle_max <= 90) or not (0 <= mount_angle_step <= 360):
+        from .errors import InputError
+
+        raise InputError("--roll-angle-max must be within 0 … 90 and --mount-angle-step within 0 … 360 degrees")
+    grid = SearchGrid(arm_angle_step, roll_angle_max, roll_angle_step, mount_angle_step)
+    with _progress() as progress:
+        s = run_startpose(path_json, cell, out, grid, workers, rate / 1000.0, progress=progress)
+    lines = []
+    for p in s["parts"]:
+        c, n = p["chosen"], p["naive"]
+        sc = c["scores"]
+        lines += [f"{p['part']}: {p['feasible']} of {p['candidates']} candidates feasible ({p['search_s']:.1f} s)",
+                  f"  chosen #{c['candidate']['index']}: clearance {sc['clearance_mm']:.1f} mm, joint reserve "
+                  f"{sc['joint_reserve_rad']:.3f} rad, peak speed {100 * sc['peak_joint_speed']:.1f} % of the "
+                  f"limit, manipulability {sc['manipulability']:.4f}, overall {sc['overall']:.3f}",
+                  "  naive single-IK start: " + (f"rejected ({n['rejected']})" if n["rejected"] else
+                                                 f"overall {n['scores']['overall']:.3f}"),
+                  f"  q_start [rad] {' '.join(f'{v:.4f}' for v in p['q_start_rad'])}",
+                  f"  process {p['duration_s']:.2f} s; speed limit {p['speed_limits']['max_constant_speed_mm_s']:.1f}"
+                  f" mm/s ({p['speed_limits']['binding_limit']}); tracking "
+                  f"{p['tracking']['max_position_error_mm']:.2e} mm",
+                  f"  wrote {p['plan_dir']}/"]
+    for w in s["warnings"]:
+        print(f"warning: {w}", file=sys.stderr)
+    _print(s, as_json, lines)
+
+
+class _progress:
+    """A rich progress bar on stderr while a search runs (only when stderr is a terminal)."""
+
+    def __enter__(self):
+        self._bar = None
+        if sys.stderr.isatty():
+            from rich.progress import Progress
+
+            self._bar = Progress(transient=True)
+            self._bar.start()
+            self._tasks = {}
+        return self._update if self._bar else None
+
+    def _update(self, label, done, total):
+        if label not in self._tasks:
+            self._tasks[label] = self._bar.add_task(f"searching {label}", total=None)
+        self._bar.update(self._tasks[label], completed=done)
+
+    def __exit__(self, *exc):
+        if self._bar:
+            self._bar.stop()
+        return False
+
+
 @app.command("demo")
 def demo_cmd(
     out: Path = typer.Option(Path("tapeplan-demo"), "--out", help="Output directory."),

@@ -90,6 +90,35 @@ def _wrap_into(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarra
     return np.where(q > upper, q - 2 * np.pi, q)
 
 
+def _arm_angle_reference(u: np.ndarray) -> np.ndarray:
+    """Unit direction ⟂ u from which the arm angle is measured: the base z axis's part ⟂ u."""
+    ref = np.array([0.0, 0.0, 1.0]) - u[2] * u
+    if np.linalg.norm(ref) < 1e-9:  # wrist straight above or below the shoulder
+        ref = np.array([1.0, 0.0, 0.0]) - u[0] * u
+    return ref / np.linalg.norm(ref)
+
+
+def arm_angle(q: np.ndarray) -> tuple[float, tuple]:
+    """The arm angle ψ (rad) and branch (signs of A2, A4, A6) of a configuration: the inverse
+    of ``srs_ik``'s parametrisation (srs_ik(FK(q), *arm_angle(q)) = q)."""
+    from .robot import DH_D
+
+    q = np.asarray(q, dtype=float)
+    d_bs, d_se, d_ew, d_wf = DH_D[0], DH_D[2], DH_D[4], DH_D[6]
+    from .robot import dh_flange_pose
+
+    T = dh_flange_pose(q)
+    p_w = T[:3, 3] - d_wf * T[:3, 2]
+    x_sw = p_w - np.array([0.0, 0.0, d_bs])
+    u = x_sw / np.linalg.norm(x_sw)
+    elbow = d_se * np.array([np.cos(q[0]) * np.sin(q[1]), np.sin(q[0]) * np.sin(q[1]), np.cos(q[1])])
+    radial = elbow - (elbow @ u) * u
+    ref = _arm_angle_reference(u)
+    psi = float(np.arctan2(radial @ np.cross(u, ref), radial @ ref))
+    sign = lambda x: 1 if x >= 0 else -1
+    return psi, (sign(q[1]), sign(q[3]), sign(q[5]))
+
+
 def srs_ik(robot: Robot, target: np.ndarray, arm_angle: float, branch=(1, 1, 1),
            flange_offset: np.ndarray | None = None) -> np.ndarray | None:
     """Closed-form IK of the iiwa's SRS chain at a given arm angle (after Shimizu et al. 2008).
@@ -114,10 +143,7 @@ def srs_ik(robot: Robot, target: np.ndarray, arm_angle: float, branch=(1, 1, 1),
         return None
     u = x_sw / dist
     cos_a = (d_se**2 + dist**2 - d_ew**2) / (2 * d_se * dist)  # angle at the shoulder
-    ref = np.array([0.0, 0.0, 1.0]) - u[2] * u
-    if np.linalg.norm(ref) < 1e-9:  # wrist straight above or below the shoulder
-        ref = np.array([1.0, 0.0, 0.0]) - u[0] * u
-    ref /= np.linalg.norm(ref)
+    ref = _arm_angle_reference(u)
     radial = np.cos(arm_angle) * ref + np.sin(arm_angle) * np.cross(u, ref)
     elbow = d_se * (cos_a * u + np.sqrt(max(1.0 - cos_a**2, 0.0)) * radial)  # from the shoulder
     shoulder, elbow_sign, wrist = branch

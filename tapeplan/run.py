@@ -412,7 +412,12 @@ def run_startpose(path_json: Path, cell_file: Path | None = None, out_dir: Path 
         t3 = time.perf_counter()
         payload = payload_model(robot, cell.sensor.mass_kg + cell.sensor.adapter_mass_kg + cell.object_mass_kg,
                                 (setup.object_in_flange @ np.append(cell.object_com_m, 1.0))[:3])
-        trav = joints.phase == 2
+        # The cruise only: during the speed ramps the nullspace pull moves q while ξ1 barely
+        # does, so q is a function of ξ1 alone only at constant speed.
+        b = plan.boundaries
+        trav = (joints.t >= b[1] + plan.ramp_time) & (joints.t <= b[2] - plan.ramp_time)
+        if trav.sum() < 8:
+            trav = joints.phase == 2
         x1 = joints.xi_desired[trav, 0]
         keep = np.concatenate(([True], np.diff(x1) > 1e-6))
         speed = speed_limits(payload, robot, x1[keep], joints.q[trav][keep], plan.speed)
@@ -429,10 +434,11 @@ def run_startpose(path_json: Path, cell_file: Path | None = None, out_dir: Path 
                             f"{speed['binding_limit']} limit allows {speed['max_constant_speed_mm_s']:.1f} mm/s")
         doc_out = _plan_document(manifest, mesh_file, cell, label, doc, chosen, naive, results, plan, speed,
                                  joints, motion, warnings, Ts, joints_rate_s, grid, workers)
-        doc_out["timings"] = {"prepare_s": round(t1 - t0, 3), "search_s": round(t2 - t1, 3),
-                              "plan_s": round(t3 - t2, 3), "limits_s": round(t4 - t3, 3)}
+        # Timings go to the summary only: the plan's files are the same for the same inputs.
+        timings = {"prepare_s": round(t1 - t0, 3), "search_s": round(t2 - t1, 3), "plan_s": round(t3 - t2, 3),
+                   "limits_s": round(t4 - t3, 3)}
         writes.append((plan_dir, files, doc_out, (t_ts, phase_ts, xi, dxi, ddxi), joints, motion))
-        summaries.append(_plan_summary(label, plan_dir, doc_out, len(results), t2 - t1))
+        summaries.append(_plan_summary(label, plan_dir, doc_out, len(results), timings))
         t0 = time.perf_counter()
     # All parts planned: only now write (a failure above leaves nothing behind).
     for plan_dir, files, doc_out, traj, joints, motion in writes:
@@ -525,7 +531,7 @@ def _plan_document(manifest, mesh_file, cell, label, path_doc, chosen, naive, re
         "approach": {"duration_s": float(t_app[-1]), "via_rad": via, "home_rad": cell.home_q},
         "tracking": {"max_position_error_mm": joints.max_position_error_m * 1000,
                      "max_orientation_error_rad": joints.max_orientation_error_rad},
-        "search": {"grid": asdict(grid), "workers_used": workers, "candidates": len(results),
+        "search": {"grid": asdict(grid), "candidates": len(results),
                    "feasible": int(sum(r["feasible"] for r in results))},
         "naive": {"candidate": naive["candidate"], "scores": _scores_mm(naive),
                   "rejected": None if naive["feasible"] else naive["reason"]},
@@ -535,9 +541,9 @@ def _plan_document(manifest, mesh_file, cell, label, path_doc, chosen, naive, re
     }
 
 
-def _plan_summary(label, plan_dir, doc, n, search_s) -> dict:
+def _plan_summary(label, plan_dir, doc, n, timings) -> dict:
     return {"part": label, "plan_dir": plan_dir.as_posix(), "candidates": n, "feasible": doc["search"]["feasible"],
-            "search_s": round(search_s, 3), "chosen": doc["chosen"], "naive": doc["naive"],
+            "search_s": timings["search_s"], "timings": timings, "chosen": doc["chosen"], "naive": doc["naive"],
             "q_start_rad": doc["q_start_rad"], "duration_s": doc["duration_s"], "speed_limits": doc["speed_limits"],
             "tracking": doc["tracking"], "warnings": doc["warnings"]}
 

@@ -39,6 +39,8 @@ CORRECTION_TOL_RAD = 1e-4
 #: Joint acceleration limits (rad/s²) — Drake's values, not KUKA data (unverified).
 ACCELERATION_LIMIT = np.array([8.57, 8.57, 8.74, 11.36, 12.23, 15.72, 15.72])
 #: Reference values that turn each score into a utility in [0, 1) (see ``overall``).
+#: How many of the best grid candidates the refinement looks around (besides the naive start).
+REFINE_SEEDS = 4
 SCORE_REFERENCES = {"clearance_mm": 50.0, "joint_reserve_rad": 0.5, "manipulability": 0.05}
 
 
@@ -315,28 +317,66 @@ def build_context(path_doc: dict, mesh_source: str, mesh_units: str, flip_normal
     return make_context(load_robot(), load_cell(cell_file), table, mesh)
 
 
+def refinement(results: list[dict], first_index: int, seeds: int = REFINE_SEEDS) -> list[Candidate]:
+    """A finer look around the naive start and the best grid candidates.
+
+    Around each seed — the naive start's own arm angle and branch, and the ``seeds``
+    best feasible candidates — the arm angle ±5°, ±10° and the roll angle ±5°.
+    """
+    from .ik import arm_angle
+
+    picks = []
+    naive = results[0]
+    if "q_start" in naive:
+        psi, branch = arm_angle(naive["q_start"])
+        picks.append((psi, branch, 0.0, 0.0, True))
+    best = sorted((r for r in results if r["feasible"] and not r["candidate"]["naive"]),
+                  key=lambda r: (-r["scores"]["overall"], r["candidate"]["index"]))[:seeds]
+    for r in best:
+        c = r["candidate"]
+        picks.append((c["arm_angle_rad"], tuple(c["branch"]), c["roll_angle_rad"], c["mount_angle_rad"], False))
+    out, seen = [], set()
+    for psi, branch, roll, mount, with_centre in picks:
+        for dpsi in np.radians([-10.0, -5.0, 0.0, 5.0, 10.0]):
+            for droll in np.radians([-5.0, 0.0, 5.0]):
+                if dpsi == 0 and droll == 0 and not with_centre:
+                    continue  # the seed itself is on the grid
+                key = (round(psi + dpsi, 9), branch, round(roll + droll, 9), round(mount, 9))
+                if key in seen:
+                    continue
+                seen.add(key)
+                out.append(Candidate(first_index + len(out), float(psi + dpsi), branch, float(roll + droll),
+                                     float(mount)))
+    return out
+
+
 def search(ctx: SearchContext, grid: SearchGrid, workers: int = 1, build_args=None, progress=None) -> list[dict]:
-    """Evaluate every candidate of the grid; the result list is in candidate order whatever
-    ``workers`` is, and each evaluation is deterministic, so the outcome does not depend on it.
+    """Evaluate every candidate of the grid, then a refinement around the best ones
+    (``refinement``).  The result list is in candidate order whatever ``workers`` is, and
+    each evaluation is deterministic, so the outcome does not depend on it.
     ``progress(done, total)`` is called as chunks finish."""
     cands = candidates(grid)
-    chunk = 16
-    chunks = [cands[i:i + chunk] for i in range(0, len(cands), chunk)]
-    results: list[dict] = []
     if workers <= 1 or build_args is None:
-        for c in chunks:
-            results.extend(evaluate(ctx, x) for x in c)
-            if progress:
-                progress(len(results), len(cands))
-        return results
+        results = _run_all(lambda chunks: (  [evaluate(ctx, x) for x in c] for c in chunks), cands, progress, 0)
+        extra = refinement(results, len(cands))
+        return results + _run_all(lambda chunks: ([evaluate(ctx, x) for x in c] for c in chunks), extra, progress,
+                                  len(results))
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
     method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
     with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(method), initializer=_init_worker,
                              initargs=(build_args,)) as pool:
-        for part in pool.map(_evaluate_chunk, chunks):
-            results.extend(part)
-            if progress:
-                progress(len(results), len(cands))
+        results = _run_all(lambda chunks: pool.map(_evaluate_chunk, chunks), cands, progress, 0)
+        extra = refinement(results, len(cands))
+        return results + _run_all(lambda chunks: pool.map(_evaluate_chunk, chunks), extra, progress, len(results))
+
+
+def _run_all(mapper, cands: list[Candidate], progress, done_before: int, chunk: int = 16) -> list[dict]:
+    chunks = [cands[i:i + chunk] for i in range(0, len(cands), chunk)]
+    results: list[dict] = []
+    for part in mapper(chunks):
+        results.extend(part)
+        if progress:
+            progress(done_before + len(results), None)
     return results
