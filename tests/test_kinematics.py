@@ -1,0 +1,114 @@
+"""Issue 4: the closed-form SRS IK, the relative kinematics and the path coordinates (22)–(32)."""
+
+import numpy as np
+import pytest
+
+from tapeplan.cell import load_cell
+from tapeplan.ik import BRANCHES, arm_angle, srs_ik
+from tapeplan.kinematics import make_setup, output_jacobian, output_pose
+from tapeplan.robot import flange_pose, load_robot
+
+
+def test_srs_ik_reproduces_the_pose_on_every_branch_and_arm_angle():
+    robot = load_robot()
+    rng = np.random.default_rng(11)
+    worst, solved = 0.0, 0
+    for q in rng.uniform(robot.q_lower, robot.q_upper, size=(60, 7)):
+        T = flange_pose(robot, q)
+        for psi in np.linspace(-np.pi, np.pi, 9):
+            for b in BRANCHES:
+                sol = srs_ik(robot, T, psi, b)
+                if sol is not None:
+                    worst = max(worst, np.abs(flange_pose(robot, sol) - T).max())
+                    solved += 1
+    assert solved == 60 * 9 * 8  # every pose in reach has a solution on every branch and arm angle
+    assert worst < 1e-12
+
+
+def test_arm_angle_inverts_the_parametrisation():
+    robot = load_robot()
+    rng = np.random.default_rng(5)
+    for q in rng.uniform(robot.q_lower, robot.q_upper, size=(100, 7)):
+        psi, branch = arm_angle(q)
+        assert np.abs(srs_ik(robot, flange_pose(robot, q), psi, branch) - q).max() < 1e-10
+
+
+def test_out_of_reach_has_no_solution():
+    robot = load_robot()
+    T = np.eye(4)
+    T[:3, 3] = [1.5, 0.0, 0.36]
+    assert srs_ik(robot, T, 0.0) is None
+
+
+def test_output_jacobian_matches_finite_differences():
+    import pinocchio as pin
+
+    robot = load_robot()
+    setup = make_setup(robot, load_cell(), roll_angle=0.3, mount_angle=-0.7)
+    data = robot.model.createData()
+    rng = np.random.default_rng(2)
+    for q in rng.uniform(0.8 * robot.q_lower, 0.8 * robot.q_upper, size=(10, 7)):
+        T = output_pose(setup, data, q)
+        J = output_jacobian(setup, data, q, T)
+        num = np.zeros((6, 7))
+        for i in range(7):
+            dq = np.zeros(7)
+            dq[i] = 1e-7
+            Tp = output_pose(setup, data, q + dq)
+            Tm = output_pose(setup, data, q - dq)
+            num[:3, i] = (Tp[:3, 3] - Tm[:3, 3]) / 2e-7
+            num[3:, i] = pin.log3(Tp[:3, :3] @ Tm[:3, :3].T) / 2e-7  # spatial ω of T in O
+        assert np.abs(J - num).max() < 1e-6
+
+
+@pytest.fixture(scope="module")
+def sphere_table():
+    """Controller path of a small circle on a sphere (κg ≠ 0, so the frame twists about e1)."""
+    from shapes import sphere_circle
+
+    from tapeplan.controller_path import controller_path
+    from tapeplan.path_coordinates import path_table
+
+    p = np.linspace(0.0, 150.0, 76)
+    pts = sphere_circle(np.array([0.0, 0.0, 100.0]), np.array([1.0, 0.0, 0.0]), 1 / 150, p)
+    normals = pts / 100.0
+    return path_table(controller_path(p, pts, normals))
+
+
+def test_coordinates_invert_the_desired_pose(sphere_table):
+    from tapeplan.path_coordinates import coordinates, desired_pose, project
+
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        xi = np.concatenate(([rng.uniform(0, sphere_table.xi1[-1])], rng.uniform(-0.02, 0.03, 2),
+                             rng.uniform(-0.2, 0.2, 3)))
+        T, s = desired_pose(sphere_table, xi)
+        s_star = project(sphere_table, T[:3, 3], max(s - 0.01, 0.0))  # Newton (39) from 10 mm off
+        assert s_star == pytest.approx(s, abs=1e-9)
+        assert np.abs(coordinates(sphere_table, T, s_star) - xi).max() < 1e-9
+
+
+def test_coordinate_map_is_the_derivative_of_the_coordinates(sphere_table):
+    """ξ̇ = L ẏ (32): L against central differences of ξ(y) with the projection redone."""
+    from scipy.spatial.transform import Rotation
+
+    from tapeplan.path_coordinates import coordinate_map, coordinates, desired_pose, project
+
+    rng = np.random.default_rng(3)
+    for _ in range(10):
+        xi = np.array([rng.uniform(0.01, 0.12), 0.01, 0.02, 0.0, 0.0, 0.0])
+        T, s = desired_pose(sphere_table, xi)
+        L = coordinate_map(sphere_table, T[:3, 3], s)
+        h = 1e-6
+        num = np.zeros((6, 6))
+        for i in range(6):
+            d = np.zeros(6)
+            d[i] = h
+            out = []
+            for sign in (1, -1):
+                Tp = T.copy()
+                Tp[:3, 3] += sign * d[:3]
+                Tp[:3, :3] = Rotation.from_rotvec(sign * d[3:]).as_matrix() @ T[:3, :3]
+                out.append(coordinates(sphere_table, Tp, project(sphere_table, Tp[:3, 3], s)))
+            num[:, i] = (out[0] - out[1]) / (2 * h)
+        assert np.abs(L - num).max() < 2e-3 * max(1.0, np.abs(L).max())

@@ -1,0 +1,156 @@
+"""Issue 4 acceptance: the start-pose search and the controller-ready plan."""
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from tapeplan.cell import DEFAULT_CELL, load_cell
+from tapeplan.cli import main
+from tapeplan.fileio import read_csv_columns
+
+ROOT = Path(__file__).resolve().parents[1]
+GRID = ["--arm-angle-step", "30", "--roll-angle-max", "15", "--roll-angle-step", "15"]
+
+
+def _cli(capsys, *args):
+    code = main(list(map(str, args)))
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+@pytest.fixture(scope="module")
+def planned(tmp_path_factory):
+    """dome-straight (200 mm, one part) mapped and planned, with 2 workers."""
+    out = tmp_path_factory.mktemp("plan")
+    shutil.copy(ROOT / "objects" / "dome.stl", out / "dome.stl")
+    tape = yaml.safe_load((ROOT / "tapes" / "dome-straight.yaml").read_text())
+    tape["placement"]["object"] = "dome.stl"
+    (out / "t.yaml").write_text(yaml.safe_dump(tape))
+    assert main(["map", str(out / "t.yaml"), "--out", str(out)]) == 0
+    assert main(["startpose", str(out / "t.path.json"), "--workers", "2", "--json", *GRID]) == 0
+    return out, "t"
+
+
+def _plan(planned):
+    out, name = planned
+    d = out / f"{name}.plan"
+    return d, json.loads((d / "plan.json").read_text())
+
+
+def _setup_and_table(plan):
+    from tapeplan.controller_path import controller_path_from_document
+    from tapeplan.kinematics import make_setup
+    from tapeplan.path_coordinates import path_table
+    from tapeplan.robot import load_robot
+
+    robot = load_robot()
+    setup = make_setup(robot, load_cell(), plan["setup"]["roll_angle_rad"], plan["setup"]["mount_angle_rad"])
+    return robot, setup, path_table(controller_path_from_document(plan["controller_path"]))
+
+
+def test_q_start_puts_the_path_start_on_the_roll_at_the_approach_distance(planned):
+    from tapeplan.kinematics import output_pose
+    from tapeplan.path_coordinates import desired_pose
+
+    _, plan = _plan(planned)
+    robot, setup, table = _setup_and_table(plan)
+    T = output_pose(setup, robot.model.createData(), np.array(plan["q_start_rad"]))
+    goal, _ = desired_pose(table, np.array([0.0, 0.0, 0.030, 0, 0, 0]))
+    # The path start π(0) seen from T: 30 mm along −z_T (T's origin is on the roll axis).
+    start_in_T = np.linalg.inv(T) @ np.append(table.position[0], 1.0)
+    assert np.linalg.norm(start_in_T[:3] - [0, 0, -0.030]) < 1e-5  # 0.01 mm
+    assert np.abs(T - goal).max() < 1e-8
+
+
+def test_joints_keep_the_contact_frame_on_the_plan_without_collision_inside_the_limits(planned):
+    from tapeplan.collision import collision_world
+    from tapeplan.follow import FollowState, measure
+    from tapeplan.mesh import load_mesh
+
+    d, plan = _plan(planned)
+    robot, setup, table = _setup_and_table(plan)
+    j = read_csv_columns(d / "joints.csv")
+    tr = read_csv_columns(d / "trajectory.csv")
+    q = np.column_stack([j[f"q{i}"] for i in range(1, 8)])
+    assert len(q) == int(round(plan["duration_s"] / 0.001)) + 1
+    state = FollowState(q=q[0], s_star=0.0, data=robot.model.createData())
+    world = collision_world(load_cell(), load_mesh(d.parent / "dome.stl"), setup)
+    worst = 0.0
+    for k in range(len(q)):
+        state.q = q[k]
+        _, xi = measure(setup, table, state)
+        want = np.array([np.interp(j["t"][k], tr["t"], tr[f"xi{i}"]) for i in (1, 2, 3)]) / 1000
+        worst = max(worst, np.linalg.norm(xi[:3] - want))
+        if k % 5 == 0:
+            assert not world.collides(state.data), f"collision at t = {j['t'][k]}"
+    assert worst < 1e-4  # 0.1 mm
+    margin = np.radians(5)
+    assert np.all(q > robot.q_lower + margin) and np.all(q < robot.q_upper - margin)
+    a = read_csv_columns(d / "approach.csv")
+    qa = np.column_stack([a[f"q{i}"] for i in range(1, 8)])
+    assert np.allclose(qa[0], load_cell().home_q) and np.allclose(qa[-1], plan["q_start_rad"], atol=1e-9)
+    dqa = np.column_stack([a[f"dq{i}"] for i in range(1, 8)])
+    assert np.all(np.abs(dqa) <= robot.velocity_limit * (1 + 1e-6))
+
+
+def test_trajectory_is_c2_at_ts_and_follows_the_phases(planned):
+    d, plan = _plan(planned)
+    tr = read_csv_columns(d / "trajectory.csv")
+    assert np.allclose(np.diff(tr["t"]), plan["Ts_s"], atol=1e-6)
+    for i in (1, 2, 3):
+        x, v, a = tr[f"xi{i}"], tr[f"dxi{i}"], tr[f"ddxi{i}"]
+        assert np.abs(np.gradient(x, tr["t"]) - v)[1:-1].max() < 1e-3 * max(1, np.abs(v).max())
+        assert np.abs(np.diff(a)).max() < 1e-2 * max(1, np.abs(a).max())  # no jumps in acceleration
+    ph = tr["phase"]
+    assert tr["xi3"][0] == pytest.approx(30) and tr["xi3"][ph == 2] == pytest.approx(14)
+    assert tr["xi1"][-1] == pytest.approx(plan["phases"][1]["xi1_to_mm"], abs=1e-6)
+    assert [p["phase"] for p in plan["phases"]] == [1, 2, 3]
+
+
+def test_plan_is_self_contained_and_scored(planned):
+    _, plan = _plan(planned)
+    assert plan["format_version"] == 1 and plan["object"]["sha256"]
+    assert len(plan["q_start_rad"]) == 7 and len(plan["impedance"]["stiffness"]) == 6
+    assert plan["search"]["candidates"] == len(plan["candidates"])
+    assert all(("scores" in c) != ("rejected" in c) for c in plan["candidates"])
+    chosen, naive = plan["chosen"]["scores"], plan["naive"]["scores"]
+    from tapeplan.startpose import SCORE_SENSE
+
+    for key, sense in SCORE_SENSE.items():
+        assert sense * (chosen[key] - naive[key]) >= 0, key
+    assert chosen["overall"] > naive["overall"]
+
+
+def test_same_plan_with_one_worker(planned, tmp_path):
+    out, name = planned
+    assert main(["startpose", str(out / f"{name}.path.json"), "--out", str(tmp_path), "--workers", "1", *GRID]) == 0
+    for f in ("plan.json", "trajectory.csv", "joints.csv", "approach.csv"):
+        assert (tmp_path / f"{name}.plan" / f).read_bytes() == (out / f"{name}.plan" / f).read_bytes(), f
+
+
+def test_infeasible_cell_exits_3_with_the_reasons(planned, tmp_path, capsys):
+    """The part mounted upside down: the path faces the flange ('behind the flange')."""
+    out, name = planned
+    cell = yaml.safe_load(DEFAULT_CELL.read_text())
+    cell["mount"]["rpy"] = [180, 0, 0]
+    (tmp_path / "cell.yaml").write_text(yaml.safe_dump(cell))
+    code, stdout, err = _cli(capsys, "startpose", out / f"{name}.path.json", "--cell", tmp_path / "cell.yaml",
+                             "--out", tmp_path / "o", *GRID)
+    assert code == 3
+    assert err.startswith("error: ") and err.count("\n") == 1
+    assert "no feasible start pose among" in err and "×" in err
+    assert not (tmp_path / "o").exists() or not any((tmp_path / "o").rglob("*"))
+
+
+def test_changed_mesh_is_refused(planned, tmp_path, capsys):
+    out, name = planned
+    manifest = json.loads((out / f"{name}.path.json").read_text())
+    manifest["object"]["sha256"] = "0" * 64
+    (tmp_path / "m.path.json").write_text(json.dumps(manifest))
+    shutil.copy(out / "dome.stl", tmp_path / "dome.stl")
+    code, _, err = _cli(capsys, "startpose", tmp_path / "m.path.json", "--out", tmp_path / "o")
+    assert code == 2 and "sha256 mismatch" in err
