@@ -438,6 +438,8 @@ def exact_sphere_circle(start, direction, kg, arc_length, radius=SPHERE_R):
 # The example tapes.  `at` places the start on the intended surface: (x, y) on the dome
 # top, (azimuth deg, z) on the cylinder and cone lateral surfaces, (longitude deg,
 # latitude deg) on the sphere.
+#: The sphere's centre is its frame's origin: mounted 100 mm off the sensor face.
+SPHERE_MOUNT = ([0, 0, 100], [0, 0, 0])
 TAPE_SPECS = [
     {
         "file": "dome-straight.yaml", "object": "dome", "width": 20,
@@ -493,13 +495,14 @@ TAPE_SPECS = [
         "file": "sphere-arc.yaml", "object": "sphere_r100", "width": 15,
         "comment": "A circular arc on the sphere: constant geodesic curvature, a small circle.",
         "segments": [seg_arc(150, 100)],
-        "at": (0, 0), "direction": [0, 1, 0],
+        "at": (0, 0), "direction": [0, 1, 0], "mount": SPHERE_MOUNT,
     },
     {
         "file": "sphere-straight.yaml", "object": "sphere_r100", "width": 15,
-        "comment": "A straight tape on the sphere: a geodesic, a 250 mm great-circle arc.",
-        "segments": [seg_line(250)],
-        "at": (-45, 30), "direction": [0, 0.6, 1],
+        "comment": ["A straight tape on the sphere: a geodesic, a 120 mm great-circle arc (69 deg of the ball;",
+                    "the iiwa's wrist cannot turn the held ball much further while it presses on the roll)."],
+        "segments": [seg_line(120)],
+        "at": (-45, 30), "direction": [0, 0.6, 1], "mount": SPHERE_MOUNT,
     },
 ]
 
@@ -536,6 +539,9 @@ def tape_yaml(spec: dict, start, direction) -> str:
     lines.append(f"  start: {_vec(start)}   # mm, on the surface")
     lines.append("  tolerance: 2   # mm")
     lines.append(f"  direction: {_vec(direction)}")
+    if "mount" in spec:
+        xyz, rpy = spec["mount"]
+        lines.append(f"  mount: {{xyz: {_vec(xyz)}, rpy: {_vec(rpy)}}}   # mm, deg: the ball's pole on the sensor")
     return "\n".join(lines) + "\n"
 
 

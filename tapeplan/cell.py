@@ -172,6 +172,11 @@ def load_cell(path: Path | None = None) -> Cell:
     impedance = _impedance(f, data.get("impedance") or {})
     if process.contact_distance_mm >= process.approach_distance_mm:
         f.fail("process.contact_distance", "must be smaller than process.approach_distance")
+    if process.contact_distance_mm <= roll.radius_mm - roll.layer_thickness_mm:
+        f.fail("process.contact_distance", "would press the part into the roll's rigid core (it must exceed "
+               "roll.radius − roll.layer_thickness)")
+    if process.approach_distance_mm <= roll.radius_mm:
+        f.fail("process.approach_distance", "must exceed roll.radius (the approach starts off the roll)")
     return Cell(base_pose=_pose(f, robot["base"], "robot.base"), tool_pose=_pose(f, data["tool"], "tool"),
                 mount_pose=_pose(f, {"xyz": mount["xyz"], "rpy": mount["rpy"]}, "mount"), roll=roll,
                 sensor=sensor, obstacles=tuple(boxes),

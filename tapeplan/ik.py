@@ -1,7 +1,8 @@
 """Inverse kinematics of the flange: damped least squares on pinocchio's Jacobian (local).
 
-The numeric fallback of the start-pose search (an analytic arm-angle IK for the SRS
-structure is the planned fast path).  Works in SI: poses in m, angles in rad.
+The closed-form arm-angle IK of the SRS arm (``srs_ik``) is the start-pose search's fast
+path; the damped least squares solver is the numeric fallback (the naive start).
+Works in SI: poses in m, angles in rad.
 """
 
 from __future__ import annotations

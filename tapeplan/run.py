@@ -132,7 +132,8 @@ def map_manifest(tape: Tape, mesh: SurfaceMesh, mp: MappedPath, timings: dict, f
         "units": {"length": "mm", "angle": "rad", "curvature": "1/mm", "time": "s"},
         "tape": {"name": tape.name, "source": _rel(tape.source), "sha256": tape.sha256,
                  "width_mm": tape.width_mm, "planar_length_mm": tape.path.total_length,
-                 "path": tape.path_report, "strain_limit": tape.strain_limit},
+                 "path": tape.path_report, "strain_limit": tape.strain_limit,
+                 "mount": tape.placement.mount},
         "object": {"source": mesh.source, "sha256": mesh.sha256, "units": mesh.units,
                    "vertices": int(len(mesh.vertices)), "faces": mesh.n_faces, "repairs": mesh.repairs},
         "surface": mp.surface,
@@ -341,6 +342,18 @@ def _plan_parts(manifest: dict, name: str) -> list[tuple[str, dict]]:
     return [(f"{name}.part{k}", p["controller_path"]) for k, p in enumerate(parts, start=1)]
 
 
+def with_mount(cell, mount: dict | None):
+    """The cell with the tape's own mount of the part (placement.mount), if it has one."""
+    if not mount:
+        return cell
+    from dataclasses import replace
+
+    from .cell import pose_from_mm_deg
+
+    doc = dict(cell.document, mount={**cell.document["mount"], **mount})
+    return replace(cell, mount_pose=pose_from_mm_deg(mount["xyz"], mount["rpy"]), document=doc)
+
+
 def rejection_summary(results: list[dict]) -> str:
     """'N× reason, …' over the rejected candidates, most frequent first (positions dropped)."""
     from collections import Counter
@@ -361,7 +374,7 @@ def run_startpose(path_json: Path, cell_file: Path | None = None, out_dir: Path 
     t0 = time.perf_counter()
     path_json = Path(path_json)
     manifest = read_path_manifest(path_json)
-    cell = load_cell(cell_file)
+    cell = with_mount(load_cell(cell_file), manifest["tape"].get("mount"))
     if not (joints_rate_s > 0 and np.isfinite(joints_rate_s)):
         raise InputError(f"--rate must be a positive number of ms (got {joints_rate_s * 1000})")
     if workers < 1:
@@ -374,7 +387,7 @@ def run_startpose(path_json: Path, cell_file: Path | None = None, out_dir: Path 
     summaries, writes = [], []
     for label, doc in _plan_parts(manifest, name):
         build_args = (doc, mesh_file.as_posix(), obj.get("units", "mm"), bool(obj.get("flip_normals", False)),
-                      cell_file)
+                      cell_file, manifest["tape"].get("mount"))
         ctx = sp.build_context(*build_args)
         t1 = time.perf_counter()
         results = sp.search(ctx, grid, workers, build_args, progress=(lambda d, n, lb=label: progress(lb, d, n))
@@ -382,14 +395,14 @@ def run_startpose(path_json: Path, cell_file: Path | None = None, out_dir: Path 
         t2 = time.perf_counter()
         feasible = sorted((r for r in results if r["feasible"]), key=lambda r: -r["scores"]["overall"])
         naive = results[0]
-        chosen, motion, joints, verify_notes = None, None, None, []
+        chosen, motion, joints, setup = None, None, None, None
         robot, table = ctx.robot, ctx.table
         margin = cell.joint_limit_margin_rad
         plan = phase_plan(cell.process, float(table.xi1[-1]))
         lateral = lateral_spline(table)
         pull = cell.nullspace_stiffness / cell.nullspace_damping
         while True:
-            pick = sp.choose([r for r in feasible if r not in verify_notes])
+            pick = sp.choose([r for r in feasible if r["feasible"]])  # those rejected below drop out
             if pick is None:
                 break
             c = pick["candidate"]
@@ -405,7 +418,6 @@ def run_startpose(path_json: Path, cell_file: Path | None = None, out_dir: Path 
                 chosen, joints = pick, jt
                 break
             pick["feasible"], pick["reason"] = False, f"rejected when planned in time: {problem}"
-            verify_notes.append(pick)
         if chosen is None:
             raise GeometryError(f"{path_json}: {label}: no feasible start pose among {len(results)} candidates — "
                                 f"{rejection_summary(results)}")

@@ -38,9 +38,9 @@ CORRECTION_TOL_M = 1e-5
 CORRECTION_TOL_RAD = 1e-4
 #: Joint acceleration limits (rad/s²) — Drake's values, not KUKA data (unverified).
 ACCELERATION_LIMIT = np.array([8.57, 8.57, 8.74, 11.36, 12.23, 15.72, 15.72])
-#: Reference values that turn each score into a utility in [0, 1) (see ``overall``).
 #: How many of the best grid candidates the refinement looks around (besides the naive start).
 REFINE_SEEDS = 4
+#: Reference values that turn each score into a utility in [0, 1) (see ``overall``).
 SCORE_REFERENCES = {"clearance_mm": 50.0, "joint_reserve_rad": 0.5, "manipulability": 0.05}
 
 
@@ -56,7 +56,9 @@ class Candidate:
     naive: bool = False
 
     def document(self) -> dict:
-        return {"index": self.index, "arm_angle_rad": self.arm_angle, "branch": list(self.branch),
+        # The naive start has no grid arm angle (None, not NaN: strict JSON parsers refuse NaN).
+        return {"index": self.index, "arm_angle_rad": None if self.naive else self.arm_angle,
+                "branch": list(self.branch),
                 "roll_angle_rad": self.roll_angle, "mount_angle_rad": self.mount_angle,
                 "naive": self.naive}
 
@@ -304,7 +306,8 @@ def _evaluate_chunk(chunk: list[Candidate]) -> list[dict]:
     return [evaluate(_WORKER_CONTEXT, c) for c in chunk]
 
 
-def build_context(path_doc: dict, mesh_source: str, mesh_units: str, flip_normals: bool, cell_file) -> SearchContext:
+def build_context(path_doc: dict, mesh_source: str, mesh_units: str, flip_normals: bool, cell_file,
+                  mount: dict | None = None) -> SearchContext:
     """Everything a worker needs, from what can be sent to it (the spline document, file names)."""
     from .cell import load_cell
     from .controller_path import controller_path_from_document
@@ -314,7 +317,9 @@ def build_context(path_doc: dict, mesh_source: str, mesh_units: str, flip_normal
 
     table = path_table(controller_path_from_document(path_doc))
     mesh = load_mesh(mesh_source, units=mesh_units, flip_normals=flip_normals)
-    return make_context(load_robot(), load_cell(cell_file), table, mesh)
+    from .run import with_mount
+
+    return make_context(load_robot(), with_mount(load_cell(cell_file), mount), table, mesh)
 
 
 def refinement(results: list[dict], first_index: int, seeds: int = REFINE_SEEDS) -> list[Candidate]:

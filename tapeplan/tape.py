@@ -47,6 +47,8 @@ class Placement:
     start_mm: np.ndarray
     direction: np.ndarray
     tolerance_mm: float = DEFAULT_TOLERANCE_MM
+    #: How this part sits on the sensor (xyz mm, rpy deg), overriding the cell's mount; None: the cell's.
+    mount: dict | None = None
 
 
 @dataclass(frozen=True)
@@ -176,7 +178,7 @@ def parse_tape(data, where: str, base_dir: Path | None = None, stem: str = "tape
     if path.total_length < 1e-6:
         f.fail("path", "has zero length")
 
-    pl = f.mapping(data["placement"], "placement", {"object", "start", "tolerance", "direction"},
+    pl = f.mapping(data["placement"], "placement", {"object", "start", "tolerance", "direction", "mount"},
                    {"start", "direction"})
     obj = pl.get("object")
     obj_path = None
@@ -189,7 +191,12 @@ def parse_tape(data, where: str, base_dir: Path | None = None, stem: str = "tape
     if np.linalg.norm(direction) < 1e-12:
         f.fail("placement.direction", "must not be the zero vector")
     tolerance = f.number(pl.get("tolerance", DEFAULT_TOLERANCE_MM), "placement.tolerance", positive=True)
-    placement = Placement(obj_path, start, direction / np.linalg.norm(direction), tolerance)
+    mount = None
+    if "mount" in pl:
+        m = f.mapping(pl["mount"], "placement.mount", {"xyz", "rpy"}, {"xyz", "rpy"})
+        mount = {"xyz": f.vector(m["xyz"], "placement.mount.xyz", 3).tolist(),
+                 "rpy": f.vector(m["rpy"], "placement.mount.rpy", 3).tolist()}
+    placement = Placement(obj_path, start, direction / np.linalg.norm(direction), tolerance, mount)
     return Tape(name=name, width_mm=width, path=path, placement=placement,
                 strain_limit=strain_limit, path_report=report)
 

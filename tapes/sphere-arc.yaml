@@ -9,3 +9,4 @@ placement:
   start: [100, 0, 0]   # mm, on the surface
   tolerance: 2   # mm
   direction: [0, 1, 0]
+  mount: {xyz: [0, 0, 100], rpy: [0, 0, 0]}   # mm, deg: the ball's pole on the sensor

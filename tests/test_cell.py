@@ -12,8 +12,10 @@ from tapeplan.errors import InputError
 
 def test_default_cell_in_si():
     cell = load_cell()
-    assert cell.roll.radius_mm == 25 and cell.roll.length_mm == 60
-    assert np.allclose(cell.tool_pose[:3, 3], [0.65, 0.0, 0.55])
+    assert cell.roll.radius_mm == 15 and cell.roll.length_mm == 60
+    assert np.allclose(cell.tool_pose[:3, 3], [0.60, 0.0, 0.35])
+    assert np.allclose(cell.tool_pose[:3, 2], [0, 0, -1])  # z of T from the part into the roll
+    assert cell.process.contact_distance_mm == 14 and cell.impedance.stiffness.shape == (6,)
     assert cell.joint_limit_margin_rad == pytest.approx(math.radians(5))
     assert {b.name for b in cell.obstacles} == {"table", "wall", "roll stand"}
     assert cell.sensor.height_m == pytest.approx(0.01225)
@@ -25,6 +27,9 @@ def test_default_cell_in_si():
     (lambda d: d["obstacles"][0].update(size=[1, 0, 1]), "obstacles[0].size must be positive"),
     (lambda d: d.update(gripper={}), "gripper is not a known field"),
     (lambda d: d["roll"].update(layer_thickness=30), "roll.layer_thickness must be smaller"),
+    (lambda d: d["process"].update(contact_distance=9), "process.contact_distance would press the part into"),
+    (lambda d: d["robot"].update(home=[0, 0, 0, 0, 0, 0, 178]), "robot.home must lie inside the joint limits"),
+    (lambda d: d["impedance"].update(stiffness=[1, 1, 0, 1, 1, 1]), "impedance.stiffness must be positive"),
 ])
 def test_bad_cell_fields_are_named(tmp_path, edit, fragment):
     doc = yaml.safe_load(DEFAULT_CELL.read_text())

@@ -154,3 +154,23 @@ def test_changed_mesh_is_refused(planned, tmp_path, capsys):
     shutil.copy(out / "dome.stl", tmp_path / "dome.stl")
     code, _, err = _cli(capsys, "startpose", tmp_path / "m.path.json", "--out", tmp_path / "o")
     assert code == 2 and "sha256 mismatch" in err
+
+
+@pytest.mark.parametrize("tape", sorted(p.name for p in (ROOT / "tapes").glob("*.yaml")))
+def test_every_example_tape_gets_a_plan_at_least_as_good_as_the_naive_start(tape, tmp_path):
+    """Acceptance 2: a plan for every part of every example tape; the chosen start is at least
+    as good as the naive single-IK start on every score and better overall (or the naive one
+    is infeasible)."""
+    from tapeplan.run import run_map, run_startpose
+    from tapeplan.startpose import SCORE_SENSE
+
+    run_map(ROOT / "tapes" / tape, out_dir=tmp_path)
+    name = next(tmp_path.glob("*.path.json"))
+    summary = run_startpose(name, out_dir=tmp_path, workers=2)
+    for part in summary["parts"]:
+        chosen, naive = part["chosen"]["scores"], part["naive"]
+        assert (Path(part["plan_dir"]) / "plan.json").is_file()
+        if naive["rejected"] is None:
+            for key, sense in SCORE_SENSE.items():
+                assert sense * (chosen[key] - naive["scores"][key]) >= 0, (part["part"], key)
+            assert chosen["overall"] > naive["scores"]["overall"], part["part"]

@@ -3,7 +3,7 @@
 # presses it down onto the roll.  Drawing and field reference: docs/cell.md.
 robot:
   base: {xyz: [0, 0, 0], rpy: [0, 0, 0]}          # robot base frame B in the world W
-  home: [0, -20, 0, 75, 0, -60, 0]                 # deg, where every motion starts and ends
+  home: [0, -20, 0, 75, 0, -60, 0]                 # deg, parked behind the base, clear of the roll
   joint_limit_margin: 5                            # deg, kept from every joint limit
 tool:                                              # tool frame T, fixed in W: its origin on the roll axis
   xyz: [600, 0, 350]                               # below the middle of the contact line, y along the
@@ -37,7 +37,7 @@ process:                  # the three phases of the paper's Sec. VI
   approach_time: 2.0      # s, each of contact establishment and release
   ramp_time: 0.5          # s, ξ1 speeds up and slows down (C² in time)
   sample_time: 0.000125   # s, Ts of the controller
-impedance:                # eq. (35), per coordinate ξ1 … ξ6 (mm and rad)
+impedance:                # eq. (35), per coordinate ξ1 … ξ6, in SI (per m and per rad)
   mass: [2.0, 2.0, 2.0, 0.02, 0.02, 0.02]          # kg (ξ1–ξ3), kg·m² (ξ4–ξ6)
   damping: [80, 80, 40, 1.0, 1.0, 1.0]             # N·s/m, N·m·s/rad
   stiffness: [1500, 1500, 3000, 30, 30, 30]        # N/m, N·m/rad
