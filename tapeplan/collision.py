@@ -86,6 +86,7 @@ class Body:
     obj: object            # fcl.CollisionObject
     frame: int | None      # pinocchio frame it rides on (None: fixed, or the part)
     offset: np.ndarray     # its pose in that frame
+    geom: object = None    # the fcl geometry (distance results name it)
 
 
 @dataclass
@@ -102,6 +103,7 @@ class CollisionWorld:
     link_pairs: list = field(default_factory=list)
     _managers: dict | None = None
     _direct: list = field(default_factory=list)
+    _distance: dict | None = None
 
     def place(self, data) -> None:
         """Move every moving body to the kinematics already computed in ``data``."""
@@ -111,8 +113,13 @@ class CollisionWorld:
         self.part.obj.setTransform(_transform(T_bo))
         self.part_hull.obj.setTransform(_transform(T_bo))
 
-    def collides(self, data) -> bool:
-        """Is any pair in collision?  One broad-phase query per group (python-fcl managers)."""
+    def collides(self, data, with_roll_core: bool = True) -> bool:
+        """Is any pair in collision?  One broad-phase query per group (python-fcl managers).
+
+        ``with_roll_core=False`` leaves out the part against the roll's rigid core: along
+        the application that relation is fixed by the path coordinates alone, the same for
+        every start pose (``tapeplan map`` checks it, Remark 2), so the search skips it.
+        """
         import fcl
 
         self.place(data)
@@ -120,7 +127,8 @@ class CollisionWorld:
             self._managers = self._build_managers()
         for m in self._managers["moving"]:
             m.update()
-        for a, b in self._managers["pairs"]:
+        pairs = self._managers["pairs"] if with_roll_core else self._managers["pairs_without_core"]
+        for a, b in pairs:
             cdata = fcl.CollisionData(request=fcl.CollisionRequest())
             a.collide(b, cdata, fcl.defaultCollisionCallback)
             if cdata.result.is_collision:
@@ -140,10 +148,13 @@ class CollisionWorld:
         movers = [b for b in self.robot_bodies + [self.sensor] if b.name not in BASE_LINKS]
         arm = [b for b in self.robot_bodies if b.name not in PART_NEIGHBOURS | {"link_6"}]
         m_movers, m_part, m_arm = manager(movers), manager([self.part, self.sensor]), manager(arm)
-        pairs = [(m_movers, manager(self.fixed_for_robot)), (manager([self.part]), manager(self.fixed_for_part)),
+        m_part_alone = manager([self.part])
+        boxes = [f for f in self.fixed_for_part if f.name != "roll core"]
+        pairs = [(m_movers, manager(self.fixed_for_robot)), (m_part_alone, manager(self.fixed_for_part)),
                  (m_part, m_arm)]
         self._direct = [(self.part, b) for b in self.robot_bodies if b.name == "link_6"] + list(self.link_pairs)
-        return {"moving": [m_movers, m_part, m_arm, pairs[1][0]], "pairs": pairs}
+        return {"moving": [m_movers, m_part, m_arm, m_part_alone], "pairs": pairs,
+                "pairs_without_core": [pairs[0], (m_part_alone, manager(boxes)), pairs[2]]}
 
     def collisions(self, data) -> list[str]:
         """Names of the colliding pairs (empty if free) at the placed configuration."""
@@ -176,22 +187,45 @@ class CollisionWorld:
         """Smallest distance (m) between bodies that must not touch, and the pair.
 
         The part counts with its convex hull (conservative); the part against the roll
-        is not counted — touching it is the process.
+        is not counted — touching it is the process.  One broad-phase distance query per
+        group (python-fcl managers); the pair is named by the bodies' geometry ids.
         """
         import fcl
 
         self.place(data)
+        if self._distance is None:
+            self._distance = self._build_distance_managers()
         best, pair = np.inf, ""
-        req = fcl.DistanceRequest()
-        groups = [(b, self.fixed_for_robot) for b in self.robot_bodies + [self.sensor] if b.name not in BASE_LINKS]
-        groups.append((self.part_hull, [f for f in self.fixed_for_part if not f.name.startswith("roll")]))
-        groups.append((self.part_hull, [b for b in self.robot_bodies if b.name not in PART_NEIGHBOURS]))
-        for body, others in groups:
-            for o in others:
-                d = fcl.distance(body.obj, o.obj, req, fcl.DistanceResult())
-                if d < best:
-                    best, pair = d, f"{body.name} / {o.name}"
+        for m in self._distance["moving"]:
+            m.update()
+        for a, b in self._distance["pairs"]:
+            ddata = fcl.DistanceData(request=fcl.DistanceRequest())
+            a.distance(b, ddata, fcl.defaultDistanceCallback)
+            d = ddata.result.min_distance
+            if d < best:
+                names = self._distance["names"]
+                pair = f"{names.get(id(ddata.result.o1), '?')} / {names.get(id(ddata.result.o2), '?')}"
+                best = d
         return float(max(best, 0.0)), pair
+
+    def _build_distance_managers(self) -> dict:
+        import fcl
+
+        def manager(bodies):
+            m = fcl.DynamicAABBTreeCollisionManager()
+            m.registerObjects([b.obj for b in bodies])
+            m.setup()
+            return m
+
+        movers = [b for b in self.robot_bodies + [self.sensor] if b.name not in BASE_LINKS]
+        arm = [b for b in self.robot_bodies if b.name not in PART_NEIGHBOURS]
+        m_movers, m_hull = manager(movers), manager([self.part_hull])
+        boxes = [f for f in self.fixed_for_part if not f.name.startswith("roll")]
+        bodies = movers + [self.part_hull] + self.fixed_for_robot + boxes + arm
+        names = {id(b.geom): b.name for b in bodies}
+        return {"moving": [m_movers, m_hull, manager(arm)],
+                "pairs": [(m_movers, manager(self.fixed_for_robot)), (m_hull, manager(boxes)),
+                          (m_hull, manager(arm))], "names": names}
 
 
 def collision_world(cell: Cell, mesh: SurfaceMesh, setup: Setup) -> CollisionWorld:
@@ -202,26 +236,32 @@ def collision_world(cell: Cell, mesh: SurfaceMesh, setup: Setup) -> CollisionWor
     model = setup.robot.model
     robot_bodies = []
     for name, geom, offset in link_shapes():
-        robot_bodies.append(Body(name, fcl.CollisionObject(geom, fcl.Transform()), model.getFrameId(name), offset))
+        robot_bodies.append(Body(name, fcl.CollisionObject(geom, fcl.Transform()), model.getFrameId(name), offset,
+                                 geom))
     stack = cell.sensor.height_m + cell.sensor.adapter_thickness_m
     sensor_offset = np.eye(4)
     sensor_offset[2, 3] = 0.5 * stack
-    sensor = Body("sensor", fcl.CollisionObject(fcl.Cylinder(0.5 * cell.sensor.diameter_m, stack), fcl.Transform()),
-                  setup.robot.flange_frame, sensor_offset)
+    sensor_geom = fcl.Cylinder(0.5 * cell.sensor.diameter_m, stack)
+    sensor = Body("sensor", fcl.CollisionObject(sensor_geom, fcl.Transform()), setup.robot.flange_frame,
+                  sensor_offset, sensor_geom)
     vertices = mesh.vertices / 1000.0
     part = Body("part", fcl.CollisionObject(_bvh(vertices, mesh.faces), fcl.Transform()), None, np.eye(4))
     hull = trimesh.Trimesh(vertices, mesh.faces, process=False).convex_hull
-    part_hull = Body("part", fcl.CollisionObject(_bvh(hull.vertices, hull.faces), fcl.Transform()), None, np.eye(4))
+    hull_geom = _bvh(hull.vertices, hull.faces)
+    part_hull = Body("part", fcl.CollisionObject(hull_geom, fcl.Transform()), None, np.eye(4), hull_geom)
     base_inv = np.linalg.inv(cell.base_pose)
-    boxes = [Body(b.name, fcl.CollisionObject(fcl.Box(*b.size_m), _transform(base_inv @ b.pose)), None, b.pose)
-             for b in cell.obstacles]
+    boxes = []
+    for b in cell.obstacles:
+        g = fcl.Box(*b.size_m)
+        boxes.append(Body(b.name, fcl.CollisionObject(g, _transform(base_inv @ b.pose)), None, b.pose, g))
     # The roll: a cylinder along T's y axis through T's origin (fcl cylinders run along z).
     axis = np.eye(4)
     axis[:3, :3] = [[1, 0, 0], [0, 0, -1], [0, 1, 0]]  # z of the cylinder = y of T
     roll_pose = base_inv @ cell.tool_pose @ axis
     r, length = cell.roll.radius_mm / 1000, cell.roll.length_mm / 1000
     core = (cell.roll.radius_mm - cell.roll.layer_thickness_mm) / 1000
-    roll = Body("roll", fcl.CollisionObject(fcl.Cylinder(r, length), _transform(roll_pose)), None, roll_pose)
+    roll_geom = fcl.Cylinder(r, length)
+    roll = Body("roll", fcl.CollisionObject(roll_geom, _transform(roll_pose)), None, roll_pose, roll_geom)
     roll_core = Body("roll core", fcl.CollisionObject(fcl.Cylinder(core, length), _transform(roll_pose)), None,
                      roll_pose)
     by_name = {b.name: b for b in robot_bodies}

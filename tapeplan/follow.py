@@ -55,6 +55,12 @@ def task_jacobian(setup: Setup, table: PathTable, state: FollowState, T: np.ndar
 
 def newton_step(J: np.ndarray, err: np.ndarray, q: np.ndarray, q0: np.ndarray, pull: float) -> np.ndarray:
     """δq = Ĵ⁺ e + (I − Ĵ⁺Ĵ)(−pull (q − q0)), the right pseudo-inverse of (33), (36)."""
-    Jp = J.T @ np.linalg.solve(J @ J.T, np.eye(6))
+    return _newton_step(np.ascontiguousarray(J), np.asarray(err, dtype=float), np.asarray(q, dtype=float),
+                        np.asarray(q0, dtype=float), float(pull))
+
+
+@njit(cache=True)
+def _newton_step(J, err, q, q0, pull):
     z = -pull * (q - q0)
-    return Jp @ err + z - Jp @ (J @ z)
+    # Ĵ⁺ (e − Ĵ z) + z: the task step plus the part of z in the nullspace of Ĵ.
+    return J.T @ np.linalg.solve(J @ J.T, err - J @ z) + z

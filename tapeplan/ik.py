@@ -104,9 +104,10 @@ def arm_angle(q: np.ndarray) -> tuple[float, tuple]:
     of ``srs_ik``'s parametrisation (srs_ik(FK(q), *arm_angle(q)) = q)."""
     from .robot import DH_D
 
-    q = np.asarray(q, dtype=float)
-    d_bs, d_se, d_ew, d_wf = DH_D[0], DH_D[2], DH_D[4], DH_D[6]
     from .robot import dh_flange_pose
+
+    q = np.asarray(q, dtype=float)
+    d_bs, d_se, d_wf = DH_D[0], DH_D[2], DH_D[6]
 
     T = dh_flange_pose(q)
     p_w = T[:3, 3] - d_wf * T[:3, 2]

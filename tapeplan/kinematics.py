@@ -60,7 +60,15 @@ def object_pose(setup: Setup, data, q: np.ndarray) -> np.ndarray:
 
 def output_pose(setup: Setup, data, q: np.ndarray) -> np.ndarray:
     """y = h(q), eq. (18): the pose of T in O (4×4, m)."""
-    return np.linalg.inv(object_pose(setup, data, q)) @ setup.tool_in_base
+    return rigid_inverse(object_pose(setup, data, q)) @ setup.tool_in_base
+
+
+def rigid_inverse(T: np.ndarray) -> np.ndarray:
+    """Inverse of a 4×4 rigid transform (Rᵀ, −Rᵀt)."""
+    out = np.eye(4)
+    out[:3, :3] = T[:3, :3].T
+    out[:3, 3] = -T[:3, :3].T @ T[:3, 3]
+    return out
 
 
 def output_jacobian(setup: Setup, data, q: np.ndarray, T_ot: np.ndarray) -> np.ndarray:

@@ -369,7 +369,7 @@ def run_startpose(path_json: Path, cell_file: Path | None = None, out_dir: Path 
     from .cell import load_cell
     from .kinematics import make_setup
     from .plan import approach_motion, follow_in_time, payload_model, speed_limits
-    from .trajectory import PHASE_NAMES, desired, lateral_spline, phase_plan
+    from .trajectory import desired, lateral_spline, phase_plan
 
     t0 = time.perf_counter()
     path_json = Path(path_json)

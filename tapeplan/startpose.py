@@ -40,6 +40,8 @@ CORRECTION_TOL_RAD = 1e-4
 ACCELERATION_LIMIT = np.array([8.57, 8.57, 8.74, 11.36, 12.23, 15.72, 15.72])
 #: How many of the best grid candidates the refinement looks around (besides the naive start).
 REFINE_SEEDS = 4
+#: Most accepted moves per step size of the pattern search from the naive start.
+IMPROVE_MOVES = 6
 #: Reference values that turn each score into a utility in [0, 1) (see ``overall``).
 SCORE_REFERENCES = {"clearance_mm": 50.0, "joint_reserve_rad": 0.5, "manipulability": 0.05}
 
@@ -139,18 +141,19 @@ class SearchContext:
     phases: Phases
     speed: float          # m/s along ξ1
     mesh: object
-    worlds: dict          # (roll, mount) → CollisionWorld, built on demand
+    worlds: dict          # the CollisionWorld, built on first use
     targets: np.ndarray
     phase: np.ndarray
 
     def world(self, setup: Setup):
         from .collision import collision_world
 
-        key = (setup.roll_angle, setup.mount_angle)
-        if key not in self.worlds:
-            self.worlds[key] = collision_world(self.cell, self.mesh, setup)
-        self.worlds[key].setup = setup
-        return self.worlds[key]
+        # The fixed bodies do not depend on the setup and the part's BVH is dear to build
+        # (~4 µs a face): one world, told which setup places the part.
+        if "world" not in self.worlds:
+            self.worlds["world"] = collision_world(self.cell, self.mesh, setup)
+        self.worlds["world"].setup = setup
+        return self.worlds["world"]
 
 
 def make_context(robot, cell, table, mesh) -> SearchContext:
@@ -221,7 +224,7 @@ def evaluate(ctx: SearchContext, cand: Candidate) -> dict:
         if bad is not None:
             return out | {"feasible": False, "reason": f"A{bad + 1} reaches its limit minus the margin {where}"}
         last = k == len(targets) - 1
-        if (k % COLLISION_EVERY == 0 or last) and world.collides(data):
+        if (k % COLLISION_EVERY == 0 or last) and world.collides(data, with_roll_core=False):
             return out | {"feasible": False, "reason": f"collision {world.collisions(data)[0]} {where}"}
         if k % CLEARANCE_EVERY == 0 or last:
             c, pair = world.clearance(data)
@@ -355,26 +358,61 @@ def refinement(results: list[dict], first_index: int, seeds: int = REFINE_SEEDS)
     return out
 
 
+def improve_on_naive(results: list[dict], evaluate_many, first_index: int) -> list[dict]:
+    """Pattern search from the naive start: moves of the arm and roll angle (4°, 2°, 1°, ½°,
+    axes and diagonals)
+    that keep every score at least as good and raise the overall one.  Returns the results
+    of every candidate it evaluated (numbered from ``first_index``)."""
+    from .ik import arm_angle
+
+    naive = results[0]
+    if not naive["feasible"]:
+        return []
+    psi, branch = arm_angle(naive["q_start"])
+    current = (psi, 0.0, naive["scores"])
+    extra: list[dict] = []
+    for step in np.radians([4.0, 2.0, 1.0, 0.5]):
+        for _ in range(IMPROVE_MOVES):
+            psi, roll, scores = current
+            # All eight neighbours: the scores trade off along the axes (e.g. a larger arm
+            # angle buys clearance with joint speed), diagonals can improve them all.
+            moves = [(psi + a * step, roll + b * step) for a in (-1, 0, 1) for b in (-1, 0, 1) if a or b]
+            cands = [Candidate(first_index + len(extra) + i, float(a), branch, float(g), 0.0)
+                     for i, (a, g) in enumerate(moves)]
+            found = evaluate_many(cands)
+            extra.extend(found)
+            better = [r for r in found if r["feasible"] and at_least_as_good(r["scores"], scores)
+                      and r["scores"]["overall"] > scores["overall"]]
+            if not better:
+                break
+            best = max(better, key=lambda r: (r["scores"]["overall"], -r["candidate"]["index"]))
+            current = (best["candidate"]["arm_angle_rad"], best["candidate"]["roll_angle_rad"], best["scores"])
+    return extra
+
+
 def search(ctx: SearchContext, grid: SearchGrid, workers: int = 1, build_args=None, progress=None) -> list[dict]:
     """Evaluate every candidate of the grid, then a refinement around the best ones
-    (``refinement``).  The result list is in candidate order whatever ``workers`` is, and
-    each evaluation is deterministic, so the outcome does not depend on it.
+    (``refinement``) and a pattern search from the naive start (``improve_on_naive``).
+    The result list is in candidate order whatever ``workers`` is, and each evaluation
+    is deterministic, so the outcome does not depend on it.
     ``progress(done, total)`` is called as chunks finish."""
     cands = candidates(grid)
+
+    def stages(mapper):
+        results = _run_all(mapper, cands, progress, 0)
+        results += _run_all(mapper, refinement(results, len(cands)), progress, len(results))
+        results += improve_on_naive(results, lambda c: _run_all(mapper, c, None, 0, chunk=1), len(results))
+        return results
+
     if workers <= 1 or build_args is None:
-        results = _run_all(lambda chunks: (  [evaluate(ctx, x) for x in c] for c in chunks), cands, progress, 0)
-        extra = refinement(results, len(cands))
-        return results + _run_all(lambda chunks: ([evaluate(ctx, x) for x in c] for c in chunks), extra, progress,
-                                  len(results))
+        return stages(lambda chunks: ([evaluate(ctx, x) for x in c] for c in chunks))
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
     method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
     with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(method), initializer=_init_worker,
                              initargs=(build_args,)) as pool:
-        results = _run_all(lambda chunks: pool.map(_evaluate_chunk, chunks), cands, progress, 0)
-        extra = refinement(results, len(cands))
-        return results + _run_all(lambda chunks: pool.map(_evaluate_chunk, chunks), extra, progress, len(results))
+        return stages(lambda chunks: pool.map(_evaluate_chunk, chunks))
 
 
 def _run_all(mapper, cands: list[Candidate], progress, done_before: int, chunk: int = 16) -> list[dict]:
