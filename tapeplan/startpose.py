@@ -279,9 +279,16 @@ SCORE_SENSE = {"clearance_mm": 1, "joint_reserve_rad": 1, "manipulability": 1, "
                "peak_joint_acceleration": -1}
 
 
+#: The resolution each score is measured at: differences below it are not differences.
+#: Clearance is sampled every 40 mm of path against a hull; the peak joint speed and
+#: acceleration (fractions of the limits) come from finite differences at 2 mm steps.
+SCORE_RESOLUTION = {"clearance_mm": 0.5, "joint_reserve_rad": 1e-3, "manipulability": 1e-4,
+                    "peak_joint_speed": 1e-3, "peak_joint_acceleration": 1e-3}
+
+
 def at_least_as_good(a: dict, b: dict) -> bool:
-    """Is score set a at least as good as b on every score?"""
-    return all(sense * (a[k] - b[k]) >= 0 for k, sense in SCORE_SENSE.items())
+    """Is score set a at least as good as b on every score (within SCORE_RESOLUTION)?"""
+    return all(sense * (a[k] - b[k]) >= -SCORE_RESOLUTION[k] for k, sense in SCORE_SENSE.items())
 
 
 def choose(results: list[dict]) -> dict | None:

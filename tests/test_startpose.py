@@ -118,10 +118,10 @@ def test_plan_is_self_contained_and_scored(planned):
     assert plan["search"]["candidates"] == len(plan["candidates"])
     assert all(("scores" in c) != ("rejected" in c) for c in plan["candidates"])
     chosen, naive = plan["chosen"]["scores"], plan["naive"]["scores"]
-    from tapeplan.startpose import SCORE_SENSE
+    from tapeplan.startpose import SCORE_RESOLUTION, SCORE_SENSE
 
     for key, sense in SCORE_SENSE.items():
-        assert sense * (chosen[key] - naive[key]) >= 0, key
+        assert sense * (chosen[key] - naive[key]) >= -SCORE_RESOLUTION[key], key
     assert chosen["overall"] > naive["overall"]
 
 
@@ -162,7 +162,7 @@ def test_every_example_tape_gets_a_plan_at_least_as_good_as_the_naive_start(tape
     as good as the naive single-IK start on every score and better overall (or the naive one
     is infeasible)."""
     from tapeplan.run import run_map, run_startpose
-    from tapeplan.startpose import SCORE_SENSE
+    from tapeplan.startpose import SCORE_RESOLUTION, SCORE_SENSE
 
     run_map(ROOT / "tapes" / tape, out_dir=tmp_path)
     name = next(tmp_path.glob("*.path.json"))
@@ -172,5 +172,5 @@ def test_every_example_tape_gets_a_plan_at_least_as_good_as_the_naive_start(tape
         assert (Path(part["plan_dir"]) / "plan.json").is_file()
         if naive["rejected"] is None:
             for key, sense in SCORE_SENSE.items():
-                assert sense * (chosen[key] - naive["scores"][key]) >= 0, (part["part"], key)
+                assert sense * (chosen[key] - naive["scores"][key]) >= -SCORE_RESOLUTION[key], (part["part"], key)
             assert chosen["overall"] > naive["scores"]["overall"], part["part"]
