@@ -21,13 +21,16 @@ DEFAULT_CELL = Path(__file__).resolve().parent / "data" / "default_cell.yaml"
 
 @dataclass(frozen=True)
 class Roll:
-    """The stationary compliant draping roll (paper Fig. 1); lengths in mm."""
+    """The stationary compliant draping roll (paper Fig. 1); lengths in mm.
+
+    The layer is a Winkler foundation: pressure = stiffness · depth + damping · rate
+    (N/mm³, N·s/mm³), i.e. about E/t of the layer material."""
 
     radius_mm: float
     length_mm: float
     layer_thickness_mm: float
-    layer_stiffness_n_per_mm2: float
-    layer_damping_ns_per_mm2: float = 0.0
+    layer_stiffness_n_per_mm3: float
+    layer_damping_ns_per_mm3: float = 0.0
     rolling_resistance: float = 0.0
 
 
@@ -138,8 +141,8 @@ def load_cell(path: Path | None = None) -> Cell:
     roll = Roll(radius_mm=f.number(r["radius"], "roll.radius", positive=True),
                 length_mm=f.number(r["length"], "roll.length", positive=True),
                 layer_thickness_mm=f.number(r["layer_thickness"], "roll.layer_thickness", nonnegative=True),
-                layer_stiffness_n_per_mm2=f.number(r["layer_stiffness"], "roll.layer_stiffness", positive=True),
-                layer_damping_ns_per_mm2=f.number(r.get("layer_damping", 0.0), "roll.layer_damping",
+                layer_stiffness_n_per_mm3=f.number(r["layer_stiffness"], "roll.layer_stiffness", positive=True),
+                layer_damping_ns_per_mm3=f.number(r.get("layer_damping", 0.0), "roll.layer_damping",
                                                   nonnegative=True),
                 rolling_resistance=f.number(r.get("rolling_resistance", 0.0), "roll.rolling_resistance",
                                             nonnegative=True))

@@ -12,8 +12,8 @@ roll:
   radius: 15              # mm, outer radius of the compliant roll (ξ3 = radius at first touch)
   length: 60              # mm, axial length of the roll
   layer_thickness: 5      # mm, compliant layer on the roll's rigid core
-  layer_stiffness: 0.2    # N/mm per mm of axial contact length
-  layer_damping: 0.002    # N·s/mm per mm of axial contact length
+  layer_stiffness: 0.06   # N/mm³: pressure per mm of depth (Winkler; ≈ E/t, 0.3 MPa over 5 mm)
+  layer_damping: 0.0003   # N·s/mm³: pressure per mm/s of depth rate
   rolling_resistance: 0.0 # tangential force / normal force
 sensor:                   # ATI Mini40 with adapter plates, between flange and part
   diameter: 40            # mm
