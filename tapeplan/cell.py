@@ -55,6 +55,7 @@ class Process:
     approach_time_s: float
     ramp_time_s: float
     sample_time_s: float
+    normal_force_n: float = 3.0
 
 
 @dataclass(frozen=True)
@@ -124,7 +125,12 @@ def load_cell(path: Path | None = None) -> Cell:
         data = yaml.safe_load(read_input_bytes(path).decode("utf-8"))
     except (UnicodeDecodeError, yaml.YAMLError):
         raise InputError(f"{path}: not a valid YAML text file")
-    f = _Fields(str(path))
+    return parse_cell(data, path.as_posix())
+
+
+def parse_cell(data, source: str) -> Cell:
+    """Validate a cell document (as read from YAML, mm and degrees); errors name ``source``."""
+    f = _Fields(source)
     keys = {"robot", "tool", "roll", "sensor", "mount", "obstacles", "nullspace", "process", "impedance"}
     data = f.mapping(data, "", keys, {"robot", "tool", "roll", "sensor", "mount", "nullspace"})
     robot = f.mapping(data["robot"], "robot", {"base", "home", "joint_limit_margin"}, {"base"})
@@ -186,7 +192,7 @@ def load_cell(path: Path | None = None) -> Cell:
                 joint_limit_margin_rad=float(np.radians(margin)),
                 nullspace_stiffness=f.number(ns["stiffness"], "nullspace.stiffness", positive=True),
                 nullspace_damping=f.number(ns["damping"], "nullspace.damping", positive=True),
-                source=path.as_posix(), home_q=home,
+                source=source, home_q=home,
                 object_mass_kg=f.number(mount.get("mass", 0.0), "mount.mass", nonnegative=True),
                 object_com_m=f.vector(mount.get("com", [0, 0, 0]), "mount.com", 3) / 1000,
                 process=process, impedance=impedance, document=data)
@@ -194,9 +200,9 @@ def load_cell(path: Path | None = None) -> Cell:
 
 DEFAULT_HOME_DEG = [0, -20, 0, 75, 0, -60, 0]
 DEFAULT_PROCESS = {"speed": 30.0, "approach_distance": 30.0, "contact_distance": 14.0, "approach_time": 2.0,
-                   "ramp_time": 0.5, "sample_time": 0.000125}
+                   "ramp_time": 0.5, "sample_time": 0.000125, "normal_force": 3.0}
 DEFAULT_IMPEDANCE = {"mass": [2.0, 2.0, 2.0, 0.02, 0.02, 0.02], "damping": [80, 80, 40, 1.0, 1.0, 1.0],
-                     "stiffness": [1500, 1500, 3000, 30, 30, 30]}
+                     "stiffness": [1500, 1500, 3500, 30, 30, 30]}
 
 
 def _process(f: _Fields, spec) -> Process:
@@ -204,7 +210,7 @@ def _process(f: _Fields, spec) -> Process:
     v = {k: f.number(spec.get(k, d), f"process.{k}", positive=True) for k, d in DEFAULT_PROCESS.items()}
     return Process(speed_mm_s=v["speed"], approach_distance_mm=v["approach_distance"],
                    contact_distance_mm=v["contact_distance"], approach_time_s=v["approach_time"],
-                   ramp_time_s=v["ramp_time"], sample_time_s=v["sample_time"])
+                   ramp_time_s=v["ramp_time"], sample_time_s=v["sample_time"], normal_force_n=v["normal_force"])
 
 
 def _impedance(f: _Fields, spec) -> Impedance:

@@ -175,6 +175,55 @@ def startpose_cmd(
     _print(s, as_json, lines)
 
 
+def _three(text: str, option: str) -> list[float]:
+    from .errors import InputError
+
+    try:
+        vals = [float(x) for x in text.split(",")]
+    except ValueError:
+        vals = []
+    if len(vals) != 3:
+        raise InputError(f"{option} takes three comma-separated numbers, e.g. 1,0,0 (got {text!r})")
+    return vals
+
+
+@app.command("simulate")
+def simulate_cmd(
+    plan_dir: Path = typer.Argument(..., help="A plan directory written by tapeplan startpose (NAME.plan/)."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Directory for sim.json, sim.csv (default: the plan directory)."),
+    object_offset: str = typer.Option("0,0,0", "--object-offset", help="The part really sits this far off its "
+                                      "planned mount, x,y,z in mm in the object frame (model mismatch)."),
+    object_tilt: str = typer.Option("0,0,0", "--object-tilt", help="… and turned by this rotation vector, in degrees."),
+    trials: int = typer.Option(0, "--trials", help="Also run N seeded Monte-Carlo trials with offsets and tilts "
+                               "drawn uniformly within ± the given ones."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the trials and the sensor noise."),
+    sensor_noise: float = typer.Option(0.0, "--sensor-noise", help="F/T sensor noise σ, N (torques 1 % of it per N·m)."),
+    plot: bool = typer.Option(False, "--plot", help="Also write sim.png (the paper's Fig. 9 layout)."),
+    as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
+):
+    """Check a plan in closed loop: robot dynamics, the path following controller and the compliant roll."""
+    from .errors import CheckFailed
+    from .run import run_simulate
+
+    s = run_simulate(plan_dir, out, _three(object_offset, "--object-offset"), _three(object_tilt, "--object-tilt"),
+                     trials, seed, sensor_noise, plot)
+    a = s["application"] or {}
+    nf = a.get("normal_force_settled_n", {})
+    _print(s, as_json, [
+        f"simulated {s['plan']}: {'passed' if s['passed'] else 'FAILED'}",
+        f"  application: max |e1| {a.get('max_abs_e1_mm', float('nan')):.3f} mm, |e2| "
+        f"{a.get('max_abs_e2_mm', float('nan')):.3f} mm; normal force {nf.get('mean', float('nan')):.2f} N "
+        f"({nf.get('min', float('nan')):.2f} … {nf.get('max', float('nan')):.2f}); tangential "
+        f"{max(a.get('max_tangential_force_n', [float('nan')])):.3f} N; torques "
+        f"{max(a.get('max_torque_nm', [float('nan')])):.4f} N·m",
+        f"  min clearance {s['min_clearance_mm']:.1f} mm; real-time factor {s['real_time_factor']:.2f}"
+        + (f"; {s['trials']} trials" if s["trials"] else ""),
+        "wrote " + ", ".join(str(Path(s["out_dir"]) / f) for f in s["written"]),
+    ])
+    if not s["passed"]:
+        raise CheckFailed(f"{plan_dir}: the closed-loop check failed: " + "; ".join(s["failed"]))
+
+
 class _progress:
     """A rich progress bar on stderr while a search runs (only when stderr is a terminal)."""
 

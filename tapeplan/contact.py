@@ -50,46 +50,66 @@ def vertex_areas(mesh: SurfaceMesh) -> np.ndarray:
 def _wrench(points, areas, R, v_lin, omega, radius, half_length, k, c, mu):
     """Force and torque (about T's origin) on the part, in T coordinates; also F_n, contacts, depth.
 
-    ``points`` (n,3) in the part's frame; R (3×3), v_lin: the part's pose in T
-    (x_T = R p + v_lin); ``omega``/velocity of the part in T: point velocity = v + ω × x.
+    ``points`` (n,3) in the part's frame; R (3×3), v_lin[:3]: the part's pose in T
+    (x_T = R p + v_lin[:3]); a point x (in T) of the part moves with v_lin[3:] + ω × x.
+    Scalar arithmetic only: this runs at every controller step.
     """
-    force = np.zeros(3)
-    torque = np.zeros(3)
+    fx = fy = fz = mx = my = mz = 0.0
     normal_total = 0.0
     n_contact = 0
     deepest = 0.0
-    circ = np.zeros(3)
-    vel_sum = np.zeros(3)
+    cx = cz = 0.0            # Σ p a (ŷ × radial): the circumferential direction, weighted
+    vx = vy = vz = 0.0       # Σ p a · velocity
     for i in range(points.shape[0]):
-        x = R @ points[i] + v_lin[:3]
-        if abs(x[1]) > half_length:
+        p0, p1, p2 = points[i, 0], points[i, 1], points[i, 2]
+        x0 = R[0, 0] * p0 + R[0, 1] * p1 + R[0, 2] * p2 + v_lin[0]
+        x1 = R[1, 0] * p0 + R[1, 1] * p1 + R[1, 2] * p2 + v_lin[1]
+        if abs(x1) > half_length:
             continue
-        r = np.sqrt(x[0] * x[0] + x[2] * x[2])
+        x2 = R[2, 0] * p0 + R[2, 1] * p1 + R[2, 2] * p2 + v_lin[2]
+        r = np.sqrt(x0 * x0 + x2 * x2)
         d = radius - r
         if d <= 0.0 or r == 0.0:
             continue
-        radial = np.array([x[0] / r, 0.0, x[2] / r])
-        vel = v_lin[3:] + np.cross(omega, x)
-        ddot = -(radial @ vel)
-        p = k * d + c * ddot
-        if p <= 0.0:  # the layer only pushes
+        n0, n2 = x0 / r, x2 / r
+        u0 = v_lin[3] + omega[1] * x2 - omega[2] * x1
+        u1 = v_lin[4] + omega[2] * x0 - omega[0] * x2
+        u2 = v_lin[5] + omega[0] * x1 - omega[1] * x0
+        pa = (k * d - c * (n0 * u0 + n2 * u2)) * areas[i]
+        if pa <= 0.0:  # the layer only pushes
             continue
-        f = p * areas[i] * radial
-        force += f
-        torque += np.cross(x, f)
-        normal_total += p * areas[i]
+        f0, f2 = pa * n0, pa * n2
+        fx += f0
+        fz += f2
+        mx += x1 * f2
+        my += x2 * f0 - x0 * f2
+        mz += -x1 * f0
+        normal_total += pa
         n_contact += 1
         deepest = max(deepest, d)
-        vel_sum += vel * (p * areas[i])
-        circ += np.cross(np.array([0.0, 1.0, 0.0]), radial) * (p * areas[i])
+        vx += u0 * pa
+        vy += u1 * pa
+        vz += u2 * pa
+        cx += n2 * pa      # ŷ × (n0, 0, n2) = (n2, 0, −n0)
+        cz += -n0 * pa
     if mu > 0.0 and normal_total > 0.0:
         # rolling resistance at the pressure centroid, against its circumferential velocity
-        t_dir = circ / max(np.sqrt(circ @ circ), 1e-300)
-        vt = (vel_sum / normal_total) @ t_dir
-        if abs(vt) > 1e-9:
-            ft = -np.sign(vt) * mu * normal_total * t_dir
-            force += ft
-    return force, torque, normal_total, n_contact, deepest
+        norm = np.sqrt(cx * cx + cz * cz)
+        if norm > 0.0:
+            t0, t2 = cx / norm, cz / norm
+            vt = (vx * t0 + vz * t2) / normal_total
+            if abs(vt) > 1e-9:
+                s = -np.sign(vt) * mu * normal_total
+                fx += s * t0
+                fz += s * t2
+    return np.array([fx, fy, fz]), np.array([mx, my, mz]), normal_total, n_contact, deepest
+
+
+def near_roll(contact: RollContact, points_o: np.ndarray, T_ot: np.ndarray, margin: float) -> np.ndarray:
+    """Indices of the points within ``margin`` of the roll's cylinder (radially and axially)."""
+    x = (points_o - T_ot[:3, 3]) @ T_ot[:3, :3]   # in T coordinates
+    r = np.hypot(x[:, 0], x[:, 2])
+    return np.flatnonzero((np.abs(x[:, 1]) <= 0.5 * contact.length + margin) & (r <= contact.radius + margin))
 
 
 def contact_wrench(contact: RollContact, points_o: np.ndarray, areas_m2: np.ndarray, T_ot: np.ndarray,

@@ -69,3 +69,44 @@ def plot_tape(path_png: Path, mesh: SurfaceMesh, name: str, width_mm: float, q: 
     fig.tight_layout()
     fig.savefig(path_png, format="png")
     plt.close(fig)
+
+
+def plot_simulation(path, log, target_n: float) -> None:
+    """sim.png in the layout of the paper's Fig. 9: ξ, errors, forces, torques over time, phases shaded."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = np.asarray(log.t)
+    ph = np.asarray(log.phase)
+    xi, e, f = np.asarray(log.xi), np.asarray(log.e), np.asarray(log.force_c)
+    fig, ax = plt.subplots(4, 1, figsize=(8, 9), sharex=True)
+    for a in ax:
+        for p, colour in ((1, "#e8f0ff"), (2, "#eaffea"), (3, "#fff0e0")):
+            m = ph == p
+            if m.any():
+                a.axvspan(t[m][0], t[m][-1], color=colour, zorder=0)
+        a.grid(alpha=0.3)
+    ax[0].plot(t, xi[:, 0] * 1000, label="ξ1")
+    ax[0].plot(t, xi[:, 1] * 1000, label="ξ2")
+    ax[0].plot(t, xi[:, 2] * 1000, label="ξ3")
+    ax[0].set_ylabel("ξ (mm)")
+    ax[1].plot(t, e[:, 0] * 1000, label="e1")
+    ax[1].plot(t, e[:, 1] * 1000, label="e2")
+    ax[1].set_ylabel("error (mm)")
+    ax[2].plot(t, f[:, 0], label="f1")
+    ax[2].plot(t, f[:, 1], label="f2")
+    ax[2].plot(t, -f[:, 2], label="−f3 (normal)")
+    ax[2].axhline(target_n, color="k", lw=0.6, ls="--")
+    ax[2].set_ylabel("force (N)")
+    for i, n in enumerate(("m1", "m2", "m3")):
+        ax[3].plot(t, f[:, 3 + i] * 1000, label=n)
+    ax[3].set_ylabel("torque (mN·m)")
+    ax[3].set_xlabel("t (s)")
+    for a in ax:
+        a.legend(loc="upper right", fontsize=8)
+    fig.suptitle("tapeplan simulate: phases 1 contact, 2 application, 3 release")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110, format="png", metadata={"Software": None})
+    plt.close(fig)

@@ -577,3 +577,186 @@ def _write_plan_files(out, files, doc, traj, joints, motion) -> None:
     write_csv(out.path(files["approach"]), acols, APPROACH_CSV_COMMENT)
     doc["files"] = files
     write_json(out.path(files["plan"]), doc)
+
+
+# -- tapeplan simulate ----------------------------------------------------------------------
+
+SIM_CSV_COMMENT = (f"tapeplan sim.csv format_version={FORMAT_VERSION}; closed-loop simulation every 1 ms; units: "
+                   "t s, phase 1/2/3, e1..e3 mm and e4..e6 rad (xi - xi_d), f1..f3 N and m1..m3 N·m "
+                   "(F/T sensor in C(p*), about pi(p*)), fn N (contact normal force), tau1..tau7 N·m")
+PLAN_FILES = ("plan.json", "trajectory.csv")
+
+
+def read_plan(plan_dir: Path) -> dict:
+    """plan.json of a plan directory, checked for what a controller needs."""
+    import json
+
+    plan_dir = Path(plan_dir)
+    if not plan_dir.is_dir():
+        raise InputError(f"{plan_dir}: not a plan directory (run tapeplan startpose first)")
+    for name in PLAN_FILES:
+        if not (plan_dir / name).is_file():
+            raise InputError(f"{plan_dir}: {name} is missing")
+    try:
+        plan = json.loads(read_input_bytes(plan_dir / "plan.json").decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError):
+        raise InputError(f"{plan_dir / 'plan.json'}: not valid JSON")
+    if not isinstance(plan, dict) or plan.get("kind") != "tapeplan.plan":
+        raise InputError(f"{plan_dir / 'plan.json'}: not a plan (kind must be 'tapeplan.plan')")
+    if plan.get("format_version") != FORMAT_VERSION:
+        raise InputError(f"{plan_dir / 'plan.json'}: format_version {plan.get('format_version')!r} is not "
+                         f"{FORMAT_VERSION}")
+    for key in ("object", "cell", "q_start_rad", "q0_nullspace_rad", "setup", "impedance", "nullspace",
+                "controller_path", "Ts_s", "phases"):
+        if key not in plan:
+            raise InputError(f"{plan_dir / 'plan.json'}: the field {key!r} is missing")
+    for key in ("q_start_rad", "q0_nullspace_rad"):
+        v = plan[key]
+        if not (isinstance(v, list) and len(v) == 7 and all(isinstance(x, (int, float)) for x in v)):
+            raise InputError(f"{plan_dir / 'plan.json'}: {key} must be a list of 7 numbers")
+    return plan
+
+
+def _read_trajectory(path: Path, Ts: float) -> dict:
+    cols = read_csv_columns(path)
+    need = ["t", "phase"] + [f"{p}{i}" for p in ("xi", "dxi", "ddxi") for i in range(1, 7)]
+    missing = [c for c in need if c not in cols]
+    if missing:
+        raise InputError(f"{path}: columns {', '.join(missing)} are missing")
+    t = cols["t"]
+    if len(t) < 2 or np.abs(np.diff(t) - Ts).max() > 1e-6:
+        raise InputError(f"{path}: rows are not every Ts = {Ts} s")
+    scale = np.array([1e-3, 1e-3, 1e-3, 1.0, 1.0, 1.0])  # mm → m for ξ1–ξ3
+    out = {"t": t, "phase": cols["phase"].astype(int)}
+    for pre in ("xi", "dxi", "ddxi"):
+        out[pre] = np.column_stack([cols[f"{pre}{i}"] for i in range(1, 7)]) * scale
+    return out
+
+
+def run_simulate(plan_dir: Path, out_dir: Path | None = None, object_offset_mm=(0.0, 0.0, 0.0),
+                 object_tilt_deg=(0.0, 0.0, 0.0), trials: int = 0, seed: int = 0, sensor_noise_n: float = 0.0,
+                 plot: bool = False) -> dict:
+    """``tapeplan simulate``: the plan in closed loop; writes sim.json, sim.csv (and sim.png)."""
+    import hashlib
+
+    from .cell import parse_cell
+    from .collision import collision_world
+    from .contact import roll_contact, vertex_areas
+    from .controller_path import controller_path_from_document
+    from .kinematics import make_setup
+    from .path_coordinates import path_table
+    from .plan import payload_model
+    from .robot import load_robot
+    from .simulate import (THRESHOLDS, SimOptions, failed_criteria, perturbed_setup, phase_report,
+                           run_simulation)
+
+    plan_dir = Path(plan_dir)
+    plan = read_plan(plan_dir)
+    where = f"{plan_dir / 'plan.json'}"
+    cell = parse_cell(plan["cell"]["resolved"], f"{where}: cell.resolved")
+    traj = _read_trajectory(plan_dir / "trajectory.csv", float(plan["Ts_s"]))
+    src = Path(plan["object"]["source"])
+    mesh_file = next((c for c in (src, plan_dir.parent / src, plan_dir.parent / src.name) if c.is_file()), None)
+    if mesh_file is None:
+        raise InputError(f"{where}: the part's mesh {src} is not found")
+    if hashlib.sha256(read_input_bytes(mesh_file)).hexdigest() != plan["object"]["sha256"]:
+        raise InputError(f"{mesh_file}: the part's mesh changed since the plan was made (sha256 mismatch)")
+    offset = np.asarray(object_offset_mm, dtype=float) / 1000
+    tilt = np.radians(np.asarray(object_tilt_deg, dtype=float))
+    if offset.shape != (3,) or tilt.shape != (3,) or not (np.all(np.isfinite(offset)) and np.all(np.isfinite(tilt))):
+        raise InputError("--object-offset and --object-tilt take three finite numbers (mm, degrees)")
+    if trials < 0:
+        raise InputError(f"--trials must be 0 or more (got {trials})")
+    mesh = load_mesh(mesh_file, units=plan["object"].get("units", "mm"),
+                     flip_normals=bool(plan["object"].get("flip_normals", False)))
+    robot = load_robot()
+    setup = make_setup(robot, cell, plan["setup"]["roll_angle_rad"], plan["setup"]["mount_angle_rad"])
+    table = path_table(controller_path_from_document(plan["controller_path"]))
+    mass = cell.sensor.mass_kg + cell.sensor.adapter_mass_kg + cell.object_mass_kg
+    model = payload_model(robot, mass, (setup.object_in_flange @ np.append(cell.object_com_m, 1.0))[:3])
+    points, areas = mesh.vertices / 1000.0, vertex_areas(mesh) * 1e-6
+    contact = roll_contact(cell)
+    world = collision_world(cell, mesh, setup)
+
+    def one(off, til, trial_seed):
+        true_setup = perturbed_setup(setup, off, til)
+        opts = SimOptions(object_offset_m=off, object_tilt_rad=til, sensor_noise_n=sensor_noise_n, seed=trial_seed)
+        log, frac, saturated, wall = run_simulation(
+            model, setup, true_setup, table, contact, points, areas, traj, np.array(plan["q_start_rad"]),
+            np.array(plan["q0_nullspace_rad"]), cell.impedance, (cell.nullspace_stiffness, cell.nullspace_damping),
+            robot.torque_limit, opts)
+        clearance = _log_clearance(world, robot, true_setup, log)
+        phases = phase_report(log, robot, robot.torque_limit)
+        fails = failed_criteria(phases, cell.process.normal_force_n, saturated, clearance)
+        duration = float(traj["t"][-1])
+        return log, {"passed": not fails, "failed": fails, "phases": phases, "min_clearance_mm": clearance,
+                     "max_torque_fraction": frac, "torque_saturated": saturated,
+                     "object_offset_mm": off * 1000, "object_tilt_deg": np.degrees(til),
+                     "wall_s": wall, "real_time_factor": duration / wall}
+
+    log, main_result = one(offset, tilt, seed)
+    trial_results = []
+    if trials:
+        rng = np.random.default_rng(seed)
+        for i in range(trials):
+            off = rng.uniform(-1, 1, 3) * np.abs(offset)
+            til = rng.uniform(-1, 1, 3) * np.abs(tilt)
+            _, res = one(off, til, seed + 1 + i)
+            trial_results.append({k: res[k] for k in ("passed", "failed", "object_offset_mm", "object_tilt_deg")}
+                                 | {"application": res["phases"].get("2")})
+    passed = main_result["passed"] and all(r["passed"] for r in trial_results)
+    out_dir = Path(out_dir) if out_dir is not None else plan_dir
+    doc = {"kind": "tapeplan.sim", "tool": {"name": "tapeplan", "version": __version__},
+           "plan": plan_dir.as_posix(), "passed": passed, "failed": main_result["failed"],
+           "thresholds": THRESHOLDS | {"normal_force_target_n": cell.process.normal_force_n},
+           "units": {"length": "mm", "force": "N", "torque": "N·m", "angle": "rad", "time": "s"},
+           "options": {"object_offset_mm": np.asarray(object_offset_mm, float), "object_tilt_deg":
+                       np.asarray(object_tilt_deg, float), "trials": trials, "seed": seed,
+                       "sensor_noise_n": sensor_noise_n, "force_feedback": "joint torques (f_e = J^+T tau_e)",
+                       "Ts_s": float(plan["Ts_s"])},
+           "phases": main_result["phases"], "min_clearance_mm": main_result["min_clearance_mm"],
+           "max_torque_fraction": main_result["max_torque_fraction"],
+           "torque_saturated": main_result["torque_saturated"], "trials": trial_results}
+    files = {"report": "sim.json", "csv": "sim.csv"}
+    with AtomicOutputs(out_dir) as out:
+        write_csv(out.path(files["csv"]), _sim_columns(log), SIM_CSV_COMMENT)
+        if plot:
+            from .plot import plot_simulation
+
+            files["plot"] = "sim.png"
+            plot_simulation(out.path(files["plot"]), log, float(cell.process.normal_force_n))
+        doc["files"] = files
+        write_json(out.path(files["report"]), doc)
+    summary = {"format_version": FORMAT_VERSION, "kind": "tapeplan.simulate", "plan": plan_dir.as_posix(),
+               "passed": passed, "failed": main_result["failed"] + [f"trial {i + 1}: {f}" for i, r in
+                                                                     enumerate(trial_results) for f in r["failed"]],
+               "application": main_result["phases"].get("2"), "min_clearance_mm": main_result["min_clearance_mm"],
+               "real_time_factor": main_result["real_time_factor"], "trials": len(trial_results),
+               "out_dir": out_dir.as_posix(), "written": [f.name for f in out.finals]}
+    return summary
+
+
+def _log_clearance(world, robot, true_setup, log, every: int = 50) -> float:
+    """Smallest clearance (mm) at every ``every``-th logged sample (0 on a collision)."""
+    import pinocchio as pin
+
+    world.setup = true_setup
+    data = robot.model.createData()
+    best = np.inf
+    for q in log.q[::every] + [log.q[-1]]:
+        pin.framesForwardKinematics(robot.model, data, q)
+        if world.collides(data):
+            return 0.0
+        best = min(best, world.clearance(data)[0] * 1000)
+    return float(best)
+
+
+def _sim_columns(log) -> list:
+    e, f, tau = np.asarray(log.e), np.asarray(log.force_c), np.asarray(log.tau)
+    scale = np.array([1000.0, 1000.0, 1000.0, 1.0, 1.0, 1.0])
+    cols = [("t", np.asarray(log.t), "%.6f"), ("phase", np.asarray(log.phase), "%d")]
+    cols += [(f"e{i + 1}", e[:, i] * scale[i], "%.6g") for i in range(6)]
+    cols += [(n, f[:, i], "%.6g") for i, n in enumerate(("f1", "f2", "f3", "m1", "m2", "m3"))]
+    cols += [("fn", np.asarray(log.normal), "%.6g")]
+    cols += [(f"tau{i + 1}", tau[:, i], "%.6g") for i in range(7)]
+    return cols

@@ -1,0 +1,281 @@
+"""Closed-loop check of a plan: the paper's controller on the iiwa's rigid-body dynamics.
+
+Plant, eq. (1): M(q) q̈ + C(q, q̇) q̇ + g(q) = τ + τ_e with pinocchio (mass matrix with the
+rotor inertias, the payload on the flange), integrated semi-implicitly at the
+controller's Ts; τ clipped to the torque limits.  τ_e = J_Oᵀ w is the roll's wrench w on
+the part (contact.py) through the part's body Jacobian.
+
+Controller (Sec. IV, V-B), on the *nominal* kinematics of the plan: ξ(q) by the
+projection (39) warm-started and (26)–(32); the impedance law (35)
+v = ξ̈^d + M_d⁻¹(f̂_e − D_d ė − K_d e) with f̂_e = Ĵ⁺ᵀ τ_e (the iiwa's joint torque
+sensing, as in the paper); the feedback linearisation (33)
+τ = M (Ĵ⁺(v − Ĵ̇ q̇) + v_n) + n(q, q̇) − τ_e with the right pseudo-inverse, Ĵ̇ q̇ from the
+change of Ĵ over one step; the nullspace PD law (36)
+v_n = (I − Ĵ⁺Ĵ)(−D_n q̇ − K_n (q − q0)).  With τ_e compensated, the closed loop in ξ is the
+impedance M_d ë + D_d ė + K_d e = f̂_e.  The F/T sensor is sampled every 333 µs, the
+part's weight compensated, and transformed into C(p*) at π(p*) like the paper's f̂_e;
+it verifies and is not fed back.  SI inside; reports in mm, N, N·m.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from numba import njit
+
+from .contact import RollContact, contact_wrench, near_roll
+from .follow import _coordinate_error
+from .kinematics import Setup, rigid_inverse
+from .path_coordinates import PathTable, _coordinate_map, _coordinates, _project
+
+#: Sample time of the F/T sensor (s), as on the paper's ATI sensor.
+SENSOR_PERIOD_S = 333e-6
+#: How often the set of mesh vertices near the roll is refreshed (steps) and its margin (m):
+#: in 32 steps (4 ms) the part moves far less than 3 mm.
+CONTACT_REFRESH_STEPS = 32
+CONTACT_MARGIN_M = 0.003
+#: Log decimation: every LOG_EVERY-th step goes to sim.csv.
+LOG_EVERY = 8
+#: Sensor noise: the option gives the force σ (N); torques get 1 % of it per N·m.
+SENSOR_NOISE_SCALE = np.array([1, 1, 1, 0.01, 0.01, 0.01])
+
+
+@dataclass(frozen=True)
+class SimOptions:
+    object_offset_m: np.ndarray = field(default_factory=lambda: np.zeros(3))  # true mount error, in O
+    object_tilt_rad: np.ndarray = field(default_factory=lambda: np.zeros(3))  # rotation vector, in O
+    sensor_noise_n: float = 0.0
+    sensor_feedback: bool = False
+    seed: int = 0
+    controller: bool = True
+    contact: bool = True
+
+
+@dataclass
+class SimLog:
+    t: list = field(default_factory=list)
+    phase: list = field(default_factory=list)
+    e: list = field(default_factory=list)          # ξ − ξ^d (m, rad)
+    xi: list = field(default_factory=list)
+    force_c: list = field(default_factory=list)    # F/T in C(p*): f (N), m about π(p*) (N·m)
+    tau: list = field(default_factory=list)
+    q: list = field(default_factory=list)
+    normal: list = field(default_factory=list)     # contact F_n (N)
+
+
+def _skew(v):
+    return np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+
+
+def perturbed_setup(setup: Setup, offset_m: np.ndarray, tilt_rad: np.ndarray) -> Setup:
+    """The same setup with the part mounted off by ``offset`` and turned by ``tilt`` (in O)."""
+    from dataclasses import replace
+
+    from .path_coordinates import rotation_matrix
+
+    E = np.eye(4)
+    E[:3, :3] = rotation_matrix(np.asarray(tilt_rad, dtype=float))
+    E[:3, 3] = offset_m
+    return replace(setup, object_in_flange=setup.object_in_flange @ E)
+
+
+@njit(cache=True)
+def _controller(T_bf, J_f, q, v, q0, xi_d, dxi_d, ddxi_d, tau_e, J_prev, has_prev, s_prev,
+                grid, position, frame, tangent, rate, omega, xi1, O_in_F, T_in_B, ad_nom,
+                Md, Dd, Kd, Kn, Dn, Ts, M, nle, use_force):
+    """One controller step (33), (35), (36) on the nominal kinematics; returns
+    τ (before the torque limits), Ĵ, s*, ξ, e = ξ − ξ^d."""
+    T_bo = T_bf @ O_in_F
+    R = T_bo[:3, :3]
+    T_ot = np.eye(4)
+    T_ot[:3, :3] = R.T @ T_in_B[:3, :3]
+    T_ot[:3, 3] = R.T @ (T_in_B[:3, 3] - T_bo[:3, 3])
+    y = T_ot[:3, 3].copy()
+    s = _project(grid, position, frame, tangent, rate, omega, y, s_prev)
+    xi = _coordinates(grid, position, frame, tangent, rate, omega, xi1, T_ot, s)
+    J_o = ad_nom @ J_f
+    Jy = np.empty((6, 7))
+    for j in range(7):
+        w0, w1, w2 = J_o[3, j], J_o[4, j], J_o[5, j]
+        Jy[0, j] = -(J_o[0, j] - (y[1] * w2 - y[2] * w1))
+        Jy[1, j] = -(J_o[1, j] - (y[2] * w0 - y[0] * w2))
+        Jy[2, j] = -(J_o[2, j] - (y[0] * w1 - y[1] * w0))
+        Jy[3, j], Jy[4, j], Jy[5, j] = -w0, -w1, -w2
+    J = _coordinate_map(grid, position, frame, tangent, rate, omega, y, s) @ Jy
+    e = -_coordinate_error(xi_d, xi)
+    de = J @ v - dxi_d
+    Jp = J.T @ np.linalg.inv(J @ J.T)
+    f_hat = Jp.T @ tau_e if use_force else np.zeros(6)
+    v_task = ddxi_d + (f_hat - Dd * de - Kd * e) / Md
+    Jdot_v = (J - J_prev) @ v / Ts if has_prev else np.zeros(6)
+    v_null = -Dn * v - Kn * (q - q0)
+    qdd = Jp @ (v_task - Jdot_v) + v_null - Jp @ (J @ v_null)
+    tau = M @ qdd + nle - tau_e
+    return tau, J, s, xi, e
+
+
+def run_simulation(model, setup: Setup, true_setup: Setup, table: PathTable, contact: RollContact,
+                   points_o: np.ndarray, areas_m2: np.ndarray, traj: dict, q_start: np.ndarray, q0: np.ndarray,
+                   impedance, nullspace: tuple[float, float], torque_limit: np.ndarray, options: SimOptions):
+    """Simulate the plan's trajectory ``traj`` (t, phase, xi, dxi, ddxi at Ts; SI) from q_start.
+
+    ``model`` is the plant's pinocchio model (payload included); ``setup`` the controller's
+    (nominal) kinematics, ``true_setup`` where the part really is.  Per step: pinocchio's
+    computeAllTerms (M, nle, Jacobians), the flange Jacobian, the contact (compiled), the
+    controller (compiled) and ABA for the plant.
+    Returns the log, the largest torque fraction, whether torques saturated, the wall time (s).
+    """
+    import pinocchio as pin
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(options.seed)
+    data = model.createData()
+    fid = setup.robot.flange_frame
+    t_arr, phase, xi_d, dxi_d, ddxi_d = traj["t"], traj["phase"], traj["xi"], traj["dxi"], traj["ddxi"]
+    Ts = float(t_arr[1] - t_arr[0])
+    Md, Dd, Kd = (np.asarray(a, dtype=float) for a in (impedance.mass, impedance.damping, impedance.stiffness))
+    Kn, Dn = (float(x) for x in nullspace)
+    tab = (table.s, table.position, table.frame, table.tangent, table.frame_rate, table.omega, table.xi1)
+    tree = cKDTree(points_o)
+    q, v = np.array(q_start, dtype=float), np.zeros(7)
+    q0 = np.asarray(q0, dtype=float)
+    s_star, J_prev, has_prev = 0.0, np.zeros((6, 7)), False
+    ad_nom = pin.SE3(setup.object_in_flange).inverse().action
+    ad_true = pin.SE3(true_setup.object_in_flange).inverse().action
+    O_in_F, T_in_B = setup.object_in_flange, setup.tool_in_base
+    log = SimLog()
+    sensor_next, sensor_value = 0.0, np.zeros(6)
+    max_tau_frac, saturated = 0.0, False
+    near_pts, near_areas = points_o[:0], areas_m2[:0]
+    wall = time.perf_counter()
+    for k in range(len(t_arr)):
+        pin.computeAllTerms(model, data, q, v)
+        pin.updateFramePlacement(model, data, fid)
+        T_bf = data.oMf[fid].homogeneous
+        J_f = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL)
+        # -- the part against the roll (true kinematics) --
+        if options.contact:
+            T_ot_true = rigid_inverse(T_bf @ true_setup.object_in_flange) @ true_setup.tool_in_base
+            J_o_true = ad_true @ J_f
+            twist = J_o_true @ v
+            if k % CONTACT_REFRESH_STEPS == 0:
+                ball = np.asarray(tree.query_ball_point(T_ot_true[:3, 3], np.hypot(0.5 * contact.length,
+                                  contact.radius) + CONTACT_MARGIN_M), dtype=int)
+                ball.sort()
+                sel = ball[near_roll(contact, points_o[ball], T_ot_true, CONTACT_MARGIN_M)]
+                near_pts, near_areas = np.ascontiguousarray(points_o[sel]), areas_m2[sel]
+            f_o, m_o, fn, _, _ = contact_wrench(contact, near_pts, near_areas, T_ot_true, twist[:3], twist[3:])
+            tau_e = J_o_true.T @ np.concatenate((f_o, m_o))
+        else:
+            f_o, m_o, fn, tau_e = np.zeros(3), np.zeros(3), 0.0, np.zeros(7)
+        # -- the controller (nominal kinematics) --
+        M = np.triu(data.M) + np.triu(data.M, 1).T
+        if options.controller:
+            tau, J_prev, s_star, xi, e = _controller(
+                T_bf, J_f, q, v, q0, xi_d[k], dxi_d[k], ddxi_d[k], tau_e, J_prev, has_prev, s_star, *tab,
+                O_in_F, T_in_B, ad_nom, Md, Dd, Kd, Kn, Dn, Ts, M, data.nle, True)
+            has_prev = True
+            frac = np.abs(tau) / torque_limit
+            fmax = float(frac.max())
+            if fmax > max_tau_frac:
+                max_tau_frac = fmax
+            if fmax > 1.0:
+                saturated = True
+                tau = np.clip(tau, -torque_limit, torque_limit)
+        else:
+            tau, xi, e = np.zeros(7), np.zeros(6), np.zeros(6)
+        # F/T sensor: the part's weight compensated (the contact wrench is what remains),
+        # in C(p*) about π(p*), every SENSOR_PERIOD_S.
+        if t_arr[k] >= sensor_next - 1e-12:
+            sensor_next += SENSOR_PERIOD_S
+            pi, eC, _, _, _ = table.evaluate(s_star)
+            m_pi = m_o - np.cross(pi, f_o)
+            sensor_value = np.concatenate((eC @ f_o, eC @ m_pi))
+            if options.sensor_noise_n > 0:
+                sensor_value = sensor_value + rng.normal(0.0, options.sensor_noise_n, 6) * SENSOR_NOISE_SCALE
+        if k % LOG_EVERY == 0:
+            log.t.append(t_arr[k])
+            log.phase.append(phase[k])
+            log.e.append(e)
+            log.xi.append(xi)
+            log.force_c.append(sensor_value)
+            log.tau.append(tau)
+            log.q.append(q.copy())
+            log.normal.append(fn)
+        # -- the plant, eq. (1) --
+        a = pin.aba(model, data, q, v, tau + tau_e)
+        v = v + Ts * a
+        q = q + Ts * v
+    return log, max_tau_frac, saturated, time.perf_counter() - wall
+
+
+#: Pass thresholds (paper Sec. VI): errors in mm, forces in N, torques in N·m.
+THRESHOLDS = {"max_abs_e1_mm": 1.2, "max_abs_e2_mm": 1.2, "normal_force_tolerance": 0.30,
+              "max_tangential_force_n": 1.0, "max_torque_nm": 0.15, "min_clearance_mm": 0.0}
+#: The normal force is judged after it settled: from this long into the application (s).
+FORCE_SETTLE_S = 0.2
+
+
+def phase_report(log: SimLog, robot, torque_limit: np.ndarray) -> dict:
+    """Per phase: max |e1|, |e2| (mm), normal force mean/min/max (N), max tangential forces
+    (N), max torques (N·m) in C(p*), joint-limit reserve (rad) and torque reserve (fraction)."""
+    t, ph = np.asarray(log.t), np.asarray(log.phase)
+    e, f = np.asarray(log.e), np.asarray(log.force_c)
+    q, tau = np.asarray(log.q), np.asarray(log.tau)
+    out = {}
+    for p, name in ((1, "contact establishment"), (2, "application"), (3, "contact release")):
+        m = ph == p
+        if not m.any():
+            continue
+        normal = -f[m, 2]  # the roll pushes the part along −e3
+        entry = {"name": name, "t_start_s": float(t[m][0]), "t_end_s": float(t[m][-1]),
+                 "max_abs_e1_mm": float(np.abs(e[m, 0]).max() * 1000),
+                 "max_abs_e2_mm": float(np.abs(e[m, 1]).max() * 1000),
+                 "max_abs_e3_mm": float(np.abs(e[m, 2]).max() * 1000),
+                 "normal_force_n": {"mean": float(normal.mean()), "min": float(normal.min()),
+                                    "max": float(normal.max())},
+                 "max_tangential_force_n": [float(np.abs(f[m, 0]).max()), float(np.abs(f[m, 1]).max())],
+                 "max_torque_nm": [float(x) for x in np.abs(f[m, 3:]).max(axis=0)],
+                 "joint_limit_reserve_rad": float(np.min(np.minimum(q[m] - robot.q_lower, robot.q_upper - q[m]))),
+                 "torque_reserve": float(1.0 - np.max(np.abs(tau[m]) / torque_limit))}
+        if p == 2:
+            settled = m & (t >= t[m][0] + FORCE_SETTLE_S)
+            n2 = -f[settled, 2] if settled.any() else normal
+            entry["normal_force_settled_n"] = {"mean": float(n2.mean()), "min": float(n2.min()),
+                                               "max": float(n2.max())}
+        out[str(p)] = entry
+    return out
+
+
+def failed_criteria(phases: dict, target_n: float, saturated: bool, clearance_mm: float,
+                    thresholds: dict = THRESHOLDS) -> list[str]:
+    """The criteria the application phase misses (empty: passed)."""
+    fails = []
+    a = phases.get("2")
+    if a is None:
+        return ["the plan has no application phase"]
+    if a["max_abs_e1_mm"] > thresholds["max_abs_e1_mm"]:
+        fails.append(f"|e1| reaches {a['max_abs_e1_mm']:.2f} mm (limit {thresholds['max_abs_e1_mm']} mm)")
+    if a["max_abs_e2_mm"] > thresholds["max_abs_e2_mm"]:
+        fails.append(f"|e2| reaches {a['max_abs_e2_mm']:.2f} mm (limit {thresholds['max_abs_e2_mm']} mm)")
+    nf = a["normal_force_settled_n"]
+    lo, hi = (1 - thresholds["normal_force_tolerance"]) * target_n, (1 + thresholds["normal_force_tolerance"]) * target_n
+    if nf["min"] < lo:
+        fails.append(f"the normal force drops to {nf['min']:.2f} N (below {lo:.2f} N: the part lifts off)"
+                     if nf["min"] < 0.05 * target_n else f"the normal force drops to {nf['min']:.2f} N (below {lo:.2f} N)")
+    if nf["max"] > hi:
+        fails.append(f"the normal force reaches {nf['max']:.2f} N (above {hi:.2f} N)")
+    ft = max(a["max_tangential_force_n"])
+    if ft > thresholds["max_tangential_force_n"]:
+        fails.append(f"a tangential force reaches {ft:.2f} N (limit {thresholds['max_tangential_force_n']} N)")
+    mt = max(a["max_torque_nm"])
+    if mt > thresholds["max_torque_nm"]:
+        fails.append(f"a contact torque reaches {mt:.3f} N·m (limit {thresholds['max_torque_nm']} N·m)")
+    if saturated:
+        fails.append("a joint torque hits its limit")
+    if clearance_mm <= thresholds["min_clearance_mm"]:
+        fails.append("a collision")
+    return fails
