@@ -201,8 +201,8 @@ def parse_cell(data, source: str) -> Cell:
 DEFAULT_HOME_DEG = [0, -20, 0, 75, 0, -60, 0]
 DEFAULT_PROCESS = {"speed": 30.0, "approach_distance": 30.0, "contact_distance": 14.0, "approach_time": 2.0,
                    "ramp_time": 0.5, "sample_time": 0.000125, "normal_force": 3.0}
-DEFAULT_IMPEDANCE = {"mass": [2.0, 2.0, 2.0, 0.02, 0.02, 0.02], "damping": [80, 80, 40, 1.0, 1.0, 1.0],
-                     "stiffness": [1500, 1500, 3500, 30, 30, 30]}
+DEFAULT_IMPEDANCE = {"mass": [2.0, 2.0, 2.0, 0.02, 0.02, 0.02], "damping": [80, 80, 55, 1.0, 1.0, 1.0],
+                     "stiffness": [1500, 1500, 600, 30, 30, 30]}
 
 
 def _process(f: _Fields, spec) -> Process:

@@ -112,6 +112,20 @@ def near_roll(contact: RollContact, points_o: np.ndarray, T_ot: np.ndarray, marg
     return np.flatnonzero((np.abs(x[:, 1]) <= 0.5 * contact.length + margin) & (r <= contact.radius + margin))
 
 
+@njit(cache=True)
+def _contact_in_o(points, areas, T_ot, v_o, omega_o, radius, half_length, k, c, mu):
+    R_to = np.ascontiguousarray(T_ot[:3, :3].T)             # O → T rotation
+    t = -(R_to @ np.ascontiguousarray(T_ot[:3, 3]))         # O's origin in T
+    v_t = R_to @ v_o
+    w_t = R_to @ omega_o
+    lin = np.empty(6)
+    lin[:3] = t
+    lin[3:] = v_t - np.cross(w_t, t)   # a point x of the part (in T) moves with lin[3:] + ω × x
+    f, m_t, fn, n, deepest = _wrench(points, areas, R_to, lin, w_t, radius, half_length, k, c, mu)
+    m_o = m_t - np.cross(t, f)         # about O's origin
+    return R_to.T @ f, R_to.T @ m_o, fn, n, deepest
+
+
 def contact_wrench(contact: RollContact, points_o: np.ndarray, areas_m2: np.ndarray, T_ot: np.ndarray,
                    v_o: np.ndarray, omega_o: np.ndarray):
     """The roll's wrench on the part in O coordinates about O's origin (f, m in N, N·m), F_n (N),
@@ -121,15 +135,7 @@ def contact_wrench(contact: RollContact, points_o: np.ndarray, areas_m2: np.ndar
     ``T_ot`` the pose of T in O; ``v_o``, ``omega_o`` the part's velocity (of O's
     origin) and angular velocity, in O coordinates.
     """
-    R_to = T_ot[:3, :3].T                      # O → T rotation
-    t = -R_to @ T_ot[:3, 3]                    # O's origin in T
-    v_t = R_to @ v_o
-    w_t = R_to @ omega_o
-    # a point x (in T) of the part moves with v_O + ω × (x − t) = (v_O − ω × t) + ω × x
-    f, m_t, fn, n, deepest = _wrench(np.ascontiguousarray(points_o), areas_m2, np.ascontiguousarray(R_to),
-                                     np.concatenate((t, v_t - np.cross(w_t, t))), w_t, contact.radius,
-                                     0.5 * contact.length, contact.stiffness, contact.damping,
-                                     contact.rolling_resistance)
-    # torque about O's origin: m_O = m_T − t × f (T coordinates), then to O coordinates
-    m_o = m_t - np.cross(t, f)
-    return R_to.T @ f, R_to.T @ m_o, fn, n, deepest
+    return _contact_in_o(np.ascontiguousarray(points_o, dtype=float), np.ascontiguousarray(areas_m2, dtype=float),
+                         np.ascontiguousarray(T_ot, dtype=float), np.ascontiguousarray(v_o, dtype=float),
+                         np.ascontiguousarray(omega_o, dtype=float), contact.radius, 0.5 * contact.length,
+                         contact.stiffness, contact.damping, contact.rolling_resistance)

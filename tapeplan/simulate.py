@@ -26,10 +26,10 @@ import numpy as np
 
 from numba import njit
 
-from .contact import RollContact, contact_wrench, near_roll
+from .contact import RollContact, _contact_in_o, near_roll
 from .follow import _coordinate_error
 from .kinematics import Setup, rigid_inverse
-from .path_coordinates import PathTable, _coordinate_map, _coordinates, _project
+from .path_coordinates import PathTable, _coordinate_map, _coordinates, _evaluate, _project
 
 #: Sample time of the F/T sensor (s), as on the paper's ATI sensor.
 SENSOR_PERIOD_S = 333e-6
@@ -89,10 +89,10 @@ def _controller(T_bf, J_f, q, v, q0, xi_d, dxi_d, ddxi_d, tau_e, J_prev, has_pre
     """One controller step (33), (35), (36) on the nominal kinematics; returns
     τ (before the torque limits), Ĵ, s*, ξ, e = ξ − ξ^d."""
     T_bo = T_bf @ O_in_F
-    R = T_bo[:3, :3]
+    Rt = np.ascontiguousarray(T_bo[:3, :3].T)
     T_ot = np.eye(4)
-    T_ot[:3, :3] = R.T @ T_in_B[:3, :3]
-    T_ot[:3, 3] = R.T @ (T_in_B[:3, 3] - T_bo[:3, 3])
+    T_ot[:3, :3] = Rt @ np.ascontiguousarray(T_in_B[:3, :3])
+    T_ot[:3, 3] = Rt @ (T_in_B[:3, 3] - T_bo[:3, 3])
     y = T_ot[:3, 3].copy()
     s = _project(grid, position, frame, tangent, rate, omega, y, s_prev)
     xi = _coordinates(grid, position, frame, tangent, rate, omega, xi1, T_ot, s)
@@ -113,8 +113,41 @@ def _controller(T_bf, J_f, q, v, q0, xi_d, dxi_d, ddxi_d, tau_e, J_prev, has_pre
     Jdot_v = (J - J_prev) @ v / Ts if has_prev else np.zeros(6)
     v_null = -Dn * v - Kn * (q - q0)
     qdd = Jp @ (v_task - Jdot_v) + v_null - Jp @ (J @ v_null)
-    tau = M @ qdd + nle - tau_e
+    # computeAllTerms fills the upper triangle of M only
+    Ms = np.empty((7, 7))
+    for i in range(7):
+        for j in range(7):
+            Ms[i, j] = M[i, j] if j >= i else M[j, i]
+    tau = Ms @ qdd + nle - tau_e
     return tau, J, s, xi, e
+
+
+@njit(cache=True)
+def _contact_torques(T_bf, J_f, v, O_in_F, T_in_B, ad, points, areas, radius, half_length, k, c, mu):
+    """The roll's wrench on the part (in O, about O) and τ_e = J_Oᵀ w, the part where it really is."""
+    T_bo = T_bf @ O_in_F
+    Rt = np.ascontiguousarray(T_bo[:3, :3].T)
+    T_ot = np.eye(4)
+    T_ot[:3, :3] = Rt @ np.ascontiguousarray(T_in_B[:3, :3])
+    T_ot[:3, 3] = Rt @ (T_in_B[:3, 3] - T_bo[:3, 3])
+    J_o = ad @ J_f
+    twist = J_o @ v
+    f, m, fn, _, _ = _contact_in_o(points, areas, T_ot, twist[:3].copy(), twist[3:].copy(), radius, half_length,
+                                   k, c, mu)
+    w = np.empty(6)
+    w[:3] = f
+    w[3:] = m
+    return f, m, fn, J_o.T @ w
+
+
+@njit(cache=True)
+def _sensor(grid, position, frame, tangent, rate, omega, s, f_o, m_o):
+    """The contact wrench in C(p*) about π(p*) (what the compensated F/T sensor reports)."""
+    pi, e, _, _, _ = _evaluate(grid, position, frame, tangent, rate, omega, s)
+    out = np.empty(6)
+    out[:3] = e @ f_o
+    out[3:] = e @ (m_o - np.cross(pi, f_o))
+    return out
 
 
 def run_simulation(model, setup: Setup, true_setup: Setup, table: PathTable, contact: RollContact,
@@ -146,10 +179,12 @@ def run_simulation(model, setup: Setup, true_setup: Setup, table: PathTable, con
     ad_nom = pin.SE3(setup.object_in_flange).inverse().action
     ad_true = pin.SE3(true_setup.object_in_flange).inverse().action
     O_in_F, T_in_B = setup.object_in_flange, setup.tool_in_base
+    O_in_F_true, T_in_B_true = true_setup.object_in_flange, true_setup.tool_in_base
     log = SimLog()
     sensor_next, sensor_value = 0.0, np.zeros(6)
     max_tau_frac, saturated = 0.0, False
     near_pts, near_areas = points_o[:0], areas_m2[:0]
+    roll = (contact.radius, 0.5 * contact.length, contact.stiffness, contact.damping, contact.rolling_resistance)
     wall = time.perf_counter()
     for k in range(len(t_arr)):
         pin.computeAllTerms(model, data, q, v)
@@ -158,25 +193,22 @@ def run_simulation(model, setup: Setup, true_setup: Setup, table: PathTable, con
         J_f = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL)
         # -- the part against the roll (true kinematics) --
         if options.contact:
-            T_ot_true = rigid_inverse(T_bf @ true_setup.object_in_flange) @ true_setup.tool_in_base
-            J_o_true = ad_true @ J_f
-            twist = J_o_true @ v
             if k % CONTACT_REFRESH_STEPS == 0:
+                T_ot_true = rigid_inverse(T_bf @ true_setup.object_in_flange) @ true_setup.tool_in_base
                 ball = np.asarray(tree.query_ball_point(T_ot_true[:3, 3], np.hypot(0.5 * contact.length,
                                   contact.radius) + CONTACT_MARGIN_M), dtype=int)
                 ball.sort()
                 sel = ball[near_roll(contact, points_o[ball], T_ot_true, CONTACT_MARGIN_M)]
                 near_pts, near_areas = np.ascontiguousarray(points_o[sel]), areas_m2[sel]
-            f_o, m_o, fn, _, _ = contact_wrench(contact, near_pts, near_areas, T_ot_true, twist[:3], twist[3:])
-            tau_e = J_o_true.T @ np.concatenate((f_o, m_o))
+            f_o, m_o, fn, tau_e = _contact_torques(T_bf, J_f, v, O_in_F_true, T_in_B_true, ad_true, near_pts,
+                                                   near_areas, *roll)
         else:
             f_o, m_o, fn, tau_e = np.zeros(3), np.zeros(3), 0.0, np.zeros(7)
         # -- the controller (nominal kinematics) --
-        M = np.triu(data.M) + np.triu(data.M, 1).T
         if options.controller:
             tau, J_prev, s_star, xi, e = _controller(
                 T_bf, J_f, q, v, q0, xi_d[k], dxi_d[k], ddxi_d[k], tau_e, J_prev, has_prev, s_star, *tab,
-                O_in_F, T_in_B, ad_nom, Md, Dd, Kd, Kn, Dn, Ts, M, data.nle, True)
+                O_in_F, T_in_B, ad_nom, Md, Dd, Kd, Kn, Dn, Ts, data.M, data.nle, True)
             has_prev = True
             frac = np.abs(tau) / torque_limit
             fmax = float(frac.max())
@@ -191,9 +223,8 @@ def run_simulation(model, setup: Setup, true_setup: Setup, table: PathTable, con
         # in C(p*) about π(p*), every SENSOR_PERIOD_S.
         if t_arr[k] >= sensor_next - 1e-12:
             sensor_next += SENSOR_PERIOD_S
-            pi, eC, _, _, _ = table.evaluate(s_star)
-            m_pi = m_o - np.cross(pi, f_o)
-            sensor_value = np.concatenate((eC @ f_o, eC @ m_pi))
+            sensor_value = _sensor(table.s, table.position, table.frame, table.tangent, table.frame_rate, table.omega,
+                                   s_star, f_o, m_o)
             if options.sensor_noise_n > 0:
                 sensor_value = sensor_value + rng.normal(0.0, options.sensor_noise_n, 6) * SENSOR_NOISE_SCALE
         if k % LOG_EVERY == 0:

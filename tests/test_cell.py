@@ -12,7 +12,7 @@ from tapeplan.errors import InputError
 
 def test_default_cell_in_si():
     cell = load_cell()
-    assert cell.roll.radius_mm == 15 and cell.roll.length_mm == 60
+    assert cell.roll.radius_mm == 19 and cell.roll.length_mm == 60
     assert np.allclose(cell.tool_pose[:3, 3], [0.60, 0.0, 0.35])
     assert np.allclose(cell.tool_pose[:3, 2], [0, 0, -1])  # z of T from the part into the roll
     assert cell.process.contact_distance_mm == 14 and cell.impedance.stiffness.shape == (6,)

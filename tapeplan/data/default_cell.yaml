@@ -9,9 +9,9 @@ tool:                                              # tool frame T, fixed in W: i
   xyz: [600, 0, 350]                               # below the middle of the contact line, y along the
   rpy: [180, 0, 0]                                 # roll axis, z from the part into the roll (down)
 roll:
-  radius: 15              # mm, outer radius of the compliant roll (ξ3 = radius at first touch)
+  radius: 19              # mm, outer radius of the compliant roll (ξ3 = radius at first touch)
   length: 60              # mm, axial length of the roll
-  layer_thickness: 5      # mm, compliant layer on the roll's rigid core
+  layer_thickness: 6      # mm, compliant layer on the roll's rigid core
   layer_stiffness: 0.3    # N/mm³: pressure per mm of depth (Winkler; ≈ E/t, 1.5 MPa over 5 mm)
   layer_damping: 0.001    # N·s/mm³: pressure per mm/s of depth rate
   rolling_resistance: 0.0 # tangential force / normal force
@@ -40,8 +40,8 @@ process:                  # the three phases of the paper's Sec. VI
   normal_force: 3         # N, the press the application aims at (what simulate checks)
 impedance:                # eq. (35), per coordinate ξ1 … ξ6, in SI (per m and per rad)
   mass: [2.0, 2.0, 2.0, 0.02, 0.02, 0.02]          # kg (ξ1–ξ3), kg·m² (ξ4–ξ6)
-  damping: [80, 80, 40, 1.0, 1.0, 1.0]             # N·s/m, N·m·s/rad
-  stiffness: [1500, 1500, 3500, 30, 30, 30]        # N/m, N·m/rad (ξ3: the press, with the layer ≈ 3 N)
+  damping: [80, 80, 55, 1.0, 1.0, 1.0]             # N·s/m, N·m·s/rad
+  stiffness: [1500, 1500, 600, 30, 30, 30]         # N/m, N·m/rad (ξ3: 5 mm into the roll ≈ 3 N; soft, so ±1 mm of part error is ±20 %)
 nullspace:                # PD law of eq. (36) on the arm's redundancy
   stiffness: 10           # 1/s²
   damping: 6              # 1/s

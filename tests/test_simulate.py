@@ -1,0 +1,108 @@
+"""Issue 5: the closed-loop simulation — physics against pinocchio and the check's verdicts."""
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from tapeplan.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+GRID = ["--arm-angle-step", "30", "--roll-angle-max", "15", "--roll-angle-step", "15"]
+
+
+def test_free_motion_conserves_energy_and_matches_pinocchio_aba():
+    """Controller off, no contact: the plant falls under gravity; its energy stays constant
+    (semi-implicit Euler is symplectic) and the motion is pinocchio's ABA integrated finely."""
+    import pinocchio as pin
+    from scipy.integrate import solve_ivp
+
+    from tapeplan.cell import load_cell
+    from tapeplan.contact import roll_contact
+    from tapeplan.controller_path import controller_path
+    from tapeplan.kinematics import make_setup
+    from tapeplan.path_coordinates import path_table
+    from tapeplan.robot import load_robot
+    from tapeplan.simulate import SimOptions, run_simulation
+
+    robot, cell = load_robot(), load_cell()
+    model = robot.model
+    setup = make_setup(robot, cell)
+    p = np.linspace(0, 50, 26)
+    table = path_table(controller_path(p, np.column_stack((p, 0 * p, 0 * p)), np.tile([0, 0, 1.0], (26, 1))))
+    Ts, n = 125e-6, 2400  # 0.3 s
+    traj = {"t": np.arange(n) * Ts, "phase": np.ones(n, dtype=int), "xi": np.zeros((n, 6)),
+            "dxi": np.zeros((n, 6)), "ddxi": np.zeros((n, 6))}
+    q0 = np.radians([10, 40, -20, -60, 30, 50, 0])
+    log, _, _, _ = run_simulation(model, setup, setup, table, roll_contact(cell), np.zeros((0, 3)), np.zeros(0),
+                                  traj, q0, q0, cell.impedance, (1.0, 1.0), robot.torque_limit,
+                                  SimOptions(controller=False, contact=False))
+    data = model.createData()
+
+    def energy(q, v):
+        return pin.computeKineticEnergy(model, data, q, v) + pin.computePotentialEnergy(model, data, q)
+
+    qs = np.array(log.q)
+    vs = np.gradient(qs, np.array(log.t), axis=0)
+    e0 = energy(qs[0], np.zeros(7))
+    drift = max(abs(energy(q, v) - e0) for q, v in zip(qs[5:-5], vs[5:-5]))
+    scale = max(pin.computeKineticEnergy(model, data, q, v) for q, v in zip(qs, vs))
+    assert drift < 0.01 * scale  # (finite-difference velocities in the check itself limit this)
+
+    def rhs(_, y):
+        return np.concatenate((y[7:], pin.aba(model, data, y[:7], y[7:], np.zeros(7))))
+
+    ref = solve_ivp(rhs, (0, log.t[-1]), np.concatenate((q0, np.zeros(7))), method="DOP853", rtol=1e-10,
+                    atol=1e-12, t_eval=np.array(log.t))
+    assert np.abs(ref.y[:7].T - qs).max() < 2e-3  # first-order integrator at Ts: error ~ Ts · |q̇|
+
+
+@pytest.fixture(scope="module")
+def plan_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sim")
+    shutil.copy(ROOT / "objects" / "dome.stl", out / "dome.stl")
+    tape = yaml.safe_load((ROOT / "tapes" / "dome-straight.yaml").read_text())
+    tape["placement"]["object"] = "dome.stl"
+    (out / "t.yaml").write_text(yaml.safe_dump(tape))
+    assert main(["map", str(out / "t.yaml"), "--out", str(out)]) == 0
+    assert main(["startpose", str(out / "t.path.json"), "--workers", "2", *GRID]) == 0
+    return out / "t.plan"
+
+
+def test_the_example_passes_with_the_papers_figures(plan_dir, tmp_path, capsys):
+    code = main(["simulate", str(plan_dir), "--out", str(tmp_path), "--json", "--plot"])
+    s = json.loads(capsys.readouterr().out)
+    assert code == 0 and s["passed"]
+    a = s["application"]
+    assert a["max_abs_e1_mm"] < 1.2 and a["max_abs_e2_mm"] < 1.2
+    nf = a["normal_force_settled_n"]
+    assert 0.7 * 3 <= nf["min"] and nf["max"] <= 1.3 * 3
+    assert max(a["max_tangential_force_n"]) < 1.0 and max(a["max_torque_nm"]) < 0.15
+    report = json.loads((tmp_path / "sim.json").read_text())
+    assert report["format_version"] == 1 and report["passed"] and (tmp_path / "sim.png").is_file()
+
+
+def test_a_part_mounted_3_mm_off_fails_with_exit_4(plan_dir, tmp_path, capsys):
+    code = main(["simulate", str(plan_dir), "--out", str(tmp_path), "--object-offset", "0,0,3"])
+    err = capsys.readouterr().err
+    assert code == 4 and err.startswith("error: ") and "normal force" in err
+
+
+@pytest.mark.parametrize("args", [["--object-offset", "0,0,1"], ["--object-offset", "0,0,-1"],
+                                  ["--object-tilt", "0.5,0.5,0"]])
+def test_one_mm_and_half_a_degree_are_absorbed(plan_dir, tmp_path, args):
+    assert main(["simulate", str(plan_dir), "--out", str(tmp_path), *args]) == 0
+
+
+def test_an_edited_plan_is_refused(plan_dir, tmp_path, capsys):
+    bad = tmp_path / "bad.plan"
+    shutil.copytree(plan_dir, bad)
+    plan = json.loads((bad / "plan.json").read_text())
+    del plan["impedance"]
+    (bad / "plan.json").write_text(json.dumps(plan))
+    code = main(["simulate", str(bad), "--out", str(tmp_path / "o")])
+    assert code == 2 and "impedance" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
