@@ -141,6 +141,40 @@ def _contact_torques(T_bf, J_f, v, O_in_F, T_in_B, ad, points, areas, radius, ha
 
 
 @njit(cache=True)
+def _step(T_bf, J_f, M, nle, q, v, q0, xi_d, dxi_d, ddxi_d, J_prev, has_prev, s_prev,
+          grid, position, frame, tangent, rate, omega, xi1, O_in_F, T_in_B, ad_nom, O_in_F_true, T_in_B_true,
+          ad_true, points, areas, radius, half_length, k, c, mu, Md, Dd, Kd, Kn, Dn, Ts, torque_limit,
+          controller, contact):
+    """One step at Ts: the contact (true kinematics), the controller (nominal kinematics), the
+    torque limits and the plant (1) — q̈ = M⁻¹(τ + τ_e − n) with pinocchio's M (rotor inertias
+    included) and n = C q̇ + g, then semi-implicit Euler.  Returns q, q̇ after the step, τ,
+    the largest |τ|/τ_max, Ĵ, s*, ξ, e, F_n and the contact wrench in C(p*) at π(p*)."""
+    if contact:
+        f_o, m_o, fn, tau_e = _contact_torques(T_bf, J_f, v, O_in_F_true, T_in_B_true, ad_true, points, areas,
+                                               radius, half_length, k, c, mu)
+    else:
+        f_o, m_o, fn, tau_e = np.zeros(3), np.zeros(3), 0.0, np.zeros(7)
+    if controller:
+        tau, J, s, xi, e = _controller(T_bf, J_f, q, v, q0, xi_d, dxi_d, ddxi_d, tau_e, J_prev, has_prev, s_prev,
+                                       grid, position, frame, tangent, rate, omega, xi1, O_in_F, T_in_B, ad_nom,
+                                       Md, Dd, Kd, Kn, Dn, Ts, M, nle, True)
+    else:
+        tau, J, s, xi, e = np.zeros(7), J_prev, s_prev, np.zeros(6), np.zeros(6)
+    frac = np.max(np.abs(tau) / torque_limit)
+    for j in range(7):
+        tau[j] = min(max(tau[j], -torque_limit[j]), torque_limit[j])
+    Ms = np.empty((7, 7))
+    for i in range(7):
+        for j in range(7):
+            Ms[i, j] = M[i, j] if j >= i else M[j, i]
+    a = np.linalg.solve(Ms, tau + tau_e - nle)
+    v_new = v + Ts * a
+    q_new = q + Ts * v_new
+    return q_new, v_new, tau, frac, J, s, xi, e, fn, _sensor(grid, position, frame, tangent, rate, omega, s,
+                                                                 f_o, m_o)
+
+
+@njit(cache=True)
 def _sensor(grid, position, frame, tangent, rate, omega, s, f_o, m_o):
     """The contact wrench in C(p*) about π(p*) (what the compensated F/T sensor reports)."""
     pi, e, _, _, _ = _evaluate(grid, position, frame, tangent, rate, omega, s)
@@ -187,44 +221,31 @@ def run_simulation(model, setup: Setup, true_setup: Setup, table: PathTable, con
     roll = (contact.radius, 0.5 * contact.length, contact.stiffness, contact.damping, contact.rolling_resistance)
     wall = time.perf_counter()
     for k in range(len(t_arr)):
+        q_logged = q
         pin.computeAllTerms(model, data, q, v)
         pin.updateFramePlacement(model, data, fid)
         T_bf = data.oMf[fid].homogeneous
         J_f = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL)
-        # -- the part against the roll (true kinematics) --
-        if options.contact:
-            if k % CONTACT_REFRESH_STEPS == 0:
-                T_ot_true = rigid_inverse(T_bf @ true_setup.object_in_flange) @ true_setup.tool_in_base
-                ball = np.asarray(tree.query_ball_point(T_ot_true[:3, 3], np.hypot(0.5 * contact.length,
-                                  contact.radius) + CONTACT_MARGIN_M), dtype=int)
-                ball.sort()
-                sel = ball[near_roll(contact, points_o[ball], T_ot_true, CONTACT_MARGIN_M)]
-                near_pts, near_areas = np.ascontiguousarray(points_o[sel]), areas_m2[sel]
-            f_o, m_o, fn, tau_e = _contact_torques(T_bf, J_f, v, O_in_F_true, T_in_B_true, ad_true, near_pts,
-                                                   near_areas, *roll)
-        else:
-            f_o, m_o, fn, tau_e = np.zeros(3), np.zeros(3), 0.0, np.zeros(7)
-        # -- the controller (nominal kinematics) --
-        if options.controller:
-            tau, J_prev, s_star, xi, e = _controller(
-                T_bf, J_f, q, v, q0, xi_d[k], dxi_d[k], ddxi_d[k], tau_e, J_prev, has_prev, s_star, *tab,
-                O_in_F, T_in_B, ad_nom, Md, Dd, Kd, Kn, Dn, Ts, data.M, data.nle, True)
-            has_prev = True
-            frac = np.abs(tau) / torque_limit
-            fmax = float(frac.max())
-            if fmax > max_tau_frac:
-                max_tau_frac = fmax
-            if fmax > 1.0:
-                saturated = True
-                tau = np.clip(tau, -torque_limit, torque_limit)
-        else:
-            tau, xi, e = np.zeros(7), np.zeros(6), np.zeros(6)
+        if options.contact and k % CONTACT_REFRESH_STEPS == 0:
+            T_ot_true = rigid_inverse(T_bf @ true_setup.object_in_flange) @ true_setup.tool_in_base
+            ball = np.asarray(tree.query_ball_point(T_ot_true[:3, 3], np.hypot(0.5 * contact.length,
+                              contact.radius) + CONTACT_MARGIN_M), dtype=int)
+            ball.sort()
+            sel = ball[near_roll(contact, points_o[ball], T_ot_true, CONTACT_MARGIN_M)]
+            near_pts, near_areas = np.ascontiguousarray(points_o[sel]), areas_m2[sel]
+        q, v, tau, tau_frac, J_prev, s_star, xi, e, fn, ft = _step(
+            T_bf, J_f, data.M, data.nle, q, v, q0, xi_d[k], dxi_d[k], ddxi_d[k], J_prev, has_prev, s_star, *tab,
+            O_in_F, T_in_B, ad_nom, O_in_F_true, T_in_B_true, ad_true, near_pts, near_areas, *roll,
+            Md, Dd, Kd, Kn, Dn, Ts, torque_limit, options.controller, options.contact)
+        has_prev = True
+        if tau_frac > max_tau_frac:
+            max_tau_frac = tau_frac
+            saturated = saturated or tau_frac > 1.0
         # F/T sensor: the part's weight compensated (the contact wrench is what remains),
         # in C(p*) about π(p*), every SENSOR_PERIOD_S.
         if t_arr[k] >= sensor_next - 1e-12:
             sensor_next += SENSOR_PERIOD_S
-            sensor_value = _sensor(table.s, table.position, table.frame, table.tangent, table.frame_rate, table.omega,
-                                   s_star, f_o, m_o)
+            sensor_value = ft
             if options.sensor_noise_n > 0:
                 sensor_value = sensor_value + rng.normal(0.0, options.sensor_noise_n, 6) * SENSOR_NOISE_SCALE
         if k % LOG_EVERY == 0:
@@ -234,12 +255,8 @@ def run_simulation(model, setup: Setup, true_setup: Setup, table: PathTable, con
             log.xi.append(xi)
             log.force_c.append(sensor_value)
             log.tau.append(tau)
-            log.q.append(q.copy())
+            log.q.append(q_logged)
             log.normal.append(fn)
-        # -- the plant, eq. (1) --
-        a = pin.aba(model, data, q, v, tau + tau_e)
-        v = v + Ts * a
-        q = q + Ts * v
     return log, max_tau_frac, saturated, time.perf_counter() - wall
 
 

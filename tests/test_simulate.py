@@ -106,3 +106,14 @@ def test_an_edited_plan_is_refused(plan_dir, tmp_path, capsys):
     code = main(["simulate", str(bad), "--out", str(tmp_path / "o")])
     assert code == 2 and "impedance" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
+
+
+def test_seeded_trials_pass_and_repeat_byte_for_byte(plan_dir, tmp_path):
+    args = ["--object-offset", "0.7,0.7,0.7", "--object-tilt", "0.3,0.3,0.3", "--trials", "2", "--seed", "5",
+            "--sensor-noise", "0.02"]
+    assert main(["simulate", str(plan_dir), "--out", str(tmp_path / "a"), *args]) == 0
+    assert main(["simulate", str(plan_dir), "--out", str(tmp_path / "b"), *args]) == 0
+    report = json.loads((tmp_path / "a" / "sim.json").read_text())
+    assert len(report["trials"]) == 2 and all(t["passed"] for t in report["trials"])
+    for f in ("sim.json", "sim.csv"):
+        assert (tmp_path / "a" / f).read_bytes() == (tmp_path / "b" / f).read_bytes()
