@@ -139,3 +139,24 @@ def contact_wrench(contact: RollContact, points_o: np.ndarray, areas_m2: np.ndar
                          np.ascontiguousarray(T_ot, dtype=float), np.ascontiguousarray(v_o, dtype=float),
                          np.ascontiguousarray(omega_o, dtype=float), contact.radius, 0.5 * contact.length,
                          contact.stiffness, contact.damping, contact.rolling_resistance)
+
+
+def press_depth(contact: RollContact, force_n: float) -> float:
+    """Depth (m) a flat part must sink into the layer, over the roll's whole length, to be
+    pushed back with ``force_n``: F(δ) = 2 k L h (R asinh(b/h) − b), h = R − δ,
+    b = √(R² − h²) (tests/test_contact.py checks the contact against it).  A curved part
+    touches less of the roll and sinks a little deeper."""
+    import math
+
+    R, L, k = contact.radius, contact.length, contact.stiffness
+
+    def force(d):
+        h = R - d
+        b = math.sqrt(max(R * R - h * h, 0.0))
+        return 2.0 * k * L * h * (R * math.asinh(b / h) - b)
+
+    lo, hi = 0.0, 0.5 * R
+    for _ in range(100):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if force(mid) < force_n else (lo, mid)
+    return 0.5 * (lo + hi)

@@ -55,6 +55,16 @@ class PathTable:
     def lateral_at_xi1(self, xi1) -> np.ndarray:
         return np.interp(xi1, self.xi1, self.lateral)
 
+    @property
+    def lateral_centre(self) -> float:
+        """Middle of the lateral range of π_l (m): the tape starts this far off the roll's
+        middle, so that its lateral travel (Remark 1) stays centred on the roll."""
+        return 0.5 * float(self.lateral.min() + self.lateral.max())
+
+    def roll_xi2(self, xi1) -> np.ndarray:
+        """ξ2^d = −(π_l(ξ1) − c), the paper's −π_l with the path centred on the roll (Sec. IV-E)."""
+        return -(self.lateral_at_xi1(xi1) - self.lateral_centre)
+
 
 def path_table(path: ControllerPath) -> PathTable:
     """Tabulate a controller path (mm) in SI on its FRAME_STEP_MM grid."""

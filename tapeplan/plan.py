@@ -167,9 +167,10 @@ def retreat_pose(setup: Setup, table: PathTable, q_start: np.ndarray, approach_x
     """The arm with the part lifted RETREAT_M further off the start along ξ3 (Newton, nullspace at q_start)."""
     data = setup.robot.model.createData()
     state = FollowState(q=q_start.copy(), s_star=0.0, data=data)
-    goal = np.array([0.0, 0.0, approach_xi3 + RETREAT_M, 0, 0, 0])
+    y0 = float(table.roll_xi2(0.0))
+    goal = np.array([0.0, y0, approach_xi3 + RETREAT_M, 0, 0, 0])
     for step in np.linspace(0.0, 1.0, 16)[1:]:
-        target = goal * step + np.array([0, 0, approach_xi3, 0, 0, 0]) * (1 - step)
+        target = goal * step + np.array([0, y0, approach_xi3, 0, 0, 0]) * (1 - step)
         for _ in range(3):
             T, xi = measure(setup, table, state)
             J = task_jacobian(setup, table, state, T)

@@ -292,7 +292,8 @@ TRAJECTORY_CSV_COMMENT = (f"tapeplan trajectory.csv format_version={FORMAT_VERSI
                           "Ts; units: t s, phase 1 contact establishment / 2 application / 3 release, "
                           "xi1..xi3 mm, xi4..xi6 rad, dxi mm/s and rad/s, ddxi mm/s^2 and rad/s^2")
 JOINTS_CSV_COMMENT = (f"tapeplan joints.csv format_version={FORMAT_VERSION}; kinematically simulated joint "
-                      "trajectory; units: t s, phase 1/2/3, q rad, dq rad/s")
+                      "trajectory; units: t s, phase 1/2/3, q rad, dq rad/s, xi1..xi3 mm (the path coordinates "
+                      "it follows: the part pressed onto the roll)")
 APPROACH_CSV_COMMENT = (f"tapeplan approach.csv format_version={FORMAT_VERSION}; time-optimal motion from the "
                         "cell's home pose to q_start; units: t s, q rad, dq rad/s")
 #: The chosen plan's joint trajectory must keep the contact frame this close to the plan (m).
@@ -369,7 +370,7 @@ def run_startpose(path_json: Path, cell_file: Path | None = None, out_dir: Path 
     from .cell import load_cell
     from .kinematics import make_setup
     from .plan import approach_motion, follow_in_time, payload_model, speed_limits
-    from .trajectory import desired, lateral_spline, phase_plan
+    from .trajectory import desired, kinematic_contact_distance, lateral_spline, phase_plan
 
     t0 = time.perf_counter()
     path_json = Path(path_json)
@@ -398,7 +399,10 @@ def run_startpose(path_json: Path, cell_file: Path | None = None, out_dir: Path 
         chosen, motion, joints, setup = None, None, None, None
         robot, table = ctx.robot, ctx.table
         margin = cell.joint_limit_margin_rad
-        plan = phase_plan(cell.process, float(table.xi1[-1]))
+        # The joint motion follows the part where the roll stops it; trajectory.csv holds the
+        # impedance's set point (deeper in the roll) for the controller.
+        plan = phase_plan(cell.process, float(table.xi1[-1]), contact_xi3_m=kinematic_contact_distance(cell))
+        setpoint_plan = phase_plan(cell.process, float(table.xi1[-1]))
         lateral = lateral_spline(table)
         pull = cell.nullspace_stiffness / cell.nullspace_damping
         while True:
@@ -435,7 +439,7 @@ def run_startpose(path_json: Path, cell_file: Path | None = None, out_dir: Path 
         speed = speed_limits(payload, robot, x1[keep], joints.q[trav][keep], plan.speed)
         Ts = cell.process.sample_time_s
         t_ts = np.arange(0.0, plan.boundaries[-1] + 0.5 * Ts, Ts)
-        phase_ts, xi, dxi, ddxi = desired(plan, lateral, t_ts)
+        phase_ts, xi, dxi, ddxi = desired(setpoint_plan, lateral, t_ts)
         t4 = time.perf_counter()
         plan_dir = out_dir / f"{label}.plan"
         files = {"plan": "plan.json", "trajectory": "trajectory.csv", "joints": "joints.csv",
@@ -445,7 +449,8 @@ def run_startpose(path_json: Path, cell_file: Path | None = None, out_dir: Path 
             warnings.append(f"the process speed {plan.speed * 1000:g} mm/s is not admissible on this path: the "
                             f"{speed['binding_limit']} limit allows {speed['max_constant_speed_mm_s']:.1f} mm/s")
         doc_out = _plan_document(manifest, mesh_file, cell, label, doc, chosen, naive, results, plan, speed,
-                                 joints, motion, warnings, Ts, joints_rate_s, grid, workers)
+                                 joints, motion, warnings, Ts, joints_rate_s, grid, workers,
+                                 lateral_centre_mm=table.lateral_centre * 1000)
         # Timings go to the summary only: the plan's files are the same for the same inputs.
         timings = {"prepare_s": round(t1 - t0, 3), "search_s": round(t2 - t1, 3), "plan_s": round(t3 - t2, 3),
                    "limits_s": round(t4 - t3, 3)}
@@ -491,7 +496,7 @@ def _scores_mm(r: dict) -> dict:
 
 
 def _plan_document(manifest, mesh_file, cell, label, path_doc, chosen, naive, results, plan, speed, joints,
-                   motion, warnings, Ts, rate, grid, workers) -> dict:
+                   motion, warnings, Ts, rate, grid, workers, lateral_centre_mm=0.0) -> dict:
     from dataclasses import asdict
 
     from .trajectory import PHASE_NAMES
@@ -501,10 +506,13 @@ def _plan_document(manifest, mesh_file, cell, label, path_doc, chosen, naive, re
     t_app, q_app, _, via = motion
     phases = [{"phase": k, "name": PHASE_NAMES[k], "t_start_s": float(b[k - 1]), "t_end_s": float(b[k])}
               for k in (1, 2, 3)]
-    phases[0].update(xi3_from_mm=plan.approach_xi3 * 1000, xi3_to_mm=plan.contact_xi3 * 1000)
+    phases[0].update(xi3_from_mm=plan.approach_xi3 * 1000, xi3_to_mm=cell.process.contact_distance_mm,
+                     xi3_pressed_mm=plan.contact_xi3 * 1000)
     phases[1].update(xi1_from_mm=0.0, xi1_to_mm=plan.length * 1000, speed_mm_s=plan.speed * 1000,
-                     ramp_time_s=plan.ramp_time, xi2="-pi_l(xi1), the lateral position of the path (Sec. IV-E)")
-    phases[2].update(xi3_from_mm=plan.contact_xi3 * 1000, xi3_to_mm=plan.approach_xi3 * 1000)
+                     ramp_time_s=plan.ramp_time,
+                     xi2="-(pi_l(xi1) - c): the path's lateral position (Sec. IV-E), centred on the roll",
+                     lateral_centre_mm=lateral_centre_mm)
+    phases[2].update(xi3_from_mm=cell.process.contact_distance_mm, xi3_to_mm=plan.approach_xi3 * 1000)
     cands = []
     for r in results:
         entry = dict(r["candidate"])
@@ -570,6 +578,7 @@ def _write_plan_files(out, files, doc, traj, joints, motion) -> None:
     jcols = [("t", joints.t, "%.6f"), ("phase", joints.phase, "%d")]
     jcols += [(f"q{i + 1}", joints.q[:, i], "%.10f") for i in range(7)]
     jcols += [(f"dq{i + 1}", joints.dq[:, i], "%.10f") for i in range(7)]
+    jcols += [(f"xi{i + 1}", joints.xi_desired[:, i] * 1000, "%.9g") for i in range(3)]
     write_csv(out.path(files["joints"]), jcols, JOINTS_CSV_COMMENT)
     t_app, q_app, dq_app, _ = motion
     acols = [("t", t_app, "%.6f")] + [(f"q{i + 1}", q_app[:, i], "%.10f") for i in range(7)]

@@ -111,16 +111,18 @@ def search_targets(table: PathTable, phases: Phases, step: float = SEARCH_STEP_M
     xi3 = np.linspace(phases.approach_xi3, phases.contact_xi3, n_app + 1)
     n_tr = max(int(np.ceil(phases.length / step)), 1)
     xi1 = np.linspace(0.0, phases.length, n_tr + 1)
-    rows = [np.array([0.0, 0.0, z, 0, 0, 0]) for z in xi3]
-    rows += [np.array([x, -float(table.lateral_at_xi1(x)), phases.contact_xi3, 0, 0, 0]) for x in xi1[1:]]
-    rows += [np.array([phases.length, -float(table.lateral_at_xi1(phases.length)), z, 0, 0, 0]) for z in xi3[::-1][1:]]
+    y0, y1 = float(table.roll_xi2(0.0)), float(table.roll_xi2(phases.length))
+    rows = [np.array([0.0, y0, z, 0, 0, 0]) for z in xi3]
+    rows += [np.array([x, float(table.roll_xi2(x)), phases.contact_xi3, 0, 0, 0]) for x in xi1[1:]]
+    rows += [np.array([phases.length, y1, z, 0, 0, 0]) for z in xi3[::-1][1:]]
     phase = np.concatenate((np.ones(n_app + 1), np.full(n_tr, 2), np.full(n_app, 3))).astype(int)
     return np.array(rows), phase
 
 
 def start_flange_target(setup: Setup, table: PathTable, approach_xi3: float) -> np.ndarray:
-    """Flange pose (4×4, m, base) that puts C(p0) on T at ξ3 = approach distance."""
-    T_ot, _ = desired_pose(table, np.array([0.0, 0.0, approach_xi3, 0, 0, 0]))
+    """Flange pose (4×4, m, base) that puts C(p0) on T at ξ3 = approach distance (and ξ2 =
+    the lateral centring, ``PathTable.roll_xi2``)."""
+    T_ot, _ = desired_pose(table, np.array([0.0, float(table.roll_xi2(0.0)), approach_xi3, 0, 0, 0]))
     T_bo = setup.tool_in_base @ np.linalg.inv(T_ot)
     return T_bo @ np.linalg.inv(setup.object_in_flange)
 
@@ -158,7 +160,9 @@ class SearchContext:
 
 def make_context(robot, cell, table, mesh) -> SearchContext:
     p = cell.process
-    phases = Phases(approach_xi3=p.approach_distance_mm / 1000, contact_xi3=p.contact_distance_mm / 1000,
+    from .trajectory import kinematic_contact_distance
+
+    phases = Phases(approach_xi3=p.approach_distance_mm / 1000, contact_xi3=kinematic_contact_distance(cell),
                     length=float(table.xi1[-1]))
     targets, phase = search_targets(table, phases)
     return SearchContext(robot=robot, cell=cell, table=table, phases=phases, speed=p.speed_mm_s / 1000,

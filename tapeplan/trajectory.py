@@ -59,20 +59,26 @@ class PhasePlan:
         return np.array([0.0, a, b, b + self.approach_time])
 
 
-def phase_plan(process: Process, length_m: float, speed_m_s: float | None = None) -> PhasePlan:
+def phase_plan(process: Process, length_m: float, speed_m_s: float | None = None,
+               contact_xi3_m: float | None = None) -> PhasePlan:
+    """The phases of the cell's process.  ``contact_xi3_m`` replaces the contact distance:
+    the impedance's set point (the default) is for the controller; where the pressed part
+    really is (kinematic_contact_distance) is for the joint motion and its checks."""
     speed = process.speed_mm_s / 1000 if speed_m_s is None else speed_m_s
     # A path shorter than the two ramps need gets shorter ramps.
     ramp = min(process.ramp_time_s, length_m / speed)
-    return PhasePlan(approach_xi3=process.approach_distance_mm / 1000, contact_xi3=process.contact_distance_mm / 1000,
+    contact = process.contact_distance_mm / 1000 if contact_xi3_m is None else contact_xi3_m
+    return PhasePlan(approach_xi3=process.approach_distance_mm / 1000, contact_xi3=contact,
                      length=length_m, speed=speed, approach_time=process.approach_time_s, ramp_time=ramp)
 
 
 def lateral_spline(table: PathTable):
-    """π_l as a quintic spline of ξ1 (m → m), for ξ2 = −π_l and its derivatives."""
+    """π_l − c as a quintic spline of ξ1 (m → m), for ξ2 = −(π_l − c) and its derivatives."""
     step = max(1, len(table.xi1) // 4000)  # ≤ a few thousand knots
-    x, y = table.xi1[::step], table.lateral[::step]
+    # π_l − c: the path centred on the roll (PathTable.roll_xi2)
+    x, y = table.xi1[::step], table.lateral[::step] - table.lateral_centre
     if x[-1] != table.xi1[-1]:
-        x, y = np.append(x, table.xi1[-1]), np.append(y, table.lateral[-1])
+        x, y = np.append(x, table.xi1[-1]), np.append(y, table.lateral[-1] - table.lateral_centre)
     return make_interp_spline(x, y, k=5 if len(x) > 5 else 1)
 
 
@@ -99,9 +105,19 @@ def desired(plan: PhasePlan, lateral, t: np.ndarray):
     xi[:, 0] = np.minimum(x, plan.length)
     dxi[:, 0] = v * (smoothstep(u / T_r) - smoothstep(down / T_r))
     ddxi[:, 0] = v / T_r * (smoothstep(u / T_r, 1) - smoothstep(down / T_r, 1))
-    # ξ2 = −π_l(ξ1) by the chain rule.
+    # ξ2 = −(π_l(ξ1) − c) by the chain rule.
     l0, l1, l2 = lateral(xi[:, 0]), lateral(xi[:, 0], 1), lateral(xi[:, 0], 2)
     xi[:, 1] = -l0
     dxi[:, 1] = -l1 * dxi[:, 0]
     ddxi[:, 1] = -(l2 * dxi[:, 0] ** 2 + l1 * ddxi[:, 0])
     return phase, xi, dxi, ddxi
+
+
+def kinematic_contact_distance(cell) -> float:
+    """ξ3 (m) of the part pressed onto the roll with the process's normal force: the roll
+    radius less the layer's depth under that force.  The impedance set point
+    (process.contact_distance) lies deeper inside the roll; the layer stops the part here."""
+    from .contact import press_depth, roll_contact
+
+    set_point = cell.process.contact_distance_mm / 1000
+    return max(cell.roll.radius_mm / 1000 - press_depth(roll_contact(cell), cell.process.normal_force_n), set_point)

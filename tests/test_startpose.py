@@ -59,10 +59,12 @@ def test_q_start_puts_the_path_start_on_the_roll_at_the_approach_distance(planne
     _, plan = _plan(planned)
     robot, setup, table = _setup_and_table(plan)
     T = output_pose(setup, robot.model.createData(), np.array(plan["q_start_rad"]))
-    goal, _ = desired_pose(table, np.array([0.0, 0.0, 0.030, 0, 0, 0]))
-    # The path start π(0) seen from T: 30 mm along −z_T (T's origin is on the roll axis).
+    c = plan["phases"][1]["lateral_centre_mm"] / 1000
+    goal, _ = desired_pose(table, np.array([0.0, c, 0.030, 0, 0, 0]))
+    # The path start π(0) seen from T: 30 mm along −z_T (T's origin is on the roll axis),
+    # c along the axis (the tape centred on the roll).
     start_in_T = np.linalg.inv(T) @ np.append(table.position[0], 1.0)
-    assert np.linalg.norm(start_in_T[:3] - [0, 0, -0.030]) < 1e-5  # 0.01 mm
+    assert np.linalg.norm(start_in_T[:3] - [0, -c, -0.030]) < 1e-5  # 0.01 mm
     assert np.abs(T - goal).max() < 1e-8
 
 
@@ -83,11 +85,18 @@ def test_joints_keep_the_contact_frame_on_the_plan_without_collision_inside_the_
     for k in range(len(q)):
         state.q = q[k]
         _, xi = measure(setup, table, state)
-        want = np.array([np.interp(j["t"][k], tr["t"], tr[f"xi{i}"]) for i in (1, 2, 3)]) / 1000
+        # ξ1, ξ2 as in trajectory.csv; ξ3 where the roll stops the part (joints.csv's own
+        # columns; trajectory.csv's ξ3 is the impedance set point inside the roll).
+        want = np.array([np.interp(j["t"][k], tr["t"], tr["xi1"]), np.interp(j["t"][k], tr["t"], tr["xi2"]),
+                         j["xi3"][k]]) / 1000
+        assert abs(j["xi1"][k] - 1000 * want[0]) < 1e-3 and abs(j["xi2"][k] - 1000 * want[1]) < 1e-3
         worst = max(worst, np.linalg.norm(xi[:3] - want))
         if k % 5 == 0:
             assert not world.collides(state.data), f"collision at t = {j['t'][k]}"
     assert worst < 1e-4  # 0.1 mm
+    from tapeplan.trajectory import kinematic_contact_distance
+
+    assert j["xi3"][j["phase"] == 2] == pytest.approx(kinematic_contact_distance(load_cell()) * 1000)
     margin = np.radians(5)
     assert np.all(q > robot.q_lower + margin) and np.all(q < robot.q_upper - margin)
     a = read_csv_columns(d / "approach.csv")
