@@ -312,7 +312,7 @@ def failed_criteria(phases: dict, target_n: float, saturated: bool, clearance_mm
     nf = a["normal_force_settled_n"]
     lo, hi = (1 - thresholds["normal_force_tolerance"]) * target_n, (1 + thresholds["normal_force_tolerance"]) * target_n
     if nf["min"] < lo:
-        fails.append(f"the normal force drops to {nf['min']:.2f} N (below {lo:.2f} N: the part lifts off)"
+        fails.append(f"the normal force drops to {max(nf['min'], 0.0):.2f} N (below {lo:.2f} N: the part lifts off)"
                      if nf["min"] < 0.05 * target_n else f"the normal force drops to {nf['min']:.2f} N (below {lo:.2f} N)")
     if nf["max"] > hi:
         fails.append(f"the normal force reaches {nf['max']:.2f} N (above {hi:.2f} N)")

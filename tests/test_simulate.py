@@ -91,6 +91,13 @@ def test_a_part_mounted_3_mm_off_fails_with_exit_4(plan_dir, tmp_path, capsys):
     assert code == 4 and err.startswith("error: ") and "normal force" in err
 
 
+def test_a_path_that_lifts_off_fails_with_exit_4(plan_dir, tmp_path, capsys):
+    """The part 6 mm short of where the plan has it: the roll never reaches it."""
+    code = main(["simulate", str(plan_dir), "--out", str(tmp_path), "--object-offset", "0,0,-6"])
+    err = capsys.readouterr().err
+    assert code == 4 and "lifts off" in err
+
+
 @pytest.mark.parametrize("args", [["--object-offset", "0,0,1"], ["--object-offset", "0,0,-1"],
                                   ["--object-tilt", "0.5,0.5,0"]])
 def test_one_mm_and_half_a_degree_are_absorbed(plan_dir, tmp_path, args):
