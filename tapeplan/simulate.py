@@ -34,9 +34,10 @@ from .path_coordinates import PathTable, _coordinate_map, _coordinates, _evaluat
 #: Sample time of the F/T sensor (s), as on the paper's ATI sensor.
 SENSOR_PERIOD_S = 333e-6
 #: How often the set of mesh vertices near the roll is refreshed (steps) and its margin (m):
-#: in 32 steps (4 ms) the part moves far less than 3 mm.
-CONTACT_REFRESH_STEPS = 32
-CONTACT_MARGIN_M = 0.003
+#: in 64 steps (8 ms) the part moves at most 0.25 mm (30 mm/s along the path, at most 15 mm/s
+#: towards the roll), well inside the 1 mm margin.  Every vertex in the set costs ~12 ns a step.
+CONTACT_REFRESH_STEPS = 64
+CONTACT_MARGIN_M = 0.001
 #: Log decimation: every LOG_EVERY-th step goes to sim.csv.
 LOG_EVERY = 8
 #: Sensor noise: the option gives the force σ (N); torques get 1 % of it per N·m.
