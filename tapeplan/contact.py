@@ -17,6 +17,7 @@ import numpy as np
 from numba import njit
 
 from .mesh import SurfaceMesh
+from .small_linalg import mv
 
 
 @dataclass(frozen=True)
@@ -115,15 +116,15 @@ def near_roll(contact: RollContact, points_o: np.ndarray, T_ot: np.ndarray, marg
 @njit(cache=True)
 def _contact_in_o(points, areas, T_ot, v_o, omega_o, radius, half_length, k, c, mu):
     R_to = np.ascontiguousarray(T_ot[:3, :3].T)             # O → T rotation
-    t = -(R_to @ np.ascontiguousarray(T_ot[:3, 3]))         # O's origin in T
-    v_t = R_to @ v_o
-    w_t = R_to @ omega_o
+    t = -mv(R_to, T_ot[:3, 3])                              # O's origin in T
+    v_t = mv(R_to, v_o)
+    w_t = mv(R_to, omega_o)
     lin = np.empty(6)
     lin[:3] = t
     lin[3:] = v_t - np.cross(w_t, t)   # a point x of the part (in T) moves with lin[3:] + ω × x
     f, m_t, fn, n, deepest = _wrench(points, areas, R_to, lin, w_t, radius, half_length, k, c, mu)
     m_o = m_t - np.cross(t, f)         # about O's origin
-    return R_to.T @ f, R_to.T @ m_o, fn, n, deepest
+    return mv(R_to.T, f), mv(R_to.T, m_o), fn, n, deepest
 
 
 def contact_wrench(contact: RollContact, points_o: np.ndarray, areas_m2: np.ndarray, T_ot: np.ndarray,

@@ -18,6 +18,7 @@ from numba import njit
 
 from .kinematics import Setup, output_jacobian, output_pose
 from .path_coordinates import PathTable, coordinate_map, coordinates, project, rotation_matrix, rotation_vector
+from .small_linalg import mm
 
 
 @dataclass
@@ -37,7 +38,7 @@ def coordinate_error(xi_d: np.ndarray, xi: np.ndarray) -> np.ndarray:
 @njit(cache=True)
 def _coordinate_error(xi_d, xi):
     err = xi_d - xi
-    err[3:] = rotation_vector(rotation_matrix(xi_d[3:]) @ rotation_matrix(xi[3:]).T)
+    err[3:] = rotation_vector(mm(rotation_matrix(xi_d[3:]), rotation_matrix(xi[3:]).T))
     return err
 
 

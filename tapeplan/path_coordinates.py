@@ -16,6 +16,7 @@ from numba import njit
 from scipy.spatial.transform import Rotation
 
 from .controller_path import FRAME_STEP_MM, ControllerPath, parallel_contact_frame, path_quantities
+from .small_linalg import dot, mm
 
 PROJECTION_TOL_M = 1e-12
 PROJECTION_ITERATIONS = 8
@@ -178,9 +179,9 @@ def _coordinates(grid, position, frame, tangent, rate, omega, xi1_table, T, s):
     w = (s - grid[i]) / (grid[i + 1] - grid[i])
     out = np.empty(6)
     out[0] = (1.0 - w) * xi1_table[i] + w * xi1_table[i + 1]
-    out[1] = r @ e[1]
-    out[2] = r @ e[2]
-    out[3:] = rotation_vector(np.ascontiguousarray(T[:3, :3]) @ e)  # R_y R_Cᵀ (e holds R_C's columns as rows)
+    out[1] = dot(r, e[1])
+    out[2] = dot(r, e[2])
+    out[3:] = rotation_vector(mm(T[:3, :3], e))  # R_y R_Cᵀ (e holds R_C's columns as rows)
     return out
 
 

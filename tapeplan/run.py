@@ -752,7 +752,7 @@ def _log_clearance(world, robot, true_setup, log, every: int = 50) -> float:
     world.setup = true_setup
     data = robot.model.createData()
     best = np.inf
-    for q in log.q[::every] + [log.q[-1]]:
+    for q in list(log.q[::every]) + [log.q[-1]]:
         pin.framesForwardKinematics(robot.model, data, q)
         if world.collides(data):
             return 0.0

@@ -30,6 +30,7 @@ from .contact import RollContact, _contact_in_o, near_roll
 from .follow import _coordinate_error
 from .kinematics import Setup, rigid_inverse
 from .path_coordinates import PathTable, _coordinate_map, _coordinates, _evaluate, _project
+from .small_linalg import mm, mv
 
 #: Sample time of the F/T sensor (s), as on the paper's ATI sensor.
 SENSOR_PERIOD_S = 333e-6
@@ -57,14 +58,16 @@ class SimOptions:
 
 @dataclass
 class SimLog:
-    t: list = field(default_factory=list)
-    phase: list = field(default_factory=list)
-    e: list = field(default_factory=list)          # ξ − ξ^d (m, rad)
-    xi: list = field(default_factory=list)
-    force_c: list = field(default_factory=list)    # F/T in C(p*): f (N), m about π(p*) (N·m)
-    tau: list = field(default_factory=list)
-    q: list = field(default_factory=list)
-    normal: list = field(default_factory=list)     # contact F_n (N)
+    """Every LOG_EVERY-th step (arrays, one row a sample)."""
+
+    t: np.ndarray
+    phase: np.ndarray
+    e: np.ndarray          # ξ − ξ^d (m, rad)
+    xi: np.ndarray
+    force_c: np.ndarray    # F/T in C(p*): f (N), m about π(p*) (N·m)
+    tau: np.ndarray
+    q: np.ndarray
+    normal: np.ndarray     # contact F_n (N)
 
 
 def _skew(v):
@@ -89,15 +92,15 @@ def _controller(T_bf, J_f, q, v, q0, xi_d, dxi_d, ddxi_d, tau_e, J_prev, has_pre
                 Md, Dd, Kd, Kn, Dn, Ts, M, nle, use_force):
     """One controller step (33), (35), (36) on the nominal kinematics; returns
     τ (before the torque limits), Ĵ, s*, ξ, e = ξ − ξ^d."""
-    T_bo = T_bf @ O_in_F
+    T_bo = mm(T_bf, O_in_F)
     Rt = np.ascontiguousarray(T_bo[:3, :3].T)
     T_ot = np.eye(4)
-    T_ot[:3, :3] = Rt @ np.ascontiguousarray(T_in_B[:3, :3])
-    T_ot[:3, 3] = Rt @ (T_in_B[:3, 3] - T_bo[:3, 3])
+    T_ot[:3, :3] = mm(Rt, T_in_B[:3, :3])
+    T_ot[:3, 3] = mv(Rt, T_in_B[:3, 3] - T_bo[:3, 3])
     y = T_ot[:3, 3].copy()
     s = _project(grid, position, frame, tangent, rate, omega, y, s_prev)
     xi = _coordinates(grid, position, frame, tangent, rate, omega, xi1, T_ot, s)
-    J_o = ad_nom @ J_f
+    J_o = mm(ad_nom, J_f)
     Jy = np.empty((6, 7))
     for j in range(7):
         w0, w1, w2 = J_o[3, j], J_o[4, j], J_o[5, j]
@@ -105,74 +108,90 @@ def _controller(T_bf, J_f, q, v, q0, xi_d, dxi_d, ddxi_d, tau_e, J_prev, has_pre
         Jy[1, j] = -(J_o[1, j] - (y[2] * w0 - y[0] * w2))
         Jy[2, j] = -(J_o[2, j] - (y[0] * w1 - y[1] * w0))
         Jy[3, j], Jy[4, j], Jy[5, j] = -w0, -w1, -w2
-    J = _coordinate_map(grid, position, frame, tangent, rate, omega, y, s) @ Jy
+    J = mm(_coordinate_map(grid, position, frame, tangent, rate, omega, y, s), Jy)
     e = -_coordinate_error(xi_d, xi)
-    de = J @ v - dxi_d
-    Jp = J.T @ np.linalg.inv(J @ J.T)
-    f_hat = Jp.T @ tau_e if use_force else np.zeros(6)
+    de = mv(J, v) - dxi_d
+    Jp = mm(J.T, np.linalg.inv(mm(J, J.T)))
+    f_hat = mv(Jp.T, tau_e) if use_force else np.zeros(6)
     v_task = ddxi_d + (f_hat - Dd * de - Kd * e) / Md
-    Jdot_v = (J - J_prev) @ v / Ts if has_prev else np.zeros(6)
+    Jdot_v = mv(J - J_prev, v) / Ts if has_prev else np.zeros(6)
     v_null = -Dn * v - Kn * (q - q0)
-    qdd = Jp @ (v_task - Jdot_v) + v_null - Jp @ (J @ v_null)
+    qdd = mv(Jp, v_task - Jdot_v) + v_null - mv(Jp, mv(J, v_null))
     # computeAllTerms fills the upper triangle of M only
     Ms = np.empty((7, 7))
     for i in range(7):
         for j in range(7):
             Ms[i, j] = M[i, j] if j >= i else M[j, i]
-    tau = Ms @ qdd + nle - tau_e
+    tau = mv(Ms, qdd) + nle - tau_e
     return tau, J, s, xi, e
 
 
 @njit(cache=True)
 def _contact_torques(T_bf, J_f, v, O_in_F, T_in_B, ad, points, areas, radius, half_length, k, c, mu):
     """The roll's wrench on the part (in O, about O) and τ_e = J_Oᵀ w, the part where it really is."""
-    T_bo = T_bf @ O_in_F
+    T_bo = mm(T_bf, O_in_F)
     Rt = np.ascontiguousarray(T_bo[:3, :3].T)
     T_ot = np.eye(4)
-    T_ot[:3, :3] = Rt @ np.ascontiguousarray(T_in_B[:3, :3])
-    T_ot[:3, 3] = Rt @ (T_in_B[:3, 3] - T_bo[:3, 3])
-    J_o = ad @ J_f
-    twist = J_o @ v
+    T_ot[:3, :3] = mm(Rt, T_in_B[:3, :3])
+    T_ot[:3, 3] = mv(Rt, T_in_B[:3, 3] - T_bo[:3, 3])
+    J_o = mm(ad, J_f)
+    twist = mv(J_o, v)
     f, m, fn, _, _ = _contact_in_o(points, areas, T_ot, twist[:3].copy(), twist[3:].copy(), radius, half_length,
                                    k, c, mu)
     w = np.empty(6)
     w[:3] = f
     w[3:] = m
-    return f, m, fn, J_o.T @ w
+    return f, m, fn, mv(J_o.T, w)
 
 
 @njit(cache=True)
-def _step(T_bf, J_f, M, nle, q, v, q0, xi_d, dxi_d, ddxi_d, J_prev, has_prev, s_prev,
+def _step(T_bf, J_f, M, nle, q, v, q0, xi_d, dxi_d, ddxi_d, J_prev, state,
           grid, position, frame, tangent, rate, omega, xi1, O_in_F, T_in_B, ad_nom, O_in_F_true, T_in_B_true,
           ad_true, points, areas, radius, half_length, k, c, mu, Md, Dd, Kd, Kn, Dn, Ts, torque_limit,
-          controller, contact):
+          controller, contact, sensor_value, noise, sample_sensor, log_e, log_xi, log_f, log_tau, log_q, log_fn,
+          li, do_log):
     """One step at Ts: the contact (true kinematics), the controller (nominal kinematics), the
     torque limits and the plant (1) — q̈ = M⁻¹(τ + τ_e − n) with pinocchio's M (rotor inertias
-    included) and n = C q̇ + g, then semi-implicit Euler.  Returns q, q̇ after the step, τ,
-    the largest |τ|/τ_max, Ĵ, s*, ξ, e, F_n and the contact wrench in C(p*) at π(p*)."""
+    included) and n = C q̇ + g, then semi-implicit Euler.  q, q̇, Ĵ (J_prev), the state
+    (s*, whether Ĵ of the previous step exists) and the sensor reading are updated in place;
+    with ``do_log`` row ``li`` of the log arrays is written.  Returns the largest |τ|/τ_max."""
+    if do_log:
+        log_q[li] = q
     if contact:
         f_o, m_o, fn, tau_e = _contact_torques(T_bf, J_f, v, O_in_F_true, T_in_B_true, ad_true, points, areas,
                                                radius, half_length, k, c, mu)
     else:
         f_o, m_o, fn, tau_e = np.zeros(3), np.zeros(3), 0.0, np.zeros(7)
+    s = state[0]
     if controller:
-        tau, J, s, xi, e = _controller(T_bf, J_f, q, v, q0, xi_d, dxi_d, ddxi_d, tau_e, J_prev, has_prev, s_prev,
-                                       grid, position, frame, tangent, rate, omega, xi1, O_in_F, T_in_B, ad_nom,
+        tau, J, s, xi, e = _controller(T_bf, J_f, q, v, q0, xi_d, dxi_d, ddxi_d, tau_e, J_prev, state[1] > 0.5,
+                                       s, grid, position, frame, tangent, rate, omega, xi1, O_in_F, T_in_B, ad_nom,
                                        Md, Dd, Kd, Kn, Dn, Ts, M, nle, True)
+        J_prev[:, :] = J
+        state[0] = s
+        state[1] = 1.0
     else:
-        tau, J, s, xi, e = np.zeros(7), J_prev, s_prev, np.zeros(6), np.zeros(6)
+        tau, xi, e = np.zeros(7), np.zeros(6), np.zeros(6)
+    if sample_sensor:
+        sensor_value[:] = _sensor(grid, position, frame, tangent, rate, omega, s, f_o, m_o) + noise
     frac = np.max(np.abs(tau) / torque_limit)
     for j in range(7):
         tau[j] = min(max(tau[j], -torque_limit[j]), torque_limit[j])
+    if do_log:
+        log_e[li] = e
+        log_xi[li] = xi
+        log_f[li] = sensor_value
+        log_tau[li] = tau
+        log_fn[li] = fn
     Ms = np.empty((7, 7))
     for i in range(7):
         for j in range(7):
             Ms[i, j] = M[i, j] if j >= i else M[j, i]
     a = np.linalg.solve(Ms, tau + tau_e - nle)
-    v_new = v + Ts * a
-    q_new = q + Ts * v_new
-    return q_new, v_new, tau, frac, J, s, xi, e, fn, _sensor(grid, position, frame, tangent, rate, omega, s,
-                                                                 f_o, m_o)
+    for j in range(7):
+        v[j] += Ts * a[j]
+        q[j] += Ts * v[j]
+    return frac
 
 
 @njit(cache=True)
@@ -180,8 +199,8 @@ def _sensor(grid, position, frame, tangent, rate, omega, s, f_o, m_o):
     """The contact wrench in C(p*) about π(p*) (what the compensated F/T sensor reports)."""
     pi, e, _, _, _ = _evaluate(grid, position, frame, tangent, rate, omega, s)
     out = np.empty(6)
-    out[:3] = e @ f_o
-    out[3:] = e @ (m_o - np.cross(pi, f_o))
+    out[:3] = mv(e, f_o)
+    out[3:] = mv(e, m_o - np.cross(pi, f_o))
     return out
 
 
@@ -210,19 +229,33 @@ def run_simulation(model, setup: Setup, true_setup: Setup, table: PathTable, con
     tree = cKDTree(points_o)
     q, v = np.array(q_start, dtype=float), np.zeros(7)
     q0 = np.asarray(q0, dtype=float)
-    s_star, J_prev, has_prev = 0.0, np.zeros((6, 7)), False
+    J_prev = np.zeros((6, 7))
     ad_nom = pin.SE3(setup.object_in_flange).inverse().action
     ad_true = pin.SE3(true_setup.object_in_flange).inverse().action
     O_in_F, T_in_B = setup.object_in_flange, setup.tool_in_base
     O_in_F_true, T_in_B_true = true_setup.object_in_flange, true_setup.tool_in_base
-    log = SimLog()
-    sensor_next, sensor_value = 0.0, np.zeros(6)
-    max_tau_frac, saturated = 0.0, False
-    near_pts, near_areas = points_o[:0], areas_m2[:0]
+    n = len(t_arr)
+    n_log = (n + LOG_EVERY - 1) // LOG_EVERY
+    log = SimLog(t=t_arr[::LOG_EVERY].copy(), phase=np.asarray(phase[::LOG_EVERY]).copy(), e=np.zeros((n_log, 6)),
+                 xi=np.zeros((n_log, 6)), force_c=np.zeros((n_log, 6)), tau=np.zeros((n_log, 7)),
+                 q=np.zeros((n_log, 7)), normal=np.zeros(n_log))
+    # The sensor's samples: every SENSOR_PERIOD_S, at the first step at or after each.
+    sample = np.zeros(n, dtype=bool)
+    next_t = 0.0
+    for i in range(n):
+        if t_arr[i] >= next_t - 1e-12:
+            sample[i] = True
+            next_t += SENSOR_PERIOD_S
+    noise = np.zeros((n, 6))
+    if options.sensor_noise_n > 0:
+        noise[sample] = rng.normal(0.0, options.sensor_noise_n, (int(sample.sum()), 6)) * SENSOR_NOISE_SCALE
+    sensor_value = np.zeros(6)
+    state = np.zeros(2)  # s*, whether Ĵ of the previous step exists
+    max_tau_frac = 0.0
+    near_pts, near_areas = np.zeros((0, 3)), np.zeros(0)
     roll = (contact.radius, 0.5 * contact.length, contact.stiffness, contact.damping, contact.rolling_resistance)
     wall = time.perf_counter()
-    for k in range(len(t_arr)):
-        q_logged = q
+    for k in range(n):
         pin.computeAllTerms(model, data, q, v)
         pin.updateFramePlacement(model, data, fid)
         T_bf = data.oMf[fid].homogeneous
@@ -233,31 +266,15 @@ def run_simulation(model, setup: Setup, true_setup: Setup, table: PathTable, con
                               contact.radius) + CONTACT_MARGIN_M), dtype=int)
             ball.sort()
             sel = ball[near_roll(contact, points_o[ball], T_ot_true, CONTACT_MARGIN_M)]
-            near_pts, near_areas = np.ascontiguousarray(points_o[sel]), areas_m2[sel]
-        q, v, tau, tau_frac, J_prev, s_star, xi, e, fn, ft = _step(
-            T_bf, J_f, data.M, data.nle, q, v, q0, xi_d[k], dxi_d[k], ddxi_d[k], J_prev, has_prev, s_star, *tab,
-            O_in_F, T_in_B, ad_nom, O_in_F_true, T_in_B_true, ad_true, near_pts, near_areas, *roll,
-            Md, Dd, Kd, Kn, Dn, Ts, torque_limit, options.controller, options.contact)
-        has_prev = True
-        if tau_frac > max_tau_frac:
-            max_tau_frac = tau_frac
-            saturated = saturated or tau_frac > 1.0
-        # F/T sensor: the part's weight compensated (the contact wrench is what remains),
-        # in C(p*) about π(p*), every SENSOR_PERIOD_S.
-        if t_arr[k] >= sensor_next - 1e-12:
-            sensor_next += SENSOR_PERIOD_S
-            sensor_value = ft
-            if options.sensor_noise_n > 0:
-                sensor_value = sensor_value + rng.normal(0.0, options.sensor_noise_n, 6) * SENSOR_NOISE_SCALE
-        if k % LOG_EVERY == 0:
-            log.t.append(t_arr[k])
-            log.phase.append(phase[k])
-            log.e.append(e)
-            log.xi.append(xi)
-            log.force_c.append(sensor_value)
-            log.tau.append(tau)
-            log.q.append(q_logged)
-            log.normal.append(fn)
+            near_pts, near_areas = np.ascontiguousarray(points_o[sel]), np.ascontiguousarray(areas_m2[sel])
+        frac = _step(T_bf, J_f, data.M, data.nle, q, v, q0, xi_d[k], dxi_d[k], ddxi_d[k], J_prev, state, *tab,
+                     O_in_F, T_in_B, ad_nom, O_in_F_true, T_in_B_true, ad_true, near_pts, near_areas, *roll,
+                     Md, Dd, Kd, Kn, Dn, Ts, torque_limit, options.controller, options.contact, sensor_value,
+                     noise[k], sample[k], log.e, log.xi, log.force_c, log.tau, log.q, log.normal, k // LOG_EVERY,
+                     k % LOG_EVERY == 0)
+        if frac > max_tau_frac:
+            max_tau_frac = frac
+    saturated = max_tau_frac > 1.0
     return log, max_tau_frac, saturated, time.perf_counter() - wall
 
 
