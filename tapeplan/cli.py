@@ -199,6 +199,8 @@ def simulate_cmd(
     seed: int = typer.Option(0, "--seed", help="Seed of the trials and the sensor noise."),
     sensor_noise: float = typer.Option(0.0, "--sensor-noise", help="F/T sensor noise σ, N (torques 1 % of it per N·m)."),
     plot: bool = typer.Option(False, "--plot", help="Also write sim.png (the paper's Fig. 9 layout)."),
+    sensor_feedback: bool = typer.Option(False, "--sensor-feedback", help="Feed the F/T sensor into the impedance "
+                                         "law (35) instead of the joint-torque estimate."),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
 ):
     """Check a plan in closed loop: robot dynamics, the path following controller and the compliant roll."""
@@ -206,7 +208,7 @@ def simulate_cmd(
     from .run import run_simulate
 
     s = run_simulate(plan_dir, out, _three(object_offset, "--object-offset"), _three(object_tilt, "--object-tilt"),
-                     trials, seed, sensor_noise, plot)
+                     trials, seed, sensor_noise, plot, sensor_feedback)
     a = s["application"] or {}
     nf = a.get("normal_force_settled_n", {})
     _print(s, as_json, [

@@ -644,7 +644,7 @@ def _read_trajectory(path: Path, Ts: float) -> dict:
 
 def run_simulate(plan_dir: Path, out_dir: Path | None = None, object_offset_mm=(0.0, 0.0, 0.0),
                  object_tilt_deg=(0.0, 0.0, 0.0), trials: int = 0, seed: int = 0, sensor_noise_n: float = 0.0,
-                 plot: bool = False) -> dict:
+                 plot: bool = False, sensor_feedback: bool = False) -> dict:
     """``tapeplan simulate``: the plan in closed loop; writes sim.json, sim.csv (and sim.png)."""
     import hashlib
 
@@ -689,7 +689,8 @@ def run_simulate(plan_dir: Path, out_dir: Path | None = None, object_offset_mm=(
 
     def one(off, til, trial_seed):
         true_setup = perturbed_setup(setup, off, til)
-        opts = SimOptions(object_offset_m=off, object_tilt_rad=til, sensor_noise_n=sensor_noise_n, seed=trial_seed)
+        opts = SimOptions(object_offset_m=off, object_tilt_rad=til, sensor_noise_n=sensor_noise_n, seed=trial_seed,
+                          sensor_feedback=sensor_feedback)
         log, frac, saturated, wall = run_simulation(
             model, setup, true_setup, table, contact, points, areas, traj, np.array(plan["q_start_rad"]),
             np.array(plan["q0_nullspace_rad"]), cell.impedance, (cell.nullspace_stiffness, cell.nullspace_damping),
@@ -721,7 +722,9 @@ def run_simulate(plan_dir: Path, out_dir: Path | None = None, object_offset_mm=(
            "units": {"length": "mm", "force": "N", "torque": "N·m", "angle": "rad", "time": "s"},
            "options": {"object_offset_mm": np.asarray(object_offset_mm, float), "object_tilt_deg":
                        np.asarray(object_tilt_deg, float), "trials": trials, "seed": seed,
-                       "sensor_noise_n": sensor_noise_n, "force_feedback": "joint torques (f_e = J^+T tau_e)",
+                       "sensor_noise_n": sensor_noise_n,
+                       "force_feedback": ("F/T sensor (f_e = J^+T J_O^T w_sensor)" if sensor_feedback
+                                          else "joint torques (f_e = J^+T tau_e)"),
                        "Ts_s": float(plan["Ts_s"])},
            "phases": main_result["phases"], "min_clearance_mm": main_result["min_clearance_mm"],
            "max_torque_fraction": main_result["max_torque_fraction"],

@@ -112,7 +112,7 @@ def _controller(T_bf, J_f, q, v, q0, xi_d, dxi_d, ddxi_d, tau_e, J_prev, has_pre
     e = -_coordinate_error(xi_d, xi)
     de = mv(J, v) - dxi_d
     Jp = mm(J.T, np.linalg.inv(mm(J, J.T)))
-    f_hat = mv(Jp.T, tau_e) if use_force else np.zeros(6)
+    f_hat = mv(Jp.T, tau_e) if use_force else np.zeros(6)  # τ_e: the external torques as the controller knows them
     v_task = ddxi_d + (f_hat - Dd * de - Kd * e) / Md
     Jdot_v = mv(J - J_prev, v) / Ts if has_prev else np.zeros(6)
     v_null = -Dn * v - Kn * (q - q0)
@@ -149,7 +149,7 @@ def _step(T_bf, J_f, M, nle, q, v, q0, xi_d, dxi_d, ddxi_d, J_prev, state,
           grid, position, frame, tangent, rate, omega, xi1, O_in_F, T_in_B, ad_nom, O_in_F_true, T_in_B_true,
           ad_true, points, areas, radius, half_length, k, c, mu, Md, Dd, Kd, Kn, Dn, Ts, torque_limit,
           controller, contact, sensor_value, noise, sample_sensor, log_e, log_xi, log_f, log_tau, log_q, log_fn,
-          li, do_log):
+          li, do_log, sensor_feedback, sensor_wrench_o):
     """One step at Ts: the contact (true kinematics), the controller (nominal kinematics), the
     torque limits and the plant (1) — q̈ = M⁻¹(τ + τ_e − n) with pinocchio's M (rotor inertias
     included) and n = C q̇ + g, then semi-implicit Euler.  q, q̇, Ĵ (J_prev), the state
@@ -163,8 +163,14 @@ def _step(T_bf, J_f, M, nle, q, v, q0, xi_d, dxi_d, ddxi_d, J_prev, state,
     else:
         f_o, m_o, fn, tau_e = np.zeros(3), np.zeros(3), 0.0, np.zeros(7)
     s = state[0]
+    if sample_sensor:
+        sensor_wrench_o[:3] = f_o
+        sensor_wrench_o[3:] = m_o
+        sensor_wrench_o += mv(_wrench_to_o(grid, position, frame, tangent, rate, omega, s), noise)
+    # f̂_e from the joint torques (the paper's experiments) or from the F/T sensor's last sample
+    tau_known = mv(mm(ad_nom, J_f).T, sensor_wrench_o) if sensor_feedback else tau_e
     if controller:
-        tau, J, s, xi, e = _controller(T_bf, J_f, q, v, q0, xi_d, dxi_d, ddxi_d, tau_e, J_prev, state[1] > 0.5,
+        tau, J, s, xi, e = _controller(T_bf, J_f, q, v, q0, xi_d, dxi_d, ddxi_d, tau_known, J_prev, state[1] > 0.5,
                                        s, grid, position, frame, tangent, rate, omega, xi1, O_in_F, T_in_B, ad_nom,
                                        Md, Dd, Kd, Kn, Dn, Ts, M, nle, True)
         J_prev[:, :] = J
@@ -187,11 +193,25 @@ def _step(T_bf, J_f, M, nle, q, v, q0, xi_d, dxi_d, ddxi_d, J_prev, state,
     for i in range(7):
         for j in range(7):
             Ms[i, j] = M[i, j] if j >= i else M[j, i]
-    a = np.linalg.solve(Ms, tau + tau_e - nle)
+    a = np.linalg.solve(Ms, tau + tau_e - nle)  # the plant feels the true τ_e
     for j in range(7):
         v[j] += Ts * a[j]
         q[j] += Ts * v[j]
     return frac
+
+
+@njit(cache=True)
+def _wrench_to_o(grid, position, frame, tangent, rate, omega, s):
+    """6×6 map of a wrench in C(p*) about π(p*) to O about O's origin (inverse of ``_sensor``)."""
+    pi, e, _, _, _ = _evaluate(grid, position, frame, tangent, rate, omega, s)
+    A = np.zeros((6, 6))
+    R = e.T  # C → O
+    A[:3, :3] = R
+    A[3:, 3:] = R
+    # m_O = m_π + π × f
+    P = np.array([[0.0, -pi[2], pi[1]], [pi[2], 0.0, -pi[0]], [-pi[1], pi[0], 0.0]])
+    A[3:, :3] = mm(P, R)
+    return A
 
 
 @njit(cache=True)
@@ -250,6 +270,7 @@ def run_simulation(model, setup: Setup, true_setup: Setup, table: PathTable, con
     if options.sensor_noise_n > 0:
         noise[sample] = rng.normal(0.0, options.sensor_noise_n, (int(sample.sum()), 6)) * SENSOR_NOISE_SCALE
     sensor_value = np.zeros(6)
+    sensor_wrench_o = np.zeros(6)  # the last sample in O about O (for --sensor-feedback)
     state = np.zeros(2)  # s*, whether Ĵ of the previous step exists
     max_tau_frac = 0.0
     near_pts, near_areas = np.zeros((0, 3)), np.zeros(0)
@@ -271,7 +292,7 @@ def run_simulation(model, setup: Setup, true_setup: Setup, table: PathTable, con
                      O_in_F, T_in_B, ad_nom, O_in_F_true, T_in_B_true, ad_true, near_pts, near_areas, *roll,
                      Md, Dd, Kd, Kn, Dn, Ts, torque_limit, options.controller, options.contact, sensor_value,
                      noise[k], sample[k], log.e, log.xi, log.force_c, log.tau, log.q, log.normal, k // LOG_EVERY,
-                     k % LOG_EVERY == 0)
+                     k % LOG_EVERY == 0, options.sensor_feedback, sensor_wrench_o)
         if frac > max_tau_frac:
             max_tau_frac = frac
     saturated = max_tau_frac > 1.0

@@ -124,3 +124,12 @@ def test_seeded_trials_pass_and_repeat_byte_for_byte(plan_dir, tmp_path):
     assert len(report["trials"]) == 2 and all(t["passed"] for t in report["trials"])
     for f in ("sim.json", "sim.csv"):
         assert (tmp_path / "a" / f).read_bytes() == (tmp_path / "b" / f).read_bytes()
+
+
+def test_sensor_feedback_with_noise_passes(plan_dir, tmp_path):
+    """The option that feeds the (noisy, 333 µs) F/T sensor into (35) instead of the joint torques."""
+    assert main(["simulate", str(plan_dir), "--out", str(tmp_path), "--sensor-feedback", "--sensor-noise",
+                 "0.05"]) == 0
+    report = json.loads((tmp_path / "sim.json").read_text())
+    assert report["options"]["force_feedback"].startswith("F/T sensor")
+    assert 2.1 <= report["phases"]["2"]["normal_force_settled_n"]["mean"] <= 3.9
