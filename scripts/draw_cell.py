@@ -36,6 +36,15 @@ BOX_COLOURS = {"table": "#d9c7a7", "wall": "#c8c8c8", "roll stand": "#9fb4c7"}
 PART_INDICATOR_MM = (80.0, 25.0)
 
 
+def finish_inset(ax, inset, xlim, ylim, title: str) -> None:
+    """Limits, equal aspect, small ticks and a title on a zoomed inset, and its frame on ax."""
+    inset.set_xlim(*xlim)
+    inset.set_ylim(*ylim)
+    inset.set_aspect("equal")
+    inset.tick_params(labelsize=6)
+    inset.set_title(title, fontsize=7)
+    ax.indicate_inset_zoom(inset, edgecolor="0.4")
+
 def box_corners(size_m: np.ndarray, pose: np.ndarray) -> np.ndarray:
     """The 8 corners (mm, world) of a box of ``size_m`` centred at ``pose`` (4×4, m)."""
     half = 0.5 * np.asarray(size_m)
@@ -246,12 +255,8 @@ def main(out: Path = OUT) -> None:
     ins.text(x_dim - 2, tp[2] + 0.62 * p.approach_distance_mm, "ξ3", fontsize=9, ha="right", va="center")
     ins.text(tp[0] + 24, tp[2] - 5, f"T: roll axis at ({tp[0]:.0f}, {tp[1]:.0f}, {tp[2]:.0f}) mm", fontsize=7,
              va="center")
-    ins.set_xlim(tp[0] - 62, tp[0] + 122)
-    ins.set_ylim(tp[2] - 30, tp[2] + 40)
-    ins.set_aspect("equal")
-    ins.tick_params(labelsize=6)
-    ins.set_title("the roll, side view (mm); dashed: the part's surface at the path point", fontsize=7)
-    ax1.indicate_inset_zoom(ins, edgecolor="0.4")
+    finish_inset(ax1, ins, (tp[0] - 62, tp[0] + 122), (tp[2] - 30, tp[2] + 40),
+                 "the roll, side view (mm); dashed: the part's surface at the path point")
 
     top = ax2.inset_axes([0.60, 0.60, 0.38, 0.37])
     axis = cell.tool_pose[:3, 1]
@@ -265,12 +270,7 @@ def main(out: Path = OUT) -> None:
     dimension(top, (tp[0] + r, tp[1] - half), (tp[0] + r, tp[1] + half), f"{cell.roll.length_mm:.0f} mm",
               (28, 0), fontsize=7, rotation=90)
     dimension(top, (tp[0] - r, tp[1] + half), (tp[0] + r, tp[1] + half), f"{2 * r:.0f} mm", (0, 7), fontsize=7)
-    top.set_xlim(tp[0] - 45, tp[0] + 60)
-    top.set_ylim(tp[1] - 42, tp[1] + 48)
-    top.set_aspect("equal")
-    top.tick_params(labelsize=6)
-    top.set_title("the roll from above (mm)", fontsize=7)
-    ax2.indicate_inset_zoom(top, edgecolor="0.4")
+    finish_inset(ax2, top, (tp[0] - 45, tp[0] + 60), (tp[1] - 42, tp[1] + 48), "the roll from above (mm)")
     ax2.text(-700, 630, "the roll axis y_T runs along −y_W", fontsize=8, va="top")
 
     fig.suptitle("tapeplan default work cell (tapeplan/data/default_cell.yaml), all lengths in mm", fontsize=11)

@@ -70,7 +70,8 @@ def link_shapes(urdf=URDF) -> list[tuple[str, object, np.ndarray]]:
     return shapes
 
 
-def _bvh(vertices: np.ndarray, faces: np.ndarray):
+def bvh_model(vertices: np.ndarray, faces: np.ndarray):
+    """python-fcl BVH of a triangle mesh (in the vertices' units)."""
     import fcl
 
     model = fcl.BVHModel()
@@ -78,6 +79,16 @@ def _bvh(vertices: np.ndarray, faces: np.ndarray):
     model.addSubModel(np.ascontiguousarray(vertices, dtype=float), np.ascontiguousarray(faces, dtype=np.int32))
     model.endModel()
     return model
+
+
+def _manager(bodies: list):
+    """A python-fcl broad-phase manager over the bodies' collision objects."""
+    import fcl
+
+    m = fcl.DynamicAABBTreeCollisionManager()
+    m.registerObjects([b.obj for b in bodies])
+    m.setup()
+    return m
 
 
 @dataclass
@@ -136,16 +147,14 @@ class CollisionWorld:
         req = fcl.CollisionRequest()
         return any(fcl.collide(a.obj, b.obj, req, fcl.CollisionResult()) for a, b in self._direct)
 
+    @property
+    def _movers(self) -> list:
+        """The bodies moving with the arm that can meet the fixed ones."""
+        return [b for b in self.robot_bodies + [self.sensor] if b.name not in BASE_LINKS]
+
     def _build_managers(self) -> dict:
-        import fcl
-
-        def manager(bodies):
-            m = fcl.DynamicAABBTreeCollisionManager()
-            m.registerObjects([b.obj for b in bodies])
-            m.setup()
-            return m
-
-        movers = [b for b in self.robot_bodies + [self.sensor] if b.name not in BASE_LINKS]
+        manager = _manager
+        movers = self._movers
         arm = [b for b in self.robot_bodies if b.name not in PART_NEIGHBOURS | {"link_6"}]
         m_movers, m_part, m_arm = manager(movers), manager([self.part, self.sensor]), manager(arm)
         m_part_alone = manager([self.part])
@@ -209,15 +218,8 @@ class CollisionWorld:
         return float(max(best, 0.0)), pair
 
     def _build_distance_managers(self) -> dict:
-        import fcl
-
-        def manager(bodies):
-            m = fcl.DynamicAABBTreeCollisionManager()
-            m.registerObjects([b.obj for b in bodies])
-            m.setup()
-            return m
-
-        movers = [b for b in self.robot_bodies + [self.sensor] if b.name not in BASE_LINKS]
+        manager = _manager
+        movers = self._movers
         arm = [b for b in self.robot_bodies if b.name not in PART_NEIGHBOURS]
         m_movers, m_hull = manager(movers), manager([self.part_hull])
         boxes = [f for f in self.fixed_for_part if not f.name.startswith("roll")]
@@ -245,9 +247,9 @@ def collision_world(cell: Cell, mesh: SurfaceMesh, setup: Setup) -> CollisionWor
     sensor = Body("sensor", fcl.CollisionObject(sensor_geom, fcl.Transform()), setup.robot.flange_frame,
                   sensor_offset, sensor_geom)
     vertices = mesh.vertices / 1000.0
-    part = Body("part", fcl.CollisionObject(_bvh(vertices, mesh.faces), fcl.Transform()), None, np.eye(4))
+    part = Body("part", fcl.CollisionObject(bvh_model(vertices, mesh.faces), fcl.Transform()), None, np.eye(4))
     hull = trimesh.Trimesh(vertices, mesh.faces, process=False).convex_hull
-    hull_geom = _bvh(hull.vertices, hull.faces)
+    hull_geom = bvh_model(hull.vertices, hull.faces)
     part_hull = Body("part", fcl.CollisionObject(hull_geom, fcl.Transform()), None, np.eye(4), hull_geom)
     base_inv = np.linalg.inv(cell.base_pose)
     boxes = []

@@ -60,7 +60,7 @@ def _wrench(points, areas, R, v_lin, omega, radius, half_length, k, c, mu):
     n_contact = 0
     deepest = 0.0
     cx = cz = 0.0            # Σ p a (ŷ × radial): the circumferential direction, weighted
-    vx = vy = vz = 0.0       # Σ p a · velocity
+    vx = vz = 0.0            # Σ p a · velocity (x, z: the circumferential plane)
     for i in range(points.shape[0]):
         p0, p1, p2 = points[i, 0], points[i, 1], points[i, 2]
         x0 = R[0, 0] * p0 + R[0, 1] * p1 + R[0, 2] * p2 + v_lin[0]
@@ -74,7 +74,6 @@ def _wrench(points, areas, R, v_lin, omega, radius, half_length, k, c, mu):
             continue
         n0, n2 = x0 / r, x2 / r
         u0 = v_lin[3] + omega[1] * x2 - omega[2] * x1
-        u1 = v_lin[4] + omega[2] * x0 - omega[0] * x2
         u2 = v_lin[5] + omega[0] * x1 - omega[1] * x0
         pa = (k * d - c * (n0 * u0 + n2 * u2)) * areas[i]
         if pa <= 0.0:  # the layer only pushes
@@ -89,7 +88,6 @@ def _wrench(points, areas, R, v_lin, omega, radius, half_length, k, c, mu):
         n_contact += 1
         deepest = max(deepest, d)
         vx += u0 * pa
-        vy += u1 * pa
         vz += u2 * pa
         cx += n2 * pa      # ŷ × (n0, 0, n2) = (n2, 0, −n0)
         cz += -n0 * pa

@@ -12,9 +12,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from .cell import Cell
 from .robot import Robot
+from .small_linalg import mm, mv
 
 
 def _rot_y(a: float) -> np.ndarray:
@@ -84,9 +86,29 @@ def output_jacobian(setup: Setup, data, q: np.ndarray, T_ot: np.ndarray) -> np.n
     model = setup.robot.model
     J_f = pin.computeFrameJacobian(model, data, q, setup.robot.flange_frame, pin.ReferenceFrame.LOCAL)
     J_o = pin.SE3(setup.object_in_flange).inverse().action @ J_f
-    y = T_ot[:3, 3]
-    skew = np.array([[0, -y[2], y[1]], [y[2], 0, -y[0]], [-y[1], y[0], 0]])
-    out = np.empty_like(J_o)
-    out[:3] = -(J_o[:3] - skew @ J_o[3:])
-    out[3:] = -J_o[3:]
+    return tool_jacobian_in_object(J_o, np.ascontiguousarray(T_ot[:3, 3]))
+
+
+@njit(cache=True)
+def tool_jacobian_in_object(J_o, y):
+    """(ẏ_p, ω_y) of the fixed T seen from O, from the part's body Jacobian J_o (6×7) and
+    T's position y in O: ẏ_p = −(v_O + ω_O × y), ω_y = −ω_O."""
+    out = np.empty((6, J_o.shape[1]))
+    for j in range(J_o.shape[1]):
+        w0, w1, w2 = J_o[3, j], J_o[4, j], J_o[5, j]
+        out[0, j] = -(J_o[0, j] - (y[1] * w2 - y[2] * w1))
+        out[1, j] = -(J_o[1, j] - (y[2] * w0 - y[0] * w2))
+        out[2, j] = -(J_o[2, j] - (y[0] * w1 - y[1] * w0))
+        out[3, j], out[4, j], out[5, j] = -w0, -w1, -w2
     return out
+
+
+@njit(cache=True)
+def tool_in_object(T_bf, O_in_F, T_in_B):
+    """T_OT = (T_BF T_FO)⁻¹ T_BT (4×4): eq. (18) from the flange pose (compiled)."""
+    T_bo = mm(T_bf, O_in_F)
+    Rt = T_bo[:3, :3].T
+    T_ot = np.eye(4)
+    T_ot[:3, :3] = mm(Rt, T_in_B[:3, :3])
+    T_ot[:3, 3] = mv(Rt, T_in_B[:3, 3] - T_bo[:3, 3])
+    return T_ot

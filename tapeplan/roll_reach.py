@@ -22,17 +22,15 @@ def part_bvh(mesh: SurfaceMesh, near: np.ndarray | None = None, reach_mm: float 
     import fcl
     from scipy.spatial import cKDTree
 
+    from .collision import bvh_model
+
     faces = mesh.faces
     if near is not None and np.isfinite(reach_mm):
         centres = mesh.vertices[faces].mean(axis=1)
         d, _ = cKDTree(near).query(centres, distance_upper_bound=reach_mm)
         faces = faces[np.isfinite(d)]
     used, inverse = np.unique(faces, return_inverse=True)
-    model = fcl.BVHModel()
-    model.beginModel(len(used), len(faces))
-    model.addSubModel(mesh.vertices[used], inverse.reshape(-1, 3).astype(np.int32))
-    model.endModel()
-    return fcl.CollisionObject(model, fcl.Transform())
+    return fcl.CollisionObject(bvh_model(mesh.vertices[used], inverse.reshape(-1, 3)), fcl.Transform())
 
 
 def core_collisions(mesh: SurfaceMesh, radius_mm: float, length_mm: float, layer_mm: float,

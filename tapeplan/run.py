@@ -394,7 +394,7 @@ def run_startpose(path_json: Path, cell_file: Path | None = None, out_dir: Path 
         results = sp.search(ctx, grid, workers, build_args, progress=(lambda d, n, lb=label: progress(lb, d, n))
                             if progress else None)
         t2 = time.perf_counter()
-        feasible = sorted((r for r in results if r["feasible"]), key=lambda r: -r["scores"]["overall"])
+        feasible = [r for r in results if r["feasible"]]
         naive = results[0]
         chosen, motion, joints, setup = None, None, None, None
         robot, table = ctx.robot, ctx.table
@@ -491,10 +491,6 @@ def _verify_joint_trajectory(jt, robot, world, margin) -> str | None:
     return None
 
 
-def _scores_mm(r: dict) -> dict:
-    return {k: v for k, v in r["scores"].items()} if r.get("feasible") else {}
-
-
 def _plan_document(manifest, mesh_file, cell, label, path_doc, chosen, naive, results, plan, speed, joints,
                    motion, warnings, Ts, rate, grid, workers, lateral_centre_mm=0.0) -> dict:
     from dataclasses import asdict
@@ -553,7 +549,7 @@ def _plan_document(manifest, mesh_file, cell, label, path_doc, chosen, naive, re
                      "max_orientation_error_rad": joints.max_orientation_error_rad},
         "search": {"grid": asdict(grid), "candidates": len(results),
                    "feasible": int(sum(r["feasible"] for r in results))},
-        "naive": {"candidate": naive["candidate"], "scores": _scores_mm(naive),
+        "naive": {"candidate": naive["candidate"], "scores": naive["scores"] if naive["feasible"] else {},
                   "rejected": None if naive["feasible"] else naive["reason"]},
         "chosen": {"candidate": chosen["candidate"], "scores": chosen["scores"]},
         "candidates": cands,

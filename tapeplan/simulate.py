@@ -28,7 +28,7 @@ from numba import njit
 
 from .contact import RollContact, _contact_in_o, near_roll
 from .follow import _coordinate_error
-from .kinematics import Setup, rigid_inverse
+from .kinematics import Setup, tool_in_object, tool_jacobian_in_object
 from .path_coordinates import PathTable, _coordinate_map, _coordinates, _evaluate, _project
 from .small_linalg import mm, mv
 
@@ -70,10 +70,6 @@ class SimLog:
     normal: np.ndarray     # contact F_n (N)
 
 
-def _skew(v):
-    return np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
-
-
 def perturbed_setup(setup: Setup, offset_m: np.ndarray, tilt_rad: np.ndarray) -> Setup:
     """The same setup with the part mounted off by ``offset`` and turned by ``tilt`` (in O)."""
     from dataclasses import replace
@@ -92,22 +88,11 @@ def _controller(T_bf, J_f, q, v, q0, xi_d, dxi_d, ddxi_d, tau_e, J_prev, has_pre
                 Md, Dd, Kd, Kn, Dn, Ts, M, nle, use_force):
     """One controller step (33), (35), (36) on the nominal kinematics; returns
     τ (before the torque limits), Ĵ, s*, ξ, e = ξ − ξ^d."""
-    T_bo = mm(T_bf, O_in_F)
-    Rt = np.ascontiguousarray(T_bo[:3, :3].T)
-    T_ot = np.eye(4)
-    T_ot[:3, :3] = mm(Rt, T_in_B[:3, :3])
-    T_ot[:3, 3] = mv(Rt, T_in_B[:3, 3] - T_bo[:3, 3])
+    T_ot = tool_in_object(T_bf, O_in_F, T_in_B)
     y = T_ot[:3, 3].copy()
     s = _project(grid, position, frame, tangent, rate, omega, y, s_prev)
     xi = _coordinates(grid, position, frame, tangent, rate, omega, xi1, T_ot, s)
-    J_o = mm(ad_nom, J_f)
-    Jy = np.empty((6, 7))
-    for j in range(7):
-        w0, w1, w2 = J_o[3, j], J_o[4, j], J_o[5, j]
-        Jy[0, j] = -(J_o[0, j] - (y[1] * w2 - y[2] * w1))
-        Jy[1, j] = -(J_o[1, j] - (y[2] * w0 - y[0] * w2))
-        Jy[2, j] = -(J_o[2, j] - (y[0] * w1 - y[1] * w0))
-        Jy[3, j], Jy[4, j], Jy[5, j] = -w0, -w1, -w2
+    Jy = tool_jacobian_in_object(mm(ad_nom, J_f), y)
     J = mm(_coordinate_map(grid, position, frame, tangent, rate, omega, y, s), Jy)
     e = -_coordinate_error(xi_d, xi)
     de = mv(J, v) - dxi_d
@@ -129,11 +114,7 @@ def _controller(T_bf, J_f, q, v, q0, xi_d, dxi_d, ddxi_d, tau_e, J_prev, has_pre
 @njit(cache=True)
 def _contact_torques(T_bf, J_f, v, O_in_F, T_in_B, ad, points, areas, radius, half_length, k, c, mu):
     """The roll's wrench on the part (in O, about O) and τ_e = J_Oᵀ w, the part where it really is."""
-    T_bo = mm(T_bf, O_in_F)
-    Rt = np.ascontiguousarray(T_bo[:3, :3].T)
-    T_ot = np.eye(4)
-    T_ot[:3, :3] = mm(Rt, T_in_B[:3, :3])
-    T_ot[:3, 3] = mv(Rt, T_in_B[:3, 3] - T_bo[:3, 3])
+    T_ot = tool_in_object(T_bf, O_in_F, T_in_B)
     J_o = mm(ad, J_f)
     twist = mv(J_o, v)
     f, m, fn, _, _ = _contact_in_o(points, areas, T_ot, twist[:3].copy(), twist[3:].copy(), radius, half_length,
@@ -282,7 +263,7 @@ def run_simulation(model, setup: Setup, true_setup: Setup, table: PathTable, con
         T_bf = data.oMf[fid].homogeneous
         J_f = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL)
         if options.contact and k % CONTACT_REFRESH_STEPS == 0:
-            T_ot_true = rigid_inverse(T_bf @ true_setup.object_in_flange) @ true_setup.tool_in_base
+            T_ot_true = tool_in_object(T_bf, O_in_F_true, T_in_B_true)
             ball = np.asarray(tree.query_ball_point(T_ot_true[:3, 3], np.hypot(0.5 * contact.length,
                               contact.radius) + CONTACT_MARGIN_M), dtype=int)
             ball.sort()

@@ -143,19 +143,19 @@ class SearchContext:
     phases: Phases
     speed: float          # m/s along ξ1
     mesh: object
-    worlds: dict          # the CollisionWorld, built on first use
     targets: np.ndarray
     phase: np.ndarray
+    collisions: object = None  # the CollisionWorld, built on first use
 
     def world(self, setup: Setup):
         from .collision import collision_world
 
         # The fixed bodies do not depend on the setup and the part's BVH is dear to build
         # (~4 µs a face): one world, told which setup places the part.
-        if "world" not in self.worlds:
-            self.worlds["world"] = collision_world(self.cell, self.mesh, setup)
-        self.worlds["world"].setup = setup
-        return self.worlds["world"]
+        if self.collisions is None:
+            self.collisions = collision_world(self.cell, self.mesh, setup)
+        self.collisions.setup = setup
+        return self.collisions
 
 
 def make_context(robot, cell, table, mesh) -> SearchContext:
@@ -166,7 +166,7 @@ def make_context(robot, cell, table, mesh) -> SearchContext:
                     length=float(table.xi1[-1]))
     targets, phase = search_targets(table, phases)
     return SearchContext(robot=robot, cell=cell, table=table, phases=phases, speed=p.speed_mm_s / 1000,
-                         mesh=mesh, worlds={}, targets=targets, phase=phase)
+                         mesh=mesh, targets=targets, phase=phase)
 
 
 def start_configuration(ctx: SearchContext, cand: Candidate):
@@ -241,7 +241,6 @@ def evaluate(ctx: SearchContext, cand: Candidate) -> dict:
             manip = min(manip, float(np.sqrt(max(np.linalg.det(J @ J.T), 0.0))))
         dt = _sample_time(ctx, k)
         state.q = state.q + newton_step(J, coordinate_error(targets[k], xi), state.q, q, pull * dt)
-    T, xi = measure(setup, table, state)
     trav = phase == 2
     dt = SEARCH_STEP_M / ctx.speed
     qt = qs[trav]

@@ -2,16 +2,13 @@
 
 import json
 import shutil
-from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 
 from tapeplan.cli import main
 
-ROOT = Path(__file__).resolve().parents[1]
-GRID = ["--arm-angle-step", "30", "--roll-angle-max", "15", "--roll-angle-step", "15"]
+from planning import plan_dome_straight
 
 
 def test_free_motion_conserves_energy_and_matches_pinocchio_aba():
@@ -62,14 +59,7 @@ def test_free_motion_conserves_energy_and_matches_pinocchio_aba():
 
 @pytest.fixture(scope="module")
 def plan_dir(tmp_path_factory):
-    out = tmp_path_factory.mktemp("sim")
-    shutil.copy(ROOT / "objects" / "dome.stl", out / "dome.stl")
-    tape = yaml.safe_load((ROOT / "tapes" / "dome-straight.yaml").read_text())
-    tape["placement"]["object"] = "dome.stl"
-    (out / "t.yaml").write_text(yaml.safe_dump(tape))
-    assert main(["map", str(out / "t.yaml"), "--out", str(out)]) == 0
-    assert main(["startpose", str(out / "t.path.json"), "--workers", "2", *GRID]) == 0
-    return out / "t.plan"
+    return plan_dome_straight(tmp_path_factory.mktemp("sim")).parent / "t.plan"
 
 
 def test_the_example_passes_with_the_papers_figures(plan_dir, tmp_path, capsys):

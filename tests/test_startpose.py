@@ -12,8 +12,7 @@ from tapeplan.cell import DEFAULT_CELL, load_cell
 from tapeplan.cli import main
 from tapeplan.fileio import read_csv_columns
 
-ROOT = Path(__file__).resolve().parents[1]
-GRID = ["--arm-angle-step", "30", "--roll-angle-max", "15", "--roll-angle-step", "15"]
+from planning import GRID, ROOT, plan_dome_straight
 
 
 def _cli(capsys, *args):
@@ -26,12 +25,7 @@ def _cli(capsys, *args):
 def planned(tmp_path_factory):
     """dome-straight (200 mm, one part) mapped and planned, with 2 workers."""
     out = tmp_path_factory.mktemp("plan")
-    shutil.copy(ROOT / "objects" / "dome.stl", out / "dome.stl")
-    tape = yaml.safe_load((ROOT / "tapes" / "dome-straight.yaml").read_text())
-    tape["placement"]["object"] = "dome.stl"
-    (out / "t.yaml").write_text(yaml.safe_dump(tape))
-    assert main(["map", str(out / "t.yaml"), "--out", str(out)]) == 0
-    assert main(["startpose", str(out / "t.path.json"), "--workers", "2", "--json", *GRID]) == 0
+    plan_dome_straight(out, "--json")
     return out, "t"
 
 
