@@ -525,7 +525,8 @@ def _plan_document(manifest, mesh_file, cell, label, path_doc, chosen, naive, re
                   "joint": "rad", "robot_poses": "m"},
         "tape": {"name": manifest["tape"]["name"], "part": label, "sha256": manifest["tape"]["sha256"],
                  "width_mm": manifest["tape"]["width_mm"]},
-        "object": {"source": mesh_file.as_posix(), "sha256": manifest["object"]["sha256"],
+        # absolute: `simulate` runs from any directory (and falls back to the plan's parent)
+        "object": {"source": mesh_file.resolve().as_posix(), "sha256": manifest["object"]["sha256"],
                    "units": manifest["object"].get("units", "mm"),
                    "flip_normals": bool(manifest["object"].get("flip_normals", False))},
         "cell": {"source": cell.source, "resolved": cell.document},
