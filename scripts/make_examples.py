@@ -451,7 +451,7 @@ TAPE_SPECS = [
         "file": "dome-arc.yaml", "object": "dome", "width": 20,
         "comment": "One circular arc (constant geodesic curvature) around the main bump.",
         "segments": [seg_arc(100, 105)],
-        "at": (-40, -56), "direction": [1, 0, 0],
+        "at": (60, -50), "direction": [0, 1, 0],  # off the dip (see the demo tape below)
     },
     {
         "file": "dome-clothoid.yaml", "object": "dome", "width": 20,
@@ -467,7 +467,10 @@ TAPE_SPECS = [
         "segments": [seg_line(40), seg_clothoid(30, 0, 0.016), seg_arc(62.5, 130),
                      seg_clothoid(40, 0.016, -0.005), seg_arc(200, -12), seg_clothoid(20, -0.005, 0),
                      seg_line(8.3)],
-        "at": (-45, -53), "direction": [1, 0.05, 0],
+        # Clockwise from the back round the main bump: started at the front, next to the
+        # dip, the roll would rest on the dip's rim beside the tape (``tapeplan map``'s
+        # bridging check; 3.2 mm deep, and the simulated force strays to 4.6 N).
+        "at": (50, 60), "direction": [-1, 0, 0],
     },
     {
         "file": "cylinder-mixed.yaml", "object": "cylinder_r80", "width": 25,

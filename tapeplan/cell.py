@@ -19,6 +19,12 @@ from .tape import _Fields
 DEFAULT_CELL = Path(__file__).resolve().parent / "data" / "default_cell.yaml"
 
 
+#: How far the normal force may stray from process.normal_force during application
+#: (fraction): the spread of the paper's Fig. 9.  ``tapeplan simulate`` judges by it and
+#: ``tapeplan map`` derives from it how deep the roll may rest beside the tape.
+NORMAL_FORCE_TOLERANCE = 0.30
+
+
 @dataclass(frozen=True)
 class Roll:
     """The stationary compliant draping roll (paper Fig. 1); lengths in mm.

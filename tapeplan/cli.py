@@ -45,12 +45,16 @@ def _root(debug: bool = typer.Option(False, "--debug", help="Show a traceback on
 
 
 def _print(summary: dict, as_json: bool, lines: list[str]) -> None:
+    """The summary on stdout (one JSON object with --json); warnings on stderr either way."""
+    for line in lines:
+        if line.startswith("warning: "):
+            print(line, file=sys.stderr)
     if as_json:
         from .fileio import to_jsonable
 
         print(json.dumps(to_jsonable(summary), sort_keys=False))
     else:
-        print("\n".join(lines))
+        print("\n".join(line for line in lines if not line.startswith("warning: ")))
 
 
 @app.command("map")
@@ -92,6 +96,7 @@ def map_cmd(
          f"to {w['to_mm']:.0f} mm" for w in s["strain"]["warnings"]] + [
         f"warning: the roll's core hits the part (valley deeper than the roll reaches, Remark 2) from "
         f"p = {r['from_mm']:.0f} to {r['to_mm']:.0f} mm" for r in s["roll_reach"]["unreachable"]] + [
+        _bridging_warning(s["roll_reach"]["bridging"], r) for r in s["roll_reach"]["bridging"]["bridged"]] + [
         "wrote " + ", ".join(str(Path(s["out_dir"]) / f) for f in s["written"]),
     ])
 
@@ -270,11 +275,24 @@ def demo_cmd(
         f"orientation {m['quality']['max_orientation_error_mrad']:.3f} mrad",
         f"  parts             {m['parts']} (roll length and turning points)",
         f"  max edge strain   {100 * m['strain']['max_abs_strain']:.3f} % (limit {100 * m['strain']['limit']:.2f} %)",
-        f"  roll reach        {'ok' if m['roll_reach']['ok'] else 'valleys deeper than the roll'}",
+        f"  roll reach        {_reach_word(m['roll_reach'])}",
         f"  time              load {t['load_s']:.2f} s, map {t['map_s']:.2f} s, "
         f"controller path {t['controller_path_s']:.2f} s",
         "  wrote             " + ", ".join(str(Path(m["out_dir"]) / f) for f in m["written"]),
     ])
+
+
+def _reach_word(reach: dict) -> str:
+    if reach["ok"]:
+        return "ok"
+    return "; ".join(w for w, bad in (("valleys deeper than the roll", reach["unreachable"]),
+                                      ("the roll rests beside the tape", reach["bridging"]["bridged"])) if bad)
+
+
+def _bridging_warning(bridging: dict, r: dict) -> str:
+    return (f"warning: the roll rests on the part beside the tape deeper than {bridging['limit_mm']:.2f} mm "
+            f"(part {r['part']}, p = {r['from_mm']:.0f} to {r['to_mm']:.0f} mm of it): the normal force will stray "
+            f"beyond its tolerance; move the tape or use a shorter roll")
 
 
 def _repair_lines(repairs: dict) -> list[str]:

@@ -7,6 +7,14 @@ the check places the roll's rigid core — a cylinder of radius R − t_layer an
 roll's length, its axis through π + R e3 along e2 — and asks python-fcl whether it
 collides with the part (a BVH of the whole mesh).  Where it does, the valley is
 deeper than the roll can reach and the tape would not be pressed on there.
+
+The roll can also rest on the part beside the tape (it bridges a dip the tape runs
+along or across: the roll is longer than the tape is wide).  Then the part is held that
+much farther from the roll than planned and the impedance law (35) presses harder by
+K^d_3 times it, while the tape itself gets less of the force.  ``bridging_depths``
+measures it — how deep the part's vertices reach into the undeformed roll placed
+tangent at the contact point — and ``bridging_limit_mm`` turns the normal force's
+tolerance into the depth at which the check in ``tapeplan simulate`` would fail.
 """
 
 from __future__ import annotations
@@ -55,11 +63,57 @@ def core_collisions(mesh: SurfaceMesh, radius_mm: float, length_mm: float, layer
     return hits
 
 
+def bridging_depths(mesh: SurfaceMesh, radius_mm: float, length_mm: float, points: np.ndarray,
+                    e2: np.ndarray, e3: np.ndarray, roll_offset_mm: np.ndarray):
+    """Per contact point: the deepest any vertex of the part reaches into the undeformed
+    roll (mm, ≤ 0 where nothing does) when the roll touches the contact point π, and the
+    lateral position of that vertex (mm along e2 from π).
+
+    The roll's axis runs along e2 through π + ξ2 e2 + R e3, ξ2 = ``roll_offset_mm`` (the
+    lateral coordinate of the roll's middle, Sec. IV-E).  Vertices, not faces, as the
+    contact model of ``tapeplan simulate`` presses vertices into the layer.
+    """
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(mesh.vertices)
+    half = 0.5 * length_mm
+    depth = np.full(len(points), -np.inf)
+    where = np.zeros(len(points))
+    centres = points + roll_offset_mm[:, None] * e2 + radius_mm * e3
+    for k, near in enumerate(tree.query_ball_point(centres, float(np.hypot(half, radius_mm)))):
+        v = mesh.vertices[near] - centres[k]
+        y = v @ e2[k]
+        inside = np.abs(y) <= half
+        if not np.any(inside):
+            continue
+        radial = v[inside] - np.outer(y[inside], e2[k])
+        d = radius_mm - np.linalg.norm(radial, axis=1)
+        i = int(np.argmax(d))
+        depth[k], where[k] = d[i], y[inside][i] + roll_offset_mm[k]
+    return depth, where
+
+
+def bridging_limit_mm(cell, normal_force_tolerance: float) -> float:
+    """The bridging depth (mm) that moves the normal force by its tolerance: the part held
+    Δ farther out is pressed K^d_3 Δ harder by (35), so Δ = tol · F_n / K^d_3."""
+    return 1000.0 * normal_force_tolerance * cell.process.normal_force_n / float(cell.impedance.stiffness[2])
+
+
+def _ranges(s: np.ndarray, flags: np.ndarray) -> list[dict]:
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], flags.astype(int), [0]))))
+    return [{"from_mm": float(s[a]), "to_mm": float(s[b - 1])} for a, b in zip(edges[::2], edges[1::2])]
+
+
+def bridging_summary(s: np.ndarray, depth: np.ndarray, where: np.ndarray, limit_mm: float) -> dict:
+    """Where along the path (mm) the roll rests beside the tape deeper than ``limit_mm``."""
+    k = int(np.argmax(depth))
+    return {"ok": not np.any(depth > limit_mm), "limit_mm": limit_mm,
+            "max_depth_mm": max(float(depth[k]), 0.0), "at_p_mm": float(s[k]), "at_lateral_mm": float(where[k]),
+            "bridged": _ranges(s, depth > limit_mm)}
+
+
 def reach_summary(s: np.ndarray, hits: np.ndarray, roll) -> dict:
     """Where along the path (mm) the roll cannot reach, as ranges."""
-    ranges = []
-    if np.any(hits):
-        edges = np.flatnonzero(np.diff(np.concatenate(([0], hits.astype(int), [0]))))
-        ranges = [{"from_mm": float(s[a]), "to_mm": float(s[b - 1])} for a, b in zip(edges[::2], edges[1::2])]
+    ranges = _ranges(s, hits)
     return {"ok": not ranges, "unreachable": ranges, "checked_rows": int(len(s)),
             "roll_radius_mm": roll.radius_mm, "layer_thickness_mm": roll.layer_thickness_mm}

@@ -87,12 +87,14 @@ def controller_stage(mesh: SurfaceMesh, tape: Tape, start, mp: MappedPath, cell,
     cols, q, strain = frames_table(mesh, mp.surface, tape, cpath, mp)
     fine = map_path(mesh, tape.path, start, step_mm=mp.step_mm / 4, surface=mp.surface)
     quality = interpolation_quality(cpath, fine.p, fine.points, fine.normals)
-    from .roll_reach import core_collisions, reach_summary
+    from .cell import NORMAL_FORCE_TOLERANCE
+    from .roll_reach import bridging_limit_mm, core_collisions, reach_summary
 
     roll = cell.roll
     hits = core_collisions(mesh, roll.radius_mm, roll.length_mm, roll.layer_thickness_mm, q["points"],
                            q["frame"][:, 1], q["frame"][:, 2])
     reach = reach_summary(q["s"], hits, roll)
+    bridging_limit = bridging_limit_mm(cell, NORMAL_FORCE_TOLERANCE)
     usable = cell.roll.length_mm - tape.width_mm
     if usable <= 0:
         raise GeometryError(f"the tape ({tape.width_mm:g} mm) is wider than the roll ({cell.roll.length_mm:g} mm)")
@@ -109,10 +111,17 @@ def controller_stage(mesh: SurfaceMesh, tape: Tape, start, mp: MappedPath, cell,
             part.update({"length_mm": sub.length_mm,
                          "lateral_range_mm": [float(pq["lateral"].min()), float(pq["lateral"].max())],
                          "max_abs_phi_rad": float(np.abs(pq["phi"]).max()), "strain": pstrain,
+                         "roll_bridging": _bridging(mesh, roll, pq, bridging_limit),
                          "controller_path": spline_document(sub)})
             part_tables.append(pcols)
+    else:
+        parts[0]["roll_bridging"] = _bridging(mesh, roll, q, bridging_limit)
     for part in parts:
         part.pop("rows")
+    bridged = [dict(r, part=k + 1) for k, part in enumerate(parts) for r in part["roll_bridging"]["bridged"]]
+    reach["bridging"] = {"ok": not bridged, "limit_mm": bridging_limit,
+                         "max_depth_mm": max(p["roll_bridging"]["max_depth_mm"] for p in parts), "bridged": bridged}
+    reach["ok"] = reach["ok"] and not bridged
     extra = {"controller_path": spline_document(cpath), "quality": quality, "strain": strain,
              "roll_reach": reach,
              "lateral_range_mm": [float(q["lateral"].min()), float(q["lateral"].max())],
@@ -121,6 +130,18 @@ def controller_stage(mesh: SurfaceMesh, tape: Tape, start, mp: MappedPath, cell,
                            "cell": cell.source, "usable_lateral_mm": usable,
                            "max_phi_rad": max_phi_rad, "parts": parts}}
     return cpath, cols, part_tables, extra, q
+
+
+def _bridging(mesh: SurfaceMesh, roll, q: dict, limit_mm: float) -> dict:
+    """How deep the roll rests on the part beside the tape along one part, with the roll's
+    middle where the plan puts it: ξ2 = −(π_l − c), c the middle of the part's π_l range."""
+    from .roll_reach import bridging_depths, bridging_summary
+
+    lateral = q["lateral"]
+    offset = -(lateral - 0.5 * (lateral.min() + lateral.max()))
+    depth, where = bridging_depths(mesh, roll.radius_mm, roll.length_mm, q["points"], q["frame"][:, 1],
+                                   q["frame"][:, 2], offset)
+    return bridging_summary(q["s"], depth, where, limit_mm)
 
 
 def map_manifest(tape: Tape, mesh: SurfaceMesh, mp: MappedPath, timings: dict, files: dict) -> dict:
@@ -336,11 +357,20 @@ def resolve_object(manifest: dict, path_json: Path) -> Path:
     raise InputError(f"{path_json}: the part's mesh {src} is not found")
 
 
-def _plan_parts(manifest: dict, name: str) -> list[tuple[str, dict]]:
+def _plan_parts(manifest: dict, name: str) -> list[tuple[str, dict, dict | None]]:
     parts = manifest["splitting"]["parts"]
     if len(parts) <= 1:
-        return [(name, manifest["controller_path"])]
-    return [(f"{name}.part{k}", p["controller_path"]) for k, p in enumerate(parts, start=1)]
+        return [(name, manifest["controller_path"], parts[0].get("roll_bridging") if parts else None)]
+    return [(f"{name}.part{k}", p["controller_path"], p.get("roll_bridging")) for k, p in enumerate(parts, start=1)]
+
+
+def bridging_warning(bridging: dict | None) -> list[str]:
+    """The plan's warning where ``map`` found the roll resting on the part beside the tape."""
+    if not bridging or bridging["ok"]:
+        return []
+    return [f"the roll rests on the part beside the tape, {bridging['max_depth_mm']:.2f} mm deep at p = "
+            f"{bridging['at_p_mm']:.0f} mm (limit {bridging['limit_mm']:.2f} mm): the normal force will stray "
+            f"beyond its tolerance (check with tapeplan simulate)"]
 
 
 def with_mount(cell, mount: dict | None):
@@ -386,7 +416,7 @@ def run_startpose(path_json: Path, cell_file: Path | None = None, out_dir: Path 
     name = manifest["tape"]["name"]
     out_dir = Path(out_dir) if out_dir is not None else path_json.parent
     summaries, writes = [], []
-    for label, doc in _plan_parts(manifest, name):
+    for label, doc, bridging in _plan_parts(manifest, name):
         build_args = (doc, mesh_file.as_posix(), obj.get("units", "mm"), bool(obj.get("flip_normals", False)),
                       cell_file, manifest["tape"].get("mount"))
         ctx = sp.build_context(*build_args)
@@ -444,7 +474,7 @@ def run_startpose(path_json: Path, cell_file: Path | None = None, out_dir: Path 
         plan_dir = out_dir / f"{label}.plan"
         files = {"plan": "plan.json", "trajectory": "trajectory.csv", "joints": "joints.csv",
                  "approach": "approach.csv"}
-        warnings = []
+        warnings = bridging_warning(bridging)
         if not speed["admissible"]:
             warnings.append(f"the process speed {plan.speed * 1000:g} mm/s is not admissible on this path: the "
                             f"{speed['binding_limit']} limit allows {speed['max_constant_speed_mm_s']:.1f} mm/s")

@@ -26,6 +26,7 @@ import numpy as np
 
 from numba import njit
 
+from .cell import NORMAL_FORCE_TOLERANCE
 from .contact import RollContact, _contact_in_o, near_roll
 from .follow import _coordinate_error
 from .kinematics import Setup, tool_in_object, tool_jacobian_in_object
@@ -281,7 +282,7 @@ def run_simulation(model, setup: Setup, true_setup: Setup, table: PathTable, con
 
 
 #: Pass thresholds (paper Sec. VI): errors in mm, forces in N, torques in N·m.
-THRESHOLDS = {"max_abs_e1_mm": 1.2, "max_abs_e2_mm": 1.2, "normal_force_tolerance": 0.30,
+THRESHOLDS = {"max_abs_e1_mm": 1.2, "max_abs_e2_mm": 1.2, "normal_force_tolerance": NORMAL_FORCE_TOLERANCE,
               "max_tangential_force_n": 1.0, "max_torque_nm": 0.15, "min_clearance_mm": 0.0}
 #: The normal force is judged after it settled: from this long into the application (s).
 FORCE_SETTLE_S = 0.2

@@ -6,6 +6,6 @@ path:
     - arc: {radius: 100, angle: 105}
 placement:
   object: ../objects/dome.stl
-  start: [-40, -56, 31.782]   # mm, on the surface
+  start: [60, -50, 47.058]   # mm, on the surface
   tolerance: 2   # mm
-  direction: [1, 0, 0]
+  direction: [0, 1, 0]

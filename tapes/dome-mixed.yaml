@@ -14,6 +14,6 @@ path:
     - line: 8.3
 placement:
   object: ../objects/dome.stl
-  start: [-45, -53, 31.883]   # mm, on the surface
+  start: [50, 60, 47.413]   # mm, on the surface
   tolerance: 2   # mm
-  direction: [1, 0.05, 0]
+  direction: [-1, 0, 0]

@@ -123,3 +123,24 @@ def test_sensor_feedback_with_noise_passes(plan_dir, tmp_path):
     report = json.loads((tmp_path / "sim.json").read_text())
     assert report["options"]["force_feedback"].startswith("F/T sensor")
     assert 2.1 <= report["phases"]["2"]["normal_force_settled_n"]["mean"] <= 3.9
+
+
+def test_a_roll_resting_beside_the_tape_is_flagged_by_map_and_fails_the_check(tmp_path, capsys):
+    """Next to the dome's dip the 60 mm roll rests on the dip's rim beside a 20 mm tape: map
+    finds it 3.2 mm deep (limit 1.5 mm, the depth at which (35)'s K3 = 600 N/m adds 30 % to
+    the 3 N), startpose warns, and the closed loop presses harder than the tolerance."""
+    from planning import GRID, ROOT
+
+    shutil.copy(ROOT / "objects" / "dome.stl", tmp_path / "dome.stl")
+    tape = {"name": "dip", "width": 20, "path": {"segments": [{"line": 40}]},
+            "placement": {"object": "dome.stl", "start": [-45, -53, 31.883], "direction": [1, 0.05, 0]}}
+    (tmp_path / "dip.yaml").write_text(json.dumps(tape))
+    assert main(["map", str(tmp_path / "dip.yaml"), "--out", str(tmp_path), "--json"]) == 0
+    out, err = capsys.readouterr()
+    bridging = json.loads(out)["roll_reach"]["bridging"]
+    assert not bridging["ok"] and bridging["max_depth_mm"] > 3.0 and "rests on the part beside the tape" in err
+    assert main(["startpose", str(tmp_path / "dip.path.json"), "--workers", "2", *GRID]) == 0
+    assert "rests on the part beside the tape" in capsys.readouterr().err
+    assert main(["simulate", str(tmp_path / "dip.plan")]) == 4
+    err = capsys.readouterr().err
+    assert "the normal force reaches" in err and "above" in err

@@ -69,18 +69,44 @@ def test_a_tape_that_fits_is_one_part(plate, capsys):
     assert "frames_csv" not in manifest["splitting"]["parts"][0]
 
 
-@pytest.mark.parametrize("tube_radius,expect_unreachable", [(200.0, False), (40.0, True)])
-def test_roll_reach_inside_a_tube(tmp_path, capsys, tube_radius, expect_unreachable):
-    """Inside a tube the roll (R 25, 60 long, 5 mm layer) fits a wide one but not a narrow one."""
+def _map_in_tube(tmp_path, capsys, tube_radius):
+    """Map a straight 150 mm tape along the inside of a 200-sided tube (inward normals)."""
     from shapes import _rings
 
     verts, faces = _rings(np.full(21, tube_radius), np.linspace(0, 300, 21), 200)
-    trimesh.Trimesh(verts, faces[:, ::-1], process=False).export(tmp_path / "plate.stl")  # inward normals
+    trimesh.Trimesh(verts, faces[:, ::-1], process=False).export(tmp_path / "plate.stl")
     doc = {"name": "t", "width": 20, "path": {"segments": [{"line": 150}]},
            "placement": {"object": "plate.stl", "start": [tube_radius, 0.0, 60.0], "direction": [0, 0, 1]}}
     (tmp_path / "t.yaml").write_text(yaml.safe_dump(doc))
     assert main(["map", str(tmp_path / "t.yaml"), "--out", str(tmp_path / "out"), "--json"]) == 0
-    summary = json.loads(capsys.readouterr().out)
-    assert summary["roll_reach"]["ok"] is (not expect_unreachable)
+    return json.loads(capsys.readouterr().out)["roll_reach"]
+
+
+@pytest.mark.parametrize("tube_radius,expect_unreachable", [(200.0, False), (40.0, True)])
+def test_roll_reach_inside_a_tube(tmp_path, capsys, tube_radius, expect_unreachable):
+    """Inside a tube the roll's core (R 19 − 6 mm layer, 60 long) fits a wide one but not a narrow one."""
+    reach = _map_in_tube(tmp_path, capsys, tube_radius)
+    assert bool(reach["unreachable"]) is expect_unreachable
     if expect_unreachable:
-        assert summary["roll_reach"]["unreachable"][0]["from_mm"] == 0.0
+        assert reach["unreachable"][0]["from_mm"] == 0.0
+
+
+@pytest.mark.parametrize("tube_radius", [200.0, 400.0])
+def test_roll_bridging_inside_a_tube(tmp_path, capsys, tube_radius):
+    """Along a tube's inside the straight roll (60 mm) rests on the wall beside the tape:
+    the deepest vertex, at θ_k with the largest |R_t sin θ_k| ≤ 30 mm, reaches
+    R_t (1 − cos θ_k) into it (1.58 mm for R_t = 200, 0.79 for 400; a smooth tube would
+    give 2.26 and 1.13).  The limit is 0.3 · 3 N / 600 N/m = 1.5 mm: the narrower tube is
+    flagged."""
+    reach = _map_in_tube(tmp_path, capsys, tube_radius)
+    theta = 2 * np.pi * np.arange(200) / 200
+    side = (np.abs(tube_radius * np.sin(theta)) <= 30.0) & (np.cos(theta) > 0)
+    expected = float(np.max(tube_radius * (1 - np.cos(theta[side]))))
+    bridging = reach["bridging"]
+    assert bridging["limit_mm"] == pytest.approx(1.5)
+    # A sample comes within 0.5 mm of a vertex ring (lowering the depth by less than
+    # R − √(R² − 0.5²) = 0.007 mm) and the contact point lies on the smooth surface model.
+    assert bridging["max_depth_mm"] == pytest.approx(expected, abs=0.01)
+    assert bridging["ok"] is (expected <= 1.5) and reach["ok"] is (expected <= 1.5)
+    if expected > 1.5:
+        assert bridging["bridged"] and bridging["bridged"][0]["part"] == 1

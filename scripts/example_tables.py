@@ -1,0 +1,58 @@
+"""Re-measure the per-part tables of docs/accuracy.md: every example tape through map,
+startpose and simulate (default cell, default search grid, two workers), printed as markdown.
+
+    python scripts/example_tables.py [OUT_DIR]
+
+Takes about ten minutes on two cores.
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from tapeplan.run import run_map, run_simulate, run_startpose  # noqa: E402
+
+
+def main(out: Path) -> None:
+    plan_rows, sim_rows = [], []
+    for tape in sorted((ROOT / "tapes").glob("*.yaml")):
+        work = out / tape.stem
+        work.mkdir(parents=True, exist_ok=True)
+        mapped = run_map(tape, out_dir=work)
+        bridging = mapped["roll_reach"]["bridging"]["max_depth_mm"]
+        manifest = next(work.glob("*.path.json"))
+        for part in run_startpose(manifest, out_dir=work, workers=2)["parts"]:
+            sc, naive, sl = part["chosen"]["scores"], part["naive"], part["speed_limits"]
+            plan_rows.append(
+                f"| {part['part']} | {part['feasible']} / {part['candidates']} | "
+                f"{part['tracking']['max_position_error_mm']:.1e} | {sc['overall']:.3f} | "
+                + ("infeasible" if naive["rejected"] else f"{naive['scores']['overall']:.3f}")
+                + f" | {sc['clearance_mm']:.1f} | {sc['joint_reserve_rad']:.3f} | {100 * sc['peak_joint_speed']:.1f} | "
+                f"{sl['max_constant_speed_mm_s']:.0f} ({sl['binding_limit']}) |")
+            sim = run_simulate(Path(part["plan_dir"]))
+            a = sim["application"]
+            nf = a["normal_force_settled_n"]
+            sim_rows.append(
+                f"| {part['part']} | {bridging:.2f} | {a['max_abs_e1_mm']:.3f} | {a['max_abs_e2_mm']:.3f} | "
+                f"{nf['mean']:.2f} ({nf['min']:.2f} … {nf['max']:.2f}) | {max(a['max_tangential_force_n']):.3f} | "
+                f"{max(a['max_torque_nm']):.4f} | {sim['real_time_factor']:.2f} | "
+                + ("passed" if sim["passed"] else "FAILED: " + "; ".join(sim["failed"])) + " |")
+            print(plan_rows[-1], file=sys.stderr)
+    print("| part | feasible / candidates | joints.csv tracking (mm) | chosen overall | naive overall | "
+          "chosen clearance (mm) | joint reserve (rad) | peak speed (% of limit) | max constant speed (mm/s) |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    print("\n".join(plan_rows))
+    print()
+    print("| part | roll bridging in map (mm, tape's max) | max abs e1 (mm) | max abs e2 (mm) | normal force mean (min … max), N | "
+          "max tangential (N) | max torque (N·m) | real-time factor | verdict |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    print("\n".join(sim_rows))
+
+
+if __name__ == "__main__":
+    main(Path(sys.argv[1]) if len(sys.argv) > 1 else Path(tempfile.mkdtemp(prefix="tapeplan-tables-")))
