@@ -40,7 +40,7 @@ def main(out: Path) -> None:
             sim_rows.append(
                 f"| {part['part']} | {bridging:.2f} | {a['max_abs_e1_mm']:.3f} | {a['max_abs_e2_mm']:.3f} | "
                 f"{nf['mean']:.2f} ({nf['min']:.2f} … {nf['max']:.2f}) | {max(a['max_tangential_force_n']):.3f} | "
-                f"{max(a['max_torque_nm']):.4f} | {sim['real_time_factor']:.2f} | "
+                f"{max(a['max_torque_nm']):.4f} | "
                 + ("passed" if sim["passed"] else "FAILED: " + "; ".join(sim["failed"])) + " |")
             print(plan_rows[-1], file=sys.stderr)
     print("| part | feasible / candidates | joints.csv tracking (mm) | chosen overall | naive overall | "
@@ -49,8 +49,8 @@ def main(out: Path) -> None:
     print("\n".join(plan_rows))
     print()
     print("| part | roll bridging in map (mm, tape's max) | max abs e1 (mm) | max abs e2 (mm) | normal force mean (min … max), N | "
-          "max tangential (N) | max torque (N·m) | real-time factor | verdict |")
-    print("|---|---|---|---|---|---|---|---|---|")
+          "max tangential (N) | max torque (N·m) | verdict |")
+    print("|---|---|---|---|---|---|---|---|")
     print("\n".join(sim_rows))
 
 

@@ -78,12 +78,13 @@ def map_cmd(
     plot: bool = typer.Option(False, "--plot", help="Also write NAME.png: the tape on the part, coloured by "
                               "edge strain, and kappa_g, phi, lateral position and strain over p."),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
+    force: bool = typer.Option(False, "--force", help="Redo the work even if its inputs (by sha256) are unchanged."),
 ):
     """Map a tape onto the part: NAME.path.csv, NAME.frames.csv (controller path) and NAME.path.json."""
     from .run import run_map
 
     s = run_map(tape, object, surface.value, step, out, units.value, flip_normals, step_tolerance,
-                cell_file=cell, max_phi_deg=max_phi, plot=plot)
+                cell_file=cell, max_phi_deg=max_phi, plot=plot, force=force)
     _print(s, as_json, _repair_lines(s["repairs"]) + [
         f"mapped {s['tape']}: {s['length_mm']:.3f} mm on the {s['surface']} surface, "
         f"{s['faces_crossed']} triangle transitions",
@@ -97,7 +98,7 @@ def map_cmd(
         f"warning: the roll's core hits the part (valley deeper than the roll reaches, Remark 2) from "
         f"p = {r['from_mm']:.0f} to {r['to_mm']:.0f} mm" for r in s["roll_reach"]["unreachable"]] + [
         _bridging_warning(s["roll_reach"]["bridging"], r) for r in s["roll_reach"]["bridging"]["bridged"]] + [
-        "wrote " + ", ".join(str(Path(s["out_dir"]) / f) for f in s["written"]),
+        _wrote(s),
     ])
 
 
@@ -143,6 +144,7 @@ def startpose_cmd(
                                            "about the flange axis in this step, degrees (0: as mounted)."),
     rate: float = typer.Option(1.0, "--rate", help="Sample time of joints.csv and approach.csv, ms."),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
+    force: bool = typer.Option(False, "--force", help="Redo the work even if its inputs (by sha256) are unchanged."),
 ):
     """Search a collision-free start pose and write the controller-ready plan NAME.plan/."""
     from .run import run_startpose
@@ -159,7 +161,7 @@ def startpose_cmd(
         raise InputError("--roll-angle-max must be within 0 … 90 and --mount-angle-step within 0 … 360 degrees")
     grid = SearchGrid(arm_angle_step, roll_angle_max, roll_angle_step, mount_angle_step)
     with _progress() as progress:
-        s = run_startpose(path_json, cell, out, grid, workers, rate / 1000.0, progress=progress)
+        s = run_startpose(path_json, cell, out, grid, workers, rate / 1000.0, progress=progress, force=force)
     lines = []
     for p in s["parts"]:
         c, n = p["chosen"], p["naive"]
@@ -174,7 +176,8 @@ def startpose_cmd(
                   f"  process {p['duration_s']:.2f} s; speed limit {p['speed_limits']['max_constant_speed_mm_s']:.1f}"
                   f" mm/s ({p['speed_limits']['binding_limit']}); tracking "
                   f"{p['tracking']['max_position_error_mm']:.2e} mm",
-                  f"  wrote {p['plan_dir']}/"]
+                  f"  {'up to date (inputs unchanged; --force redoes it):' if s['skipped'] else 'wrote'} "
+                  f"{p['plan_dir']}/"]
     for w in s["warnings"]:
         print(f"warning: {w}", file=sys.stderr)
     _print(s, as_json, lines)
@@ -207,13 +210,14 @@ def simulate_cmd(
     sensor_feedback: bool = typer.Option(False, "--sensor-feedback", help="Feed the F/T sensor into the impedance "
                                          "law (35) instead of the joint-torque estimate."),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
+    force: bool = typer.Option(False, "--force", help="Redo the work even if its inputs (by sha256) are unchanged."),
 ):
     """Check a plan in closed loop: robot dynamics, the path following controller and the compliant roll."""
     from .errors import CheckFailed
     from .run import run_simulate
 
     s = run_simulate(plan_dir, out, _three(object_offset, "--object-offset"), _three(object_tilt, "--object-tilt"),
-                     trials, seed, sensor_noise, plot, sensor_feedback)
+                     trials, seed, sensor_noise, plot, sensor_feedback, force)
     a = s["application"] or {}
     nf = a.get("normal_force_settled_n", {})
     _print(s, as_json, [
@@ -223,9 +227,10 @@ def simulate_cmd(
         f"({nf.get('min', float('nan')):.2f} … {nf.get('max', float('nan')):.2f}); tangential "
         f"{max(a.get('max_tangential_force_n', [float('nan')])):.3f} N; torques "
         f"{max(a.get('max_torque_nm', [float('nan')])):.4f} N·m",
-        f"  min clearance {s['min_clearance_mm']:.1f} mm; real-time factor {s['real_time_factor']:.2f}"
+        f"  min clearance {s['min_clearance_mm']:.1f} mm"
+        + (f"; real-time factor {s['real_time_factor']:.2f}" if s["real_time_factor"] else "")
         + (f"; {s['trials']} trials" if s["trials"] else ""),
-        "wrote " + ", ".join(str(Path(s["out_dir"]) / f) for f in s["written"]),
+        _wrote(s),
     ])
     if not s["passed"]:
         raise CheckFailed(f"{plan_dir}: the closed-loop check failed: " + "; ".join(s["failed"]))
@@ -246,8 +251,8 @@ class _progress:
 
     def _update(self, label, done, total):
         if label not in self._tasks:
-            self._tasks[label] = self._bar.add_task(f"searching {label}", total=None)
-        self._bar.update(self._tasks[label], completed=done)
+            self._tasks[label] = self._bar.add_task(label, total=total)
+        self._bar.update(self._tasks[label], completed=done, total=total)
 
     def __exit__(self, *exc):
         if self._bar:
@@ -258,28 +263,62 @@ class _progress:
 @app.command("demo")
 def demo_cmd(
     out: Path = typer.Option(Path("tapeplan-demo"), "--out", help="Output directory."),
+    workers: Optional[int] = typer.Option(None, "--workers", help="Processes for the start-pose search "
+                                          "(default: the cores, at most 4; the result is the same)."),
+    force: bool = typer.Option(False, "--force", help="Redo every step even if its inputs are unchanged."),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
 ):
-    """Run the pipeline on the bundled example (tapes/dome-mixed.yaml)."""
+    """Run the whole pipeline on the bundled example (tapes/dome-mixed.yaml): map, startpose, simulate."""
+    from .errors import CheckFailed
     from .run import run_demo
 
-    s = run_demo(out)
+    with _progress() as progress:
+        s = run_demo(out, workers, force, progress)
+    for w in s["map"]["strain"]["warnings"]:
+        print(f"warning: edge strain {100 * w['max_abs_strain']:.2f} % ({w['kind']})", file=sys.stderr)
+    for w in s["startpose"]["warnings"]:
+        print(f"warning: {w}", file=sys.stderr)
+    _print(s, as_json, _demo_lines(s))
+    if not s["passed"]:
+        raise CheckFailed(f"{out}: the closed-loop check of the demo failed: "
+                          + "; ".join(f"{p['part']}: {f}" for p in s["parts"] for f in p["failed"]))
+
+
+def _demo_lines(s: dict) -> list[str]:
+    """The demo's summary table: per part its length, start pose and closed-loop figures."""
     m = s["map"]
-    t = m["timings"]
-    _print(s, as_json, [
-        "tapeplan demo: bundled example",
-        f"  tape              {m['tape']}",
-        f"  length            {m['length_mm']:.3f} mm on the {m['surface']} surface model",
-        f"  start / end       {_fmt3(m['start_mm'])} / {_fmt3(m['end_mm'])} mm",
-        f"  controller path   position error {m['quality']['max_position_error_mm']:.2e} mm, "
-        f"orientation {m['quality']['max_orientation_error_mrad']:.3f} mrad",
-        f"  parts             {m['parts']} (roll length and turning points)",
-        f"  max edge strain   {100 * m['strain']['max_abs_strain']:.3f} % (limit {100 * m['strain']['limit']:.2f} %)",
-        f"  roll reach        {_reach_word(m['roll_reach'])}",
-        f"  time              load {t['load_s']:.2f} s, map {t['map_s']:.2f} s, "
-        f"controller path {t['controller_path_s']:.2f} s",
-        "  wrote             " + ", ".join(str(Path(m["out_dir"]) / f) for f in m["written"]),
-    ])
+    head = (f"{'part':<14}{'length':>8}{'pose':>7}{'clearance':>11}{'reserve':>9}{'process':>9}"
+            f"{'|e1|':>7}{'|e2|':>7}{'normal force':>19}{'torque':>8}  verdict")
+    units = (f"{'':<14}{'mm':>8}{'score':>7}{'mm':>11}{'rad':>9}{'s':>9}{'mm':>7}{'mm':>7}"
+             f"{'N mean (min-max)':>19}{'N·m':>8}")
+    rows = []
+    for p in s["parts"]:
+        a, sc = p["application"], p["scores"]
+        nf = a["normal_force_settled_n"]
+        force = f"{nf['mean']:.2f} ({nf['min']:.2f}-{nf['max']:.2f})"
+        rows.append(f"{p['part']:<14}{p['length_mm']:>8.1f}{sc['overall']:>7.3f}{sc['clearance_mm']:>11.1f}"
+                    f"{sc['joint_reserve_rad']:>9.3f}{p['duration_s']:>9.2f}{a['max_abs_e1_mm']:>7.3f}"
+                    f"{a['max_abs_e2_mm']:>7.3f}{force:>19}{max(a['max_torque_nm']):>8.4f}  "
+                    f"{'passed' if p['passed'] else 'FAILED'}")
+    n = len(s["parts"])
+    return [
+        f"tapeplan demo: {m['tape']}, {s['length_mm']:.1f} mm on the {m['surface']} surface, "
+        f"{n} part{'s' if n > 1 else ''}",
+        f"  max edge strain {100 * s['max_abs_strain']:.3f} % (limit {100 * s['strain_limit']:.2f} %); "
+        f"roll reach {_reach_word(m['roll_reach'])}; controller path within "
+        f"{m['quality']['max_position_error_mm']:.1e} mm",
+        "", "  " + head, "  " + units, *("  " + r for r in rows), "",
+        f"closed-loop check: {'passed' if s['passed'] else 'FAILED'} (|e1|, |e2| < 1.2 mm, normal force "
+        "3 N ± 30 %, tangential < 1 N, torques < 0.15 N·m)",
+        "pictures: " + ", ".join(s["pictures"]),
+        "files:    " + ", ".join(s["files"]),
+    ]
+
+
+def _wrote(s: dict) -> str:
+    if s.get("skipped"):
+        return f"up to date in {s['out_dir']} (inputs unchanged; --force redoes it)"
+    return "wrote " + ", ".join(str(Path(s["out_dir"]) / f) for f in s["written"])
 
 
 def _reach_word(reach: dict) -> str:

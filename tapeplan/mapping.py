@@ -80,14 +80,15 @@ def find_start(mesh: SurfaceMesh, point, direction, tolerance_mm: float, where: 
                hint_face: int | None = None) -> SurfaceStart:
     """The surface start closest to ``point`` and the face the start direction points into.
 
-    Raises GeometryError when the point is farther than ``tolerance_mm`` from the
-    surface, InputError when the direction is normal to the surface there.
+    Raises InputError when the point is farther than ``tolerance_mm`` from the surface
+    (a wrong placement, most often m for mm: the input is wrong, not the geometry) or when
+    the direction is normal to the surface there.
     """
     point = np.asarray(point, dtype=float)
     face, q, dist = mesh.closest_point(point, hint_face)
     if dist > tolerance_mm:
-        raise GeometryError(f"{where}.start is {dist:.3f} mm from the surface (tolerance "
-                            f"{tolerance_mm:g} mm); is it in the mesh's units and frame?", p=0.0)
+        raise InputError(f"{where}.start is {dist:.3f} mm from the surface (tolerance "
+                         f"{tolerance_mm:g} mm); is it in the mesh's units and frame?")
     direction = np.asarray(direction, dtype=float)
     bary = barycentric(mesh, face, q)
     on = "face"

@@ -191,10 +191,14 @@ def summary_of(manifest: dict, keys=("tape", "surface", "length_mm", "faces_cros
 def run_map(tape_file: Path, object_file: Path | None = None, surface: str = DEFAULT_SURFACE,
             step_mm: float = 4.0, out_dir: Path | None = None, units: str = "mm",
             flip_normals: bool = False, step_tolerance_mm: float = 0.01, cell_file: Path | None = None,
-            max_phi_deg: float = 60.0, plot: bool = False) -> dict:
-    """``tapeplan map``: tape + mesh → NAME.path.csv and NAME.path.json in out_dir."""
+            max_phi_deg: float = 60.0, plot: bool = False, force: bool = False) -> dict:
+    """``tapeplan map``: tape + mesh → NAME.path.csv and NAME.path.json in out_dir.
+
+    Nothing is redone when NAME.path.json records the same inputs (tape, mesh and cell by
+    content, the options) and its files are there, unless ``force``."""
     t0 = time.perf_counter()
     from .cell import load_cell
+    from .stamp import file_sha256, inputs_digest, up_to_date
 
     tape = load_tape(Path(tape_file))
     cell = load_cell(cell_file)
@@ -207,6 +211,13 @@ def run_map(tape_file: Path, object_file: Path | None = None, surface: str = DEF
         raise InputError(f"--step must be a positive number of mm (got {step_mm})")
     if not step_tolerance_mm > 0 or not np.isfinite(step_tolerance_mm):
         raise InputError(f"--step-tolerance must be a positive number of mm (got {step_tolerance_mm})")
+    out_dir = Path(out_dir) if out_dir is not None else Path(".")
+    digest = inputs_digest("tapeplan.path", tape=tape.sha256, object=file_sha256(mesh_file), cell=cell.document,
+                           surface=surface, step_mm=step_mm, units=units, flip_normals=flip_normals,
+                           step_tolerance_mm=step_tolerance_mm, max_phi_deg=max_phi_deg, plot=plot)
+    done = None if force else up_to_date(out_dir / f"{tape.name}.path.json", digest, _map_outputs)
+    if done is not None:
+        return summary_of(done) | {"out_dir": out_dir.as_posix(), "written": [], "skipped": True}
     t1 = time.perf_counter()
     mesh = load_mesh(mesh_file, units=units, flip_normals=flip_normals, step_tolerance_mm=step_tolerance_mm)
     t2 = time.perf_counter()
@@ -218,7 +229,6 @@ def run_map(tape_file: Path, object_file: Path | None = None, surface: str = DEF
     cpath, frames_cols, part_tables, extra, q = controller_stage(mesh, tape, start, mp, cell,
                                                                   np.radians(max_phi_deg))
     t5 = time.perf_counter()
-    out_dir = Path(out_dir) if out_dir is not None else Path(".")
     files = {"path_csv": f"{tape.name}.path.csv", "frames_csv": f"{tape.name}.frames.csv",
              "manifest": f"{tape.name}.path.json"}
     timings = {"read_tape_s": t1 - t0, "load_s": t2 - t1, "prepare_s": t3 - t2, "map_s": t4 - t3,
@@ -239,11 +249,16 @@ def run_map(tape_file: Path, object_file: Path | None = None, surface: str = DEF
         manifest = map_manifest(tape, mesh, mp, {k: round(v, 6) for k, v in timings.items()}, files)
         manifest.update(extra)
         manifest["object"].update(flip_normals=flip_normals, step_tolerance_mm=step_tolerance_mm)
+        manifest["inputs_sha256"] = digest
         write_json(out.path(files["manifest"]), manifest)
-    summary = summary_of(manifest)
-    summary["out_dir"] = out_dir.as_posix()
-    summary["written"] = [f.name for f in out.finals]
-    return summary
+    return summary_of(manifest) | {"out_dir": out_dir.as_posix(), "written": [f.name for f in out.finals],
+                                   "skipped": False}
+
+
+def _map_outputs(manifest: dict) -> list[str]:
+    """The files a map manifest names (for skipping unchanged work)."""
+    return list(manifest["files"].values()) + [p["frames_csv"] for p in manifest["splitting"]["parts"]
+                                               if "frames_csv" in p]
 
 
 def run_unroll(path_csv: Path, object_file: Path, out_yaml: Path, dxf: Path | None = None,
@@ -299,12 +314,48 @@ def bundled_example() -> Path:
     return tape
 
 
-def run_demo(out_dir: Path | None = None) -> dict:
-    """``tapeplan demo``: the pipeline on the bundled example (so far: map, with its picture)."""
+def run_demo(out_dir: Path | None = None, workers: int | None = None, force: bool = False,
+             progress=None) -> dict:
+    """``tapeplan demo``: the whole pipeline on the bundled example — map (with the split,
+    strain and roll-reach report and its picture), startpose for every part, the closed-loop
+    check of every plan (with its Fig. 9 picture) — into ``out_dir``.
+
+    ``progress(label, done, total)`` is told what runs; ``workers`` (default: the cores, at
+    most 4) only changes how fast the search is, not its result.
+    """
+    import json
+    import os
+
     out_dir = Path(out_dir) if out_dir is not None else Path("tapeplan-demo")
-    summary = run_map(bundled_example(), out_dir=out_dir, plot=True)
-    return {"format_version": FORMAT_VERSION, "kind": "tapeplan.demo", "map": summary,
-            "out_dir": out_dir.as_posix()}
+    if workers is None:
+        workers = max(1, min(os.cpu_count() or 1, 4))
+    tell = progress or (lambda label, done, total: None)
+    tell("mapping the tape", 0, 1)
+    mapped = run_map(bundled_example(), out_dir=out_dir, plot=True, force=force)
+    tell("mapping the tape", 1, 1)
+    manifest_path = out_dir / f"{mapped['tape']}.path.json"
+    manifest = json.loads(manifest_path.read_text(encoding="utf-8"))
+    plans = run_startpose(manifest_path, out_dir=out_dir, workers=workers, progress=progress, force=force)
+    sims = []
+    for k, part in enumerate(plans["parts"]):
+        tell("simulating the plans", k, len(plans["parts"]))
+        sims.append(run_simulate(Path(part["plan_dir"]), plot=True, force=force))
+    tell("simulating the plans", len(plans["parts"]), len(plans["parts"]))
+    parts = []
+    for split, plan, sim in zip(manifest["splitting"]["parts"], plans["parts"], sims):
+        parts.append({"part": plan["part"], "length_mm": split.get("length_mm", manifest["length_mm"]),
+                      "plan_dir": plan["plan_dir"], "scores": plan["chosen"]["scores"],
+                      "duration_s": plan["duration_s"], "passed": sim["passed"], "failed": sim["failed"],
+                      "application": sim["application"]})
+    pictures = [(out_dir / mapped["files"]["plot_png"]).as_posix()]
+    pictures += [(Path(p["plan_dir"]) / "sim.png").as_posix() for p in plans["parts"]]
+    return {"format_version": FORMAT_VERSION, "kind": "tapeplan.demo", "out_dir": out_dir.as_posix(),
+            "passed": all(s["passed"] for s in sims), "tape": mapped["tape"], "length_mm": mapped["length_mm"],
+            "max_abs_strain": mapped["strain"]["max_abs_strain"], "strain_limit": mapped["strain"]["limit"],
+            "roll_reach_ok": mapped["roll_reach"]["ok"], "parts": parts, "pictures": pictures,
+            "files": [(out_dir / f).as_posix() for f in _map_outputs(manifest)]
+            + [p["plan_dir"] for p in plans["parts"]],
+            "map": mapped, "startpose": plans, "simulate": sims}
 
 
 # -- tapeplan startpose -------------------------------------------------------------------
@@ -394,9 +445,17 @@ def rejection_summary(results: list[dict]) -> str:
 
 
 def run_startpose(path_json: Path, cell_file: Path | None = None, out_dir: Path | None = None,
-                  grid=None, workers: int = 1, joints_rate_s: float = 0.001, progress=None) -> dict:
-    """``tapeplan startpose``: search the start pose of each part and write NAME[.partK].plan/."""
+                  grid=None, workers: int = 1, joints_rate_s: float = 0.001, progress=None,
+                  force: bool = False) -> dict:
+    """``tapeplan startpose``: search the start pose of each part and write NAME[.partK].plan/.
+
+    Nothing is redone when every part's plan.json records the same inputs (the path
+    manifest and the cell by content, the grid and rate; not the workers, which do not
+    change the result) and its files are there, unless ``force``."""
+    from dataclasses import asdict
+
     from . import startpose as sp
+    from .stamp import file_sha256, inputs_digest, up_to_date
     from .cell import load_cell
     from .kinematics import make_setup
     from .plan import approach_motion, follow_in_time, payload_model, speed_limits
@@ -415,13 +474,25 @@ def run_startpose(path_json: Path, cell_file: Path | None = None, out_dir: Path 
     obj = manifest["object"]
     name = manifest["tape"]["name"]
     out_dir = Path(out_dir) if out_dir is not None else path_json.parent
+    manifest_sha = file_sha256(path_json)
+
+    def digest_of(label):
+        return inputs_digest("tapeplan.plan", path_manifest=manifest_sha, cell=cell.document, grid=asdict(grid),
+                             joints_rate_s=joints_rate_s, part=label)
+
+    parts = _plan_parts(manifest, name)
+    done = [None if force else up_to_date(out_dir / f"{label}.plan" / "plan.json", digest_of(label),
+                                          lambda d: d["files"].values()) for label, _, _ in parts]
+    if all(d is not None for d in done):
+        return _startpose_summary(name, [_plan_summary(label, out_dir / f"{label}.plan", d, len(d["candidates"]), {})
+                                         for (label, _, _), d in zip(parts, done)], out_dir, skipped=True)
     summaries, writes = [], []
-    for label, doc, bridging in _plan_parts(manifest, name):
+    for label, doc, bridging in parts:
         build_args = (doc, mesh_file.as_posix(), obj.get("units", "mm"), bool(obj.get("flip_normals", False)),
                       cell_file, manifest["tape"].get("mount"))
         ctx = sp.build_context(*build_args)
         t1 = time.perf_counter()
-        results = sp.search(ctx, grid, workers, build_args, progress=(lambda d, n, lb=label: progress(lb, d, n))
+        results = sp.search(ctx, grid, workers, build_args, progress=(lambda d, n, lb=label: progress(f"searching {lb}", d, n))
                             if progress else None)
         t2 = time.perf_counter()
         feasible = [r for r in results if r["feasible"]]
@@ -481,6 +552,7 @@ def run_startpose(path_json: Path, cell_file: Path | None = None, out_dir: Path 
         doc_out = _plan_document(manifest, mesh_file, cell, label, doc, chosen, naive, results, plan, speed,
                                  joints, motion, warnings, Ts, joints_rate_s, grid, workers,
                                  lateral_centre_mm=table.lateral_centre * 1000)
+        doc_out["inputs_sha256"] = digest_of(label)
         # Timings go to the summary only: the plan's files are the same for the same inputs.
         timings = {"prepare_s": round(t1 - t0, 3), "search_s": round(t2 - t1, 3), "plan_s": round(t3 - t2, 3),
                    "limits_s": round(t4 - t3, 3)}
@@ -491,8 +563,13 @@ def run_startpose(path_json: Path, cell_file: Path | None = None, out_dir: Path 
     for plan_dir, files, doc_out, traj, joints, motion in writes:
         with AtomicOutputs(plan_dir) as out:
             _write_plan_files(out, files, doc_out, traj, joints, motion)
-    return {"format_version": FORMAT_VERSION, "kind": "tapeplan.startpose", "tape": name,
-            "parts": summaries, "warnings": [w for s in summaries for w in s["warnings"]]}
+    return _startpose_summary(name, summaries, out_dir, skipped=False)
+
+
+def _startpose_summary(name: str, summaries: list[dict], out_dir: Path, skipped: bool) -> dict:
+    return {"format_version": FORMAT_VERSION, "kind": "tapeplan.startpose", "tape": name, "parts": summaries,
+            "warnings": [w for s in summaries for w in s["warnings"]], "out_dir": Path(out_dir).as_posix(),
+            "skipped": skipped}
 
 
 def _verify_joint_trajectory(jt, robot, world, margin) -> str | None:
@@ -590,7 +667,7 @@ def _plan_document(manifest, mesh_file, cell, label, path_doc, chosen, naive, re
 
 def _plan_summary(label, plan_dir, doc, n, timings) -> dict:
     return {"part": label, "plan_dir": plan_dir.as_posix(), "candidates": n, "feasible": doc["search"]["feasible"],
-            "search_s": timings["search_s"], "timings": timings, "chosen": doc["chosen"], "naive": doc["naive"],
+            "search_s": timings.get("search_s", 0.0), "timings": timings, "chosen": doc["chosen"], "naive": doc["naive"],
             "q_start_rad": doc["q_start_rad"], "duration_s": doc["duration_s"], "speed_limits": doc["speed_limits"],
             "tracking": doc["tracking"], "warnings": doc["warnings"]}
 
@@ -671,9 +748,14 @@ def _read_trajectory(path: Path, Ts: float) -> dict:
 
 def run_simulate(plan_dir: Path, out_dir: Path | None = None, object_offset_mm=(0.0, 0.0, 0.0),
                  object_tilt_deg=(0.0, 0.0, 0.0), trials: int = 0, seed: int = 0, sensor_noise_n: float = 0.0,
-                 plot: bool = False, sensor_feedback: bool = False) -> dict:
-    """``tapeplan simulate``: the plan in closed loop; writes sim.json, sim.csv (and sim.png)."""
+                 plot: bool = False, sensor_feedback: bool = False, force: bool = False) -> dict:
+    """``tapeplan simulate``: the plan in closed loop; writes sim.json, sim.csv (and sim.png).
+
+    Nothing is redone when sim.json records the same inputs (plan.json, trajectory.csv and
+    the mesh by content, the options) and its files are there, unless ``force``."""
     import hashlib
+
+    from .stamp import file_sha256, inputs_digest, up_to_date
 
     from .cell import parse_cell
     from .collision import collision_world
@@ -703,6 +785,14 @@ def run_simulate(plan_dir: Path, out_dir: Path | None = None, object_offset_mm=(
         raise InputError("--object-offset and --object-tilt take three finite numbers (mm, degrees)")
     if trials < 0:
         raise InputError(f"--trials must be 0 or more (got {trials})")
+    out_dir = Path(out_dir) if out_dir is not None else plan_dir
+    digest = inputs_digest("tapeplan.sim", plan=file_sha256(plan_dir / "plan.json"),
+                           trajectory=file_sha256(plan_dir / "trajectory.csv"), object=plan["object"]["sha256"],
+                           object_offset_mm=offset, object_tilt_rad=tilt, trials=trials, seed=seed,
+                           sensor_noise_n=sensor_noise_n, plot=plot, sensor_feedback=sensor_feedback)
+    done = None if force else up_to_date(out_dir / "sim.json", digest, lambda d: d["files"].values())
+    if done is not None:
+        return _sim_summary(done, plan_dir, out_dir, None, [], skipped=True)
     mesh = load_mesh(mesh_file, units=plan["object"].get("units", "mm"),
                      flip_normals=bool(plan["object"].get("flip_normals", False)))
     robot = load_robot()
@@ -742,7 +832,6 @@ def run_simulate(plan_dir: Path, out_dir: Path | None = None, object_offset_mm=(
             trial_results.append({k: res[k] for k in ("passed", "failed", "object_offset_mm", "object_tilt_deg")}
                                  | {"application": res["phases"].get("2")})
     passed = main_result["passed"] and all(r["passed"] for r in trial_results)
-    out_dir = Path(out_dir) if out_dir is not None else plan_dir
     doc = {"kind": "tapeplan.sim", "tool": {"name": "tapeplan", "version": __version__},
            "plan": plan_dir.as_posix(), "passed": passed, "failed": main_result["failed"],
            "thresholds": THRESHOLDS | {"normal_force_target_n": cell.process.normal_force_n},
@@ -755,7 +844,8 @@ def run_simulate(plan_dir: Path, out_dir: Path | None = None, object_offset_mm=(
                        "Ts_s": float(plan["Ts_s"])},
            "phases": main_result["phases"], "min_clearance_mm": main_result["min_clearance_mm"],
            "max_torque_fraction": main_result["max_torque_fraction"],
-           "torque_saturated": main_result["torque_saturated"], "trials": trial_results}
+           "torque_saturated": main_result["torque_saturated"], "trials": trial_results,
+           "inputs_sha256": digest}
     files = {"report": "sim.json", "csv": "sim.csv"}
     with AtomicOutputs(out_dir) as out:
         write_csv(out.path(files["csv"]), _sim_columns(log), SIM_CSV_COMMENT)
@@ -766,13 +856,21 @@ def run_simulate(plan_dir: Path, out_dir: Path | None = None, object_offset_mm=(
             plot_simulation(out.path(files["plot"]), log, float(cell.process.normal_force_n))
         doc["files"] = files
         write_json(out.path(files["report"]), doc)
-    summary = {"format_version": FORMAT_VERSION, "kind": "tapeplan.simulate", "plan": plan_dir.as_posix(),
-               "passed": passed, "failed": main_result["failed"] + [f"trial {i + 1}: {f}" for i, r in
-                                                                     enumerate(trial_results) for f in r["failed"]],
-               "application": main_result["phases"].get("2"), "min_clearance_mm": main_result["min_clearance_mm"],
-               "real_time_factor": main_result["real_time_factor"], "trials": len(trial_results),
-               "out_dir": out_dir.as_posix(), "written": [f.name for f in out.finals]}
-    return summary
+    return _sim_summary(doc, plan_dir, out_dir, main_result["real_time_factor"], [f.name for f in out.finals],
+                        skipped=False)
+
+
+def _sim_summary(doc: dict, plan_dir: Path, out_dir: Path, real_time_factor, written: list[str],
+                 skipped: bool) -> dict:
+    """The ``--json`` summary of a simulation from its sim.json (the real-time factor only
+    when it ran: it is not an output, as it differs from run to run)."""
+    trials = doc["trials"]
+    return {"format_version": FORMAT_VERSION, "kind": "tapeplan.simulate", "plan": Path(plan_dir).as_posix(),
+            "passed": doc["passed"], "failed": doc["failed"] + [f"trial {i + 1}: {f}" for i, r in enumerate(trials)
+                                                              for f in r["failed"]],
+            "application": doc["phases"].get("2"), "min_clearance_mm": doc["min_clearance_mm"],
+            "real_time_factor": real_time_factor, "trials": len(trials), "out_dir": Path(out_dir).as_posix(),
+            "written": written, "skipped": skipped}
 
 
 def _log_clearance(world, robot, true_setup, log, every: int = 50) -> float:

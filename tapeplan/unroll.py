@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import GeometryError, InputError
+from .errors import InputError
 from .mesh import SurfaceMesh, barycentric
 from .planar import PlanarPath, arc_length_resample, planar_path_from_pieces
 
@@ -108,8 +108,11 @@ def develop_points(mesh: SurfaceMesh, points, tolerance_mm: float = DEFAULT_TOLE
     for k, (a, b) in enumerate(zip(pts[:-1], pts[1:])):
         try:
             start = find_start(mesh, a, b - a, tolerance_mm, where="path")
-        except GeometryError:
-            raise _off_surface(k, a, mesh.closest_point(a)[2], tolerance_mm)
+        except InputError:
+            dist = mesh.closest_point(a)[2]
+            if dist > tolerance_mm:
+                raise _off_surface(k, a, dist, tolerance_mm) from None
+            raise
         direction, length = start.direction, float(np.linalg.norm(b - a))
         n0 = mesh.face_normals[start.face]
         for _ in range(max_iter):

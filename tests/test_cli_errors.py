@@ -113,11 +113,11 @@ def test_file_errors(workdir, capsys):
     assert_clean_failure(code, err, 2, "bumpy", out)
 
 
-def test_start_far_from_surface_is_infeasible(workdir, capsys):
+def test_start_far_from_surface_is_bad_input(workdir, capsys):
     # A start given in metres lands far from a part in mm.
     tape = write_tape(workdir, _deep(GOOD, "placement.start", [0, 0, 0.05]))
     code, _, err = run(capsys, "map", tape, "--out", workdir / "out")
-    assert_clean_failure(code, err, 3, "from the surface", workdir / "out")
+    assert_clean_failure(code, err, 2, "placement.start is", workdir / "out")
 
 
 def test_direction_normal_to_surface(workdir, capsys):
