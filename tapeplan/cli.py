@@ -260,6 +260,31 @@ class _progress:
         return False
 
 
+@app.command("view")
+def view_cmd(
+    target: Path = typer.Argument(..., help="NAME.path.json written by tapeplan map, or a plan directory NAME.plan/."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Directory for the files (default: next to the "
+                                       "manifest, or the plan directory)."),
+    png: bool = typer.Option(True, "--png/--no-png", help="Also render the picture (NAME.png / view.png)."),
+    size: str = typer.Option("1600x900", "--size", help="Picture size in pixels, WIDTHxHEIGHT."),
+    as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
+    force: bool = typer.Option(False, "--force", help="Redo the work even if its inputs (by sha256) are unchanged."),
+):
+    """Write a 3D scene (GLB) and a picture (PNG) of a mapped tape, or of a plan at its start pose."""
+    from .errors import InputError
+    from .view import run_view
+
+    try:
+        w, h = (int(v) for v in size.lower().split("x"))
+    except ValueError:
+        raise InputError(f"--size takes WIDTHxHEIGHT in pixels, e.g. 1600x900 (got {size!r})")
+    s = run_view(target, out, png, (w, h), force)
+    _print(s, as_json, [
+        f"viewed {s['source']}: {len(s['nodes'])} nodes in the {s['frame']} frame, mm: {', '.join(s['nodes'])}",
+        _wrote(s),
+    ])
+
+
 @app.command("demo")
 def demo_cmd(
     out: Path = typer.Option(Path("tapeplan-demo"), "--out", help="Output directory."),

@@ -65,6 +65,12 @@ class AtomicOutputs:
                 tmp.unlink(missing_ok=True)
         return False
 
+    def pending_for(self, names: dict, exclude=()) -> list[tuple[str, Path]]:
+        """(key, temporary path) of the files already asked for under ``names`` (key → file
+        name), e.g. to record their checksums in a manifest written last."""
+        tmp_of = {final.name: tmp for tmp, final in self._pending}
+        return [(k, tmp_of[n]) for k, n in names.items() if k not in exclude and n in tmp_of]
+
     @property
     def finals(self) -> list[Path]:
         return [final for _, final in self._pending]

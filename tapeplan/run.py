@@ -318,7 +318,8 @@ def run_demo(out_dir: Path | None = None, workers: int | None = None, force: boo
              progress=None) -> dict:
     """``tapeplan demo``: the whole pipeline on the bundled example — map (with the split,
     strain and roll-reach report and its picture), startpose for every part, the closed-loop
-    check of every plan (with its Fig. 9 picture) — into ``out_dir``.
+    check of every plan (with its Fig. 9 picture), and the 3D scenes (GLB + PNG) of the
+    mapped tape and of each plan at its start pose — into ``out_dir``.
 
     ``progress(label, done, total)`` is told what runs; ``workers`` (default: the cores, at
     most 4) only changes how fast the search is, not its result.
@@ -341,6 +342,14 @@ def run_demo(out_dir: Path | None = None, workers: int | None = None, force: boo
         tell("simulating the plans", k, len(plans["parts"]))
         sims.append(run_simulate(Path(part["plan_dir"]), plot=True, force=force))
     tell("simulating the plans", len(plans["parts"]), len(plans["parts"]))
+    from .view import run_view
+
+    views = []
+    targets = [manifest_path] + [Path(p["plan_dir"]) for p in plans["parts"]]
+    for k, target in enumerate(targets):
+        tell("drawing the scenes", k, len(targets))
+        views.append(run_view(target, force=force))
+    tell("drawing the scenes", len(targets), len(targets))
     parts = []
     for split, plan, sim in zip(manifest["splitting"]["parts"], plans["parts"], sims):
         parts.append({"part": plan["part"], "length_mm": split.get("length_mm", manifest["length_mm"]),
@@ -349,6 +358,7 @@ def run_demo(out_dir: Path | None = None, workers: int | None = None, force: boo
                       "application": sim["application"]})
     pictures = [(out_dir / mapped["files"]["plot_png"]).as_posix()]
     pictures += [(Path(p["plan_dir"]) / "sim.png").as_posix() for p in plans["parts"]]
+    pictures += [p for v in views for p in (v["glb"], v["png"])]
     return {"format_version": FORMAT_VERSION, "kind": "tapeplan.demo", "out_dir": out_dir.as_posix(),
             "passed": all(s["passed"] for s in sims), "tape": mapped["tape"], "length_mm": mapped["length_mm"],
             "max_abs_strain": mapped["strain"]["max_abs_strain"], "strain_limit": mapped["strain"]["limit"],
@@ -673,6 +683,8 @@ def _plan_summary(label, plan_dir, doc, n, timings) -> dict:
 
 
 def _write_plan_files(out, files, doc, traj, joints, motion) -> None:
+    from .stamp import file_sha256
+
     t, phase, xi, dxi, ddxi = traj
     scale = np.array([1000.0, 1000.0, 1000.0, 1.0, 1.0, 1.0])  # m → mm for ξ1–ξ3
     cols = [("t", t, "%.6f"), ("phase", phase, "%d")]
@@ -687,8 +699,12 @@ def _write_plan_files(out, files, doc, traj, joints, motion) -> None:
     t_app, q_app, dq_app, _ = motion
     acols = [("t", t_app, "%.6f")] + [(f"q{i + 1}", q_app[:, i], "%.10f") for i in range(7)]
     acols += [(f"dq{i + 1}", dq_app[:, i], "%.10f") for i in range(7)]
-    write_csv(out.path(files["approach"]), acols, APPROACH_CSV_COMMENT)
+    approach_tmp = out.path(files["approach"])
+    write_csv(approach_tmp, acols, APPROACH_CSV_COMMENT)
     doc["files"] = files
+    # What a controller (and simulate) runs is checked against these: an edited or truncated
+    # CSV is refused instead of executed.
+    doc["files_sha256"] = {name: file_sha256(tmp) for name, tmp in out.pending_for(files, exclude=("plan",))}
     write_json(out.path(files["plan"]), doc)
 
 
@@ -772,6 +788,11 @@ def run_simulate(plan_dir: Path, out_dir: Path | None = None, object_offset_mm=(
     plan = read_plan(plan_dir)
     where = f"{plan_dir / 'plan.json'}"
     cell = parse_cell(plan["cell"]["resolved"], f"{where}: cell.resolved")
+    recorded = (plan.get("files_sha256") or {}).get("trajectory")
+    if recorded is None:
+        raise InputError(f"{where}: files_sha256.trajectory is missing (plan it again with tapeplan startpose)")
+    if file_sha256(plan_dir / "trajectory.csv") != recorded:
+        raise InputError(f"{plan_dir / 'trajectory.csv'}: changed since the plan was made (sha256 mismatch)")
     traj = _read_trajectory(plan_dir / "trajectory.csv", float(plan["Ts_s"]))
     src = Path(plan["object"]["source"])
     mesh_file = next((c for c in (src, plan_dir.parent / src, plan_dir.parent / src.name) if c.is_file()), None)

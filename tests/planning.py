@@ -21,3 +21,31 @@ def plan_dome_straight(out: Path, *extra: str) -> Path:
     assert main(["map", str(out / "t.yaml"), "--out", str(out)]) == 0
     assert main(["startpose", str(out / "t.path.json"), "--workers", "2", *extra, *GRID]) == 0
     return out / "t.path.json"
+
+
+def assert_at_least_as_good_as_naive(summary: dict) -> None:
+    """Every part has a plan; where the naive single-IK start is feasible the chosen one is at
+    least as good on every score (at its resolution) and better overall."""
+    from tapeplan.startpose import SCORE_RESOLUTION, SCORE_SENSE
+
+    for part in summary["parts"]:
+        chosen, naive = part["chosen"]["scores"], part["naive"]
+        assert (Path(part["plan_dir"]) / "plan.json").is_file()
+        if naive["rejected"] is None:
+            for key, sense in SCORE_SENSE.items():
+                assert sense * (chosen[key] - naive["scores"][key]) >= -SCORE_RESOLUTION[key], (part["part"], key)
+            assert chosen["overall"] > naive["scores"]["overall"], part["part"]
+
+
+def plan_short_helix(out: Path, name: str = "h", length_mm: float = 60.0) -> Path:
+    """A short geodesic on the bundled cylinder (copied to out/cyl.stl), mapped, planned on the
+    coarse grid and simulated: out/NAME.yaml, NAME.path.json, NAME.plan/ (with sim.json)."""
+    shutil.copy(ROOT / "objects" / "cylinder_r80.stl", out / "cyl.stl")
+    tape = yaml.safe_load((ROOT / "tapes" / "cylinder-helix.yaml").read_text())
+    tape.update(name=name, path={"segments": [{"line": length_mm}]})
+    tape["placement"]["object"] = "cyl.stl"
+    (out / f"{name}.yaml").write_text(yaml.safe_dump(tape))
+    assert main(["map", str(out / f"{name}.yaml"), "--out", str(out)]) == 0
+    assert main(["startpose", str(out / f"{name}.path.json"), "--workers", "2", *GRID]) == 0
+    assert main(["simulate", str(out / f"{name}.plan")]) == 0
+    return out

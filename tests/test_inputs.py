@@ -1,6 +1,7 @@
 """Inputs: the planar path (eqs. (8)–(11)), mesh formats, units, repairs, determinism."""
 
 import json
+from pathlib import Path
 import math
 
 import numpy as np
@@ -110,11 +111,22 @@ def test_identical_inputs_give_identical_outputs(tmp_path, capsys):
     assert ja == jb and ja["format_version"] == 1
 
 
-def test_demo_runs(tmp_path, capsys):
+def test_demo_runs_the_pipeline_and_passes(tmp_path, capsys):
+    """The README's first command: map, startpose and simulate of the bundled example (it is
+    the dome-mixed case of tests/test_startpose.py's every-example acceptance, asserted here)."""
+    from planning import assert_at_least_as_good_as_naive
+
     assert main(["demo", "--out", str(tmp_path), "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["map"]["length_mm"] == pytest.approx(322.0, abs=0.01)
-    assert (tmp_path / "demo.path.csv").exists()
+    assert summary["passed"] and summary["roll_reach_ok"] and len(summary["parts"]) == 4
+    assert_at_least_as_good_as_naive(summary["startpose"])
+    for part in summary["parts"]:
+        a = part["application"]
+        assert a["max_abs_e1_mm"] < 1.2 and a["max_abs_e2_mm"] < 1.2
+        assert 2.1 <= a["normal_force_settled_n"]["min"] and a["normal_force_settled_n"]["max"] <= 3.9
+    for f in summary["pictures"] + summary["files"]:
+        assert Path(f).exists(), f
 
 
 def test_closest_points_on_triangles_match_trimesh():

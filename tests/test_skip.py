@@ -4,11 +4,10 @@ import json
 import shutil
 
 import pytest
-import yaml
 
 from tapeplan.cli import main
 
-from planning import GRID, ROOT
+from planning import GRID, plan_short_helix
 
 
 def _run(capsys, *args):
@@ -26,16 +25,7 @@ def _stamps(directory):
 @pytest.fixture(scope="module")
 def work(tmp_path_factory):
     """A 60 mm geodesic on the bundled cylinder, mapped, planned (coarse grid) and simulated."""
-    d = tmp_path_factory.mktemp("skip")
-    shutil.copy(ROOT / "objects" / "cylinder_r80.stl", d / "cyl.stl")
-    tape = yaml.safe_load((ROOT / "tapes" / "cylinder-helix.yaml").read_text())
-    tape.update(name="h", path={"segments": [{"line": 60}]})
-    tape["placement"]["object"] = "cyl.stl"
-    (d / "h.yaml").write_text(yaml.safe_dump(tape))
-    assert main(["map", str(d / "h.yaml"), "--out", str(d)]) == 0
-    assert main(["startpose", str(d / "h.path.json"), "--workers", "2", *GRID]) == 0
-    assert main(["simulate", str(d / "h.plan")]) == 0
-    return d
+    return plan_short_helix(tmp_path_factory.mktemp("skip"))
 
 
 def test_unchanged_inputs_are_not_redone(work, capsys):

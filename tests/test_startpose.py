@@ -12,7 +12,7 @@ from tapeplan.cell import DEFAULT_CELL, load_cell
 from tapeplan.cli import main
 from tapeplan.fileio import read_csv_columns
 
-from planning import GRID, ROOT, plan_dome_straight
+from planning import GRID, ROOT, assert_at_least_as_good_as_naive, plan_dome_straight
 
 
 def _cli(capsys, *args):
@@ -159,26 +159,20 @@ def test_changed_mesh_is_refused(planned, tmp_path, capsys):
     assert code == 2 and "sha256 mismatch" in err
 
 
-@pytest.mark.parametrize("tape", sorted(p.name for p in (ROOT / "tapes").glob("*.yaml")))
+# The demo tape (dome-mixed) is tests/test_inputs.py's demo test.
+@pytest.mark.parametrize("tape", sorted(p.name for p in (ROOT / "tapes").glob("*.yaml") if p.name != "dome-mixed.yaml"))
 def test_every_example_tape_gets_a_plan_at_least_as_good_as_the_naive_start(tape, tmp_path):
     """Acceptance 2: a plan for every part of every example tape; the chosen start is at least
     as good as the naive single-IK start on every score and better overall (or the naive one
     is infeasible).  And (issue 5) every part passes the closed-loop check — where the roll
     rests nowhere beside the tape, as map reports for every example."""
     from tapeplan.run import run_map, run_simulate, run_startpose
-    from tapeplan.startpose import SCORE_RESOLUTION, SCORE_SENSE
 
     mapped = run_map(ROOT / "tapes" / tape, out_dir=tmp_path)
     assert mapped["roll_reach"]["ok"], mapped["roll_reach"]
     name = next(tmp_path.glob("*.path.json"))
     summary = run_startpose(name, out_dir=tmp_path, workers=2)
-    for part in summary["parts"]:
-        chosen, naive = part["chosen"]["scores"], part["naive"]
-        assert (Path(part["plan_dir"]) / "plan.json").is_file()
-        if naive["rejected"] is None:
-            for key, sense in SCORE_SENSE.items():
-                assert sense * (chosen[key] - naive["scores"][key]) >= -SCORE_RESOLUTION[key], (part["part"], key)
-            assert chosen["overall"] > naive["scores"]["overall"], part["part"]
+    assert_at_least_as_good_as_naive(summary)
     for part in summary["parts"]:
         sim = run_simulate(Path(part["plan_dir"]))
         assert sim["passed"], (part["part"], sim["failed"])
