@@ -108,10 +108,11 @@ placement:
         walls = []
         for _ in range(3):
             t = time.perf_counter()
-            subprocess.run([str(exe), "map", str(tape), "--out", str(OUT), "--surface", surface],
-                           check=True, capture_output=True)
+            # --force: the same inputs would otherwise be skipped after the first run
+            run = subprocess.run([str(exe), "map", str(tape), "--out", str(OUT), "--surface", surface, "--force",
+                                  "--json"], check=True, capture_output=True, text=True)
             walls.append(time.perf_counter() - t)
-        timings = json.loads((OUT / "large.path.json").read_text())["timings"]
+        timings = json.loads(run.stdout)["timings"]
         print(f"tapeplan map --surface {surface} on a 1,310,720-face STL ({stl.stat().st_size / 1e6:.0f} MB): "
               f"wall {min(walls):.2f} s best of 3 (median {statistics.median(walls):.2f} s); stages {timings}")
 

@@ -144,7 +144,7 @@ def _bridging(mesh: SurfaceMesh, roll, q: dict, limit_mm: float) -> dict:
     return bridging_summary(q["s"], depth, where, limit_mm)
 
 
-def map_manifest(tape: Tape, mesh: SurfaceMesh, mp: MappedPath, timings: dict, files: dict) -> dict:
+def map_manifest(tape: Tape, mesh: SurfaceMesh, mp: MappedPath, files: dict) -> dict:
     """The ``NAME.path.json`` manifest of a mapped tape."""
     st = mp.start
     return {
@@ -168,11 +168,10 @@ def map_manifest(tape: Tape, mesh: SurfaceMesh, mp: MappedPath, timings: dict, f
         "faces_crossed": mp.trace.faces_crossed,
         "vertex_hits": mp.trace.vertex_hits,
         "files": files,
-        "timings": timings,
     }
 
 
-def summary_of(manifest: dict, keys=("tape", "surface", "length_mm", "faces_crossed", "files", "timings")) -> dict:
+def summary_of(manifest: dict, keys=("tape", "surface", "length_mm", "faces_crossed", "files")) -> dict:
     out = {"format_version": FORMAT_VERSION, "kind": manifest["kind"]}
     for k in keys:
         v = manifest[k]
@@ -217,7 +216,7 @@ def run_map(tape_file: Path, object_file: Path | None = None, surface: str = DEF
                            step_tolerance_mm=step_tolerance_mm, max_phi_deg=max_phi_deg, plot=plot)
     done = None if force else up_to_date(out_dir / f"{tape.name}.path.json", digest, _map_outputs)
     if done is not None:
-        return summary_of(done) | {"out_dir": out_dir.as_posix(), "written": [], "skipped": True}
+        return summary_of(done) | {"out_dir": out_dir.as_posix(), "written": [], "skipped": True, "timings": {}}
     t1 = time.perf_counter()
     mesh = load_mesh(mesh_file, units=units, flip_normals=flip_normals, step_tolerance_mm=step_tolerance_mm)
     t2 = time.perf_counter()
@@ -245,14 +244,15 @@ def run_map(tape_file: Path, object_file: Path | None = None, surface: str = DEF
             files["plot_png"] = f"{tape.name}.png"
             plot_tape(out.path(files["plot_png"]), mesh, tape.name, tape.width_mm, q, *q["edges"],
                       [p["from_mm"] for p in extra["splitting"]["parts"][1:]], tape.strain_limit)
-        timings["write_s"] = time.perf_counter() - t5
-        manifest = map_manifest(tape, mesh, mp, {k: round(v, 6) for k, v in timings.items()}, files)
+        manifest = map_manifest(tape, mesh, mp, files)
         manifest.update(extra)
         manifest["object"].update(flip_normals=flip_normals, step_tolerance_mm=step_tolerance_mm)
         manifest["inputs_sha256"] = digest
         write_json(out.path(files["manifest"]), manifest)
+    timings["write_s"] = time.perf_counter() - t5
+    # Timings go to the summary only: the files are the same for the same inputs.
     return summary_of(manifest) | {"out_dir": out_dir.as_posix(), "written": [f.name for f in out.finals],
-                                   "skipped": False}
+                                   "skipped": False, "timings": {k: round(v, 6) for k, v in timings.items()}}
 
 
 def _map_outputs(manifest: dict) -> list[str]:

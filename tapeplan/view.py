@@ -1,6 +1,6 @@
 """``tapeplan view``: a 3D scene (GLB) and a picture (PNG) of a mapped tape or of a plan.
 
-A map manifest ``NAME.path.json`` gives ``NAME.glb`` / ``NAME.png`` next to it: the part
+A map manifest ``NAME.path.json`` gives ``NAME.view.glb`` / ``NAME.view.png`` next to it: the part
 and the tape in the part's frame O.  A plan directory ``NAME[.partK].plan/`` gives
 ``view.glb`` / ``view.png`` inside it (like ``sim.json``): the cell at the start pose
 q_start in the robot base frame B — the part where the robot holds it, the roll, the
@@ -328,7 +328,7 @@ def manifest_nodes(path_json: Path) -> tuple[list[Node], dict]:
     nodes = [part_node(mesh, eye)] + tape_nodes(mesh, manifest.get("surface", DEFAULT_SURFACE), rows,
                                                 float(manifest["tape"]["width_mm"]), eye)
     return nodes, {"frame": "part (object frame O)", "tape": manifest["tape"]["name"], "parts": len(rows),
-                   "stem": manifest["tape"]["name"]}
+                   "stem": manifest["tape"]["name"] + ".view"}
 
 
 def plan_nodes(plan_dir: Path) -> tuple[list[Node], dict]:
@@ -633,8 +633,8 @@ def render_png(path: Path, nodes: list[Node], title: str, size_px=PNG_SIZE_PX, p
 
 def run_view(target: Path, out_dir: Path | None = None, png: bool = True, size_px=PNG_SIZE_PX,
              force: bool = False) -> dict:
-    """``tapeplan view``: NAME.path.json → NAME.glb (+ NAME.png); a plan directory → view.glb (+ view.png),
-    with NAME.view.json / view.json recording what was drawn from what.
+    """``tapeplan view``: NAME.path.json → NAME.view.glb (+ .png, .json); a plan directory →
+    view.glb (+ view.png, view.json); the JSON records what was drawn from what.
 
     ``out_dir`` defaults to the manifest's directory or the plan directory.  Lengths in
     the scene are mm; a manifest's scene is in the part's frame, a plan's in the robot
@@ -667,6 +667,7 @@ def run_view(target: Path, out_dir: Path | None = None, png: bool = True, size_p
             name = json.loads(source.read_text(encoding="utf-8"))["tape"]["name"]
         except (UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError):
             name = None  # manifest_nodes says what is wrong with it
+    # NAME.view.*: NAME.png is map --plot's picture
     record = out_dir / ("view.json" if is_plan else f"{name}.view.json")
     done = None if force or (not is_plan and name is None) else up_to_date(record, digest,
                                                                            lambda d: d["files"].values())

@@ -106,9 +106,8 @@ def test_identical_inputs_give_identical_outputs(tmp_path, capsys):
     a, b = tmp_path / "1", tmp_path / "2"
     name = "sphere-arc"
     assert (a / f"{name}.path.csv").read_bytes() == (b / f"{name}.path.csv").read_bytes()
-    ja, jb = (json.loads((d / f"{name}.path.json").read_text()) for d in (a, b))
-    ja.pop("timings"), jb.pop("timings")
-    assert ja == jb and ja["format_version"] == 1
+    assert (a / f"{name}.path.json").read_bytes() == (b / f"{name}.path.json").read_bytes()
+    assert json.loads((a / f"{name}.path.json").read_text())["format_version"] == 1
 
 
 def test_demo_runs_the_pipeline_and_passes(tmp_path, capsys):

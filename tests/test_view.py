@@ -52,8 +52,8 @@ def _part(out):
 
 def test_the_files_and_the_summary(made):
     out, m, p = made
-    assert m["kind"] == "tapeplan.view" and m["written"] == ["short.glb", "short.png", "short.view.json"]
-    assert m["glb"] == (out / "short.glb").as_posix() and m["png"] == (out / "short.png").as_posix()
+    assert m["kind"] == "tapeplan.view" and m["written"] == ["short.view.glb", "short.view.png", "short.view.json"]
+    assert m["glb"] == (out / "short.view.glb").as_posix() and m["png"] == (out / "short.view.png").as_posix()
     assert m["nodes"] == ["part", "tape", "tape_edges"]
     assert p["written"] == ["view.glb", "view.png", "view.json"] and p["out_dir"] == (out / "short.plan").as_posix()
     assert {"part", "tape", "tape_edges", "roll", "sensor", *LINKS} <= set(p["nodes"])
