@@ -108,6 +108,7 @@ def unroll_cmd(
     object: Path = typer.Option(..., "--object", help="Mesh of the part the path lies on."),
     output: Path = typer.Option(..., "-o", "--output", help="Tape file to write (YAML with path.points, mm)."),
     dxf: Optional[Path] = typer.Option(None, "--dxf", help="Also write the cut outline as DXF (mm); needs --width."),
+    svg: Optional[Path] = typer.Option(None, "--svg", help="Also write the cut outline as SVG (mm); needs --width."),
     width: Optional[float] = typer.Option(None, "--width", help="Tape width, mm: written to the tape file (20 if not given) and needed for the DXF outline."),
     name: Optional[str] = typer.Option(None, "--name", help="Tape name (default: the output file stem)."),
     surface: Surface = typer.Option("smooth", "--surface", help="Surface model the path lies on: "
@@ -123,7 +124,7 @@ def unroll_cmd(
     from .run import run_unroll
 
     s = run_unroll(path_csv, object, output, dxf, width, name, units.value, flip_normals,
-                   surface=surface.value, tolerance_mm=tolerance)
+                   surface=surface.value, tolerance_mm=tolerance, svg=svg)
     _print(s, as_json, [f"unrolled {s['tape']}: {s['length_mm']:.3f} mm, max |kappa_g| "
                         f"{s['max_abs_kappa_g']:.6f} 1/mm", "wrote " + ", ".join(s["files"])])
 

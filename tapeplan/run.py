@@ -211,7 +211,9 @@ def run_map(tape_file: Path, object_file: Path | None = None, surface: str = DEF
     if not step_tolerance_mm > 0 or not np.isfinite(step_tolerance_mm):
         raise InputError(f"--step-tolerance must be a positive number of mm (got {step_tolerance_mm})")
     out_dir = Path(out_dir) if out_dir is not None else Path(".")
-    digest = inputs_digest("tapeplan.path", tape=tape.sha256, object=file_sha256(mesh_file), cell=cell.document,
+    # tape.path_report names the DXF/SVG files the tape reads, by sha256
+    digest = inputs_digest("tapeplan.path", tape=tape.sha256, tape_path=tape.path_report,
+                           object=file_sha256(mesh_file), cell=cell.document,
                            surface=surface, step_mm=step_mm, units=units, flip_normals=flip_normals,
                            step_tolerance_mm=step_tolerance_mm, max_phi_deg=max_phi_deg, plot=plot)
     done = None if force else up_to_date(out_dir / f"{tape.name}.path.json", digest, _map_outputs)
@@ -264,9 +266,10 @@ def _map_outputs(manifest: dict) -> list[str]:
 def run_unroll(path_csv: Path, object_file: Path, out_yaml: Path, dxf: Path | None = None,
                width_mm: float | None = None, name: str | None = None, units: str = "mm",
                flip_normals: bool = False, spacing_mm: float = 1.0, surface: str = DEFAULT_SURFACE,
-               tolerance_mm: float = 0.5) -> dict:
-    """``tapeplan unroll``: 3D path CSV (x, y, z) on a mesh → planar tape YAML (+ DXF outline)."""
-    from .unroll import outline_polygon, unroll_points, unroll_points_flat, write_outline_dxf
+               tolerance_mm: float = 0.5, svg: Path | None = None) -> dict:
+    """``tapeplan unroll``: 3D path CSV (x, y, z) on a mesh → planar tape YAML (+ DXF / SVG
+    cut outline for the plotter)."""
+    from .unroll import outline_polygon, unroll_points, unroll_points_flat, write_outline_dxf, write_outline_svg
 
     path_csv = Path(path_csv)
     cols = read_csv_columns(path_csv)
@@ -277,8 +280,9 @@ def run_unroll(path_csv: Path, object_file: Path, out_yaml: Path, dxf: Path | No
         raise InputError(f"--width must be a positive number of mm (got {width_mm})")
     if not (tolerance_mm > 0 and np.isfinite(tolerance_mm)):
         raise InputError(f"--tolerance must be a positive number of mm (got {tolerance_mm})")
-    if dxf is not None and width_mm is None:
-        raise InputError("--dxf needs --width (the tape width in mm) for the cut outline")
+    for option, given in (("--dxf", dxf), ("--svg", svg)):
+        if given is not None and width_mm is None:
+            raise InputError(f"{option} needs --width (the tape width in mm) for the cut outline")
     mesh = load_mesh(object_file, units=units, flip_normals=flip_normals)
     pts = np.column_stack((cols["x"], cols["y"], cols["z"]))
     try:
@@ -298,8 +302,9 @@ def run_unroll(path_csv: Path, object_file: Path, out_yaml: Path, dxf: Path | No
         tmp = out.path(out_yaml.name)
         tmp.write_text("# tapeplan unroll: planar tape path (mm) from " + path_csv.as_posix() + "\n"
                        + yaml.safe_dump(doc, sort_keys=False, default_flow_style=None))
-        if dxf is not None:
-            write_outline_dxf(out.path(Path(dxf)), outline_polygon(planar, width_mm), centre, name)
+        for given, write in ((dxf, write_outline_dxf), (svg, write_outline_svg)):
+            if given is not None:
+                write(out.path(Path(given)), outline_polygon(planar, width_mm), centre, name)
     return {"format_version": FORMAT_VERSION, "kind": "tapeplan.unroll", "tape": name, "surface": surface,
             "length_mm": L, "points": int(len(p)), "max_abs_kappa_g": report["max_abs_kappa_g"],
             "files": [f.as_posix() for f in out.finals]}

@@ -10,6 +10,8 @@ path:
     - arc: {radius: 150, angle: 40}               # degrees, positive turns left
     - clothoid: {length: 50, k0: 0.0, k1: -0.01}  # curvature 1/mm, linear in arc length
   # or: points: [[x, y], ...]                      # mm, fitted smoothly
+  # or: dxf: tape.dxf  (or svg: tape.svg), with optional layer:, units:, start: first|last
+# outline: {dxf: cut.dxf, layer: CUT}   # optional closed cut outline; without path, its centre line
 placement:
   object: ../objects/dome.stl   # relative to the tape file
   start: [0, 0, 80]             # mm, object frame; the closest surface point is used
@@ -63,6 +65,8 @@ class Tape:
     source: Path | None = None
     sha256: str | None = None
     path_report: dict = field(default_factory=dict)
+    #: The cut outline (m, 2) in the tape frame A, mm, when the tape file gives one.
+    outline_mm: np.ndarray | None = None
 
 
 def sha256_file(path: Path) -> str:
@@ -146,23 +150,83 @@ def _segments(f: _Fields, segs) -> tuple[list, list, list]:
     return lengths, k0s, k1s
 
 
+_CUT_KINDS = ("dxf", "svg")
+_CUT_OPTIONS = {"layer", "units", "start"}
+
+
+def _cut_spec(f: _Fields, spec: dict, name: str, base_dir: Path | None):
+    """(kind, file, layer, units, start) of a ``{dxf: FILE}`` / ``{svg: FILE}`` mapping."""
+    from .cutfile import unit_scale
+
+    kind = next(k for k in _CUT_KINDS if k in spec)
+    file = spec[kind]
+    if not isinstance(file, str) or not file:
+        f.fail(f"{name}.{kind}", f"must be a file path (got {file!r})")
+    layer = spec.get("layer")
+    if layer is not None:
+        # DXF layer names such as 0 read as numbers in YAML.
+        if isinstance(layer, bool) or not isinstance(layer, (str, int)) or str(layer) == "":
+            f.fail(f"{name}.layer", f"must be a layer name or element id (got {layer!r})")
+        layer = str(layer)
+    units = spec.get("units")
+    if units is not None:
+        try:
+            unit_scale(units)
+        except ValueError as exc:
+            f.fail(f"{name}.units", str(exc))
+    start = spec.get("start", "first")
+    if start not in ("first", "last"):
+        f.fail(f"{name}.start", f"must be first or last (got {start!r})")
+    path = Path(file) if base_dir is None else base_dir / file
+    return kind, path, layer, units, start
+
+
 def parse_tape(data, where: str, base_dir: Path | None = None, stem: str = "tape") -> Tape:
     """Validate a tape document (already parsed YAML) and convert it to internal units."""
+    from . import cutfile
+
     f = _Fields(where)
     # "unrolled" is provenance written by `tapeplan unroll`; it is not read.
-    data = f.mapping(data, "", {"name", "width", "path", "placement", "strain_limit", "unrolled"},
-                     {"width", "path", "placement"})
+    data = f.mapping(data, "", {"name", "width", "path", "outline", "placement", "strain_limit", "unrolled"},
+                     {"placement"})
+    # An outline stands in for the path and gives the width.
+    for key in ("width", "path"):
+        if key not in data and "outline" not in data:
+            f.fail(key, "is missing")
     name = data.get("name", stem)
     if not isinstance(name, str) or not name or any(c in name for c in "/\\\0") or name.strip() != name:
         f.fail("name", f"must be a non-empty file-name-safe string (got {name!r})")
-    width = f.number(data["width"], "width", positive=True)
+    width = f.number(data["width"], "width", positive=True) if "width" in data else None
     strain_limit = f.number(data.get("strain_limit", DEFAULT_STRAIN_LIMIT_PERCENT),
                             "strain_limit", positive=True) / 100.0
 
-    path_spec = f.mapping(data["path"], "path", {"segments", "points"})
-    if ("segments" in path_spec) == ("points" in path_spec):
-        f.fail("path", "must have exactly one of segments, points")
-    if "segments" in path_spec:
+    # Field checks first, then the (slower) reading of cut files.
+    path_spec = None
+    if "path" in data:
+        path_spec = f.mapping(data["path"], "path", {"segments", "points", *_CUT_KINDS, *_CUT_OPTIONS})
+        given = [k for k in ("segments", "points", *_CUT_KINDS) if k in path_spec]
+        if len(given) != 1:
+            f.fail("path", "must have exactly one of segments, points, dxf, svg")
+        for key in sorted(_CUT_OPTIONS & set(path_spec)):
+            if given[0] not in _CUT_KINDS:
+                f.fail(f"path.{key}", "is only read with dxf or svg")
+        path_cut = _cut_spec(f, path_spec, "path", base_dir) if given[0] in _CUT_KINDS else None
+    outline_cut = None
+    if "outline" in data:
+        outline_spec = f.mapping(data["outline"], "outline", {*_CUT_KINDS, *_CUT_OPTIONS})
+        if sum(k in outline_spec for k in _CUT_KINDS) != 1:
+            f.fail("outline", "must have exactly one of dxf, svg")
+        outline_cut = _cut_spec(f, outline_spec, "outline", base_dir)
+
+    frame = None  # where a drawn path starts in its drawing: (origin mm, heading rad)
+    if path_spec is None:
+        pass
+    elif path_cut is not None:
+        kind, file, layer, units, start = path_cut
+        path, frame, cut_report = cutfile.path_from_file(kind, file, f"{file} (path.{kind} of {where})",
+                                                         layer, units, start)
+        report = {"file": path_spec[kind], **cut_report}
+    elif "segments" in path_spec:
         path = planar_path_from_pieces(*_segments(f, path_spec["segments"]))
         report = {"kind": "segments", "count": len(path_spec["segments"])}
     else:
@@ -175,6 +239,24 @@ def parse_tape(data, where: str, base_dir: Path | None = None, stem: str = "tape
         except ValueError as exc:
             f.fail("path.points", str(exc))
         report = {"kind": "points", "count": len(pts), **report}
+
+    outline_mm = None
+    if outline_cut is not None:
+        kind, file, layer, units, start = outline_cut
+        centre, centre_frame, outline_width, polygon, outline_report = cutfile.outline_from_file(
+            kind, file, f"{file} (outline.{kind} of {where})", layer, units, start, width)
+        outline_report = {"file": outline_spec[kind], **outline_report}
+        width = outline_width if width is None else width
+        if path_spec is None:
+            path, frame = centre, centre_frame
+            report = {"kind": "outline", "outline": outline_report}
+        else:
+            if frame is not None:
+                # A drawn path and its outline share the drawing's coordinates.
+                outline_report["centre_vs_path_mm"] = cutfile.centre_vs_path(centre, centre_frame, path, frame)
+            report["outline"] = outline_report
+        # Placed with the drawn path; a segments/points path has no drawing, so by its own centre line.
+        outline_mm = cutfile.to_frame(polygon, *(frame if frame is not None else centre_frame))
     if path.total_length < 1e-6:
         f.fail("path", "has zero length")
 
@@ -198,7 +280,7 @@ def parse_tape(data, where: str, base_dir: Path | None = None, stem: str = "tape
                  "rpy": f.vector(m["rpy"], "placement.mount.rpy", 3).tolist()}
     placement = Placement(obj_path, start, direction / np.linalg.norm(direction), tolerance, mount)
     return Tape(name=name, width_mm=width, path=path, placement=placement,
-                strain_limit=strain_limit, path_report=report)
+                strain_limit=strain_limit, path_report=report, outline_mm=outline_mm)
 
 
 def load_tape(path: Path) -> Tape:

@@ -49,9 +49,9 @@ def test_roundtrip_through_the_cli_on_the_bundled_dome(tmp_path, capsys):
     tape = load_tape(tape_file)
     csv = tmp_path / f"{tape.name}.path.csv"
     out_yaml = tmp_path / "unrolled.yaml"
-    dxf = tmp_path / "unrolled.dxf"
+    dxf, svg = tmp_path / "unrolled.dxf", tmp_path / "unrolled.svg"
     assert main(["unroll", str(csv), "--object", str(tape.placement.object_path), "-o", str(out_yaml),
-                 "--dxf", str(dxf), "--width", "20"]) == 0
+                 "--dxf", str(dxf), "--svg", str(svg), "--width", "20"]) == 0
     capsys.readouterr()
     unrolled = load_tape_points(out_yaml, tape)
     p = np.linspace(0.0, tape.path.total_length, 300)
@@ -64,6 +64,18 @@ def test_roundtrip_through_the_cli_on_the_bundled_dome(tmp_path, capsys):
     pts = np.array([q[:2] for q in cut[0].get_points()])
     # The outline is the centre line offset by ±w/2: its width across is 20 mm.
     assert np.ptp(pts[:, 1]) > 20 and doc.header["$INSUNITS"] == 4
+    # The plotter files read back as tape outlines: their centre line is the unrolled path.
+    for cut_file in (dxf, svg):
+        t = tmp_path / f"from-{cut_file.suffix[1:]}.yaml"
+        t.write_text(yaml.safe_dump({"name": "c", "outline": {cut_file.suffix[1:]: cut_file.name, "layer": "CUT"},
+                                     "placement": {"object": str(tape.placement.object_path),
+                                                   "start": tape.placement.start_mm.tolist(),
+                                                   "direction": tape.placement.direction.tolist()}}))
+        from_cut = load_tape(t)
+        assert from_cut.width_mm == pytest.approx(20.0, abs=0.01)
+        q = np.linspace(0.0, min(from_cut.path.total_length, unrolled.path.total_length), 300)
+        assert abs(from_cut.path.total_length - unrolled.path.total_length) < 0.01
+        assert np.abs(from_cut.path.position(q) - unrolled.path.position(q)).max() < 0.01, cut_file.suffix
 
 
 def load_tape_points(path, original):
