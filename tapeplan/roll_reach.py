@@ -75,21 +75,35 @@ def bridging_depths(mesh: SurfaceMesh, radius_mm: float, length_mm: float, point
     """
     from scipy.spatial import cKDTree
 
-    tree = cKDTree(mesh.vertices)
     half = 0.5 * length_mm
-    depth = np.full(len(points), -np.inf)
-    where = np.zeros(len(points))
+    n = len(points)
+    depth = np.full(n, -np.inf)
+    where = np.zeros(n)
+    if n == 0:
+        return depth, where
     centres = points + roll_offset_mm[:, None] * e2 + radius_mm * e3
-    for k, near in enumerate(tree.query_ball_point(centres, float(np.hypot(half, radius_mm)))):
-        v = mesh.vertices[near] - centres[k]
-        y = v @ e2[k]
-        inside = np.abs(y) <= half
-        if not np.any(inside):
+    reach = float(np.hypot(half, radius_mm))
+    vertices = np.asarray(mesh.vertices, dtype=float)
+    tree = cKDTree(vertices)
+    # (contact point, vertex) pairs within the roll's reach as arrays, a chunk of contact
+    # points at a time: a dense mesh has ~10^4 vertices in reach of each point, and Python
+    # lists of them (query_ball_point) made this the slowest stage on large meshes.
+    chunk = 64
+    for a in range(0, n, chunk):
+        pairs = cKDTree(centres[a:a + chunk]).sparse_distance_matrix(tree, reach, output_type="ndarray")
+        if len(pairs) == 0:
             continue
-        radial = v[inside] - np.outer(y[inside], e2[k])
-        d = radius_mm - np.linalg.norm(radial, axis=1)
-        i = int(np.argmax(d))
-        depth[k], where[k] = d[i], y[inside][i] + roll_offset_mm[k]
+        k, vi = pairs["i"].astype(np.intp) + a, pairs["j"].astype(np.intp)
+        v = vertices[vi] - centres[k]
+        y = np.einsum("ij,ij->i", v, e2[k])
+        d = radius_mm - np.linalg.norm(v - y[:, None] * e2[k], axis=1)
+        d[np.abs(y) > half] = -np.inf
+        # the deepest vertex per contact point: sort by (point, depth), take each point's last
+        order = np.lexsort((d, k))
+        last = order[np.r_[np.flatnonzero(np.diff(k[order])), len(order) - 1]]
+        keep = np.isfinite(d[last])
+        depth[k[last][keep]] = d[last][keep]
+        where[k[last][keep]] = y[last][keep] + roll_offset_mm[k[last][keep]]
     return depth, where
 
 
