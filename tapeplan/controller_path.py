@@ -204,7 +204,8 @@ def controller_path(p: np.ndarray, points: np.ndarray, normals: np.ndarray) -> C
     first = make_interp_spline(p, points, k=DEGREE)
     arc = _arc_at(first, p)
     # Points equidistant in the first spline's own arc length, re-fitted against it.
-    s = np.linspace(0.0, arc[-1], int(np.ceil(arc[-1] / ARC_LENGTH_REFIT_MM)) + 1)
+    # At least 2·degree + 1 of them: a path shorter than 5 × 0.25 mm would not make a quintic.
+    s = np.linspace(0.0, arc[-1], max(int(np.ceil(arc[-1] / ARC_LENGTH_REFIT_MM)) + 1, 2 * DEGREE + 1))
     position = make_interp_spline(s, arc_length_points(first, p, s), k=DEGREE)
     # Normals sit at the samples' arc length.
     normal = fit_quaternion_spline(arc, normals)

@@ -215,7 +215,40 @@ def _local_index(F, f, v):
 
 
 @njit(cache=True)
-def _walk(V, F, NB, NE, CA, pieces, face0, U0, max_transitions, vis_face, vis_U, vis_p, vis_via):
+def _edge_direction(V, F, FN, U, f, i):
+    """Unit direction of face f's edge i → i+1 in its unfolding U (2D).
+
+    Taken from f's longest edge — its 2D direction and the 3D frame (x3, n × x3) — and
+    the edge's exact 3D vector, not from the difference of the edge's own 2D end points:
+    their rounding (~1e-15 × |U|) turns a short edge by that over its length, and what
+    is unfolded off it moves by its distance times that angle.  Crossing the 1e-5 mm
+    edge of an aspect-1e6 sliver shifted the next faces by 3.5e-9 mm each time, a
+    straight path on a plane ending 1.4e-8 mm off its line after five such crossings
+    (tests/robustness/test_awkward_geometry.py).
+    """
+    best, kk = -1.0, 0
+    for k in range(3):  # scalar arithmetic: array temporaries would allocate in the hot loop
+        p, q = F[f, k], F[f, (k + 1) % 3]
+        ln = math.sqrt((V[q, 0] - V[p, 0]) ** 2 + (V[q, 1] - V[p, 1]) ** 2 + (V[q, 2] - V[p, 2]) ** 2)
+        if ln > best:
+            best, kk = ln, k
+    p, q = F[f, kk], F[f, (kk + 1) % 3]
+    x0, x1, x2 = (V[q, 0] - V[p, 0]) / best, (V[q, 1] - V[p, 1]) / best, (V[q, 2] - V[p, 2]) / best
+    n0, n1, n2 = FN[f, 0], FN[f, 1], FN[f, 2]
+    y0, y1, y2 = n1 * x2 - n2 * x1, n2 * x0 - n0 * x2, n0 * x1 - n1 * x0
+    ux, uy = U[(kk + 1) % 3, 0] - U[kk, 0], U[(kk + 1) % 3, 1] - U[kk, 1]
+    lu = math.hypot(ux, uy)
+    ux, uy = ux / lu, uy / lu
+    p, q = F[f, i], F[f, (i + 1) % 3]
+    e0, e1, e2 = V[q, 0] - V[p, 0], V[q, 1] - V[p, 1], V[q, 2] - V[p, 2]
+    lE = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+    a = (e0 * x0 + e1 * x1 + e2 * x2) / lE
+    b = (e0 * y0 + e1 * y1 + e2 * y2) / lE
+    return a * ux - b * uy, a * uy + b * ux  # a u + b ⊥u, ⊥ the CCW quarter turn
+
+
+@njit(cache=True)
+def _walk(V, F, FN, NB, NE, CA, pieces, face0, U0, max_transitions, vis_face, vis_U, vis_p, vis_via):
     """Walk the triangles along the unfolded planar path (Algorithm 1, lines 4–11).
 
     Fills, per visited face k: vis_face[k], its unfolding vis_U[k] (3×2) and the arc
@@ -277,7 +310,7 @@ def _walk(V, F, NB, NE, CA, pieces, face0, U0, max_transitions, vis_face, vis_U,
             for q in range(n_fan):
                 total += corners[q]
             heading = _heading(pc, s)
-            nx_, ny_ = U[(iv + 1) % 3, 0] - U[iv, 0], U[(iv + 1) % 3, 1] - U[iv, 1]
+            nx_, ny_ = _edge_direction(V, F, FN, U, f, iv)
             alpha_back = (heading + math.pi - math.atan2(ny_, nx_)) % (2.0 * math.pi)
             if alpha_back > corners[0]:  # numerical noise just outside the corner
                 alpha_back = corners[0] if alpha_back - corners[0] < math.pi else 0.0
@@ -305,16 +338,18 @@ def _walk(V, F, NB, NE, CA, pieces, face0, U0, max_transitions, vis_face, vis_U,
                 return k + 1, (_NON_MANIFOLD if g == -2 else _BOUNDARY), p_hit, vertex_hits
             jg = NE[f, e]
             Ax, Ay, Bx, By = U[b_loc, 0], U[b_loc, 1], U[a_loc, 0], U[a_loc, 1]
-            # Third vertex of g from its 3D shape: C = A + t (B − A) + h ⊥(B − A).
+            # Third vertex of g from its 3D shape: C = A + t ê + h ⊥ê, ê the unit direction
+            # of A → B (f's edge e reversed; see _edge_direction for why not B − A).
             PA, PB, PC = V[F[g, jg]], V[F[g, (jg + 1) % 3]], V[F[g, (jg + 2) % 3]]
             E3, R3 = PB - PA, PC - PA
-            l2 = (E3 * E3).sum()
-            t = (R3 * E3).sum() / l2
+            le = math.sqrt((E3 * E3).sum())
+            t = (R3 * E3).sum() / le
             cx = E3[1] * R3[2] - E3[2] * R3[1]
             cy = E3[2] * R3[0] - E3[0] * R3[2]
             cz = E3[0] * R3[1] - E3[1] * R3[0]
-            h = math.sqrt(cx * cx + cy * cy + cz * cz) / l2
-            ex, ey = Bx - Ax, By - Ay
+            h = math.sqrt(cx * cx + cy * cy + cz * cz) / le
+            ex, ey = _edge_direction(V, F, FN, U, f, e)
+            ex, ey = -ex, -ey
             U[jg, 0], U[jg, 1] = Ax, Ay
             U[(jg + 1) % 3, 0], U[(jg + 1) % 3, 1] = Bx, By
             U[(jg + 2) % 3, 0], U[(jg + 2) % 3, 1] = Ax + t * ex - h * ey, Ay + t * ey + h * ex
@@ -374,7 +409,7 @@ def trace_flat(mesh: SurfaceMesh, path: PlanarPath, start: SurfaceStart, sample_
     vis_via = np.empty(cap, dtype=np.int8)
     U0 = unfold_face(mesh, start.face, start.point, start.direction)
     n, code, end_p, vertex_hits = _walk(
-        mesh.vertices, mesh.faces, mesh.neighbors, mesh.neighbor_edge, mesh.corner_angles,
+        mesh.vertices, mesh.faces, mesh.face_normals, mesh.neighbors, mesh.neighbor_edge, mesh.corner_angles,
         _pieces(path), start.face, U0, max_transitions, vis_face, vis_U, vis_p, vis_via)
     vis_face, vis_U, vis_p = vis_face[:n], vis_U[:n], vis_p[:n]
 

@@ -25,6 +25,9 @@ DEFAULT_SURFACE = "smooth"
 ON_EDGE_BARY = 1e-9
 #: The start direction must lean at least this much (sine of the angle) into the tangent plane.
 MIN_TANGENTIAL = 0.01
+#: Fewest samples of a mapped path: the controller path interpolates them with a quintic
+#: spline, which needs at least 6.
+MIN_SAMPLES = 6
 
 
 @dataclass(frozen=True)
@@ -141,12 +144,17 @@ def map_path(mesh: SurfaceMesh, path: PlanarPath, start: SurfaceStart, step_mm: 
              surface: str = DEFAULT_SURFACE) -> MappedPath:
     """Map a planar path onto the surface and sample it every ``step_mm`` (Algorithm 1).
 
-    Raises GeometryError when the path leaves the surface (boundary, non-manifold
-    edge) or the trace does not finish.
+    A path shorter than (MIN_SAMPLES − 1) steps is sampled every (MIN_SAMPLES − 1)th of
+    its length instead (``MappedPath.step_mm`` says which).  Raises GeometryError when
+    the path leaves the surface (boundary, non-manifold edge) or the trace does not finish.
     """
     if not step_mm > 0:
         raise InputError(f"--step must be positive (got {step_mm})")
     L = path.total_length
+    # With fewer samples the controller path's quintic spline cannot be built: every tape
+    # shorter than 5 steps (20 mm at the default --step 4) ended in exit 1, "internal error
+    # (ValueError: The number of derivatives at boundaries does not match ...)".
+    step_mm = min(float(step_mm), L / (MIN_SAMPLES - 1))
     p = sample_positions(L, step_mm)
     result = trace(mesh, path, start, p, surface)
     if result.status != OK:

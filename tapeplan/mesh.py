@@ -329,7 +329,7 @@ def repair_arrays(vertices, faces):
     scale = max(float(np.ptp(v, axis=0).max()), 1e-12)
     bad = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 2] == f[:, 0]) | (area2 <= 1e-14 * scale * scale)
     report["degenerate_faces_removed"] = int(bad.sum())
-    f = f[~bad]
+    f, report["t_junctions_split"] = _drop_degenerate(v, f, bad)
     if len(f) == 0:
         raise ValueError("every triangle is degenerate")
     # Duplicate faces share all three edges, so they show up as non-manifold edges or
@@ -361,8 +361,21 @@ def repair_arrays(vertices, faces):
         tm = trimesh.Trimesh(v, f, process=False)
         trimesh.repair.fix_winding(tm)
         report["winding_fixed"] = True
-        report["faces_reversed"] = int(np.sum(np.any(tm.faces != f, axis=1)))
-        f = np.asarray(tm.faces, dtype=np.int64)
+        fixed = np.asarray(tm.faces, dtype=np.int64)
+        reversed_ = np.any(fixed != f, axis=1)
+        # trimesh keeps the side of whichever face its walk of each connected piece starts
+        # from, so an open surface with a third of its faces reversed could end up on that
+        # third's side, and a curved tape turned the other way (tests/robustness/
+        # test_awkward_geometry.py).  Keep, per piece, the side most of the file's area
+        # faces (a closed solid is turned outward below anyway).
+        n_parts, part = _face_components(edge_adjacency(fixed, len(v))[0])
+        tri = v[f]
+        area = np.linalg.norm(cross3(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+        against = np.bincount(part, weights=area * reversed_, minlength=n_parts)
+        back = (2 * against > np.bincount(part, weights=area, minlength=n_parts))[part]
+        fixed[back] = fixed[back, ::-1]
+        report["faces_reversed"] = int(np.sum(reversed_ ^ back))
+        f = fixed
         adjacency = edge_adjacency(f, len(v))
     neighbors = adjacency[0]
     report["boundary_edges"] = int(np.sum(neighbors == BOUNDARY))
@@ -377,6 +390,80 @@ def repair_arrays(vertices, faces):
             report["inverted_to_outward"] = True
             adjacency = None
     return v, f, report, adjacency
+
+
+def _face_components(neighbors: np.ndarray) -> tuple[int, np.ndarray]:
+    """Connected pieces of faces joined across edges shared by two faces: (count, label per face)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    f, _ = np.nonzero(neighbors >= 0)
+    g = neighbors[neighbors >= 0]
+    n = len(neighbors)
+    return connected_components(coo_matrix((np.ones(len(f)), (f, g)), shape=(n, n)), directed=False)
+
+
+def _drop_degenerate(v: np.ndarray, f: np.ndarray, bad: np.ndarray) -> tuple[np.ndarray, int]:
+    """The faces without the degenerate ones, T-junctions closed; and how many faces were split.
+
+    A zero-area face with three distinct corners is a cap: its middle corner m lies on its
+    long edge a–c, and the face across a–c (which does not have m) meets it in a
+    T-junction.  Dropping the cap alone leaves a–m, m–c and a–c open, a zero-width slit
+    that a path cannot cross: a plane with one such face gave exit 3 "the path reaches a
+    mesh boundary (hole or open edge)" (tests/robustness/test_awkward_geometry.py).  So the
+    face across a–c is split at m into two, which close the slit.
+    """
+    keep = f[~bad]
+    caps = []
+    for tri in f[bad]:
+        if len(set(tri.tolist())) < 3:
+            continue  # repeated corner: nothing is left open when it goes
+        P = v[tri]
+        opposite = np.linalg.norm(P[[1, 2, 0]] - P[[2, 0, 1]], axis=1)  # edge opposite each corner
+        k = int(np.argmax(opposite))
+        caps.append((int(tri[(k + 1) % 3]), int(tri[(k + 2) % 3]), int(tri[k])))
+    if not caps:
+        return keep, 0
+    n_v = np.int64(len(v))
+    key = lambda a, b: int(min(a, b) * n_v + max(a, b))
+    wanted = {key(a, c) for a, c, _ in caps}
+    edge_keys = np.minimum(keep, np.roll(keep, -1, axis=1)) * n_v + np.maximum(keep, np.roll(keep, -1, axis=1))
+    on_edge: dict[int, set] = {}
+    for fi, e in zip(*np.nonzero(np.isin(edge_keys, list(wanted)))):
+        on_edge.setdefault(int(edge_keys[fi, e]), set()).add(int(fi))
+    rows = {}  # face index -> its corners, for the faces changed or added
+    added = []
+    split = 0
+
+    def corners(g):
+        return rows[g] if g in rows else keep[g].tolist()
+
+    def register(g, tri):
+        rows[g] = tri
+        for i in range(3):
+            kk = key(tri[i], tri[(i + 1) % 3])
+            if kk in wanted:
+                on_edge.setdefault(kk, set()).add(g)
+
+    for a, c, m in caps:
+        across = on_edge.get(key(a, c), set())
+        if len(across) != 1:
+            continue  # a boundary (nothing to close) or a non-manifold edge (left as it is)
+        g = across.pop()
+        tri = corners(g)
+        i = next(i for i in range(3) if {tri[i], tri[(i + 1) % 3]} == {a, c})
+        x, y, z = tri[i], tri[(i + 1) % 3], tri[(i + 2) % 3]
+        for kk in (key(x, y), key(y, z), key(z, x)):
+            on_edge.get(kk, set()).discard(g)
+        register(g, [x, m, z])  # x → m → y is the edge x → y, so both keep g's winding
+        g2 = len(keep) + len(added)
+        added.append(g2)
+        register(g2, [m, y, z])
+        split += 1
+    out = np.concatenate((keep, np.zeros((len(added), 3), dtype=keep.dtype)))
+    for g, tri in rows.items():
+        out[g] = tri
+    return out, split
 
 
 def _has_twin_neighbour(faces: np.ndarray, neighbors: np.ndarray) -> bool:

@@ -43,6 +43,31 @@ def path_csv_columns(mp: MappedPath) -> list:
             ("geodesic", mp.geodesic, f9), ("face", mp.faces, "%d")]
 
 
+def tape_edges(mesh: SurfaceMesh, surface: str, s: np.ndarray, x: np.ndarray, frame: np.ndarray,
+               phi: np.ndarray, half_width_mm: float, hints=None):
+    """The tape's edge points (left, right: n×3, mm) and their strain along a controller path
+    sampled at arc lengths ``s`` (mm), points ``x``, with its parallel contact frame and φ.
+
+    The edges are w/2 from the centre line along b = e3 × π′, perpendicular to the path on the
+    surface (not along e2, which turns away from b by φ and at |φ| = 90° runs along the path),
+    and their strain is against the planar cut edges: an edge of the cut tape is (1 ∓ κg w/2)
+    times as long as its centre line (Remark 3: κg is the planar curvature).
+    """
+    from .strain import edge_points, edge_strain
+
+    ph = np.asarray(phi)[:, None]
+    across = np.cos(ph) * frame[:, 1] - np.sin(ph) * frame[:, 0]  # b = e3 × π′, π′ = cos φ e1 + sin φ e2
+    left, right = edge_points(mesh, surface, x, across, half_width_mm, hints)
+    # The cut edges' own arc length: ∫ (1 ∓ κg w/2) ds = s ∓ (w/2) Δφ, as φ = ∫ κg ds (the
+    # path turns by φ against the parallel frame).  The controller path's own κg, not the
+    # design's: the C³ spline rounds a curvature jump over a few mm, and the design's edges
+    # would show that rounding as a strain of several % on a plane.
+    turn = np.asarray(phi) - phi[0]
+    eps_left = edge_strain(s - half_width_mm * turn, left, left)[0]
+    eps_right = edge_strain(s + half_width_mm * turn, right, right)[0]
+    return left, right, eps_left, eps_right
+
+
 def frames_table(mesh: SurfaceMesh, surface: str, tape: Tape, cpath, mp: MappedPath) -> tuple[list, dict, dict]:
     """frames.csv columns (1 mm rows), path quantities and the strain summary of a controller path.
 
@@ -51,7 +76,7 @@ def frames_table(mesh: SurfaceMesh, surface: str, tape: Tape, cpath, mp: MappedP
     from scipy.spatial import cKDTree
 
     from .controller_path import parallel_contact_frame, path_quantities
-    from .strain import edge_points, edge_strain, strain_summary
+    from .strain import strain_summary
 
     s = np.append(np.arange(0.0, cpath.length_mm, 1.0), cpath.length_mm)
     frame = parallel_contact_frame(cpath, s)
@@ -64,8 +89,8 @@ def frames_table(mesh: SurfaceMesh, surface: str, tape: Tape, cpath, mp: MappedP
     cols += [("kappa_g", q["kappa_g"], "%.12e"), ("phi", q["phi"], f12), ("lateral", q["lateral"], f9),
              ("geodesic", q["geodesic"], f9)]
     hints = mp.faces[cKDTree(mp.points).query(x)[1]]
-    left, right = edge_points(mesh, surface, x, frame[:, 1], 0.5 * tape.width_mm, hints)
-    eps_left, eps_right = edge_strain(s, left, right)
+    left, right, eps_left, eps_right = tape_edges(mesh, surface, s, x, frame, q["phi"], 0.5 * tape.width_mm,
+                                                      hints)
     cols += [("strain_left", eps_left, "%.9e"), ("strain_right", eps_right, "%.9e")]
     q["s"], q["points"], q["frame"] = s, x, frame
     q["edges"] = (left, right, eps_left, eps_right)
@@ -651,6 +676,7 @@ def _plan_document(manifest, mesh_file, cell, label, path_doc, chosen, naive, re
         "object": {"source": mesh_file.resolve().as_posix(), "sha256": manifest["object"]["sha256"],
                    "units": manifest["object"].get("units", "mm"),
                    "flip_normals": bool(manifest["object"].get("flip_normals", False))},
+        "surface": manifest["surface"],  # the surface model the tape was mapped on (for view)
         "cell": {"source": cell.source, "resolved": cell.document},
         "robot": {"model": "KUKA LBR iiwa 14 R820", "urdf": "tapeplan/data/iiwa14.urdf"},
         "Ts_s": Ts,

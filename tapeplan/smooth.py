@@ -99,6 +99,9 @@ JET_RINGS = 2
 JET_ITERATIONS = 1
 JET_MAX_DEVIATION_RAD = 0.25
 JET_PIVOT_TOL = 1e-10
+#: In-plane distance (in units of the neighbourhood's mean distance) below which a
+#: neighbour's fit weight stops growing (see _jet_normals).
+JET_MIN_DISTANCE = 0.1
 
 # Dormand–Prince 8(5,3) (Hairer, Nørsett & Wanner), its 12 stages used at a fixed step.
 # scipy's public DOP853 class carries the 12-stage tableau as class attributes.
@@ -274,7 +277,14 @@ def _jet_normals(V, n0, ptr, idx, n_iter, max_dev_cos):
                 y = (dx * bx + dy * by + dz * bz) / ell
                 h = (dx * zx + dy * zy + dz * zz) / ell
                 r2 = x * x + y * y
-                wt = 1.0 / (r2 * r2 + 1e-300)
+                # Floored: a neighbour almost on top of the vertex (a sliver's other end,
+                # 1e-4 mm away) would get ~1e18 times the others' weight, the Cholesky
+                # pivots of the rest fall below JET_PIVOT_TOL and the normal drops to the
+                # area-weighted fallback — on a prism cylinder with one 1e-4 mm facet that
+                # moved the surface by 0.025 mm instead of 1e-4 mm.  The floor only
+                # touches neighbours nearer than JET_MIN_DISTANCE × the mean distance.
+                r2f = max(r2, JET_MIN_DISTANCE * JET_MIN_DISTANCE)
+                wt = 1.0 / (r2f * r2f)
                 row[0], row[1], row[2], row[3], row[4] = x, y, x * x, x * y, y * y
                 row[5], row[6], row[7], row[8] = x * x * x, x * x * y, x * y * y, y * y * y
                 for i in range(9):
@@ -643,11 +653,25 @@ def _unit(x: np.ndarray) -> np.ndarray:
     return x / np.linalg.norm(x)
 
 
+def _plane_coordinates(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """(α, β) with α a + β b the projection of t on the plane of a, b (Cramer's rule).
+
+    With N = a × b: α = (t × b)·N / |N|², β = (a × t)·N / |N|², the least-squares
+    solution of [a b] (α, β) = t.  Not by the normal equations G (α, β) = [a b]ᵀ t: those
+    square the condition number of [a b], which on a sliver triangle (aspect ratio 1e6)
+    is ~1e12, and turned the tangent carried into it by ~3e-5 rad, a straight path on a
+    plane ending 8e-4 mm off its line (tests/robustness/test_awkward_geometry.py); this
+    form errs by ~1e-16 × the aspect ratio.
+    """
+    N = np.cross(a, b)
+    nn = N @ N
+    return np.array([np.cross(t, b) @ N / nn, np.cross(a, t) @ N / nn])
+
+
 def _param_velocity(su: np.ndarray, sv: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Parameter velocity s′ = G⁻¹ Jᵀ t of a tangent t, scaled so |J s′| = 1."""
-    J = np.column_stack((su, sv))
-    ds = np.linalg.solve(J.T @ J, J.T @ t)
-    return ds / np.linalg.norm(J @ ds)
+    ds = _plane_coordinates(su, sv, t)
+    return ds / np.linalg.norm(su * ds[0] + sv * ds[1])
 
 
 #: (u, v) of the triangle's corners 0, 1, 2 (b = (1 − u − v, u, v)).
@@ -751,9 +775,7 @@ def _through_vertex(mesh: SurfaceMesh, coef: np.ndarray, v: int, t: np.ndarray, 
         if n_h @ n_ref <= 0.0:  # another sheet folded over (non-manifold fan)
             continue
         da, db = _bary_direction(iv, (iv + 1) % 3), _bary_direction(iv, (iv + 2) % 3)
-        E = np.column_stack((su * da[0] + sv * da[1], su * db[0] + sv * db[1]))
-        tp = t - (t @ n_h) * n_h
-        ab = np.linalg.solve(E.T @ E, E.T @ tp)
+        ab = _plane_coordinates(su * da[0] + sv * da[1], su * db[0] + sv * db[1], t)
         score = float(ab.min() / np.abs(ab).sum())
         if best is None or score > best[0]:
             best = (score, h, u0, v0, su, sv, da, db, ab)

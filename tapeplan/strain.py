@@ -15,12 +15,18 @@ A tape wrinkles (ε < 0) or lifts off / overstretches (ε > 0) beyond a limit.
 
 from __future__ import annotations
 
+import math
+import warnings
+
 import numpy as np
 
 from .mapping import find_start, trace
 from .mesh import SurfaceMesh
 from .planar import planar_path_from_pieces
 from .trace_types import OK
+
+#: Centre-line intervals shorter than this (mm) are too short to difference the edge points over.
+NOISE_INTERVAL_MM = 1e-6
 
 
 def edge_points(mesh: SurfaceMesh, surface: str, points: np.ndarray, e2: np.ndarray,
@@ -35,7 +41,12 @@ def edge_points(mesh: SurfaceMesh, surface: str, points: np.ndarray, e2: np.ndar
         edge = np.empty_like(points)
         for k, (x, d) in enumerate(zip(points, e2)):
             hint = None if hint_faces is None else int(hint_faces[k])
-            start = find_start(mesh, x, sign * d, 1.0, where="tape edge", hint_face=hint)
+            # No distance limit: the centre points lie on the surface model by construction,
+            # and the smooth model lifts them off a coarse mesh by more than any fixed
+            # tolerance (1.049 mm next to the apex of a 4-sided pyramid with 20 mm edges); a
+            # limit here turned a successful map into "exit 2: tape edge.start is … mm from
+            # the surface" (tests/robustness/test_awkward_geometry.py).
+            start = find_start(mesh, x, sign * d, math.inf, where="tape edge", hint_face=hint)
             res = trace(mesh, line, start, np.array([half_width_mm]), surface)
             edge[k] = res.points[-1] if res.status == OK else np.nan
         out.append(edge)
@@ -47,8 +58,19 @@ def edge_strain(s: np.ndarray, left: np.ndarray, right: np.ndarray) -> tuple[np.
 
     NaN where an edge left the part.
     """
+    ds = np.diff(s)
+    # An interval shorter than NOISE_INTERVAL_MM holds only the rounding noise of the edge
+    # points (~1e-12 mm) divided by its length: the frames grid ends with one when the
+    # controller path is a hair longer than its last whole mm (40 + 1e-10 mm), and that gave
+    # "edge strain 44 %" at p = 40 of a straight tape on a plane.  Such an interval takes
+    # the strain interpolated from the regular ones (the nearest one's at the ends).
+    tiny = ds < NOISE_INTERVAL_MM
+    idx = np.arange(len(ds))
+
     def strain(edge):
-        seg = np.linalg.norm(np.diff(edge, axis=0), axis=1) / np.diff(s) - 1.0
+        seg = np.linalg.norm(np.diff(edge, axis=0), axis=1) / ds - 1.0
+        if np.any(tiny) and not np.all(tiny):
+            seg[tiny] = np.interp(idx[tiny], idx[~tiny], seg[~tiny])
         out = np.empty(len(s))
         out[0], out[-1] = seg[0], seg[-1]
         out[1:-1] = 0.5 * (seg[1:] + seg[:-1])
@@ -58,9 +80,18 @@ def edge_strain(s: np.ndarray, left: np.ndarray, right: np.ndarray) -> tuple[np.
 
 
 def strain_summary(eps_left: np.ndarray, eps_right: np.ndarray, s: np.ndarray, limit: float) -> dict:
-    """Largest |ε| per edge, where it is, and the stretches over the limit (warnings)."""
+    """Largest |ε| per edge, where it is, and the stretches over the limit (warnings).
+
+    NaN (unknown) where an edge left the part; when it did everywhere the maxima are NaN.
+    """
     both = np.vstack((eps_left, eps_right))
-    worst = np.nanmax(np.abs(both), axis=0)
+    with warnings.catch_warnings():
+        # An edge off the part is NaN there (edge_off_part).  An all-NaN column used to
+        # print numpy's "All-NaN slice" RuntimeWarning on stderr, and an all-NaN table (a
+        # tape wider than a strip-shaped part) ended in exit 1 from np.nanargmax.
+        warnings.simplefilter("ignore", RuntimeWarning)
+        worst = np.nanmax(np.abs(both), axis=0)
+        max_left, max_right = float(np.nanmax(np.abs(eps_left))), float(np.nanmax(np.abs(eps_right)))
     over = worst > limit
     ranges = []
     if np.any(over):
@@ -70,8 +101,10 @@ def strain_summary(eps_left: np.ndarray, eps_right: np.ndarray, s: np.ndarray, l
                            "max_abs_strain": float(worst[a:b].max()),
                            "kind": "compression (wrinkles)" if np.nanmin(both[:, a:b]) < -limit
                            else "tension (lift-off)"})
-    k = int(np.nanargmax(worst))
-    return {"max_abs_strain": float(worst[k]), "at_mm": float(s[k]),
-            "max_left": float(np.nanmax(np.abs(eps_left))), "max_right": float(np.nanmax(np.abs(eps_right))),
+    known = np.isfinite(worst)
+    k = int(np.nanargmax(worst)) if np.any(known) else None
+    return {"max_abs_strain": float(worst[k]) if k is not None else math.nan,
+            "at_mm": float(s[k]) if k is not None else math.nan,
+            "max_left": max_left, "max_right": max_right,
             "limit": float(limit), "warnings": ranges,
             "edge_off_part": bool(np.any(~np.isfinite(both)))}

@@ -101,14 +101,16 @@ def test_constant_kappa_on_a_prism_cylinder():
 
 
 def _strain(mesh, path, point, direction, width):
-    from tapeplan.strain import edge_points, edge_strain
+    from tapeplan.controller_path import path_quantities
+    from tapeplan.run import tape_edges
 
     start = find_start(mesh, point, direction, 2.0)
     mp = map_path(mesh, path, start, step_mm=4.0)
     cp = controller_path(mp.p, mp.points, mp.normals)
     s = np.append(np.arange(0.0, cp.length_mm, 1.0), cp.length_mm)
     frame = parallel_contact_frame(cp, s)
-    return edge_strain(s, *edge_points(mesh, "smooth", cp.position(s), frame[:, 1], width / 2))
+    phi = path_quantities(cp, s, frame)["phi"]
+    return tape_edges(mesh, "smooth", s, cp.position(s), frame, phi, width / 2)[2:]
 
 
 MIXED = planar_path_from_pieces([60, 100, 80, 100], [0, 1 / 150, 1 / 150, 0], [0, 1 / 150, -0.01, -0.005])
@@ -121,6 +123,24 @@ def test_strain_is_zero_on_developable_parts():
                                    (prism_cone(120, 40, 240, 200, 41), [106.6, 1, 40], [0, 1, 0.4])]:
         left, right = _strain(mesh, MIXED, point, direction, 20.0)
         assert np.abs(left).max() < 1e-4 and np.abs(right).max() < 1e-4
+
+
+def test_strain_of_a_small_circle_on_a_sphere():
+    """A tape along a small circle of geodesic curvature κ on a sphere: its edges are the
+    neighbouring latitude circles (polar angles α ∓ w/2R, cot α = κR), the cut edges arcs of
+    (1 ∓ κw/2) times the centre's length: ε = sin(α ∓ w/2R) / (sin α (1 ∓ κw/2)) − 1."""
+    import trimesh
+
+    from tapeplan.mesh import prepare_mesh
+
+    R, w, k = 100.0, 15.0, 1 / 150.0
+    m = trimesh.creation.icosphere(subdivisions=6, radius=R)
+    alpha, d = math.atan(1 / (k * R)), w / (2 * R)
+    left, right = _strain(prepare_mesh(m.vertices, m.faces), planar_path_from_pieces([200.0], [k], [k]),
+                          [R, 0, 0], [0, 1, 0], w)
+    for eps, sign in ((left, 1), (right, -1)):
+        exact = math.sin(alpha - sign * d) / (math.sin(alpha) * (1 - sign * k * w / 2)) - 1
+        assert abs(np.mean(eps[5:-5]) - exact) < 0.02 * abs(exact), (np.mean(eps), exact)
 
 
 def test_strain_on_a_sphere_is_that_of_geodesic_parallels():

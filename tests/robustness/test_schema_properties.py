@@ -107,8 +107,9 @@ def test_random_valid_tapes_map_onto_a_plane_as_their_planar_path_and_unroll_bac
     points = np.array(yaml.safe_load(out.read_text())["path"]["points"], dtype=float)
     n = int(planar.total_length / 2e-4) + 2  # samples 0.2 µm apart: nearest sample within 0.1 µm
     dense = np.asarray(planar.position(np.linspace(0, planar.total_length, n)))[:, :2]
-    # Unrolling works from the 1 mm samples: accurate to their chord sag h² κ / 8 (Remark 3).
-    sag = max(1e-3, np.abs(planar.curvature(cols["p"])).max() / 8)
+    # Unrolling works from the 1 mm samples, fitted smoothly: next to a curvature jump Δκ the
+    # fit rounds it, by up to ~0.75 Δκ h² (measured: 0.025 mm at a line → R 30 mm arc, h = 1 mm).
+    sag = max(1e-3, np.abs(planar.curvature(cols["p"])).max())
     assert cKDTree(dense).query(points)[0].max() < sag
     assert np.linalg.norm(points[-1] - dense[-1]) < sag
 
