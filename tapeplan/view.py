@@ -180,7 +180,12 @@ def tape_nodes(mesh, surface: str, rows: list[tuple[str, np.ndarray, np.ndarray]
         # frames.csv ends with p = L after ⌊L⌋, which may be a hair apart: one cross-section there
         distinct = np.concatenate(([True], np.linalg.norm(np.diff(x, axis=0), axis=1) > MIN_ROW_SPACING_MM))
         x, frame = x[distinct], frame[distinct]
-        grid = cross_sections(mesh, surface, x, frame[:, 1], width_mm)
+        # cross-sections perpendicular to the path, b = e3 × π′, as the tape's edges are
+        # (run.tape_edges); along e2 the split parts' ends would not meet (e2 turns by φ)
+        tangent = np.gradient(x, axis=0)
+        across = np.cross(frame[:, 2], tangent)
+        across /= np.linalg.norm(across, axis=1)[:, None]
+        grid = cross_sections(mesh, surface, x, across, width_mm)
         normals = grid_normals(grid, frame[:, 2])
         vertices, faces, keep = ribbon_mesh(grid, normals)
         if len(faces) == 0:
