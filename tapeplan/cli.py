@@ -52,7 +52,7 @@ def _print(summary: dict, as_json: bool, lines: list[str]) -> None:
     if as_json:
         from .fileio import to_jsonable
 
-        print(json.dumps(to_jsonable(summary), sort_keys=False))
+        print(json.dumps(to_jsonable(summary), sort_keys=False, allow_nan=False))
     else:
         print("\n".join(line for line in lines if not line.startswith("warning: ")))
 
@@ -91,7 +91,7 @@ def map_cmd(
         f"start {_fmt3(s['start_mm'])} mm, end {_fmt3(s['end_mm'])} mm",
         f"controller path: position error {s['quality']['max_position_error_mm']:.2e} mm, orientation "
         f"{s['quality']['max_orientation_error_mrad']:.3f} mrad; max edge strain "
-        f"{100 * s['strain']['max_abs_strain']:.3f} % (limit {100 * s['strain']['limit']:.2f} %); "
+        f"{_percent(s['strain']['max_abs_strain'])} (limit {100 * s['strain']['limit']:.2f} %); "
         f"{s['parts']} part{'s' if s['parts'] > 1 else ''}",
     ] + [f"warning: edge strain {100 * w['max_abs_strain']:.2f} % ({w['kind']}) from p = {w['from_mm']:.0f} "
          f"to {w['to_mm']:.0f} mm" for w in s["strain"]["warnings"]] + [
@@ -330,7 +330,7 @@ def _demo_lines(s: dict) -> list[str]:
     return [
         f"tapeplan demo: {m['tape']}, {s['length_mm']:.1f} mm on the {m['surface']} surface, "
         f"{n} part{'s' if n > 1 else ''}",
-        f"  max edge strain {100 * s['max_abs_strain']:.3f} % (limit {100 * s['strain_limit']:.2f} %); "
+        f"  max edge strain {_percent(s['max_abs_strain'])} (limit {100 * s['strain_limit']:.2f} %); "
         f"roll reach {_reach_word(m['roll_reach'])}; controller path within "
         f"{m['quality']['max_position_error_mm']:.1e} mm",
         "", "  " + head, "  " + units, *("  " + r for r in rows), "",
@@ -339,6 +339,13 @@ def _demo_lines(s: dict) -> list[str]:
         "pictures: " + ", ".join(s["pictures"]),
         "files:    " + ", ".join(s["files"]),
     ]
+
+
+def _percent(value) -> str:
+    """A strain as a percentage; unknown (an edge off the part: NaN, null in JSON) said so."""
+    if value is None or value != value:
+        return "unknown (a tape edge is off the part)"
+    return f"{100 * value:.3f} %"
 
 
 def _wrote(s: dict) -> str:

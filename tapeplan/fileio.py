@@ -77,7 +77,9 @@ class AtomicOutputs:
 
 
 def to_jsonable(obj):
-    """Plain JSON types from numpy values (floats rounded to 12 significant digits)."""
+    """Plain JSON types from numpy values (floats rounded to 12 significant digits; NaN and
+    ±inf, e.g. an edge strain that is unknown where the edge is off the part, become null:
+    JSON has no NaN and strict parsers refuse it)."""
     if isinstance(obj, dict):
         return {str(k): to_jsonable(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
@@ -85,7 +87,7 @@ def to_jsonable(obj):
     if isinstance(obj, np.ndarray):
         return to_jsonable(obj.tolist())
     if isinstance(obj, (np.floating, float)):
-        return float(f"{float(obj):.12g}")
+        return float(f"{float(obj):.12g}") if np.isfinite(obj) else None
     if isinstance(obj, (np.integer,)):
         return int(obj)
     if isinstance(obj, (np.bool_,)):
@@ -97,7 +99,7 @@ def to_jsonable(obj):
 
 def write_json(path: Path, doc: dict) -> None:
     doc = {"format_version": FORMAT_VERSION, **doc}
-    Path(path).write_text(json.dumps(to_jsonable(doc), indent=2, sort_keys=False) + "\n")
+    Path(path).write_text(json.dumps(to_jsonable(doc), indent=2, sort_keys=False, allow_nan=False) + "\n")
 
 
 def write_csv(path: Path, columns: list[tuple[str, np.ndarray, str]], comment: str) -> None:

@@ -909,7 +909,8 @@ def test_tape_wider_than_the_part(tmp_path, capsys, surface):
     tape = write_tape(tmp_path, mesh_file, [{"line": 60.0}], (-30.0, 0.5, 0.0), (1.0, 0.0, 0.0))
     code, summary, err = run_map(capsys, tape, tmp_path / "out", surface)
     assert code == 0, err
-    assert summary["strain"]["edge_off_part"] is True and math.isnan(summary["strain"]["max_abs_strain"])
+    # unknown strain is null in the JSON (JSON has no NaN)
+    assert summary["strain"]["edge_off_part"] is True and summary["strain"]["max_abs_strain"] is None
     check_mapped(load_mesh(mesh_file), tmp_path / "out", surface, 60.0, summary)
 
 
