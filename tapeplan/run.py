@@ -180,7 +180,9 @@ def map_manifest(tape: Tape, mesh: SurfaceMesh, mp: MappedPath, files: dict) -> 
                  "width_mm": tape.width_mm, "planar_length_mm": tape.path.total_length,
                  "path": tape.path_report, "strain_limit": tape.strain_limit,
                  "mount": tape.placement.mount},
-        "object": {"source": mesh.source, "sha256": mesh.sha256, "units": mesh.units,
+        # absolute, as in plan.json: startpose and view run from any directory (and still
+        # look next to the manifest when the mesh has moved with it)
+        "object": {"source": Path(mesh.source).resolve().as_posix(), "sha256": mesh.sha256, "units": mesh.units,
                    "vertices": int(len(mesh.vertices)), "faces": mesh.n_faces, "repairs": mesh.repairs},
         "surface": mp.surface,
         "step_mm": mp.step_mm,
