@@ -436,16 +436,16 @@ def read_path_manifest(path_json: Path) -> dict:
 
 
 def resolve_object(manifest: dict, path_json: Path) -> Path:
-    """The mesh the manifest names: as written, else next to the manifest; sha256 checked."""
-    import hashlib
+    """The mesh a map manifest or a plan names: as written, else next to ``path_json`` (the
+    manifest, or the plan directory); sha256 checked."""
+    from .stamp import file_sha256
 
     src = Path(manifest["object"]["source"])
     for cand in (src, Path(path_json).parent / src, Path(path_json).parent / src.name):
         if cand.is_file():
-            sha = hashlib.sha256(read_input_bytes(cand)).hexdigest()
-            if sha != manifest["object"]["sha256"]:
-                raise InputError(f"{cand}: the part's mesh changed since {Path(path_json).name} was mapped "
-                                 "(sha256 mismatch); map the tape again")
+            if file_sha256(cand) != manifest["object"]["sha256"]:
+                raise InputError(f"{cand}: the part's mesh changed since {Path(path_json).name} was made "
+                                 "(sha256 mismatch); run the verb that made it again")
             return cand
     raise InputError(f"{path_json}: the part's mesh {src} is not found")
 
@@ -523,8 +523,8 @@ def run_startpose(path_json: Path, cell_file: Path | None = None, out_dir: Path 
                              joints_rate_s=joints_rate_s, part=label)
 
     parts = _plan_parts(manifest, name)
-    done = [None if force else up_to_date(out_dir / f"{label}.plan" / "plan.json", digest_of(label),
-                                          lambda d: d["files"].values()) for label, _, _ in parts]
+    done = [None if force else up_to_date(out_dir / f"{label}.plan" / "plan.json", digest_of(label))
+            for label, _, _ in parts]
     if all(d is not None for d in done):
         return _startpose_summary(name, [_plan_summary(label, out_dir / f"{label}.plan", d, len(d["candidates"]), {})
                                          for (label, _, _), d in zip(parts, done)], out_dir, skipped=True)
@@ -802,8 +802,6 @@ def run_simulate(plan_dir: Path, out_dir: Path | None = None, object_offset_mm=(
 
     Nothing is redone when sim.json records the same inputs (plan.json, trajectory.csv and
     the mesh by content, the options) and its files are there, unless ``force``."""
-    import hashlib
-
     from .stamp import file_sha256, inputs_digest, up_to_date
 
     from .cell import parse_cell
@@ -827,12 +825,7 @@ def run_simulate(plan_dir: Path, out_dir: Path | None = None, object_offset_mm=(
     if file_sha256(plan_dir / "trajectory.csv") != recorded:
         raise InputError(f"{plan_dir / 'trajectory.csv'}: changed since the plan was made (sha256 mismatch)")
     traj = _read_trajectory(plan_dir / "trajectory.csv", float(plan["Ts_s"]))
-    src = Path(plan["object"]["source"])
-    mesh_file = next((c for c in (src, plan_dir.parent / src, plan_dir.parent / src.name) if c.is_file()), None)
-    if mesh_file is None:
-        raise InputError(f"{where}: the part's mesh {src} is not found")
-    if hashlib.sha256(read_input_bytes(mesh_file)).hexdigest() != plan["object"]["sha256"]:
-        raise InputError(f"{mesh_file}: the part's mesh changed since the plan was made (sha256 mismatch)")
+    mesh_file = resolve_object(plan, plan_dir)
     offset = np.asarray(object_offset_mm, dtype=float) / 1000
     tilt = np.radians(np.asarray(object_tilt_deg, dtype=float))
     if offset.shape != (3,) or tilt.shape != (3,) or not (np.all(np.isfinite(offset)) and np.all(np.isfinite(tilt))):
@@ -844,7 +837,7 @@ def run_simulate(plan_dir: Path, out_dir: Path | None = None, object_offset_mm=(
                            trajectory=file_sha256(plan_dir / "trajectory.csv"), object=plan["object"]["sha256"],
                            object_offset_mm=offset, object_tilt_rad=tilt, trials=trials, seed=seed,
                            sensor_noise_n=sensor_noise_n, plot=plot, sensor_feedback=sensor_feedback)
-    done = None if force else up_to_date(out_dir / "sim.json", digest, lambda d: d["files"].values())
+    done = None if force else up_to_date(out_dir / "sim.json", digest)
     if done is not None:
         return _sim_summary(done, plan_dir, out_dir, None, [], skipped=True)
     mesh = load_mesh(mesh_file, units=plan["object"].get("units", "mm"),

@@ -26,9 +26,10 @@ def inputs_digest(kind: str, **items) -> str:
     return hashlib.sha256(json.dumps(to_jsonable(doc), sort_keys=True).encode()).hexdigest()
 
 
-def up_to_date(manifest: Path, digest: str, outputs) -> dict | None:
+def up_to_date(manifest: Path, digest: str, outputs=lambda doc: doc["files"].values()) -> dict | None:
     """The JSON document at ``manifest`` if it was made from inputs with ``digest`` and every
-    file ``outputs(doc)`` names (relative to the manifest's directory) exists; else None."""
+    file ``outputs(doc)`` names (relative to the manifest's directory; by default the values
+    of its ``files``) exists; else None."""
     try:
         doc = json.loads(Path(manifest).read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError):

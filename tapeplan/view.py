@@ -674,8 +674,7 @@ def run_view(target: Path, out_dir: Path | None = None, png: bool = True, size_p
             name = None  # manifest_nodes says what is wrong with it
     # NAME.view.*: NAME.png is map --plot's picture
     record = out_dir / ("view.json" if is_plan else f"{name}.view.json")
-    done = None if force or (not is_plan and name is None) else up_to_date(record, digest,
-                                                                           lambda d: d["files"].values())
+    done = None if force or (not is_plan and name is None) else up_to_date(record, digest)
     if done is not None:
         return done | {"written": [], "out_dir": out_dir.as_posix(), "skipped": True}
     nodes, info = plan_nodes(plan_dir) if is_plan else manifest_nodes(target)
