@@ -69,14 +69,6 @@ class Tape:
     outline_mm: np.ndarray | None = None
 
 
-def sha256_file(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 class _Fields:
     """Field access that raises InputError naming the file and the dotted field path."""
 
