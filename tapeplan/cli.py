@@ -115,7 +115,7 @@ def unroll_cmd(
                                     "'smooth' uses Remark 3 with the smooth model's normals (inverse of "
                                     "map --surface smooth); 'flat' develops the polyhedron (exact inverse "
                                     "of map --surface flat)."),
-    tolerance: float = typer.Option(0.5, "--tolerance", help="How far a path point may lie from the mesh, mm."),
+    tolerance: float = typer.Option(1.0, "--tolerance", help="How far a path point may lie from the mesh, mm."),
     units: Units = typer.Option("mm", "--units", help="Length unit of the mesh file's coordinates."),
     flip_normals: bool = typer.Option(False, "--flip-normals", help="The path lies on the other side of the faces."),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
@@ -371,7 +371,8 @@ def _repair_lines(repairs: dict) -> list[str]:
     """One line saying what the mesh loader repaired, if anything."""
     counts = [("degenerate_faces_removed", "degenerate faces dropped"),
               ("duplicate_faces_removed", "duplicate faces dropped"),
-              ("unreferenced_vertices_removed", "unused vertices dropped")]
+              ("unreferenced_vertices_removed", "unused vertices dropped"),
+              ("t_junctions_split", "faces split to close T-junctions")]
     if repairs.get("shared_vertices_in_file", True):  # in STL, merging corners is just reading
         counts.insert(0, ("merged_vertices", "duplicate vertices merged"))
     said = [f"{repairs[k]} {what}" for k, what in counts if repairs.get(k)]

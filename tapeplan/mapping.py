@@ -28,6 +28,12 @@ MIN_TANGENTIAL = 0.01
 #: Fewest samples of a mapped path: the controller path interpolates them with a quintic
 #: spline, which needs at least 6.
 MIN_SAMPLES = 6
+#: How far (mm) the smooth model may lift the path off the mesh's triangles.  A well tessellated
+#: part is lifted by its chordal sag (≤ 0.03 mm on every bundled example); much more comes from
+#: vertex normals averaged across a crease over long faces (a CAD cylinder's rim-to-rim
+#: triangles: 13 mm), a surface the part does not have.  1 mm is the mounting error the
+#: impedance controller absorbs (simulate: ±1 mm passes); unroll's default tolerance, too.
+SMOOTH_LIFT_LIMIT_MM = 1.0
 
 
 @dataclass(frozen=True)
@@ -54,10 +60,14 @@ class MappedPath:
 
 
 def sample_positions(length_mm: float, step_mm: float) -> np.ndarray:
-    """Arc lengths 0, step, 2·step, … and the exact end (mm)."""
+    """Arc lengths 0, step, 2·step, … and the exact end (mm).
+
+    A sample within 1e-6 mm of the end becomes the end: two rows a hair apart (a fitted length
+    of 100.0000001 mm) would only give a reader a zero-length interval.
+    """
     n = int(math.floor(length_mm / step_mm + 1e-9))
     p = np.arange(n + 1) * step_mm
-    if length_mm - p[-1] > 1e-9 * max(1.0, length_mm):
+    if length_mm - p[-1] > max(1e-6, 1e-9 * length_mm):
         p = np.append(p, length_mm)
     else:
         p[-1] = length_mm
@@ -140,13 +150,21 @@ def trace(mesh: SurfaceMesh, path: PlanarPath, start: SurfaceStart, sample_p, su
     raise InputError(f"unknown surface model {surface!r} (use {' or '.join(SURFACE_MODELS)})")
 
 
+def surface_lift(mesh: SurfaceMesh, points: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Distance (mm) of each sample from the plane of its triangle: 0 on the flat model, the
+    Phong patch's offset on the smooth one."""
+    corner = mesh.vertices[mesh.faces[faces, 0]]
+    return np.abs(np.einsum("ij,ij->i", points - corner, mesh.face_normals[faces]))
+
+
 def map_path(mesh: SurfaceMesh, path: PlanarPath, start: SurfaceStart, step_mm: float = 4.0,
              surface: str = DEFAULT_SURFACE) -> MappedPath:
     """Map a planar path onto the surface and sample it every ``step_mm`` (Algorithm 1).
 
     A path shorter than (MIN_SAMPLES − 1) steps is sampled every (MIN_SAMPLES − 1)th of
     its length instead (``MappedPath.step_mm`` says which).  Raises GeometryError when
-    the path leaves the surface (boundary, non-manifold edge) or the trace does not finish.
+    the path leaves the surface (boundary, non-manifold edge), the trace does not finish, or
+    the smooth model lifts it more than SMOOTH_LIFT_LIMIT_MM off the mesh.
     """
     if not step_mm > 0:
         raise InputError(f"--step must be positive (got {step_mm})")
@@ -162,6 +180,13 @@ def map_path(mesh: SurfaceMesh, path: PlanarPath, start: SurfaceStart, step_mm: 
                NON_MANIFOLD: "reaches a non-manifold edge",
                ITERATION_CAP: "did not finish within the iteration cap"}[result.status]
         raise GeometryError(f"the path {why} at p = {result.end_p:.3f} mm of {L:.3f} mm", p=result.end_p)
+    lift = surface_lift(mesh, result.points, result.faces)
+    if lift.size and lift.max() > SMOOTH_LIFT_LIMIT_MM:
+        k = int(np.argmax(lift > SMOOTH_LIFT_LIMIT_MM))  # where it starts
+        raise GeometryError(f"the smooth surface model lies up to {lift.max():.2f} mm off the mesh, beyond "
+                            f"{SMOOTH_LIFT_LIMIT_MM:g} mm from p = {result.p[k]:.3f} mm on: the vertex normals there "
+                            f"average across a crease next to long faces; map with --surface flat",
+                            p=float(result.p[k]))
     return MappedPath(surface=surface, step_mm=float(step_mm), length_mm=L, p=result.p,
                       points=result.points, normals=result.normals, tangents=result.tangents,
                       faces=result.faces, kappa_g=path.curvature(result.p),

@@ -151,7 +151,7 @@ def planar_path_from_pieces(lengths, k0s, k1s) -> PlanarPath:
     return PlanarPath(p_start, lengths, k0s, k1s, theta0, x0, y0)
 
 
-def arc_length_resample(points, spacing: float):
+def arc_length_resample(points, spacing: float, end_derivatives=None):
     """Interpolating spline through points (n, d), sampled equidistantly in its arc length.
 
     The spline (quintic for six or more points, else the highest degree the points
@@ -160,6 +160,12 @@ def arc_length_resample(points, spacing: float):
     (s, t, spline, chord): s (m,) arc lengths 0 … length about ``spacing`` apart (mm),
     t (m,) the spline parameters there, and the chord-length knots of the points.
     Consecutive duplicate points are dropped first.
+
+    ``end_derivatives`` ((r′, r″) at the first point, (r′, r″) at the last; unit speed, so
+    r′ is the unit tangent and r″ the curvature vector) clamp the ends where they are
+    known.  Without them the ends are not-a-knot, which is blind to a curvature change
+    within two samples of an end: the end tangent then tilts by about 0.6 Δκ·h and the
+    whole fitted path turns with it.
     """
     from scipy.interpolate import make_interp_spline
 
@@ -170,7 +176,11 @@ def arc_length_resample(points, spacing: float):
         raise ValueError("needs at least two distinct points")
     chord = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))))
     degree = min(5 if len(pts) >= 6 else 3, len(pts) - 1)
-    spline = make_interp_spline(chord, pts, k=degree)
+    bc = None
+    if end_derivatives is not None and degree in (3, 5):
+        (d1a, d2a), (d1b, d2b) = end_derivatives
+        bc = ([(1, d1a), (2, d2a)], [(1, d1b), (2, d2b)]) if degree == 5 else ([(1, d1a)], [(1, d1b)])
+    spline = make_interp_spline(chord, pts, k=degree, bc_type=bc)
     d1 = spline.derivative(1)
     gl_x, gl_w = np.polynomial.legendre.leggauss(8)
 
@@ -191,17 +201,22 @@ def arc_length_resample(points, spacing: float):
     return s, np.clip(t, 0.0, chord[-1]), spline, chord
 
 
-def planar_path_from_points(points, spacing: float = 0.5) -> tuple[PlanarPath, dict]:
+def planar_path_from_points(points, spacing: float = 0.5, ends=None) -> tuple[PlanarPath, dict]:
     """Fit a smooth planar path through a polyline (mm) and express it as clothoid pieces.
 
     The polyline is moved rigidly so that it starts at the origin heading +x (the tape
     frame A convention).  The interpolating spline of :func:`arc_length_resample` gives
     the curvature; the path is the G² clothoid chain through that curvature sampled
-    every ``spacing`` mm of arc length.
+    every ``spacing`` mm of arc length.  ``ends`` ((heading rad, curvature 1/mm) at the first
+    point, the same at the last, in the points' frame), where known, clamp the fit's ends.
 
     Returns the path and a report with the fit's largest distance to the input points.
     """
-    s_samples, t_samples, spline, chord = arc_length_resample(points, spacing)
+    end_derivatives = None
+    if ends is not None:
+        end_derivatives = [(np.array([np.cos(h), np.sin(h)]), k * np.array([-np.sin(h), np.cos(h)]))
+                           for h, k in ends]
+    s_samples, t_samples, spline, chord = arc_length_resample(points, spacing, end_derivatives)
     if spline.k == 1:
         return planar_path_from_pieces([s_samples[-1]], [0.0], [0.0]), {"fit_max_deviation_mm": 0.0}
     v, a = spline.derivative(1)(t_samples), spline.derivative(2)(t_samples)

@@ -13,10 +13,11 @@ import yaml
 
 from . import FORMAT_VERSION, __version__
 from .errors import GeometryError, InputError
-from .mapping import DEFAULT_SURFACE, MappedPath, find_start, map_path
+from .mapping import DEFAULT_SURFACE, MappedPath, find_start, map_path, sample_positions, surface_lift
 from .mesh import SurfaceMesh, load_mesh
 from .fileio import AtomicOutputs, read_csv_columns, read_input_bytes, write_csv, write_json
 from .tape import Tape, load_tape, tape_document
+from .unroll import DEFAULT_TOLERANCE_MM as UNROLL_TOLERANCE_MM
 
 FRAMES_CSV_COMMENT = (f"tapeplan frames.csv format_version={FORMAT_VERSION}; units: p,x,y,z,lateral,geodesic "
                       "in mm; e1,e2,e3 (parallel contact frame, eq. (16)/(38)) unit; kappa_g in 1/mm; phi in rad; "
@@ -78,7 +79,7 @@ def frames_table(mesh: SurfaceMesh, surface: str, tape: Tape, cpath, mp: MappedP
     from .controller_path import parallel_contact_frame, path_quantities
     from .strain import strain_summary
 
-    s = np.append(np.arange(0.0, cpath.length_mm, 1.0), cpath.length_mm)
+    s = sample_positions(cpath.length_mm, 1.0)
     frame = parallel_contact_frame(cpath, s)
     q = path_quantities(cpath, s, frame)
     x = cpath.position(s)
@@ -185,6 +186,8 @@ def map_manifest(tape: Tape, mesh: SurfaceMesh, mp: MappedPath, files: dict) -> 
         "object": {"source": Path(mesh.source).resolve().as_posix(), "sha256": mesh.sha256, "units": mesh.units,
                    "vertices": int(len(mesh.vertices)), "faces": mesh.n_faces, "repairs": mesh.repairs},
         "surface": mp.surface,
+        # the smooth model's offset from the triangles (limit SMOOTH_LIFT_LIMIT_MM)
+        "max_surface_lift_mm": float(surface_lift(mesh, mp.points, mp.faces).max()),
         "step_mm": mp.step_mm,
         "length_mm": mp.length_mm,
         "samples": int(len(mp.p)),
@@ -293,10 +296,11 @@ def _map_outputs(manifest: dict) -> list[str]:
 def run_unroll(path_csv: Path, object_file: Path, out_yaml: Path, dxf: Path | None = None,
                width_mm: float | None = None, name: str | None = None, units: str = "mm",
                flip_normals: bool = False, spacing_mm: float = 1.0, surface: str = DEFAULT_SURFACE,
-               tolerance_mm: float = 0.5, svg: Path | None = None) -> dict:
+               tolerance_mm: float = UNROLL_TOLERANCE_MM, svg: Path | None = None) -> dict:
     """``tapeplan unroll``: 3D path CSV (x, y, z) on a mesh → planar tape YAML (+ DXF / SVG
     cut outline for the plotter)."""
-    from .unroll import outline_polygon, unroll_points, unroll_points_flat, write_outline_dxf, write_outline_svg
+    from .unroll import (outline_polygon, path_ends, unroll_points, unroll_points_flat, write_outline_dxf,
+                         write_outline_svg)
 
     path_csv = Path(path_csv)
     cols = read_csv_columns(path_csv)
@@ -313,15 +317,18 @@ def run_unroll(path_csv: Path, object_file: Path, out_yaml: Path, dxf: Path | No
     mesh = load_mesh(object_file, units=units, flip_normals=flip_normals)
     pts = np.column_stack((cols["x"], cols["y"], cols["z"]))
     try:
+        ends = path_ends(mesh, cols)  # map's path.csv: exact end tangents and curvatures
         planar, report = (unroll_points_flat if surface == "flat" else unroll_points)(
-            mesh, pts, tolerance_mm=tolerance_mm)
+            mesh, pts, tolerance_mm=tolerance_mm, ends=ends)
     except (InputError, GeometryError) as exc:
         raise type(exc)(f"{path_csv}: {exc}")
     L = planar.total_length
     p = np.linspace(0.0, L, max(2, int(np.ceil(L / spacing_mm)) + 1))
     centre = planar.position(p)
     name = name or Path(out_yaml).name.split(".")[0]
-    doc = tape_document(name, width_mm if width_mm is not None else DEFAULT_UNROLL_WIDTH_MM, centre)
+    planar_ends = [(float(planar.heading(x)), float(planar.curvature(np.array([x]))[0])) for x in (0.0, L)]
+    doc = tape_document(name, width_mm if width_mm is not None else DEFAULT_UNROLL_WIDTH_MM, centre,
+                        ends=planar_ends)
     doc["unrolled"] = {"from": path_csv.as_posix(), "object": Path(object_file).as_posix(),
                        "object_sha256": mesh.sha256, "surface": surface, "format_version": FORMAT_VERSION}
     out_yaml = Path(out_yaml)
@@ -334,7 +341,7 @@ def run_unroll(path_csv: Path, object_file: Path, out_yaml: Path, dxf: Path | No
                 write(out.path(Path(given)), outline_polygon(planar, width_mm), centre, name)
     return {"format_version": FORMAT_VERSION, "kind": "tapeplan.unroll", "tape": name, "surface": surface,
             "length_mm": L, "points": int(len(p)), "max_abs_kappa_g": report["max_abs_kappa_g"],
-            "files": [f.as_posix() for f in out.finals]}
+            "ends_from_file": ends is not None, "files": [f.as_posix() for f in out.finals]}
 
 
 def bundled_example() -> Path:
@@ -362,6 +369,8 @@ def run_demo(out_dir: Path | None = None, workers: int | None = None, force: boo
     out_dir = Path(out_dir) if out_dir is not None else Path("tapeplan-demo")
     if workers is None:
         workers = max(1, min(os.cpu_count() or 1, 4))
+    if workers < 1:  # before map writes anything
+        raise InputError(f"--workers must be at least 1 (got {workers})")
     tell = progress or (lambda label, done, total: None)
     tell("mapping the tape", 0, 1)
     mapped = run_map(bundled_example(), out_dir=out_dir, plot=True, force=force)

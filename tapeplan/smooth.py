@@ -819,8 +819,14 @@ def _start_state(mesh: SurfaceMesh, coef: np.ndarray, start: SurfaceStart) -> np
 
 def surface_normal(mesh: SurfaceMesh, face: int, bary) -> np.ndarray:
     """Unit normal σ_n of the smooth surface on ``face`` at barycentric coordinates ``bary``."""
+    return surface_point_normal(mesh, face, bary)[1]
+
+
+def surface_point_normal(mesh: SurfaceMesh, face: int, bary) -> tuple[np.ndarray, np.ndarray]:
+    """Point σ (mm) and unit normal σ_n of the smooth surface on ``face`` at barycentric ``bary``."""
     b = np.asarray(bary, dtype=float)
-    return _patch_frame(mesh.smooth_geometry.coef[face], float(b[1]), float(b[2]))[3]
+    x, _, _, n = _patch_frame(mesh.smooth_geometry.coef[face], float(b[1]), float(b[2]))
+    return x, n
 
 
 def default_transition_cap(path_length_mm: float, geo: SmoothGeometry) -> int:

@@ -142,6 +142,25 @@ def _segments(f: _Fields, segs) -> tuple[list, list, list]:
     return lengths, k0s, k1s
 
 
+def _point_ends(f: _Fields, spec) -> tuple[tuple[float, float], tuple[float, float]]:
+    """``path.ends`` of a points path: ((heading rad, curvature 1/mm) at the first point, at the last).
+
+    Headings are in degrees in the file, in the points' own coordinates; ``unroll`` writes them
+    so that its tape maps again with the ends it had (the fit cannot see a curvature change
+    within two points of an end).
+    """
+    spec = f.mapping(spec, "path.ends", {"start", "end"}, {"start", "end"})
+    out = []
+    for side in ("start", "end"):
+        end = f.mapping(spec[side], f"path.ends.{side}", {"heading", "curvature"}, {"heading", "curvature"})
+        heading = math.radians(f.number(end["heading"], f"path.ends.{side}.heading"))
+        curvature = f.number(end["curvature"], f"path.ends.{side}.curvature")
+        if abs(curvature) > 1.0:
+            f.fail(f"path.ends.{side}.curvature", "is above 1/mm (radius below 1 mm); curvatures are in 1/mm")
+        out.append((heading, curvature))
+    return out[0], out[1]
+
+
 _CUT_KINDS = ("dxf", "svg")
 _CUT_OPTIONS = {"layer", "units", "start"}
 
@@ -195,13 +214,15 @@ def parse_tape(data, where: str, base_dir: Path | None = None, stem: str = "tape
     # Field checks first, then the (slower) reading of cut files.
     path_spec = None
     if "path" in data:
-        path_spec = f.mapping(data["path"], "path", {"segments", "points", *_CUT_KINDS, *_CUT_OPTIONS})
+        path_spec = f.mapping(data["path"], "path", {"segments", "points", "ends", *_CUT_KINDS, *_CUT_OPTIONS})
         given = [k for k in ("segments", "points", *_CUT_KINDS) if k in path_spec]
         if len(given) != 1:
             f.fail("path", "must have exactly one of segments, points, dxf, svg")
         for key in sorted(_CUT_OPTIONS & set(path_spec)):
             if given[0] not in _CUT_KINDS:
                 f.fail(f"path.{key}", "is only read with dxf or svg")
+        if "ends" in path_spec and given[0] != "points":
+            f.fail("path.ends", "is only read with points")
         path_cut = _cut_spec(f, path_spec, "path", base_dir) if given[0] in _CUT_KINDS else None
     outline_cut = None
     if "outline" in data:
@@ -226,8 +247,9 @@ def parse_tape(data, where: str, base_dir: Path | None = None, stem: str = "tape
         if not isinstance(pts, list) or len(pts) < 2:
             f.fail("path.points", "must be a list of at least two [x, y] points")
         arr = np.array([f.vector(p, f"path.points[{i}]", 2) for i, p in enumerate(pts)])
+        ends = _point_ends(f, path_spec["ends"]) if "ends" in path_spec else None
         try:
-            path, report = planar_path_from_points(arr)
+            path, report = planar_path_from_points(arr, ends=ends)
         except ValueError as exc:
             f.fail("path.points", str(exc))
         report = {"kind": "points", "count": len(pts), **report}
@@ -292,10 +314,15 @@ def load_tape(path: Path) -> Tape:
                    "sha256": hashlib.sha256(text).hexdigest()})
 
 
-def tape_document(name: str, width_mm: float, points_mm: np.ndarray, placement: dict | None = None) -> dict:
-    """A tape file document with a ``path.points`` polyline (as written by ``unroll``)."""
+def tape_document(name: str, width_mm: float, points_mm: np.ndarray, placement: dict | None = None,
+                  ends=None) -> dict:
+    """A tape file document with a ``path.points`` polyline (as written by ``unroll``); ``ends``
+    ((heading rad, curvature 1/mm) at the first and the last point) become ``path.ends``."""
     doc = {"name": name, "width": float(width_mm),
            "path": {"points": [[round(float(x), 6), round(float(y), 6)] for x, y in points_mm]}}
+    if ends is not None:
+        doc["path"]["ends"] = {side: {"heading": round(math.degrees(h), 9), "curvature": round(float(k), 12)}
+                               for side, (h, k) in zip(("start", "end"), ends)}
     if placement:
         doc["placement"] = placement
     return doc

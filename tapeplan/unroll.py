@@ -22,14 +22,49 @@ sampled every ``spacing`` mm, integrated exactly (:mod:`tapeplan.planar`).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from .errors import InputError
+from .errors import GeometryError, InputError
 from .mesh import SurfaceMesh, barycentric
 from .planar import PlanarPath, arc_length_resample, planar_path_from_pieces
 
-#: Default: how far (mm) a path point may lie from the mesh (tessellation, smooth lift).
-DEFAULT_TOLERANCE_MM = 0.5
+#: Default: how far (mm) a path point may lie from the mesh (tessellation, smooth lift: as far
+#: as map's smooth model may lift a path, mapping.SMOOTH_LIFT_LIMIT_MM).
+DEFAULT_TOLERANCE_MM = 1.0
+
+
+@dataclass(frozen=True)
+class PathEnds:
+    """What a path file says of its two ends: unit tangents (3D) and geodesic curvatures
+    (1/mm, positive turning left about the mesh's outward normal), first sample then last."""
+
+    tangents: tuple[np.ndarray, np.ndarray]
+    kappa_g: tuple[float, float]
+
+
+def path_ends(mesh: SurfaceMesh, cols: dict) -> PathEnds | None:
+    """The ends of a path CSV that has map's t, n and kappa_g columns (None without them).
+
+    κg is measured about the CSV's normals n; where those point against this mesh's
+    (``--flip-normals``, a mesh with the other winding) its sign turns with them.
+    """
+    names = ("tx", "ty", "tz", "nx", "ny", "nz", "kappa_g")
+    if not all(c in cols for c in names) or len(cols["tx"]) < 2:
+        return None
+    tangents, kappas = [], []
+    for row in (0, -1):
+        t = np.array([cols["tx"][row], cols["ty"][row], cols["tz"][row]], dtype=float)
+        n = np.array([cols["nx"][row], cols["ny"][row], cols["nz"][row]], dtype=float)
+        x = np.array([cols["x"][row], cols["y"][row], cols["z"][row]], dtype=float)
+        kappa = float(cols["kappa_g"][row])
+        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(n)) and np.isfinite(kappa)) or np.linalg.norm(t) < 0.5:
+            return None
+        face = mesh.closest_point(x)[0]
+        tangents.append(t / np.linalg.norm(t))
+        kappas.append(kappa if n @ mesh.face_normals[face] >= 0 else -kappa)
+    return PathEnds(tuple(tangents), tuple(kappas))
 
 
 def _off_surface(k: int, x, dist: float, tolerance_mm: float) -> InputError:
@@ -43,21 +78,29 @@ def smooth_normals(mesh: SurfaceMesh, points: np.ndarray, tolerance_mm: float = 
     The same patches the smooth tracer integrates on, at the barycentric coordinates
     of the closest mesh point, so that map → unroll is consistent.
     """
-    from .smooth import surface_normal
+    from .mapping import SMOOTH_LIFT_LIMIT_MM
+    from .smooth import surface_point_normal
 
     out = np.empty_like(points)
     for i, x in enumerate(points):
         face, q, dist = mesh.closest_point(x)
         if dist > tolerance_mm:
             raise _off_surface(i, x, dist, tolerance_mm)
-        out[i] = surface_normal(mesh, face, np.clip(barycentric(mesh, face, q), 0.0, 1.0))
+        lifted, out[i] = surface_point_normal(mesh, face, np.clip(barycentric(mesh, face, q), 0.0, 1.0))
+        lift = float(np.linalg.norm(lifted - q))
+        if lift > SMOOTH_LIFT_LIMIT_MM:  # as map refuses it: σ_n there is not the part's normal
+            raise GeometryError(f"the smooth surface model lies {lift:.2f} mm off the mesh at row {i + 1} "
+                                f"(limit {SMOOTH_LIFT_LIMIT_MM:g} mm): the vertex normals there average across "
+                                f"a crease next to long faces; unroll with --surface flat")
     return out
 
 
 def unroll_points(mesh: SurfaceMesh, points, spacing: float = 0.5,
-                  tolerance_mm: float = DEFAULT_TOLERANCE_MM) -> tuple[PlanarPath, dict]:
+                  tolerance_mm: float = DEFAULT_TOLERANCE_MM, ends: PathEnds | None = None) -> tuple[PlanarPath, dict]:
     """Planar tape path of a 3D path (points (n, 3), mm, in order along the path).
 
+    ``ends`` clamp the spline's ends: r′ = t and r″ = κg (σ_n × t) + κn σ_n, with the normal
+    curvature κn (which no geodesic-curvature change disturbs) from the not-a-knot spline.
     Returns the planar path (starting at the origin heading +x) and a report with
     the 3D length and the largest |κg|.
     """
@@ -65,7 +108,16 @@ def unroll_points(mesh: SurfaceMesh, points, spacing: float = 0.5,
     pts = pts[np.concatenate(([True], np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-9))]
     if len(pts) < 4:
         raise InputError("the path needs at least four distinct points")
-    s, t, spline, _ = arc_length_resample(pts, spacing)
+    s, t, spline, chord = arc_length_resample(pts, spacing)
+    if ends is not None:
+        end_normals = smooth_normals(mesh, pts[[0, -1]], tolerance_mm)
+        clamp = []
+        for tangent, kappa, n, knot in zip(ends.tangents, ends.kappa_g, end_normals, (chord[0], chord[-1])):
+            tangent = tangent - (tangent @ n) * n
+            tangent /= np.linalg.norm(tangent)
+            kappa_n = float(spline.derivative(2)(knot) @ n)
+            clamp.append((tangent, kappa * np.cross(n, tangent) + kappa_n * n))
+        s, t, spline, _ = arc_length_resample(pts, spacing, clamp)
     total = float(s[-1])
     d1, d2 = spline.derivative(1), spline.derivative(2)
     r1, r2 = d1(t), d2(t)
@@ -88,15 +140,22 @@ def _rotate_into_plane(v, n_from, n_to):
     return v * c + np.cross(k, v) * s + k * (k @ v) * (1 - c)
 
 
+def _turn(a, b, n) -> float:
+    """Signed angle (rad) from a to b about n (both in the plane normal to n)."""
+    return float(np.arctan2(np.cross(a, b) @ n, a @ b))
+
+
 def develop_points(mesh: SurfaceMesh, points, tolerance_mm: float = DEFAULT_TOLERANCE_MM,
-                   max_iter: int = 20) -> tuple[np.ndarray, dict]:
+                   max_iter: int = 20, end_tangents=None) -> tuple[np.ndarray, dict]:
     """Develop a path given by samples on the polyhedron into the plane (mm).
 
     Each pair of consecutive samples is joined by the straightest geodesic that hits
     the next sample (Newton on start angle and length: the end point moves by
     dℓ·t + ℓ·dψ·(n × t)); the turn between consecutive geodesics at a sample is
     measured in the sample's face.  Returns (n, 2) developed samples, the first at
-    the origin with the first chord along +x, and a report.
+    the origin with the first chord along +x, and a report.  With ``end_tangents`` (the
+    path's unit tangents at the first and last sample, 3D) the report also gives their
+    developed headings (rad): ``start_heading_rad`` and ``end_heading_rad``.
     """
     from .flat import trace_flat
     from .mapping import find_start
@@ -137,17 +196,27 @@ def develop_points(mesh: SurfaceMesh, points, tolerance_mm: float = DEFAULT_TOLE
     heading = [0.0]
     for k in range(1, len(chords)):
         incoming = _rotate_into_plane(t_in[k - 1], n_in[k - 1], n_out[k])
-        turn = np.arctan2(np.cross(incoming, d_out[k]) @ n_out[k], incoming @ d_out[k])
-        heading.append(heading[-1] + float(turn))
+        heading.append(heading[-1] + _turn(incoming, d_out[k], n_out[k]))
     heading = np.array(heading)
     steps = np.column_stack((np.cos(heading), np.sin(heading))) * np.array(chords)[:, None]
     developed = np.vstack(([0.0, 0.0], np.cumsum(steps, axis=0)))
-    return developed, {"max_shooting_residual_mm": worst}
+    report = {"max_shooting_residual_mm": worst}
+    if end_tangents is not None:
+        # The first geodesic develops along +x; the last arrives at heading[-1].
+        first, last = (np.asarray(t, dtype=float) for t in end_tangents)
+        report["start_heading_rad"] = _turn(d_out[0], first - (first @ n_out[0]) * n_out[0], n_out[0])
+        report["end_heading_rad"] = float(heading[-1]) + _turn(t_in[-1], last - (last @ n_in[-1]) * n_in[-1],
+                                                               n_in[-1])
+    return developed, report
 
 
-def unroll_points_flat(mesh: SurfaceMesh, points,
-                       tolerance_mm: float = DEFAULT_TOLERANCE_MM) -> tuple[PlanarPath, dict]:
-    """Planar tape path of samples on the polyhedron, by development (``--surface flat``)."""
+def unroll_points_flat(mesh: SurfaceMesh, points, tolerance_mm: float = DEFAULT_TOLERANCE_MM,
+                       ends: PathEnds | None = None) -> tuple[PlanarPath, dict]:
+    """Planar tape path of samples on the polyhedron, by development (``--surface flat``).
+
+    ``ends`` (the path's tangents and geodesic curvatures at its first and last sample, as
+    ``map`` writes them) clamp the fit there; see :func:`tapeplan.planar.arc_length_resample`.
+    """
     from .planar import planar_path_from_points
 
     pts = np.asarray(points, dtype=float)
@@ -155,8 +224,12 @@ def unroll_points_flat(mesh: SurfaceMesh, points,
     pts = pts[keep]
     if len(pts) < 2:
         raise InputError("the path needs at least two distinct points")
-    developed, report = develop_points(mesh, pts, tolerance_mm)
-    path, fit = planar_path_from_points(developed)
+    developed, report = develop_points(mesh, pts, tolerance_mm,
+                                       end_tangents=None if ends is None else ends.tangents)
+    fit_ends = None
+    if ends is not None:
+        fit_ends = ((report["start_heading_rad"], ends.kappa_g[0]), (report["end_heading_rad"], ends.kappa_g[1]))
+    path, fit = planar_path_from_points(developed, ends=fit_ends)
     return path, {**report, **fit, "length_mm": path.total_length, "input_points": int(len(pts)),
                   "max_abs_kappa_g": float(np.max(np.abs(np.concatenate((path.k0, path.k1)))))}
 

@@ -86,3 +86,54 @@ def load_tape_points(path, original):
                         "direction": original.placement.direction.tolist()}
     path.write_text(yaml.safe_dump(doc))
     return load_tape(path)
+
+
+@pytest.fixture(scope="module")
+def early_jump(tmp_path_factory):
+    """A tape whose curvature changes 2.6 mm after its start (a R 30 arc, then a 20 mm line),
+    mapped every 1 mm along the R 80 cylinder's side: the case the ends of a fit cannot see."""
+    import trimesh
+
+    d = tmp_path_factory.mktemp("early")
+    tube = prism_cylinder(80.0, 256, height=300, rings=61)
+    trimesh.Trimesh(tube.vertices, tube.faces).export(d / "cyl.stl")
+    segs = [{"arc": {"radius": 30.0, "angle": -5.0}}, {"line": 20.0}]
+    (d / "e.yaml").write_text(yaml.safe_dump({
+        "name": "e", "width": 10, "path": {"segments": segs},
+        "placement": {"object": "cyl.stl", "start": [80, 0, 150], "direction": [0, 0.6, 0.8]}}))
+    assert main(["map", str(d / "e.yaml"), "--out", str(d), "--step", "1"]) == 0
+    return d, planar_path_from_pieces([30 * np.radians(5), 20.0], [-1 / 30, 0.0], [-1 / 30, 0.0])
+
+
+def _unrolled_points(d, capsys, csv, *extra):
+    assert main(["unroll", str(csv), "--object", str(d / "cyl.stl"), "-o", str(d / "u.yaml"), "--json",
+                 *extra]) == 0
+    import json
+
+    summary = json.loads(capsys.readouterr().out)
+    return np.array(yaml.safe_load((d / "u.yaml").read_text())["path"]["points"]), summary
+
+
+@pytest.mark.parametrize("surface", ["flat", "smooth"])
+def test_unroll_ends_are_clamped_to_the_path_file(early_jump, capsys, surface):
+    """Clamped to the first and last rows' t and κg the unrolled tape is the planar path to
+    < 0.02 mm (the cylinder's 256-gon flattens it a little); unclamped (a bare x, y, z file) the
+    end tangent tilts and the far end is 0.4 mm off."""
+    from scipy.spatial import cKDTree
+
+    d, planar = early_jump
+    dense = planar.position(np.linspace(0, planar.total_length, 200001))
+    points, summary = _unrolled_points(d, capsys, d / "e.path.csv", "--surface", surface)
+    assert summary["ends_from_file"] is True
+    assert cKDTree(dense).query(points)[0].max() < 0.02
+    from tapeplan.fileio import read_csv_columns, write_csv
+
+    cols = read_csv_columns(d / "e.path.csv")
+    write_csv(d / "bare.csv", [("x", cols["x"], "%.9f"), ("y", cols["y"], "%.9f"), ("z", cols["z"], "%.9f")], "x, y, z in mm")
+    bare, summary = _unrolled_points(d, capsys, d / "bare.csv", "--surface", surface)
+    assert summary["ends_from_file"] is False
+    assert cKDTree(dense).query(bare)[0].max() > 0.1  # what the clamp is for
+    # Seen from inside (--flip-normals) the same path unrolls as its mirror image: κg turns sign
+    # with the normals, the file's κg included.
+    mirrored, _ = _unrolled_points(d, capsys, d / "e.path.csv", "--surface", surface, "--flip-normals")
+    assert np.abs(mirrored * [1, -1] - points).max() < 1e-6

@@ -87,9 +87,9 @@ def assert_clean_failure(code, err, expected_code, fragment, out_dir: Path):
     return lines[0]
 
 
-def error_p(line: str) -> float:
+def error_p(line: str, where: str = "at p") -> float:
     """The arc length p (mm) an ``error: … at p = X mm of L mm`` message names."""
-    return float(re.search(r"at p = ([0-9.]+) mm", line).group(1))
+    return float(re.search(where + r" = ([0-9.]+) mm", line).group(1))
 
 
 def read_path(out: Path, name="t") -> dict:
@@ -422,13 +422,20 @@ def test_over_a_pyramid_apex_along_its_mirror_plane(tmp_path, capsys, surface):
 
     By the mirror symmetry x → −x both models stay in x = 0 (measured exactly 0) and pass
     through the apex (a vertex transition).  Flat closed form: the two face centre
-    lines (measured 4e-15 mm); the smooth model rounds the apex (1.97 mm from the
-    pyramid at most, within its Phong bound).
+    lines (measured 4e-15 mm).  The smooth model rounds the apex, 1.97 mm above the
+    pyramid: more than SMOOTH_LIFT_LIMIT_MM, so map refuses it (exit 3) at the apex.
     """
     a, h = 40.0, 30.0
     V, F = pyramid(a, h)
     mesh_file = write_mesh(tmp_path / "pyramid.stl", V, F)
     s0 = np.array([0.0, -30.0, h * (1 - 30.0 / a)])
+    if surface == "smooth":
+        L1 = float(np.linalg.norm(np.array([0, 0, h]) - s0))
+        tape = write_tape(tmp_path, mesh_file, [{"line": L1 + 20.0}], s0, np.array([0, 0, h]) - s0)
+        code, _, err = run_map(capsys, tape, tmp_path / "out", surface, "--step", "0.5")
+        line = assert_clean_failure(code, err, 3, "up to 1.97 mm off the mesh", tmp_path / "out")
+        assert "--surface flat" in line and 0 < error_p(line, "from p") < L1  # measured 17.5 mm: before the apex
+        return
     mesh, v, L1, path, man = _through_vertex(tmp_path, capsys, surface, mesh_file, s0, [0, 0, h], 20.0)
     assert np.abs(path["P"][:, 0]).max() < CLOSED_FORM_MM
     assert man["vertex_hits"] >= 1
@@ -946,3 +953,29 @@ def test_iteration_cap_stops_the_trace(tracer):
     # flat counts 20 (the refused transition is not made), smooth 21 (its docstring says
     # "as in the flat model, the transition that exceeds the cap is counted").
     assert result.faces_crossed == (20 if tracer is trace_flat else 21)
+
+
+# ----------------------------------------------------------------------------- 9. creases next to long faces
+
+
+def test_smooth_model_refuses_normals_averaged_across_a_crease(tmp_path, capsys):
+    """A CAD-style cylinder (caps fanned, each side face a rim-to-rim sliver 300 mm long): the
+    rim vertices' normals average the side's and the cap's, and the Phong patches bulge the
+    side by ~13 mm, a surface the part does not have.  Smooth map and unroll refuse it with
+    exit 3, naming the way out; flat maps it on the cylinder (radius 80 mm to 1e-6 at the
+    vertices' circle, the 256-gon's chords inside it by at most 80(1 − cos(π/256)) = 0.006 mm)."""
+    cylinder = trimesh.creation.cylinder(radius=80.0, height=300.0, sections=256)
+    mesh_file = write_mesh(tmp_path / "cyl.stl", cylinder.vertices, cylinder.faces)
+    tape = write_tape(tmp_path, mesh_file, [{"line": 60.0}], [80, 0, 0], [0, 0.6, 0.8])
+    code, _, err = run_map(capsys, tape, tmp_path / "smooth", "smooth")
+    line = assert_clean_failure(code, err, 3, "off the mesh, beyond 1 mm from p = 0.000 mm", tmp_path / "smooth")
+    assert "--surface flat" in line
+    code, summary, err = run_map(capsys, tape, tmp_path / "flat", "flat")
+    assert code == 0, err
+    path = read_csv_columns(tmp_path / "flat" / "t.path.csv")
+    r = np.hypot(path["x"], path["y"])
+    assert summary is not None and r.max() < 80 + 1e-4 and r.min() > 80 * math.cos(math.pi / 256) - 1e-4
+    code = main(["unroll", str(tmp_path / "flat" / "t.path.csv"), "--object", str(mesh_file),
+                 "-o", str(tmp_path / "u" / "u.yaml"), "--surface", "smooth"])
+    err = capsys.readouterr().err
+    assert_clean_failure(code, err, 3, "unroll with --surface flat", tmp_path / "u")

@@ -148,3 +148,9 @@ def test_simulate_refuses_a_changed_mesh_and_a_missing_plan(good, tmp_path, caps
     _fail(capsys, 2, "sha256 mismatch", "simulate", plan)
     assert not (plan / "sim.json").exists()
     _fail(capsys, 2, "not a plan directory", "simulate", tmp_path / "nowhere.plan")
+
+
+def test_demo_refuses_bad_workers_before_writing_anything(tmp_path, capsys):
+    out = tmp_path / "demo"
+    _fail(capsys, 2, "--workers must be at least 1", "demo", "--out", out, "--workers", "0")
+    assert _files(out) == []

@@ -8,12 +8,13 @@ each give exit 2 with a one-line message naming the field, and write nothing.
 import copy
 import json
 import math
+import os
 
 import numpy as np
 import pytest
 import trimesh
 import yaml
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from tapeplan.cell import DEFAULT_CELL
@@ -21,7 +22,14 @@ from tapeplan.cli import main
 from tapeplan.fileio import read_csv_columns
 from tapeplan.planar import planar_path_from_pieces
 
-SETTINGS = dict(deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+# CI runs a fixed set of examples (derandomize) so that a red run can be rerun as it was; set
+# TAPEPLAN_HYPOTHESIS_EXAMPLES=N to draw N fresh random examples per test instead.
+EXPLORE = int(os.environ.get("TAPEPLAN_HYPOTHESIS_EXAMPLES", "0"))
+
+
+def _settings(max_examples):
+    return settings(max_examples=EXPLORE or max_examples, derandomize=not EXPLORE, database=None,
+                    deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 
 
 @pytest.fixture(scope="module")
@@ -76,10 +84,14 @@ def _planar(segs):
     return planar_path_from_pieces(lengths, k0, k1)
 
 
-@settings(max_examples=8, **SETTINGS)
+@_settings(8)
 @given(segs=segments, heading=st.floats(0, 2 * math.pi))
 def test_random_valid_tapes_map_onto_a_plane_as_their_planar_path_and_unroll_back(plane, tmp_path_factory,
                                                                                    capsys, segs, heading):
+    planar = _planar(segs)
+    # The plate reaches 400 mm from the start: a longer tape would wrap round its edge (rightly so)
+    # and leave the plane this test compares with.
+    assume(planar.total_length < 380)
     work = tmp_path_factory.mktemp("valid")
     direction = [math.cos(heading), math.sin(heading), 0.0]
     tape = {"name": "r", "width": 10, "path": {"segments": segs},
@@ -88,7 +100,6 @@ def test_random_valid_tapes_map_onto_a_plane_as_their_planar_path_and_unroll_bac
     assert main(["map", str(work / "r.yaml"), "--out", str(work), "--surface", "flat", "--step", "1",
                  "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
-    planar = _planar(segs)
     assert summary["length_mm"] == pytest.approx(planar.total_length, rel=1e-9)
     cols = read_csv_columns(work / "r.path.csv")
     xy = np.asarray(planar.position(cols["p"]))[:, :2]
@@ -109,9 +120,22 @@ def test_random_valid_tapes_map_onto_a_plane_as_their_planar_path_and_unroll_bac
     dense = np.asarray(planar.position(np.linspace(0, planar.total_length, n)))[:, :2]
     # Unrolling works from the 1 mm samples, fitted smoothly: next to a curvature jump Δκ the
     # fit rounds it, by up to ~0.75 Δκ h² (measured: 0.025 mm at a line → R 30 mm arc, h = 1 mm).
+    # The ends are clamped to the path file's tangents and κg, so a curvature change within two
+    # samples of an end does not tilt the whole tape (it did: 0.47 mm at the end of a 2.6 mm
+    # arc then a 20 mm line).
     sag = max(1e-3, np.abs(planar.curvature(cols["p"])).max())
     assert cKDTree(dense).query(points)[0].max() < sag
     assert np.linalg.norm(points[-1] - dense[-1]) < sag
+    # ... and the unrolled tape (points and their ends) maps again where the original did.
+    again = yaml.safe_load(out.read_text())
+    again.update(name="a", placement=tape["placement"])
+    (work / "a.yaml").write_text(yaml.safe_dump(again))
+    assert main(["map", str(work / "a.yaml"), "--out", str(work), "--surface", "flat", "--step", "1"]) == 0
+    capsys.readouterr()
+    remapped = read_csv_columns(work / "a.path.csv")
+    assert cKDTree(np.column_stack((cols["x"], cols["y"]))).query(
+        np.column_stack((remapped["x"], remapped["y"])))[0].max() < sag + 0.5  # 1 mm rows: ≤ 0.5 mm apart
+    assert math.hypot(remapped["x"][-1] - cols["x"][-1], remapped["y"][-1] - cols["y"][-1]) < 2 * sag
 
 
 # -- invalid tapes ---------------------------------------------------------------------------------
@@ -161,7 +185,7 @@ def _refused(capsys, tmp_path, args, names):
     assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
 
 
-@settings(max_examples=40, **SETTINGS)
+@_settings(40)
 @given(data=st.data())
 def test_random_invalid_tape_fields_are_refused_naming_the_field(plane, tmp_path_factory, capsys, data):
     where, values, names = data.draw(st.sampled_from(TAPE_FIELDS))
@@ -172,12 +196,12 @@ def test_random_invalid_tape_fields_are_refused_naming_the_field(plane, tmp_path
     _refused(capsys, work, ["map", work / "t.yaml", "--out", work / "out"], names)
 
 
-@settings(max_examples=12, **SETTINGS)
+@_settings(12)
 @given(key=st.text(alphabet="abcdefghijklmnopqrstuvwxyz_", min_size=1, max_size=12),
        where=st.sampled_from(["", "path", "placement", "path.segments.1.arc"]))
 def test_unknown_keys_are_refused_naming_them(plane, tmp_path_factory, capsys, key, where):
     known = {"": set(GOOD) | {"outline", "strain_limit", "unrolled"},
-             "path": {"segments", "points", "dxf", "svg", "layer", "units", "start"},
+             "path": {"segments", "points", "ends", "dxf", "svg", "layer", "units", "start"},
              "placement": {"object", "start", "direction", "tolerance", "mount"},
              "path.segments.1.arc": {"radius", "angle"}}[where]
     if key in known:
@@ -191,6 +215,30 @@ def test_unknown_keys_are_refused_naming_them(plane, tmp_path_factory, capsys, k
     work = tmp_path_factory.mktemp("unknown")
     (work / "t.yaml").write_text(yaml.safe_dump(doc))
     _refused(capsys, work, ["map", work / "t.yaml", "--out", work / "out"], f"{key} is not a known field")
+
+
+POINTS = {"name": "t", "width": 20, "path": {"points": [[0, 0], [10, 0], [20, 1], [30, 3], [40, 6]]},
+          "placement": {"object": "plane.stl", "start": [0, 0, 0], "direction": [1, 0, 0]}}
+
+
+@pytest.mark.parametrize("ends,names", [
+    ({"start": {"heading": 0, "curvature": 0}}, "path.ends.end is missing"),
+    ({"start": {"heading": float("nan"), "curvature": 0}, "end": {"heading": 10, "curvature": 0}},
+     "path.ends.start.heading"),
+    ({"start": {"heading": 0, "curvature": 2.0}, "end": {"heading": 10, "curvature": 0}},
+     "path.ends.start.curvature"),
+    ({"start": {"heading": 0, "curvature": 0}, "end": {"heading": 10, "kappa": 0}}, "kappa is not a known field"),
+    ("segments", "path.ends is only read with points"),
+])
+def test_point_path_ends_are_checked(plane, tmp_path, capsys, ends, names):
+    doc = copy.deepcopy(POINTS)
+    doc["placement"]["object"] = str(plane / "plane.stl")
+    if ends == "segments":
+        doc["path"] = {"segments": [{"line": 30}], "ends": {}}
+    else:
+        doc["path"]["ends"] = ends
+    (tmp_path / "t.yaml").write_text(yaml.safe_dump(doc))
+    _refused(capsys, tmp_path, ["map", tmp_path / "t.yaml", "--out", tmp_path / "out"], names)
 
 
 @pytest.mark.parametrize("drop,names", [("width", "width is missing"), ("placement", "placement is missing"),
@@ -207,7 +255,7 @@ def test_missing_fields_are_named(plane, tmp_path, capsys, drop, names):
     _refused(capsys, tmp_path, ["map", tmp_path / "t.yaml", "--out", tmp_path / "out"], names)
 
 
-@settings(max_examples=8, **SETTINGS)
+@_settings(8)
 @given(scale=st.sampled_from([1000.0, 0.001]), x=st.floats(20, 300), y=st.floats(-300, 300))
 def test_m_for_mm_puts_the_start_far_away_and_is_refused(plane, tmp_path_factory, capsys, scale, x, y):
     """A start written in the wrong unit lands metres (or µm-scaled: the origin) away."""
@@ -242,7 +290,7 @@ CELL_FIELDS = [
 ]
 
 
-@settings(max_examples=25, **SETTINGS)
+@_settings(25)
 @given(data=st.data())
 def test_random_invalid_cell_fields_are_refused_naming_the_field(plane, tmp_path_factory, capsys, data):
     where, values, names = data.draw(st.sampled_from(CELL_FIELDS))
