@@ -4,8 +4,9 @@ Maps and plans the bundled dome-straight tape (coarse search), then times the cl
 simulation of the whole plan at Ts = 125 µs on one core and reports its real-time factor
 (simulated time / wall time).  Reference in the same process: a bare Python loop of
 pinocchio's dynamics alone (computeAllTerms + ABA + integration) for the same number of
-steps.  Also where the time goes: the pinocchio calls, the compiled step (contact,
-controller, plant), and the rest of the loop.
+steps.  Also where the time goes: the pinocchio calls of a step (computeAllTerms and the
+flange's getFrameJacobian, which is all the loop calls besides the compiled step) and the
+compiled step (contact, controller, plant) with its call.
 
 Prints one line per measurement; nothing here is asserted.
 """
@@ -64,11 +65,9 @@ def main() -> None:
         t = time.perf_counter()
         for _ in range(steps):
             pin.computeAllTerms(model, data, q, v)
-            pin.updateFramePlacement(model, data, fid)
-            data.oMf[fid].homogeneous
             pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL)
         pin_part = time.perf_counter() - t
-        print(f"of a step: pinocchio calls {pin_part / steps * 1e6:.1f} µs, compiled step and loop "
+        print(f"of a step: pinocchio calls {pin_part / steps * 1e6:.1f} µs, the compiled step with its call "
               f"{((duration / rtf) - pin_part) / steps * 1e6:.1f} µs")
 
 

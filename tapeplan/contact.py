@@ -17,7 +17,7 @@ import numpy as np
 from numba import njit
 
 from .mesh import SurfaceMesh
-from .small_linalg import mv
+from .small_linalg import cross, fma, mv
 
 
 @dataclass(frozen=True)
@@ -111,6 +111,83 @@ def near_roll(contact: RollContact, points_o: np.ndarray, T_ot: np.ndarray, marg
     return np.flatnonzero((np.abs(x[:, 1]) <= 0.5 * contact.length + margin) & (r <= contact.radius + margin))
 
 
+@dataclass(frozen=True)
+class VertexGrid:
+    """The part's vertices bucketed in a uniform grid of cubes (for ``_near_roll_in_grid``).
+
+    Cell (i, j, l) spans ``origin + cell_m·(i, j, l)`` … ``+ cell_m``; its vertices are
+    ``order[starts[c] : starts[c + 1]]`` with c = (i·dims[1] + j)·dims[2] + l."""
+
+    order: np.ndarray    # (n,) int64, vertex indices by cell
+    starts: np.ndarray   # (n_cells + 1,) int64
+    origin: np.ndarray   # (3,) m
+    cell_m: float
+    dims: np.ndarray     # (3,) int64
+
+
+def vertex_grid(points_o: np.ndarray, cell_m: float) -> VertexGrid:
+    """Bucket ``points_o`` (m) in cubes of edge ``cell_m``."""
+    points_o = np.asarray(points_o, dtype=float).reshape(-1, 3)
+    origin = points_o.min(axis=0) if len(points_o) else np.zeros(3)
+    ijk = np.floor((points_o - origin) / cell_m).astype(np.int64)
+    dims = (ijk.max(axis=0) + 1) if len(points_o) else np.ones(3, dtype=np.int64)
+    cell = (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
+    order = np.argsort(cell, kind="stable").astype(np.int64)
+    starts = np.searchsorted(cell[order], np.arange(int(np.prod(dims)) + 1)).astype(np.int64)
+    return VertexGrid(order=order, starts=starts, origin=origin, cell_m=float(cell_m), dims=dims.astype(np.int64))
+
+
+@njit(cache=True, inline="always")
+def _within_roll(points, v, T_ot, reach_r, reach_y):
+    """Whether vertex v lies within reach_r of the roll's axis (T's y) and within reach_y of
+    its middle plane; T coordinates formed as BLAS forms ``(points_o − t) @ R`` in ``near_roll``."""
+    d0, d1, d2 = points[v, 0] - T_ot[0, 3], points[v, 1] - T_ot[1, 3], points[v, 2] - T_ot[2, 3]
+    x1 = fma(d2, T_ot[2, 1], fma(d1, T_ot[1, 1], d0 * T_ot[0, 1]))
+    if abs(x1) > reach_y:
+        return False
+    x0 = fma(d2, T_ot[2, 0], fma(d1, T_ot[1, 0], d0 * T_ot[0, 0]))
+    x2 = fma(d2, T_ot[2, 2], fma(d1, T_ot[1, 2], d0 * T_ot[0, 2]))
+    return np.hypot(x0, x2) <= reach_r
+
+
+@njit(cache=True)
+def _near_roll_in_grid(points, order, starts, origin, cell_m, dims, T_ot, radius, half_length, margin, out):
+    """``near_roll`` over the grid cells the roll's cylinder (grown by ``margin``) can reach:
+    writes the indices, ascending, to ``out`` and returns how many."""
+    reach_r, reach_y = radius + margin, half_length + margin
+    lo = np.empty(3, dtype=np.int64)
+    hi = np.empty(3, dtype=np.int64)
+    for a in range(3):
+        # the cylinder's extent along O's axis a: its axis (T's y) and a disc of radius reach_r
+        ax = T_ot[a, 1]
+        ext = abs(ax) * reach_y + reach_r * np.sqrt(max(1.0 - ax * ax, 0.0)) + cell_m * 1e-6
+        lo[a] = max(int(np.floor((T_ot[a, 3] - ext - origin[a]) / cell_m)), 0)
+        hi[a] = min(int(np.floor((T_ot[a, 3] + ext - origin[a]) / cell_m)), dims[a] - 1)
+    n = 0
+    for i in range(lo[0], hi[0] + 1):
+        for j in range(lo[1], hi[1] + 1):
+            for l in range(lo[2], hi[2] + 1):
+                c = (i * dims[1] + j) * dims[2] + l
+                for m in range(starts[c], starts[c + 1]):
+                    if _within_roll(points, order[m], T_ot, reach_r, reach_y):
+                        out[n] = order[m]
+                        n += 1
+    out[:n] = np.sort(out[:n])
+    return n
+
+
+@njit(cache=True)
+def _near_roll_among(points, idx, T_ot, radius, half_length, margin, out):
+    """The entries of ``idx`` (vertex indices) within ``margin`` of the roll, in their order,
+    written to ``out``; returns how many."""
+    n = 0
+    for m in range(idx.shape[0]):
+        if _within_roll(points, idx[m], T_ot, radius + margin, half_length + margin):
+            out[n] = idx[m]
+            n += 1
+    return n
+
+
 @njit(cache=True)
 def _contact_in_o(points, areas, T_ot, v_o, omega_o, radius, half_length, k, c, mu):
     R_to = np.ascontiguousarray(T_ot[:3, :3].T)             # O → T rotation
@@ -119,9 +196,9 @@ def _contact_in_o(points, areas, T_ot, v_o, omega_o, radius, half_length, k, c, 
     w_t = mv(R_to, omega_o)
     lin = np.empty(6)
     lin[:3] = t
-    lin[3:] = v_t - np.cross(w_t, t)   # a point x of the part (in T) moves with lin[3:] + ω × x
+    lin[3:] = v_t - cross(w_t, t)      # a point x of the part (in T) moves with lin[3:] + ω × x
     f, m_t, fn, n, deepest = _wrench(points, areas, R_to, lin, w_t, radius, half_length, k, c, mu)
-    m_o = m_t - np.cross(t, f)         # about O's origin
+    m_o = m_t - cross(t, f)            # about O's origin
     return mv(R_to.T, f), mv(R_to.T, m_o), fn, n, deepest
 
 

@@ -16,7 +16,7 @@ from numba import njit
 from scipy.spatial.transform import Rotation
 
 from .controller_path import FRAME_STEP_MM, ControllerPath, parallel_contact_frame, path_quantities
-from .small_linalg import dot, mm
+from .small_linalg import cross_into, dot, fdot, fma, mm
 
 PROJECTION_TOL_M = 1e-12
 PROJECTION_ITERATIONS = 8
@@ -110,28 +110,63 @@ def coordinate_map(table: PathTable, y_p: np.ndarray, s_star: float) -> np.ndarr
 # -- compiled kernels (the start-pose search calls these a few hundred thousand times) --
 
 @njit(cache=True)
-def _evaluate(grid, position, frame, tangent, rate, omega, s):
+def _interval(grid, s):
+    """The grid interval i of s (clamped to the grid) and the weight w of its right end."""
     s = min(max(s, grid[0]), grid[-1])
     i = min(max(np.searchsorted(grid, s, side="right") - 1, 0), len(grid) - 2)
-    w = (s - grid[i]) / (grid[i + 1] - grid[i])
-    e = (1.0 - w) * frame[i] + w * frame[i + 1]
-    e3 = e[2] / np.sqrt(e[2] @ e[2])
-    e1 = e[0] - (e[0] @ e3) * e3
-    e1 = e1 / np.sqrt(e1 @ e1)
-    out = np.empty((3, 3))
-    out[0] = e1
-    out[1] = np.cross(e3, e1)
-    out[2] = e3
-    return ((1.0 - w) * position[i] + w * position[i + 1], out, (1.0 - w) * tangent[i] + w * tangent[i + 1],
-            (1.0 - w) * rate[i] + w * rate[i + 1], (1.0 - w) * omega[i] + w * omega[i + 1])
+    return i, (s - grid[i]) / (grid[i + 1] - grid[i])
+
+
+@njit(cache=True)
+def _evaluate(grid, position, frame, tangent, rate, omega, s):
+    pi, e, d1, de, om = np.empty(3), np.empty((3, 3)), np.empty(3), np.empty((3, 3)), np.empty(3)
+    _evaluate_into(grid, position, frame, tangent, rate, omega, s, pi, e, d1, de, om)
+    return pi, e, d1, de, om
+
+
+@njit(cache=True)
+def _evaluate_into(grid, position, frame, tangent, rate, omega, s, pi, e, d1, de, om):
+    """``_evaluate`` into given arrays (the simulation's step evaluates a few times a step and
+    reuses its buffers); returns the grid interval i and weight w of s."""
+    i, w = _interval(grid, s)
+    u = 1.0 - w
+    for a in range(3):
+        for b in range(3):
+            e[a, b] = u * frame[i, a, b] + w * frame[i + 1, a, b]
+            de[a, b] = u * rate[i, a, b] + w * rate[i + 1, a, b]
+        pi[a] = u * position[i, a] + w * position[i + 1, a]
+        d1[a] = u * tangent[i, a] + w * tangent[i + 1, a]
+        om[a] = u * omega[i, a] + w * omega[i + 1, a]
+    # re-orthonormalise the interpolated frame: e3 normalised, e1 ⟂ e3, e2 = e3 × e1
+    n3 = np.sqrt(fdot(e[2], e[2]))
+    for b in range(3):
+        e[2, b] = e[2, b] / n3
+    c = fdot(e[0], e[2])
+    for b in range(3):
+        e[0, b] = e[0, b] - c * e[2, b]
+    n1 = np.sqrt(fdot(e[0], e[0]))
+    for b in range(3):
+        e[0, b] = e[0, b] / n1
+    cross_into(e[2], e[0], e[1])
+    return i, w
 
 
 @njit(cache=True)
 def _project(grid, position, frame, tangent, rate, omega, y_p, s):
+    pi, e, d1, de, om = np.empty(3), np.empty((3, 3)), np.empty(3), np.empty((3, 3)), np.empty(3)
+    return _project_into(grid, position, frame, tangent, rate, omega, y_p, s, pi, e, d1, de, om)
+
+
+@njit(cache=True)
+def _project_into(grid, position, frame, tangent, rate, omega, y_p, s, pi, e, d1, de, om):
+    """``_project`` with the buffers of ``_evaluate_into`` given (left holding π, e … at the
+    last iterate before s*, not at s*)."""
+    r = np.empty(3)
     for _ in range(PROJECTION_ITERATIONS):
-        pi, e, d1, de, _ = _evaluate(grid, position, frame, tangent, rate, omega, s)
-        r = y_p - pi
-        s_new = min(max(s - (r @ e[0]) / (-(d1 @ e[0]) + r @ de[0]), grid[0]), grid[-1])
+        _evaluate_into(grid, position, frame, tangent, rate, omega, s, pi, e, d1, de, om)
+        for a in range(3):
+            r[a] = y_p[a] - pi[a]
+        s_new = min(max(s - fdot(r, e[0]) / (-fdot(d1, e[0]) + fdot(r, de[0])), grid[0]), grid[-1])
         if abs(s_new - s) < PROJECTION_TOL_M:
             return s_new
         s = s_new
@@ -154,8 +189,8 @@ def rotation_vector(R):
     a_k = np.sqrt(max((R[k, k] - c) / (1.0 - c), 0.0))
     a = 0.5 * (R[:, k] + R[k, :]) / ((1.0 - c) * a_k)
     a[k] = a_k
-    a = a / np.sqrt(a @ a)
-    if a @ v < 0:
+    a = a / np.sqrt(fdot(a, a))
+    if fdot(a, v) < 0:
         a = -a
     return angle * a
 
@@ -163,20 +198,34 @@ def rotation_vector(R):
 @njit(cache=True)
 def rotation_matrix(v):
     """exp of a rotation vector (Rodrigues)."""
-    angle = np.sqrt(v @ v)
+    angle = np.sqrt(fdot(v, v))
     K = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+    out = np.empty((3, 3))
     if angle < 1e-9:
-        return np.eye(3) + K
-    return np.eye(3) + np.sin(angle) / angle * K + (1.0 - np.cos(angle)) / angle**2 * (K @ K)
+        for i in range(3):
+            for j in range(3):
+                out[i, j] = (1.0 if i == j else 0.0) + K[i, j]
+        return out
+    # I + sin(θ)/θ K + (1 − cos θ)/θ² K², entry by entry (no temporaries); K² as BLAS forms K @ K
+    a, b = np.sin(angle) / angle, (1.0 - np.cos(angle)) / angle**2
+    for i in range(3):
+        for j in range(3):
+            kk = fma(K[i, 2], K[2, j], fma(K[i, 1], K[1, j], K[i, 0] * K[0, j]))
+            out[i, j] = ((1.0 if i == j else 0.0) + a * K[i, j]) + b * kk
+    return out
 
 
 @njit(cache=True)
 def _coordinates(grid, position, frame, tangent, rate, omega, xi1_table, T, s):
-    pi, e, _, _, _ = _evaluate(grid, position, frame, tangent, rate, omega, s)
+    pi, e, d1, de, om = np.empty(3), np.empty((3, 3)), np.empty(3), np.empty((3, 3)), np.empty(3)
+    i, w = _evaluate_into(grid, position, frame, tangent, rate, omega, s, pi, e, d1, de, om)
+    return _coordinates_at(xi1_table, i, w, pi, e, T)
+
+
+@njit(cache=True)
+def _coordinates_at(xi1_table, i, w, pi, e, T):
+    """``_coordinates`` from π(s*), C(s*) and the grid interval i, weight w of s* (``_evaluate_into``)."""
     r = T[:3, 3] - pi
-    s = min(max(s, grid[0]), grid[-1])
-    i = min(max(np.searchsorted(grid, s, side="right") - 1, 0), len(grid) - 2)
-    w = (s - grid[i]) / (grid[i + 1] - grid[i])
     out = np.empty(6)
     out[0] = (1.0 - w) * xi1_table[i] + w * xi1_table[i + 1]
     out[1] = dot(r, e[1])
@@ -188,12 +237,18 @@ def _coordinates(grid, position, frame, tangent, rate, omega, xi1_table, T, s):
 @njit(cache=True)
 def _coordinate_map(grid, position, frame, tangent, rate, omega, y_p, s):
     pi, e, d1, de, om = _evaluate(grid, position, frame, tangent, rate, omega, s)
+    return _coordinate_map_at(pi, e, d1, de, om, y_p)
+
+
+@njit(cache=True)
+def _coordinate_map_at(pi, e, d1, de, om, y_p):
+    """``_coordinate_map`` from π, C, π′, C′ and π_o′ at s* (``_evaluate_into``)."""
     r = y_p - pi
-    beta = 1.0 / (e[0] @ d1 - r @ de[0])
+    beta = 1.0 / (fdot(e[0], d1) - fdot(r, de[0]))
     L = np.zeros((6, 6))
-    L[0, :3] = (d1 @ e[0]) * beta * e[0]
+    L[0, :3] = (fdot(d1, e[0]) * beta) * e[0]
     for i in (1, 2):
-        alpha = beta * (de[i] @ r - e[i] @ d1)
+        alpha = beta * (fdot(de[i], r) - fdot(e[i], d1))
         L[i, :3] = alpha * e[0] + e[i]
     for a in range(3):
         for b in range(3):
