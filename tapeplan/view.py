@@ -336,8 +336,10 @@ def manifest_nodes(path_json: Path) -> tuple[list[Node], dict]:
                    "stem": manifest["tape"]["name"] + ".view"}
 
 
-def plan_nodes(plan_dir: Path) -> tuple[list[Node], dict]:
-    """The cell at q_start in the robot base frame B (mm): part, tape, roll, robot, sensor, obstacles."""
+def plan_nodes(plan_dir: Path, plan: dict | None = None) -> tuple[list[Node], dict]:
+    """The cell at q_start in the robot base frame B (mm): part, tape, roll, robot, sensor, obstacles.
+
+    ``plan``: plan.json as ``read_plan`` returned it, if it has been read already."""
     from .cell import parse_cell
     from .collision import collision_world
     from .controller_path import controller_path_from_document
@@ -346,7 +348,7 @@ def plan_nodes(plan_dir: Path) -> tuple[list[Node], dict]:
     from .robot import load_robot
     from .run import read_plan
 
-    plan = read_plan(plan_dir)
+    plan = read_plan(plan_dir) if plan is None else plan
     where = plan_dir / "plan.json"
     cell = parse_cell(plan["cell"]["resolved"], f"{where}: cell.resolved")
     # resolve_object looks next to the given path: for the plan directory that is where
@@ -661,10 +663,11 @@ def run_view(target: Path, out_dir: Path | None = None, png: bool = True, size_p
     is_plan = target.is_dir() or target.name == "plan.json"
     plan_dir = (target if target.is_dir() else target.parent) if is_plan else None
     out_dir = Path(out_dir) if out_dir is not None else (plan_dir if is_plan else target.parent)
+    plan = None
     if is_plan:
         from .run import read_plan
 
-        read_plan(plan_dir)  # says what is missing before anything is hashed
+        plan = read_plan(plan_dir)  # says what is missing before anything is hashed
     source = plan_dir / "plan.json" if is_plan else target
     digest = inputs_digest("tapeplan.view", source=file_sha256(source), png=png, size_px=[w, h])
     if not is_plan:
@@ -677,7 +680,7 @@ def run_view(target: Path, out_dir: Path | None = None, png: bool = True, size_p
     done = None if force or (not is_plan and name is None) else up_to_date(record, digest)
     if done is not None:
         return done | {"written": [], "out_dir": out_dir.as_posix(), "skipped": True}
-    nodes, info = plan_nodes(plan_dir) if is_plan else manifest_nodes(target)
+    nodes, info = plan_nodes(plan_dir, plan) if is_plan else manifest_nodes(target)
     t1 = time.perf_counter()
     stem = info.pop("stem")
     meta = {"generator": f"tapeplan {__version__} view", "units": "mm", **info}
