@@ -17,7 +17,7 @@ import numpy as np
 from numba import njit
 
 from .mesh import SurfaceMesh
-from .small_linalg import cross, fma, mv
+from .small_linalg import fma
 
 
 @dataclass(frozen=True)
@@ -190,16 +190,43 @@ def _near_roll_among(points, idx, T_ot, radius, half_length, margin, out):
 
 @njit(cache=True)
 def _contact_in_o(points, areas, T_ot, v_o, omega_o, radius, half_length, k, c, mu):
-    R_to = np.ascontiguousarray(T_ot[:3, :3].T)             # O → T rotation
-    t = -mv(R_to, T_ot[:3, 3])                              # O's origin in T
-    v_t = mv(R_to, v_o)
-    w_t = mv(R_to, omega_o)
-    lin = np.empty(6)
-    lin[:3] = t
-    lin[3:] = v_t - cross(w_t, t)      # a point x of the part (in T) moves with lin[3:] + ω × x
+    wrench = np.empty(6)
+    fn, n, deepest = _contact_in_o_into(points, areas, T_ot, v_o, omega_o, radius, half_length, k, c, mu,
+                                        np.empty((3, 3)), np.empty(6), np.empty(3), wrench)
+    return wrench[:3], wrench[3:], fn, n, deepest
+
+
+@njit(cache=True)
+def _contact_in_o_into(points, areas, T_ot, v_o, omega_o, radius, half_length, k, c, mu, R_to, lin, w_t, wrench):
+    """``contact_wrench``'s kernel: the wrench (f, m in O about O's origin) to ``wrench`` (6);
+    returns F_n, the number of contacts, the deepest penetration.  ``R_to`` (3×3), ``lin`` (6),
+    ``w_t`` (3) are scratch: the O → T rotation, the part's position and velocity in T
+    (``_wrench``'s v_lin) and its angular velocity in T.  Scalar loops in ``mv``'s order of sums."""
+    for a in range(3):
+        for b in range(3):
+            R_to[a, b] = T_ot[b, a]
+    for a in range(3):
+        t = v = w = 0.0
+        for b in range(3):
+            t += R_to[a, b] * T_ot[b, 3]
+            v += R_to[a, b] * v_o[b]
+            w += R_to[a, b] * omega_o[b]
+        lin[a] = -t                    # O's origin in T
+        lin[3 + a] = v
+        w_t[a] = w
+    # a point x of the part (in T) moves with lin[3:] + ω × x, so lin[3:] = v_t − ω_t × t
+    t0, t1, t2 = lin[0], lin[1], lin[2]
+    lin[3] -= w_t[1] * t2 - w_t[2] * t1
+    lin[4] -= w_t[2] * t0 - w_t[0] * t2
+    lin[5] -= w_t[0] * t1 - w_t[1] * t0
     f, m_t, fn, n, deepest = _wrench(points, areas, R_to, lin, w_t, radius, half_length, k, c, mu)
-    m_o = m_t - cross(t, f)            # about O's origin
-    return mv(R_to.T, f), mv(R_to.T, m_o), fn, n, deepest
+    m0 = m_t[0] - (t1 * f[2] - t2 * f[1])   # about O's origin: m_t − t × f
+    m1 = m_t[1] - (t2 * f[0] - t0 * f[2])
+    m2 = m_t[2] - (t0 * f[1] - t1 * f[0])
+    for a in range(3):                      # back to O: R_toᵀ f, R_toᵀ m
+        wrench[a] = (0.0 + R_to[0, a] * f[0] + R_to[1, a] * f[1]) + R_to[2, a] * f[2]
+        wrench[3 + a] = (0.0 + R_to[0, a] * m0 + R_to[1, a] * m1) + R_to[2, a] * m2
+    return fn, n, deepest
 
 
 def contact_wrench(contact: RollContact, points_o: np.ndarray, areas_m2: np.ndarray, T_ot: np.ndarray,

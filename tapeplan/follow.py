@@ -17,8 +17,9 @@ import numpy as np
 from numba import njit
 
 from .kinematics import Setup, output_jacobian, output_pose
-from .path_coordinates import PathTable, coordinate_map, coordinates, project, rotation_matrix, rotation_vector
-from .small_linalg import mm
+from .path_coordinates import (PathTable, coordinate_map, coordinates, project, rotation_matrix_into,
+                               rotation_vector)
+from .small_linalg import mm_into
 
 
 @dataclass
@@ -37,9 +38,19 @@ def coordinate_error(xi_d: np.ndarray, xi: np.ndarray) -> np.ndarray:
 
 @njit(cache=True)
 def _coordinate_error(xi_d, xi):
-    err = xi_d - xi
-    err[3:] = rotation_vector(mm(rotation_matrix(xi_d[3:]), rotation_matrix(xi[3:]).T))
-    return err
+    return _coordinate_error_into(xi_d, xi, np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)), np.empty(6))
+
+
+@njit(cache=True)
+def _coordinate_error_into(xi_d, xi, R_d, R, R_e, out):
+    """``coordinate_error`` into ``out`` (6), with the rotations R(ξ^d_o), R(ξ_o) and
+    R(ξ^d_o) R(ξ_o)ᵀ formed in ``R_d``, ``R``, ``R_e`` (3×3)."""
+    for i in range(3):
+        out[i] = xi_d[i] - xi[i]
+    rotation_matrix_into(xi_d[3:], R_d)
+    rotation_matrix_into(xi[3:], R)
+    out[3:] = rotation_vector(mm_into(R_d, R.T, R_e))
+    return out
 
 
 def measure(setup: Setup, table: PathTable, state: FollowState):

@@ -16,7 +16,7 @@ from numba import njit
 
 from .cell import Cell
 from .robot import Robot
-from .small_linalg import mm, mv
+from .small_linalg import mm_into
 
 
 def _rot_y(a: float) -> np.ndarray:
@@ -93,7 +93,12 @@ def output_jacobian(setup: Setup, data, q: np.ndarray, T_ot: np.ndarray) -> np.n
 def tool_jacobian_in_object(J_o, y):
     """(ẏ_p, ω_y) of the fixed T seen from O, from the part's body Jacobian J_o (6×7) and
     T's position y in O: ẏ_p = −(v_O + ω_O × y), ω_y = −ω_O."""
-    out = np.empty((6, J_o.shape[1]))
+    return tool_jacobian_in_object_into(J_o, y, np.empty((6, J_o.shape[1])))
+
+
+@njit(cache=True)
+def tool_jacobian_in_object_into(J_o, y, out):
+    """``tool_jacobian_in_object`` into ``out`` (6×7)."""
     for j in range(J_o.shape[1]):
         w0, w1, w2 = J_o[3, j], J_o[4, j], J_o[5, j]
         out[0, j] = -(J_o[0, j] - (y[1] * w2 - y[2] * w1))
@@ -106,9 +111,24 @@ def tool_jacobian_in_object(J_o, y):
 @njit(cache=True)
 def tool_in_object(T_bf, O_in_F, T_in_B):
     """T_OT = (T_BF T_FO)⁻¹ T_BT (4×4): eq. (18) from the flange pose (compiled)."""
-    T_bo = mm(T_bf, O_in_F)
-    Rt = T_bo[:3, :3].T
-    T_ot = np.eye(4)
-    T_ot[:3, :3] = mm(Rt, T_in_B[:3, :3])
-    T_ot[:3, 3] = mv(Rt, T_in_B[:3, 3] - T_bo[:3, 3])
-    return T_ot
+    return tool_in_object_into(T_bf, O_in_F, T_in_B, np.empty((4, 4)), np.empty((4, 4)))
+
+
+@njit(cache=True)
+def tool_in_object_into(T_bf, O_in_F, T_in_B, T_bo, out):
+    """``tool_in_object`` into ``out`` (4×4), with T_BO formed in ``T_bo`` (4×4): the
+    rotation R_BOᵀ R_BT and the translation R_BOᵀ (t_BT − t_BO), each as ``mm``/``mv`` sum."""
+    mm_into(T_bf, O_in_F, T_bo)
+    for i in range(3):
+        for j in range(3):
+            acc = 0.0
+            for k in range(3):
+                acc += T_bo[k, i] * T_in_B[k, j]
+            out[i, j] = acc
+        acc = 0.0
+        for k in range(3):
+            acc += T_bo[k, i] * (T_in_B[k, 3] - T_bo[k, 3])
+        out[i, 3] = acc
+        out[3, i] = 0.0
+    out[3, 3] = 1.0
+    return out

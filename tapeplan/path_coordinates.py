@@ -16,7 +16,7 @@ from numba import njit
 from scipy.spatial.transform import Rotation
 
 from .controller_path import FRAME_STEP_MM, ControllerPath, parallel_contact_frame, path_quantities
-from .small_linalg import cross_into, dot, fdot, fma, mm
+from .small_linalg import cross_into, fdot, fma, mm_into
 
 PROJECTION_TOL_M = 1e-12
 PROJECTION_ITERATIONS = 8
@@ -198,20 +198,26 @@ def rotation_vector(R):
 @njit(cache=True)
 def rotation_matrix(v):
     """exp of a rotation vector (Rodrigues)."""
+    return rotation_matrix_into(v, np.empty((3, 3)))
+
+
+@njit(cache=True)
+def rotation_matrix_into(v, out):
+    """``rotation_matrix`` into ``out`` (3×3)."""
     angle = np.sqrt(fdot(v, v))
-    K = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-    out = np.empty((3, 3))
+    # K = [v×] as a tuple of rows: indexable in the loops, no array to allocate
+    K = ((0.0, -v[2], v[1]), (v[2], 0.0, -v[0]), (-v[1], v[0], 0.0))
     if angle < 1e-9:
         for i in range(3):
             for j in range(3):
-                out[i, j] = (1.0 if i == j else 0.0) + K[i, j]
+                out[i, j] = (1.0 if i == j else 0.0) + K[i][j]
         return out
     # I + sin(θ)/θ K + (1 − cos θ)/θ² K², entry by entry (no temporaries); K² as BLAS forms K @ K
     a, b = np.sin(angle) / angle, (1.0 - np.cos(angle)) / angle**2
     for i in range(3):
         for j in range(3):
-            kk = fma(K[i, 2], K[2, j], fma(K[i, 1], K[1, j], K[i, 0] * K[0, j]))
-            out[i, j] = ((1.0 if i == j else 0.0) + a * K[i, j]) + b * kk
+            kk = fma(K[i][2], K[2][j], fma(K[i][1], K[1][j], K[i][0] * K[0][j]))
+            out[i, j] = ((1.0 if i == j else 0.0) + a * K[i][j]) + b * kk
     return out
 
 
@@ -225,12 +231,19 @@ def _coordinates(grid, position, frame, tangent, rate, omega, xi1_table, T, s):
 @njit(cache=True)
 def _coordinates_at(xi1_table, i, w, pi, e, T):
     """``_coordinates`` from π(s*), C(s*) and the grid interval i, weight w of s* (``_evaluate_into``)."""
-    r = T[:3, 3] - pi
-    out = np.empty(6)
+    return _coordinates_into(xi1_table, i, w, pi, e, T, np.empty((3, 3)), np.empty(6))
+
+
+@njit(cache=True)
+def _coordinates_into(xi1_table, i, w, pi, e, T, R, out):
+    """``_coordinates_at`` into ``out`` (6), with R_y R_Cᵀ formed in ``R`` (3×3)."""
     out[0] = (1.0 - w) * xi1_table[i] + w * xi1_table[i + 1]
-    out[1] = dot(r, e[1])
-    out[2] = dot(r, e[2])
-    out[3:] = rotation_vector(mm(T[:3, :3], e))  # R_y R_Cᵀ (e holds R_C's columns as rows)
+    for a in (1, 2):  # (T's origin − π)·e_a, as ``dot`` sums
+        acc = 0.0
+        for b in range(3):
+            acc += (T[b, 3] - pi[b]) * e[a, b]
+        out[a] = acc
+    out[3:] = rotation_vector(mm_into(T[:3, :3], e, R))  # R_y R_Cᵀ (e holds R_C's columns as rows)
     return out
 
 
@@ -243,13 +256,22 @@ def _coordinate_map(grid, position, frame, tangent, rate, omega, y_p, s):
 @njit(cache=True)
 def _coordinate_map_at(pi, e, d1, de, om, y_p):
     """``_coordinate_map`` from π, C, π′, C′ and π_o′ at s* (``_evaluate_into``)."""
+    return _coordinate_map_into(pi, e, d1, de, om, y_p, np.empty((6, 6)))
+
+
+@njit(cache=True)
+def _coordinate_map_into(pi, e, d1, de, om, y_p, L):
+    """``_coordinate_map_at`` into ``L`` (6×6)."""
     r = y_p - pi
     beta = 1.0 / (fdot(e[0], d1) - fdot(r, de[0]))
-    L = np.zeros((6, 6))
-    L[0, :3] = (fdot(d1, e[0]) * beta) * e[0]
+    L[:, :] = 0.0
+    c = fdot(d1, e[0]) * beta
+    for b in range(3):
+        L[0, b] = c * e[0, b]
     for i in (1, 2):
         alpha = beta * (fdot(de[i], r) - fdot(e[i], d1))
-        L[i, :3] = alpha * e[0] + e[i]
+        for b in range(3):
+            L[i, b] = alpha * e[0, b] + e[i, b]
     for a in range(3):
         for b in range(3):
             L[3 + a, b] = -beta * om[a] * e[0, b]

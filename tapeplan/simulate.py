@@ -28,12 +28,12 @@ from numba import njit, types
 from numba.experimental import structref
 
 from .cell import NORMAL_FORCE_TOLERANCE
-from .contact import RollContact, _contact_in_o, _near_roll_among, _near_roll_in_grid, vertex_grid
-from .follow import _coordinate_error
-from .kinematics import Setup, tool_in_object, tool_jacobian_in_object
-from .path_coordinates import (PathTable, _coordinate_map_at, _coordinates_at, _evaluate, _evaluate_into,
+from .contact import RollContact, _contact_in_o_into, _near_roll_among, _near_roll_in_grid, vertex_grid
+from .follow import _coordinate_error_into
+from .kinematics import Setup, tool_in_object_into, tool_jacobian_in_object_into
+from .path_coordinates import (PathTable, _coordinate_map_into, _coordinates_into, _evaluate, _evaluate_into,
                                _project_into)
-from .small_linalg import cholesky_solve, cross, mm, mv
+from .small_linalg import cholesky_solve_into, mm, mm_into, mv, mv_into
 
 #: Sample time of the F/T sensor (s), as on the paper's ATI sensor.
 SENSOR_PERIOD_S = 333e-6
@@ -149,14 +149,27 @@ _SIM_FIELDS = [
     ("log_e", _F2), ("log_xi", _F2), ("log_f", _F2), ("log_tau", _F2), ("log_q", _F2), ("log_fn", _F1),
     # buffers of _evaluate_into: π, C, π′, C′, π_o′ at s*
     ("pi", _F1), ("e", _F2), ("d1", _F1), ("de", _F2), ("om", _F1),
+    # the step's intermediate results, written anew every step: held here because a numba
+    # allocation costs ~30 ns and a step made ~70 of them.  The poses T_BF, T_BO, T_OT (4×4);
+    # J_O = Ad J_f (6×7); the contact's scratch (part's twist, R_TO, _wrench's v_lin, ω_T), its
+    # wrench (f, m in O about O) and τ_e; the controller's τ_e, ξ, ξ − ξ^d, the rotations of
+    # ξ^d_o, ξ_o and of the error (3×3), the map L (32), (ẏ_p, ω_y)'s Jacobian, Ĵ, ĴĴᵀ, Ĵ⁺ᵀ
+    # (6×7), f̂_e, v − Ĵ̇q̇, v_n, Ĵ v_n, q̈, τ; the full M, a Cholesky factor, the plant's
+    # right-hand side and q̈ (7×1)
+    ("T_bf", _F2), ("T_bo", _F2), ("T_ot", _F2), ("J_o", _F2), ("twist", _F1), ("R_to", _F2), ("lin", _F1),
+    ("w_t", _F1), ("wrench", _F1), ("tau_e", _F1), ("tau_known", _F1), ("xi", _F1), ("err", _F1),
+    ("R_d", _F2), ("R_c", _F2), ("R_e", _F2), ("L", _F2), ("Jy", _F2), ("J", _F2), ("JJt", _F2), ("Jp_t", _F2),
+    ("f_hat", _F1), ("task", _F1), ("v_null", _F1), ("Jv_null", _F1), ("qdd", _F1), ("tau", _F1),
+    ("Ms", _F2), ("chol", _F2), ("rhs", _F2), ("acc", _F2),
 ]
 _SIM_TYPE = _SimType(_SIM_FIELDS)
 
 
 @njit(cache=True)
 def _new_sim(pinocchio, plant, trajectory, table, kinematics, control, flags, vertices, roll, carry, log):
-    """A ``_Sim`` from the groups of its fields, in ``_SIM_FIELDS``' order (cached machine
-    code: the constructor structref generates would compile ~2 s in every process)."""
+    """A ``_Sim`` from the groups of its fields, in ``_SIM_FIELDS``' order, with its buffers
+    allocated (cached machine code: the constructor structref generates would compile ~2 s in
+    every process)."""
     sim = structref.new(_SIM_TYPE)
     sim.M, sim.nle, sim.R_bf, sim.p_bf = pinocchio
     sim.q, sim.v = plant
@@ -174,54 +187,76 @@ def _new_sim(pinocchio, plant, trajectory, table, kinematics, control, flags, ve
     sim.close_idx, sim.close_pts, sim.close_areas, sim.n_close = np.empty(n, dtype=np.int64), np.empty((n, 3)), \
         np.empty(n), 0
     sim.pi, sim.e, sim.d1, sim.de, sim.om = np.empty(3), np.empty((3, 3)), np.empty(3), np.empty((3, 3)), np.empty(3)
+    sim.T_bf, sim.T_bo, sim.T_ot = np.empty((4, 4)), np.empty((4, 4)), np.empty((4, 4))
+    sim.J_o, sim.twist, sim.R_to, sim.lin, sim.w_t = np.empty((6, 7)), np.empty(6), np.empty((3, 3)), np.empty(6), \
+        np.empty(3)
+    sim.wrench, sim.tau_e, sim.tau_known, sim.xi, sim.err = np.zeros(6), np.zeros(7), np.empty(7), np.zeros(6), \
+        np.zeros(6)
+    sim.R_d, sim.R_c, sim.R_e = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
+    sim.L, sim.Jy, sim.J, sim.JJt, sim.Jp_t = np.empty((6, 6)), np.empty((6, 7)), np.empty((6, 7)), \
+        np.empty((6, 6)), np.empty((6, 7))
+    sim.f_hat, sim.task, sim.v_null, sim.Jv_null = np.empty(6), np.empty(6), np.empty(7), np.empty(6)
+    sim.qdd, sim.tau = np.empty(7), np.zeros(7)
+    sim.Ms, sim.chol, sim.rhs, sim.acc = np.empty((7, 7)), np.empty((7, 7)), np.empty((7, 1)), np.empty((7, 1))
     return sim
 
 
 @njit(cache=True)
-def _flange_pose(R_bf, p_bf):
+def _flange_pose_into(R_bf, p_bf, T):
     """T_BF (4×4) from pinocchio's rotation and translation (what ``.homogeneous`` builds)."""
-    T = np.eye(4)
-    T[:3, :3] = R_bf
-    T[:3, 3] = p_bf
-    return T
+    for i in range(3):
+        for j in range(3):
+            T[i, j] = R_bf[i, j]
+        T[i, 3] = p_bf[i]
+        T[3, i] = 0.0
+    T[3, 3] = 1.0
 
 
 @njit(cache=True)
-def _full_mass_matrix(M):
-    """M with its lower triangle filled: computeAllTerms fills the upper triangle only."""
-    Ms = np.empty((7, 7))
+def _full_mass_matrix_into(M, Ms):
+    """M with its lower triangle filled, to ``Ms``: computeAllTerms fills the upper triangle only."""
     for i in range(7):
         for j in range(7):
             Ms[i, j] = M[i, j] if j >= i else M[j, i]
-    return Ms
 
 
 @njit(cache=True)
-def _controller(sim, T_bf, J_f, tau_e, k, Ms):
-    """One controller step (33), (35), (36) on the nominal kinematics; returns
-    τ (before the torque limits), Ĵ, s*, ξ, e = ξ − ξ^d.  ``tau_e``: the external torques
-    as the controller knows them; ``Ms``: the full mass matrix."""
-    T_ot = tool_in_object(T_bf, sim.O_in_F, sim.T_in_B)
-    y = T_ot[:3, 3].copy()
+def _task_jacobian(sim, J_f, y):
+    """Ĵ = L(s*) J(q) (32), (19) on the nominal kinematics, to ``sim.J``; ``y``: T's position
+    in O.  Needs π … π_o′ at s* in the buffers (``_evaluate_into``)."""
+    tool_jacobian_in_object_into(mm_into(sim.ad_nom, J_f, sim.J_o), y, sim.Jy)
+    mm_into(_coordinate_map_into(sim.pi, sim.e, sim.d1, sim.de, sim.om, y, sim.L), sim.Jy, sim.J)
+
+
+@njit(cache=True)
+def _controller(sim, J_f, tau_e, k):
+    """One controller step (33), (35), (36) on the nominal kinematics; ``tau_e``: the external
+    torques as the controller knows them.  Needs T_BF and the full M (``sim.Ms``); leaves τ
+    (before the torque limits), Ĵ, ξ, e = ξ − ξ^d in ``sim.tau``, ``sim.J``, ``sim.xi``,
+    ``sim.err``; returns s*."""
+    T_ot = tool_in_object_into(sim.T_bf, sim.O_in_F, sim.T_in_B, sim.T_bo, sim.T_ot)
+    y = T_ot[:3, 3]
     s = _project_into(sim.grid, sim.position, sim.frame, sim.tangent, sim.rate, sim.omega, y, sim.state[0],
                       sim.pi, sim.e, sim.d1, sim.de, sim.om)
     # ξ (26)–(30) and L (32) both at s*: one evaluation of the path for the two
     i, w = _evaluate_into(sim.grid, sim.position, sim.frame, sim.tangent, sim.rate, sim.omega, s,
                           sim.pi, sim.e, sim.d1, sim.de, sim.om)
-    xi = _coordinates_at(sim.xi1, i, w, sim.pi, sim.e, T_ot)
-    Jy = tool_jacobian_in_object(mm(sim.ad_nom, J_f), y)
-    J = mm(_coordinate_map_at(sim.pi, sim.e, sim.d1, sim.de, sim.om, y), Jy)
-    e = -_coordinate_error(sim.xi_d[k], xi)
+    xi = _coordinates_into(sim.xi1, i, w, sim.pi, sim.e, T_ot, sim.R_e, sim.xi)
+    _task_jacobian(sim, J_f, y)
+    J = sim.J
+    e = _coordinate_error_into(sim.xi_d[k], xi, sim.R_d, sim.R_c, sim.R_e, sim.err)
+    for j in range(6):
+        e[j] = -e[j]
     v, q = sim.v, sim.q
     # Ĵ⁺ = Ĵᵀ(ĴĴᵀ)⁻¹, formed as its transpose (ĴĴᵀ)⁻¹Ĵ: ĴĴᵀ is symmetric positive definite
-    Jp = cholesky_solve(mm(J, J.T), J).T
-    f_hat = mv(Jp.T, tau_e)
+    Jp = cholesky_solve_into(mm_into(J, J.T, sim.JJt), J, sim.chol, sim.Jp_t).T
+    f_hat = mv_into(Jp.T, tau_e, sim.f_hat)
     # The vector arithmetic of (35), (36), (33) entry by entry, in the order of the vector
     # expressions in the comments (the same roundings, without a temporary array for each).
     # ė = Ĵ q̇ − ξ̇^d;  v = ξ̈^d + (f̂_e − D_d ė − K_d e) / M_d;  Ĵ̇ q̇ = (Ĵ − Ĵ_prev) q̇ / Ts
     has_prev = sim.state[1] > 0.5
     dxi_d, ddxi_d, Md, Dd, Kd, J_prev, Ts = sim.dxi_d[k], sim.ddxi_d[k], sim.Md, sim.Dd, sim.Kd, sim.J_prev, sim.Ts
-    task = np.empty(6)  # v − Ĵ̇ q̇
+    task = sim.task  # v − Ĵ̇ q̇
     for i in range(6):
         acc = 0.0
         for j in range(7):
@@ -236,11 +271,11 @@ def _controller(sim, T_bf, J_f, tau_e, k, Ms):
         task[i] = v_task - jdv
     # v_n = −D_n q̇ − K_n (q − q0);  q̈ = Ĵ⁺(v − Ĵ̇ q̇) + v_n − Ĵ⁺(Ĵ v_n)
     Dn, Kn, q0, nle = sim.Dn, sim.Kn, sim.q0, sim.nle  # (a field read per use costs a reference count)
-    v_null = np.empty(7)
+    v_null = sim.v_null
     for j in range(7):
         v_null[j] = -Dn * v[j] - Kn * (q[j] - q0[j])
-    Jv_null = mv(J, v_null)
-    qdd = np.empty(7)
+    Jv_null = mv_into(J, v_null, sim.Jv_null)
+    qdd = sim.qdd
     for j in range(7):
         a, b = 0.0, 0.0
         for i in range(6):
@@ -249,27 +284,27 @@ def _controller(sim, T_bf, J_f, tau_e, k, Ms):
             b += Jp[j, i] * Jv_null[i]
         qdd[j] = a + v_null[j] - b
     # τ = M q̈ + n − τ_e
-    tau = np.empty(7)
+    tau, Ms = sim.tau, sim.Ms
     for i in range(7):
         acc = 0.0
         for j in range(7):
             acc += Ms[i, j] * qdd[j]
         tau[i] = acc + nle[i] - tau_e[i]
-    return tau, J, s, xi, e
+    return s
 
 
 @njit(cache=True)
-def _contact_torques(T_bf, J_f, v, O_in_F, T_in_B, ad, points, areas, radius, half_length, k, c, mu):
-    """The roll's wrench on the part (in O, about O) and τ_e = J_Oᵀ w, the part where it really is."""
-    T_ot = tool_in_object(T_bf, O_in_F, T_in_B)
-    J_o = mm(ad, J_f)
-    twist = mv(J_o, v)
-    f, m, fn, _, _ = _contact_in_o(points, areas, T_ot, twist[:3].copy(), twist[3:].copy(), radius, half_length,
-                                   k, c, mu)
-    w = np.empty(6)
-    w[:3] = f
-    w[3:] = m
-    return f, m, fn, mv(J_o.T, w)
+def _contact_torques(sim, J_f):
+    """The roll's wrench on the part (in O, about O) to ``sim.wrench`` and τ_e = J_Oᵀ w to
+    ``sim.tau_e``, the part where it really is (``sim.T_ot``: its T_OT); returns F_n."""
+    J_o = mm_into(sim.ad_true, J_f, sim.J_o)
+    twist = mv_into(J_o, sim.v, sim.twist)
+    n = sim.n_close
+    fn, _, _ = _contact_in_o_into(sim.close_pts[:n], sim.close_areas[:n], sim.T_ot, twist[:3], twist[3:],
+                                  sim.radius, sim.half_length, sim.stiffness, sim.damping, sim.mu, sim.R_to, sim.lin,
+                                  sim.w_t, sim.wrench)
+    mv_into(J_o.T, sim.wrench, sim.tau_e)
+    return fn
 
 
 @njit(cache=True)
@@ -295,6 +330,38 @@ def _refresh_close(sim, T_ot):
 
 
 @njit(cache=True)
+def _contact(sim, k, J_f):
+    """The contact at step k where the part really is (its vertex sets refreshed when due);
+    returns F_n, the wrench and τ_e in ``sim.wrench``, ``sim.tau_e``."""
+    T_ot = tool_in_object_into(sim.T_bf, sim.O_in_F_true, sim.T_in_B_true, sim.T_bo, sim.T_ot)
+    if k % CONTACT_CLOSE_STEPS == 0:
+        if k % CONTACT_REFRESH_STEPS == 0:
+            _refresh_near(sim, T_ot)
+        _refresh_close(sim, T_ot)
+    return _contact_torques(sim, J_f)
+
+
+@njit(cache=True)
+def _plant(sim):
+    """The torque limits and the plant (1): q̈ = M⁻¹(τ + τ_e − n), semi-implicit Euler; records
+    the largest |τ|/τ_max in ``state[2]``."""
+    tau, tau_e, nle, torque_limit, state = sim.tau, sim.tau_e, sim.nle, sim.torque_limit, sim.state
+    for j in range(7):
+        frac = abs(tau[j]) / torque_limit[j]
+        if frac > state[2]:
+            state[2] = frac
+        tau[j] = min(max(tau[j], -torque_limit[j]), torque_limit[j])
+    rhs = sim.rhs
+    for j in range(7):
+        rhs[j, 0] = tau[j] + tau_e[j] - nle[j]  # the plant feels the true τ_e
+    a = cholesky_solve_into(sim.Ms, rhs, sim.chol, sim.acc)
+    q, v, Ts = sim.q, sim.v, sim.Ts
+    for j in range(7):
+        v[j] += Ts * a[j, 0]
+        q[j] += Ts * v[j]
+
+
+@njit(cache=True)
 def _step(sim, k, J_f):
     """Step k at Ts: the contact (true kinematics), the controller (nominal kinematics), the
     torque limits and the plant (1) — q̈ = M⁻¹(τ + τ_e − n) with pinocchio's M (rotor inertias
@@ -302,62 +369,42 @@ def _step(sim, k, J_f):
     computeAllTerms at (q, q̇) and ``J_f = getFrameJacobian`` (LOCAL) of the flange.  q, q̇,
     Ĵ (J_prev), the state (s*, whether Ĵ of the previous step exists, the largest |τ|/τ_max
     so far) and the sensor reading are updated in place; every LOG_EVERY-th step is logged."""
-    T_bf = _flange_pose(sim.R_bf, sim.p_bf)
+    _flange_pose_into(sim.R_bf, sim.p_bf, sim.T_bf)
     do_log, li = k % LOG_EVERY == 0, k // LOG_EVERY
-    q, v, state = sim.q, sim.v, sim.state
+    state, wrench = sim.state, sim.wrench
     if do_log:
-        sim.log_q[li] = q
-    if sim.contact:
-        if k % CONTACT_CLOSE_STEPS == 0:
-            T_ot_true = tool_in_object(T_bf, sim.O_in_F_true, sim.T_in_B_true)
-            if k % CONTACT_REFRESH_STEPS == 0:
-                _refresh_near(sim, T_ot_true)
-            _refresh_close(sim, T_ot_true)
-        n = sim.n_close
-        f_o, m_o, fn, tau_e = _contact_torques(T_bf, J_f, v, sim.O_in_F_true, sim.T_in_B_true, sim.ad_true,
-                                               sim.close_pts[:n], sim.close_areas[:n], sim.radius, sim.half_length,
-                                               sim.stiffness, sim.damping, sim.mu)
-    else:
-        f_o, m_o, fn, tau_e = np.zeros(3), np.zeros(3), 0.0, np.zeros(7)
+        sim.log_q[li] = sim.q
+    fn = _contact(sim, k, J_f) if sim.contact else 0.0  # (else wrench and τ_e stay 0)
     s = state[0]
     noise = sim.noise[k]
     if sim.sample[k] and sim.sensor_feedback:  # (only --sensor-feedback feeds it back)
-        sim.sensor_wrench_o[:3] = f_o
-        sim.sensor_wrench_o[3:] = m_o
+        sim.sensor_wrench_o[:] = wrench
         sim.sensor_wrench_o += mv(_wrench_to_o(sim.grid, sim.position, sim.frame, sim.tangent, sim.rate, sim.omega,
                                                s), noise)
     # f̂_e from the joint torques (the paper's experiments) or from the F/T sensor's last sample
-    tau_known = mv(mm(sim.ad_nom, J_f).T, sim.sensor_wrench_o) if sim.sensor_feedback else tau_e
-    Ms = _full_mass_matrix(sim.M)
-    if sim.controller:
-        tau, J, s, xi, e = _controller(sim, T_bf, J_f, tau_known, k, Ms)
-        sim.J_prev[:, :] = J
-        state[0] = s
-        state[1] = 1.0
+    if sim.sensor_feedback:
+        tau_known = mv_into(mm_into(sim.ad_nom, J_f, sim.J_o).T, sim.sensor_wrench_o, sim.tau_known)
     else:
-        tau, xi, e = np.zeros(7), np.zeros(6), np.zeros(6)
+        tau_known = sim.tau_e
+    _full_mass_matrix_into(sim.M, sim.Ms)
+    if sim.controller:  # (else τ, ξ and e stay 0)
+        state[0] = s = _controller(sim, J_f, tau_known, k)
+        sim.J_prev[:, :] = sim.J
+        state[1] = 1.0
     if sim.sample[k]:
         if not sim.controller:  # (the controller left π(s*), C(s*) in the buffers)
             _evaluate_into(sim.grid, sim.position, sim.frame, sim.tangent, sim.rate, sim.omega, s,
                            sim.pi, sim.e, sim.d1, sim.de, sim.om)
-        sim.sensor_value[:] = _sensor_at(sim.pi, sim.e, f_o, m_o) + noise
-    torque_limit = sim.torque_limit
-    frac = np.max(np.abs(tau) / torque_limit)
-    if frac > state[2]:
-        state[2] = frac
-    for j in range(7):
-        tau[j] = min(max(tau[j], -torque_limit[j]), torque_limit[j])
+        _sensor_into(sim.pi, sim.e, wrench[:3], wrench[3:], sim.sensor_value)
+        for j in range(6):
+            sim.sensor_value[j] += noise[j]
+    _plant(sim)
     if do_log:
-        sim.log_e[li] = e
-        sim.log_xi[li] = xi
+        sim.log_e[li] = sim.err
+        sim.log_xi[li] = sim.xi
         sim.log_f[li] = sim.sensor_value
-        sim.log_tau[li] = tau
+        sim.log_tau[li] = sim.tau
         sim.log_fn[li] = fn
-    a = cholesky_solve(Ms, (tau + tau_e - sim.nle).reshape(7, 1))  # the plant feels the true τ_e
-    Ts = sim.Ts
-    for j in range(7):
-        v[j] += Ts * a[j, 0]
-        q[j] += Ts * v[j]
 
 
 def _compiled_step(sim: _Sim):
@@ -385,15 +432,19 @@ def _wrench_to_o(grid, position, frame, tangent, rate, omega, s):
 def _sensor(grid, position, frame, tangent, rate, omega, s, f_o, m_o):
     """The contact wrench in C(p*) about π(p*) (what the compensated F/T sensor reports)."""
     pi, e, _, _, _ = _evaluate(grid, position, frame, tangent, rate, omega, s)
-    return _sensor_at(pi, e, f_o, m_o)
+    return _sensor_into(pi, e, f_o, m_o, np.empty(6))
 
 
 @njit(cache=True)
-def _sensor_at(pi, e, f_o, m_o):
-    """``_sensor`` from π(p*) and C(p*) (rows e1, e2, e3)."""
-    out = np.empty(6)
-    out[:3] = mv(e, f_o)
-    out[3:] = mv(e, m_o - cross(pi, f_o))
+def _sensor_into(pi, e, f_o, m_o, out):
+    """``_sensor`` from π(p*) and C(p*) (rows e1, e2, e3), into ``out`` (6): f_C = C f_O,
+    m_C = C (m_O − π × f_O), summed as ``mv`` and ``cross`` form them."""
+    m0 = m_o[0] - (pi[1] * f_o[2] - pi[2] * f_o[1])
+    m1 = m_o[1] - (pi[2] * f_o[0] - pi[0] * f_o[2])
+    m2 = m_o[2] - (pi[0] * f_o[1] - pi[1] * f_o[0])
+    for a in range(3):
+        out[a] = ((0.0 + e[a, 0] * f_o[0]) + e[a, 1] * f_o[1]) + e[a, 2] * f_o[2]
+        out[3 + a] = ((0.0 + e[a, 0] * m0) + e[a, 1] * m1) + e[a, 2] * m2
     return out
 
 

@@ -4,7 +4,8 @@ numba's ``@`` calls BLAS even for 3×3 or 6×7 operands, about a microsecond eac
 the simulation's 8,000 steps a second these plain loops are several times cheaper.
 ``fdot`` forms its sum as BLAS does (fused multiply-adds, in order), so it replaces an
 ``@`` without changing a bit of the results; ``mm`` and ``mv`` (plain products and sums)
-stand where plain loops always were.
+stand where plain loops always were.  The ``_into`` forms write into given arrays: a numba
+allocation costs ~30 ns, and the simulation's step would make dozens of them.
 """
 
 from __future__ import annotations
@@ -16,10 +17,10 @@ from numba.extending import intrinsic
 
 
 @njit(cache=True, inline="always")
-def mm(A, B):
-    """A B for small 2-D arrays (any memory layout)."""
+def mm_into(A, B, out):
+    """out = A B for small 2-D arrays (any memory layout; ``out`` must not alias A or B)."""
     n, m, p = A.shape[0], A.shape[1], B.shape[1]
-    out = np.zeros((n, p))
+    out[:, :] = 0.0
     for i in range(n):
         for k in range(m):
             a = A[i, k]
@@ -29,16 +30,27 @@ def mm(A, B):
 
 
 @njit(cache=True, inline="always")
-def mv(A, x):
-    """A x for a small 2-D array and a vector."""
+def mm(A, B):
+    """A B for small 2-D arrays (any memory layout)."""
+    return mm_into(A, B, np.empty((A.shape[0], B.shape[1])))
+
+
+@njit(cache=True, inline="always")
+def mv_into(A, x, out):
+    """out = A x for a small 2-D array and a vector (``out`` must not alias x)."""
     n, m = A.shape[0], A.shape[1]
-    out = np.zeros(n)
     for i in range(n):
         acc = 0.0
         for k in range(m):
             acc += A[i, k] * x[k]
         out[i] = acc
     return out
+
+
+@njit(cache=True, inline="always")
+def mv(A, x):
+    """A x for a small 2-D array and a vector."""
+    return mv_into(A, x, np.empty(A.shape[0]))
 
 
 @njit(cache=True, inline="always")
@@ -94,7 +106,14 @@ def cholesky_solve(A, B):
     read) and B (n×m), by Cholesky A = L Lᵀ and two triangular solves.  np.linalg.solve
     and inv go through LAPACK, ~1–2 µs a call for 6×6 or 7×7; this takes a few hundred ns."""
     n, m = A.shape[0], B.shape[1]
-    L = np.zeros((n, n))
+    return cholesky_solve_into(A, B, np.empty((n, n)), np.empty((n, m)))
+
+
+@njit(cache=True)
+def cholesky_solve_into(A, B, L, X):
+    """``cholesky_solve`` with its factor L (n×n; only its lower triangle is written and read)
+    and the solution X (n×m, must not alias B) in given arrays; returns X."""
+    n, m = A.shape[0], B.shape[1]
     for j in range(n):
         d = A[j, j]
         for k in range(j):
@@ -107,7 +126,6 @@ def cholesky_solve(A, B):
             for k in range(j):
                 acc -= L[i, k] * L[j, k]
             L[i, j] = acc / L[j, j]
-    X = np.empty((n, m))
     for c in range(m):
         for i in range(n):  # L y = b
             acc = B[i, c]
