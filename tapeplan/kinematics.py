@@ -109,15 +109,9 @@ def tool_jacobian_in_object_into(J_o, y, out):
 
 
 @njit(cache=True)
-def tool_in_object(T_bf, O_in_F, T_in_B):
-    """T_OT = (T_BF T_FO)⁻¹ T_BT (4×4): eq. (18) from the flange pose (compiled)."""
-    return tool_in_object_into(T_bf, O_in_F, T_in_B, np.empty((4, 4)), np.empty((4, 4)))
-
-
-@njit(cache=True)
 def tool_in_object_into(T_bf, O_in_F, T_in_B, T_bo, out):
-    """``tool_in_object`` into ``out`` (4×4), with T_BO formed in ``T_bo`` (4×4): the
-    rotation R_BOᵀ R_BT and the translation R_BOᵀ (t_BT − t_BO), each as ``mm``/``mv`` sum."""
+    """T_OT = (T_BF T_FO)⁻¹ T_BT (4×4): eq. (18) from the flange pose (compiled), into ``out``,
+    with T_BO formed in ``T_bo`` (4×4): the rotation R_BOᵀ R_BT and the translation R_BOᵀ (t_BT − t_BO), each as ``mm``/``mv`` sum."""
     mm_into(T_bf, O_in_F, T_bo)
     for i in range(3):
         for j in range(3):

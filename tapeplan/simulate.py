@@ -416,7 +416,7 @@ def _compiled_step(sim: _Sim):
 
 @njit(cache=True)
 def _wrench_to_o(grid, position, frame, tangent, rate, omega, s):
-    """6×6 map of a wrench in C(p*) about π(p*) to O about O's origin (inverse of ``_sensor``)."""
+    """6×6 map of a wrench in C(p*) about π(p*) to O about O's origin (inverse of ``_sensor_into``)."""
     pi, e, _, _, _ = _evaluate(grid, position, frame, tangent, rate, omega, s)
     A = np.zeros((6, 6))
     R = e.T  # C → O
@@ -429,16 +429,10 @@ def _wrench_to_o(grid, position, frame, tangent, rate, omega, s):
 
 
 @njit(cache=True)
-def _sensor(grid, position, frame, tangent, rate, omega, s, f_o, m_o):
-    """The contact wrench in C(p*) about π(p*) (what the compensated F/T sensor reports)."""
-    pi, e, _, _, _ = _evaluate(grid, position, frame, tangent, rate, omega, s)
-    return _sensor_into(pi, e, f_o, m_o, np.empty(6))
-
-
-@njit(cache=True)
 def _sensor_into(pi, e, f_o, m_o, out):
-    """``_sensor`` from π(p*) and C(p*) (rows e1, e2, e3), into ``out`` (6): f_C = C f_O,
-    m_C = C (m_O − π × f_O), summed as ``mv`` and ``cross`` form them."""
+    """The contact wrench in C(p*) about π(p*) — what the compensated F/T sensor reports — from
+    π(p*), C(p*) (rows e1, e2, e3) and the wrench in O about O, into ``out`` (6):
+    f_C = C f_O, m_C = C (m_O − π × f_O), summed as ``mv`` and ``cross`` form them."""
     m0 = m_o[0] - (pi[1] * f_o[2] - pi[2] * f_o[1])
     m1 = m_o[1] - (pi[2] * f_o[0] - pi[0] * f_o[2])
     m2 = m_o[2] - (pi[0] * f_o[1] - pi[1] * f_o[0])
