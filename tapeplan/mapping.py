@@ -184,8 +184,8 @@ def map_path(mesh: SurfaceMesh, path: PlanarPath, start: SurfaceStart, step_mm: 
     if lift.size and lift.max() > SMOOTH_LIFT_LIMIT_MM:
         k = int(np.argmax(lift > SMOOTH_LIFT_LIMIT_MM))  # where it starts
         raise GeometryError(f"the smooth surface model lies up to {lift.max():.2f} mm off the mesh, beyond "
-                            f"{SMOOTH_LIFT_LIMIT_MM:g} mm from p = {result.p[k]:.3f} mm on: the vertex normals there "
-                            f"average across a crease next to long faces; map with --surface flat",
+                            f"{SMOOTH_LIFT_LIMIT_MM:g} mm from p = {result.p[k]:.3f} mm on (long faces beside a crease, or a "
+                            f"mesh too coarse for its curvature); map with --surface flat or a finer mesh",
                             p=float(result.p[k]))
     return MappedPath(surface=surface, step_mm=float(step_mm), length_mm=L, p=result.p,
                       points=result.points, normals=result.normals, tangents=result.tangents,

@@ -90,8 +90,8 @@ def smooth_normals(mesh: SurfaceMesh, points: np.ndarray, tolerance_mm: float = 
         lift = float(np.linalg.norm(lifted - q))
         if lift > SMOOTH_LIFT_LIMIT_MM:  # as map refuses it: σ_n there is not the part's normal
             raise GeometryError(f"the smooth surface model lies {lift:.2f} mm off the mesh at row {i + 1} "
-                                f"(limit {SMOOTH_LIFT_LIMIT_MM:g} mm): the vertex normals there average across "
-                                f"a crease next to long faces; unroll with --surface flat")
+                                f"(limit {SMOOTH_LIFT_LIMIT_MM:g} mm: long faces beside a crease, or a mesh too coarse "
+                                f"for its curvature); unroll with --surface flat")
     return out
 
 
