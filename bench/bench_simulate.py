@@ -6,7 +6,8 @@ simulation of the whole plan at Ts = 125 µs on one core and reports its real-ti
 pinocchio's dynamics alone (computeAllTerms + ABA + integration) for the same number of
 steps.  Also where the time goes: the pinocchio calls of a step (computeAllTerms and the
 flange's getFrameJacobian, which is all the loop calls besides the compiled step) and the
-compiled step (contact, controller, plant) with its call.
+compiled step (contact, controller, plant) with its call.  The three are timed back to back in
+ROUNDS rounds (a shared machine's speed drifts) and the median round is reported.
 
 Prints one line per measurement; nothing here is asserted.
 """
@@ -23,9 +24,40 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def main() -> None:
+#: Rounds of (simulate, bare loop, pinocchio calls): a shared machine's speed drifts between
+#: runs, so each round times the three back to back and the median round is reported.
+ROUNDS = 3
+
+
+def _bare_loop(model, data, q, v, steps: int) -> float:
+    """Wall time (s) of pinocchio's dynamics alone: computeAllTerms + ABA + integration."""
     import pinocchio as pin
 
+    tau = np.zeros(7)
+    t = time.perf_counter()
+    for _ in range(steps):
+        pin.computeAllTerms(model, data, q, v)
+        a = pin.aba(model, data, q, v, tau)
+        v = v + 125e-6 * a
+        q = q + 125e-6 * v
+    return time.perf_counter() - t
+
+
+def _pinocchio_calls(model, data, q, v, fid, steps: int) -> float:
+    """Wall time (s) of the pinocchio calls simulate makes per step, alone."""
+    import pinocchio as pin
+
+    t = time.perf_counter()
+    for _ in range(steps):
+        pin.computeAllTerms(model, data, q, v)
+        pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL)
+    return time.perf_counter() - t
+
+
+def main() -> None:
+    import json
+
+    from tapeplan.robot import load_robot
     from tapeplan.run import run_map, run_simulate, run_startpose
     from tapeplan.startpose import SearchGrid
 
@@ -35,40 +67,29 @@ def main() -> None:
         run_startpose(tmp / "dome-straight.path.json", out_dir=tmp, grid=SearchGrid(30, 15, 15), workers=1)
         plan = tmp / "dome-straight.plan"
         run_simulate(plan, out_dir=tmp / "warm")  # compiles the kernels once
-        t = time.perf_counter()
-        s = run_simulate(plan, out_dir=tmp / "sim")
-        total = time.perf_counter() - t
-        rtf = s["real_time_factor"]
-        import json
-
         doc = json.loads((plan / "plan.json").read_text())
         duration = doc["duration_s"]
         steps = int(round(duration / doc["Ts_s"])) + 1
-        print(f"simulate: {duration:.2f} s of process in {duration / rtf:.2f} s of loop = real-time factor "
-              f"{rtf:.2f} ({(duration / rtf) / steps * 1e6:.1f} µs a step); whole verb {total:.2f} s")
-        # Reference: pinocchio's dynamics alone.
-        from tapeplan.robot import load_robot
-
         robot = load_robot()
         model, data = robot.model, robot.model.createData()
-        q, v, tau = np.array(doc["q_start_rad"]), np.zeros(7), np.zeros(7)
-        fid = robot.flange_frame
-        t = time.perf_counter()
-        for _ in range(steps):
-            pin.computeAllTerms(model, data, q, v)
-            a = pin.aba(model, data, q, v, tau)
-            v = v + 125e-6 * a
-            q = q + 125e-6 * v
-        bare = time.perf_counter() - t
+        q, v = np.array(doc["q_start_rad"]), np.zeros(7)
+        rounds = []
+        for r in range(ROUNDS):
+            t = time.perf_counter()
+            s = run_simulate(plan, out_dir=tmp / f"sim{r}", force=True)
+            total = time.perf_counter() - t
+            loop = duration / s["real_time_factor"]
+            rounds.append((loop, total, _bare_loop(model, data, q, v, steps),
+                           _pinocchio_calls(model, data, q, v, robot.flange_frame, steps)))
+        print("rounds (real-time factor of simulate / of the bare pinocchio loop): "
+              + ", ".join(f"{duration / lp:.2f} / {duration / b:.2f}" for lp, _, b, _ in rounds))
+        loop, total, bare, pin_part = sorted(rounds)[len(rounds) // 2]
+        print(f"simulate (median round): {duration:.2f} s of process in {loop:.2f} s of loop = real-time factor "
+              f"{duration / loop:.2f} ({loop / steps * 1e6:.1f} µs a step); whole verb {total:.2f} s")
         print(f"bare pinocchio loop (computeAllTerms + ABA + integration): real-time factor {duration / bare:.2f}; "
-              f"the full loop takes {(duration / rtf) / bare:.2f}x its time")
-        t = time.perf_counter()
-        for _ in range(steps):
-            pin.computeAllTerms(model, data, q, v)
-            pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL)
-        pin_part = time.perf_counter() - t
+              f"the full loop takes {loop / bare:.2f}x its time")
         print(f"of a step: pinocchio calls {pin_part / steps * 1e6:.1f} µs, the compiled step with its call "
-              f"{((duration / rtf) - pin_part) / steps * 1e6:.1f} µs")
+              f"{(loop - pin_part) / steps * 1e6:.1f} µs")
 
 
 if __name__ == "__main__":
