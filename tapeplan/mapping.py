@@ -41,7 +41,8 @@ class MappedPath:
     """A tape's application path mapped onto the surface, sampled every ``step_mm``.
 
     Per sample (shape (n,) or (n, 3)): p (mm), points (mm), normals, tangents (unit),
-    faces, kappa_g (1/mm, eq. (8)), lateral π_l and geodesic π_g (mm, eqs. (10)–(11)).
+    faces, kappa_g (1/mm, eq. (8)), lateral π_l and geodesic π_g (mm, eqs. (10)–(11));
+    max_surface_lift_mm: how far the surface model lifts the samples off the triangles.
     """
 
     surface: str
@@ -57,6 +58,7 @@ class MappedPath:
     geodesic: np.ndarray
     start: SurfaceStart
     trace: TraceResult
+    max_surface_lift_mm: float
 
 
 def sample_positions(length_mm: float, step_mm: float) -> np.ndarray:
@@ -191,4 +193,4 @@ def map_path(mesh: SurfaceMesh, path: PlanarPath, start: SurfaceStart, step_mm: 
                       points=result.points, normals=result.normals, tangents=result.tangents,
                       faces=result.faces, kappa_g=path.curvature(result.p),
                       lateral=path.lateral(result.p), geodesic=path.geodesic(result.p),
-                      start=start, trace=result)
+                      start=start, trace=result, max_surface_lift_mm=float(lift.max()) if lift.size else 0.0)

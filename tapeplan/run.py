@@ -13,7 +13,7 @@ import yaml
 
 from . import FORMAT_VERSION, __version__
 from .errors import GeometryError, InputError
-from .mapping import DEFAULT_SURFACE, MappedPath, find_start, map_path, sample_positions, surface_lift
+from .mapping import DEFAULT_SURFACE, MappedPath, find_start, map_path, sample_positions
 from .mesh import SurfaceMesh, load_mesh
 from .fileio import AtomicOutputs, read_csv_columns, read_input_bytes, write_csv, write_json
 from .tape import Tape, load_tape, tape_document
@@ -187,7 +187,7 @@ def map_manifest(tape: Tape, mesh: SurfaceMesh, mp: MappedPath, files: dict) -> 
                    "vertices": int(len(mesh.vertices)), "faces": mesh.n_faces, "repairs": mesh.repairs},
         "surface": mp.surface,
         # the smooth model's offset from the triangles (limit SMOOTH_LIFT_LIMIT_MM)
-        "max_surface_lift_mm": float(surface_lift(mesh, mp.points, mp.faces).max()),
+        "max_surface_lift_mm": mp.max_surface_lift_mm,
         "step_mm": mp.step_mm,
         "length_mm": mp.length_mm,
         "samples": int(len(mp.p)),

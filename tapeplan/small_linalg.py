@@ -101,32 +101,29 @@ def cross(a, b):
 
 
 @njit(cache=True)
-def cholesky_solve(A, B):
-    """X with A X = B for a small symmetric positive definite A (n×n; its lower triangle is
-    read) and B (n×m), by Cholesky A = L Lᵀ and two triangular solves.  np.linalg.solve
-    and inv go through LAPACK, ~1–2 µs a call for 6×6 or 7×7; this takes a few hundred ns."""
-    n, m = A.shape[0], B.shape[1]
-    return cholesky_solve_into(A, B, np.empty((n, n)), np.empty((n, m)))
-
-
-@njit(cache=True)
-def cholesky_solve_into(A, B, L, X):
-    """``cholesky_solve`` with its factor L (n×n; only its lower triangle is written and read)
-    and the solution X (n×m, must not alias B) in given arrays; returns X."""
-    n, m = A.shape[0], B.shape[1]
+def cholesky_into(A, n, L, min_pivot):
+    """Factor the leading n×n block of a symmetric A (its lower triangle is read) as L Lᵀ,
+    into L (only its lower triangle is written); False, stopping there, at a pivot not above
+    ``min_pivot`` (the block is not positive definite enough)."""
     for j in range(n):
         d = A[j, j]
         for k in range(j):
             d -= L[j, k] * L[j, k]
-        if not d > 0.0:
-            raise np.linalg.LinAlgError("Matrix is not positive definite.")
+        if not d > min_pivot:
+            return False
         L[j, j] = np.sqrt(d)
         for i in range(j + 1, n):
             acc = A[i, j]
             for k in range(j):
                 acc -= L[i, k] * L[j, k]
             L[i, j] = acc / L[j, j]
-    for c in range(m):
+    return True
+
+
+@njit(cache=True)
+def cholesky_substitute_into(L, n, B, X):
+    """X (n×m, must not alias B) with L Lᵀ X = B, by the two triangular solves; returns X."""
+    for c in range(B.shape[1]):
         for i in range(n):  # L y = b
             acc = B[i, c]
             for k in range(i):
@@ -138,3 +135,15 @@ def cholesky_solve_into(A, B, L, X):
                 acc -= L[k, i] * X[k, c]
             X[i, c] = acc / L[i, i]
     return X
+
+
+@njit(cache=True)
+def cholesky_solve_into(A, B, L, X):
+    """X with A X = B for a small symmetric positive definite A (n×n; its lower triangle is
+    read) and B (n×m), by Cholesky A = L Lᵀ, with the factor L (n×n) and X (n×m, must not
+    alias B) in given arrays; returns X.  np.linalg.solve and inv go through LAPACK, ~1–2 µs
+    a call for 6×6 or 7×7; this takes a few hundred ns."""
+    n = A.shape[0]
+    if not cholesky_into(A, n, L, 0.0):
+        raise np.linalg.LinAlgError("Matrix is not positive definite.")
+    return cholesky_substitute_into(L, n, B, X)

@@ -58,6 +58,7 @@ except ImportError:  # pragma: no cover - same results, pure Python speed
 
 from .mesh import NON_MANIFOLD as MESH_NON_MANIFOLD, SurfaceMesh, barycentric
 from .planar import PlanarPath
+from .small_linalg import cholesky_into, cholesky_substitute_into
 from .trace_types import BOUNDARY, ITERATION_CAP, NON_MANIFOLD, OK, SurfaceStart, TraceResult
 
 #: Phong shape factor α: with 1/2 the patch matches the surface to second order (module docstring).
@@ -191,39 +192,13 @@ def _vertex_rings(faces: np.ndarray, n_vertices: int, rings: int):
 @njit(cache=True)
 def _solve_spd(N, r, m):
     """Cholesky solve of the leading m×m block of N x = r; None-like (ok=False) if not well posed."""
-    Lc = np.zeros((m, m))
-    ok = True
     scale = 0.0
     for i in range(m):
         scale = max(scale, N[i, i])
-    for j in range(m):
-        d = N[j, j]
-        for k in range(j):
-            d -= Lc[j, k] * Lc[j, k]
-        if d <= JET_PIVOT_TOL * scale:
-            ok = False
-            break
-        Lc[j, j] = math.sqrt(d)
-        for i in range(j + 1, m):
-            s = N[i, j]
-            for k in range(j):
-                s -= Lc[i, k] * Lc[j, k]
-            Lc[i, j] = s / Lc[j, j]
-    x = np.zeros(m)
-    if not ok:
-        return x, False
-    z = np.zeros(m)
-    for i in range(m):
-        s = r[i]
-        for k in range(i):
-            s -= Lc[i, k] * z[k]
-        z[i] = s / Lc[i, i]
-    for i in range(m - 1, -1, -1):
-        s = z[i]
-        for k in range(i + 1, m):
-            s -= Lc[k, i] * x[k]
-        x[i] = s / Lc[i, i]
-    return x, True
+    L = np.zeros((m, m))
+    if not cholesky_into(N, m, L, JET_PIVOT_TOL * scale):
+        return np.zeros(m), False
+    return cholesky_substitute_into(L, m, r[:m].copy().reshape(m, 1), np.zeros((m, 1)))[:, 0], True
 
 
 @njit(cache=True)

@@ -108,11 +108,13 @@ def unroll_points(mesh: SurfaceMesh, points, spacing: float = 0.5,
     pts = pts[np.concatenate(([True], np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-9))]
     if len(pts) < 4:
         raise InputError("the path needs at least four distinct points")
+    # Every input point must lie on the part (checked here, before any fitting).
+    point_normals = smooth_normals(mesh, pts, tolerance_mm)
     s, t, spline, chord = arc_length_resample(pts, spacing)
     if ends is not None:
-        end_normals = smooth_normals(mesh, pts[[0, -1]], tolerance_mm)
         clamp = []
-        for tangent, kappa, n, knot in zip(ends.tangents, ends.kappa_g, end_normals, (chord[0], chord[-1])):
+        for tangent, kappa, n, knot in zip(ends.tangents, ends.kappa_g, point_normals[[0, -1]],
+                                           (chord[0], chord[-1])):
             tangent = tangent - (tangent @ n) * n
             tangent /= np.linalg.norm(tangent)
             kappa_n = float(spline.derivative(2)(knot) @ n)
@@ -121,9 +123,7 @@ def unroll_points(mesh: SurfaceMesh, points, spacing: float = 0.5,
     total = float(s[-1])
     d1, d2 = spline.derivative(1), spline.derivative(2)
     r1, r2 = d1(t), d2(t)
-    # Every input point must lie on the part; then normals along the spline.
-    smooth_normals(mesh, pts, tolerance_mm)
-    normals = smooth_normals(mesh, spline(t), np.inf)
+    normals = smooth_normals(mesh, spline(t), np.inf)  # along the spline
     kappa_g = np.einsum("ij,ij->i", normals, np.cross(r1, r2)) / np.linalg.norm(r1, axis=1) ** 3
     path = planar_path_from_pieces(np.diff(s), kappa_g[:-1], kappa_g[1:])
     return path, {"length_mm": total, "max_abs_kappa_g": float(np.max(np.abs(kappa_g))),
