@@ -36,11 +36,11 @@ def median_time(fn, repeat=30):
 def bench_against_potpourri3d():
     import potpourri3d as pp3d
 
-    from tapeplan.flat import trace_flat
-    from tapeplan.mapping import map_path
-    from tapeplan.mesh import prepare_mesh
-    from tapeplan.planar import planar_path_from_pieces
-    from tapeplan.trace_types import SurfaceStart
+    from tapeplan.geometry.flat import trace_flat
+    from tapeplan.geometry.mapping import map_path
+    from tapeplan.geometry.mesh import prepare_mesh
+    from tapeplan.geometry.planar import planar_path_from_pieces
+    from tapeplan.geometry.trace_types import SurfaceStart
 
     sphere = trimesh.creation.icosphere(subdivisions=6, radius=100.0)
     t = time.perf_counter()

@@ -57,9 +57,9 @@ def _pinocchio_calls(model, data, q, v, fid, steps: int) -> float:
 def main() -> None:
     import json
 
-    from tapeplan.robot import load_robot
-    from tapeplan.run import run_map, run_simulate, run_startpose
-    from tapeplan.startpose import SearchGrid
+    from tapeplan.robot.model import load_robot
+    from tapeplan.verbs.run import run_map, run_simulate, run_startpose
+    from tapeplan.robot.search import SearchGrid
 
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)

@@ -22,8 +22,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def main() -> None:
-    from tapeplan.run import read_path_manifest, run_map
-    from tapeplan.startpose import SearchGrid, build_context, search
+    from tapeplan.verbs.run import read_path_manifest, run_map
+    from tapeplan.robot.search import SearchGrid, build_context, search
 
     with tempfile.TemporaryDirectory() as tmp:
         tape = yaml.safe_load((ROOT / "tapes" / "cylinder-helix.yaml").read_text())
@@ -62,7 +62,7 @@ def main() -> None:
         per_candidate = (time.perf_counter() - t) / 50
         full = [r for r in results if r["feasible"]]
         t = time.perf_counter()
-        from tapeplan.startpose import candidates, evaluate
+        from tapeplan.robot.search import candidates, evaluate
 
         cands = {c.index: c for c in candidates(grid)}
         sample = [cands[r["candidate"]["index"]] for r in full[:40] if r["candidate"]["index"] in cands]

@@ -25,8 +25,8 @@ import numpy as np  # noqa: E402
 import pinocchio as pin  # noqa: E402
 from matplotlib.patches import Circle, Polygon, Rectangle  # noqa: E402
 
-from tapeplan.cell import load_cell  # noqa: E402
-from tapeplan.robot import load_robot  # noqa: E402
+from tapeplan.robot.cell import load_cell  # noqa: E402
+from tapeplan.robot.model import load_robot  # noqa: E402
 
 OUT = Path(__file__).resolve().parent.parent / "docs" / "cell.png"
 LINKS = ["link_0", "link_1", "link_2", "link_3", "link_4", "link_5", "link_6", "link_7", "flange"]

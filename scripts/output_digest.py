@@ -33,13 +33,13 @@ def tapeplan(*args) -> tuple[str, int]:
 def every_verb(tape: Path, out: Path) -> list[tuple[str, int]]:
     """map (both surfaces, --plot), unroll (--dxf, --svg, both surfaces), startpose, simulate
     (trials, noise, --plot) and view of one tape, into out/NAME/."""
-    name = yaml.safe_load(tape.read_text())["name"]
-    width = yaml.safe_load(tape.read_text())["width"]
+    doc = yaml.safe_load(tape.read_text())
+    name, width = doc.get("name", tape.stem), doc["width"]
     d = out / tape.stem
     ran = [tapeplan("map", tape, "--out", d, "--plot"),
            tapeplan("map", tape, "--out", d / "flat", "--surface", "flat", "--plot")]
     manifest = d / f"{name}.path.json"
-    obj = (tape.parent / yaml.safe_load(tape.read_text())["placement"]["object"]).resolve()
+    obj = (tape.parent / doc["placement"]["object"]).resolve()
     for surface, sub in (("smooth", d), ("flat", d / "flat")):
         ran.append(tapeplan("unroll", sub / f"{name}.path.csv", "--object", obj, "-o", sub / "unrolled.yaml",
                             "--dxf", sub / "unrolled.dxf", "--svg", sub / "unrolled.svg", "--width", width,

@@ -15,7 +15,7 @@ from typing import Optional
 
 import typer
 
-from .errors import EXIT_BAD_INPUT, TapeplanError
+from tapeplan.errors import EXIT_BAD_INPUT, TapeplanError
 
 app = typer.Typer(
     add_completion=False,
@@ -50,7 +50,7 @@ def _print(summary: dict, as_json: bool, lines: list[str]) -> None:
         if line.startswith("warning: "):
             print(line, file=sys.stderr)
     if as_json:
-        from .fileio import to_jsonable
+        from tapeplan.formats.files import to_jsonable
 
         print(json.dumps(to_jsonable(summary), sort_keys=False, allow_nan=False))
     else:
@@ -81,7 +81,7 @@ def map_cmd(
     force: bool = typer.Option(False, "--force", help="Redo the work even if its inputs (by sha256) are unchanged."),
 ):
     """Map a tape onto the part: NAME.path.csv, NAME.frames.csv (controller path) and NAME.path.json."""
-    from .run import run_map
+    from tapeplan.verbs.run import run_map
 
     s = run_map(tape, object, surface.value, step, out, units.value, flip_normals, step_tolerance,
                 cell_file=cell, max_phi_deg=max_phi, plot=plot, force=force)
@@ -121,7 +121,7 @@ def unroll_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
 ):
     """Unroll a 3D path on the part into its planar tape path (Remark 3)."""
-    from .run import run_unroll
+    from tapeplan.verbs.run import run_unroll
 
     s = run_unroll(path_csv, object, output, dxf, width, name, units.value, flip_normals,
                    surface=surface.value, tolerance_mm=tolerance, svg=svg)
@@ -148,16 +148,16 @@ def startpose_cmd(
     force: bool = typer.Option(False, "--force", help="Redo the work even if its inputs (by sha256) are unchanged."),
 ):
     """Search a collision-free start pose and write the controller-ready plan NAME.plan/."""
-    from .run import run_startpose
-    from .startpose import SearchGrid
+    from tapeplan.verbs.run import run_startpose
+    from tapeplan.robot.search import SearchGrid
 
     for opt, v in (("--arm-angle-step", arm_angle_step), ("--roll-angle-step", roll_angle_step)):
         if not (0 < v <= 360):
-            from .errors import InputError
+            from tapeplan.errors import InputError
 
             raise InputError(f"{opt} must be between 0 and 360 degrees (got {v:g})")
     if not (0 <= roll_angle_max <= 90) or not (0 <= mount_angle_step <= 360):
-        from .errors import InputError
+        from tapeplan.errors import InputError
 
         raise InputError("--roll-angle-max must be within 0 … 90 and --mount-angle-step within 0 … 360 degrees")
     grid = SearchGrid(arm_angle_step, roll_angle_max, roll_angle_step, mount_angle_step)
@@ -185,7 +185,7 @@ def startpose_cmd(
 
 
 def _three(text: str, option: str) -> list[float]:
-    from .errors import InputError
+    from tapeplan.errors import InputError
 
     try:
         vals = [float(x) for x in text.split(",")]
@@ -214,8 +214,8 @@ def simulate_cmd(
     force: bool = typer.Option(False, "--force", help="Redo the work even if its inputs (by sha256) are unchanged."),
 ):
     """Check a plan in closed loop: robot dynamics, the path following controller and the compliant roll."""
-    from .errors import CheckFailed
-    from .run import run_simulate
+    from tapeplan.errors import CheckFailed
+    from tapeplan.verbs.run import run_simulate
 
     s = run_simulate(plan_dir, out, _three(object_offset, "--object-offset"), _three(object_tilt, "--object-tilt"),
                      trials, seed, sensor_noise, plot, sensor_feedback, force)
@@ -272,8 +272,8 @@ def view_cmd(
     force: bool = typer.Option(False, "--force", help="Redo the work even if its inputs (by sha256) are unchanged."),
 ):
     """Write a 3D scene (GLB) and a picture (PNG) of a mapped tape, or of a plan at its start pose."""
-    from .errors import InputError
-    from .view import run_view
+    from tapeplan.errors import InputError
+    from tapeplan.render.view import run_view
 
     try:
         w, h = (int(v) for v in size.lower().split("x"))
@@ -295,8 +295,8 @@ def demo_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
 ):
     """Run the whole pipeline on the bundled example (tapes/dome-mixed.yaml): map, startpose, simulate."""
-    from .errors import CheckFailed
-    from .run import run_demo
+    from tapeplan.errors import CheckFailed
+    from tapeplan.verbs.run import run_demo
 
     with _progress() as progress:
         s = run_demo(out, workers, force, progress)

@@ -26,7 +26,7 @@ def plan_dome_straight(out: Path, *extra: str) -> Path:
 def assert_at_least_as_good_as_naive(summary: dict) -> None:
     """Every part has a plan; where the naive single-IK start is feasible the chosen one is at
     least as good on every score (at its resolution) and better overall."""
-    from tapeplan.startpose import SCORE_RESOLUTION, SCORE_SENSE
+    from tapeplan.robot.search import SCORE_RESOLUTION, SCORE_SENSE
 
     for part in summary["parts"]:
         chosen, naive = part["chosen"]["scores"], part["naive"]

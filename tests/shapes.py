@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from tapeplan.mesh import prepare_mesh
+from tapeplan.geometry.mesh import prepare_mesh
 
 
 def _rings(radii, heights, sections):

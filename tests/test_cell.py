@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import yaml
 
-from tapeplan.cell import DEFAULT_CELL, load_cell
+from tapeplan.robot.cell import DEFAULT_CELL, load_cell
 from tapeplan.errors import InputError
 
 
@@ -41,7 +41,7 @@ def test_bad_cell_fields_are_named(tmp_path, edit, fragment):
 
 
 def test_rpy_is_degrees_in_urdf_order():
-    from tapeplan.cell import pose_from_mm_deg
+    from tapeplan.robot.cell import pose_from_mm_deg
 
     T = pose_from_mm_deg([10, 20, 30], [90, 0, 0])
     assert np.allclose(T[:3, 3], [0.01, 0.02, 0.03])

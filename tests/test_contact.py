@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from tapeplan.contact import RollContact, contact_wrench
+from tapeplan.robot.contact import RollContact, contact_wrench
 
 
 def _plate(dx=0.05e-3, dy=1e-3, half_x=8e-3, half_y=40e-3):

@@ -6,12 +6,12 @@ import pathlib
 import numpy as np
 import pytest
 
-from tapeplan.controller_path import (controller_path, interpolation_quality, parallel_contact_frame,
+from tapeplan.path.controller_path import (controller_path, interpolation_quality, parallel_contact_frame,
                                       path_quantities)
-from tapeplan.mapping import find_start, map_path
-from tapeplan.mesh import load_mesh
-from tapeplan.planar import planar_path_from_pieces
-from tapeplan.tape import load_tape
+from tapeplan.geometry.mapping import find_start, map_path
+from tapeplan.geometry.mesh import load_mesh
+from tapeplan.geometry.planar import planar_path_from_pieces
+from tapeplan.formats.tape import load_tape
 from shapes import prism_cylinder
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
@@ -101,8 +101,8 @@ def test_constant_kappa_on_a_prism_cylinder():
 
 
 def _strain(mesh, path, point, direction, width):
-    from tapeplan.controller_path import path_quantities
-    from tapeplan.run import tape_edges
+    from tapeplan.path.controller_path import path_quantities
+    from tapeplan.verbs.run import tape_edges
 
     start = find_start(mesh, point, direction, 2.0)
     mp = map_path(mesh, path, start, step_mm=4.0)
@@ -131,7 +131,7 @@ def test_strain_of_a_small_circle_on_a_sphere():
     (1 ∓ κw/2) times the centre's length: ε = sin(α ∓ w/2R) / (sin α (1 ∓ κw/2)) − 1."""
     import trimesh
 
-    from tapeplan.mesh import prepare_mesh
+    from tapeplan.geometry.mesh import prepare_mesh
 
     R, w, k = 100.0, 15.0, 1 / 150.0
     m = trimesh.creation.icosphere(subdivisions=6, radius=R)
@@ -146,7 +146,7 @@ def test_strain_of_a_small_circle_on_a_sphere():
 def test_strain_on_a_sphere_is_that_of_geodesic_parallels():
     import trimesh
 
-    from tapeplan.mesh import prepare_mesh
+    from tapeplan.geometry.mesh import prepare_mesh
 
     R, w = 100.0, 20.0
     m = trimesh.creation.icosphere(subdivisions=6, radius=R)

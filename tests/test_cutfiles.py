@@ -15,12 +15,12 @@ import yaml
 from scipy.interpolate import make_interp_spline
 from scipy.spatial import cKDTree
 
-from tapeplan import cutfile
+from tapeplan.formats import cutfile
 from tapeplan.cli import main
-from tapeplan.planar import planar_path_from_pieces
-from tapeplan.run import run_map
-from tapeplan.tape import load_tape
-from tapeplan.unroll import outline_polygon, write_outline_dxf, write_outline_svg
+from tapeplan.geometry.planar import planar_path_from_pieces
+from tapeplan.verbs.run import run_map
+from tapeplan.formats.tape import load_tape
+from tapeplan.geometry.unroll import outline_polygon, write_outline_dxf, write_outline_svg
 
 ROOT = Path(__file__).resolve().parent.parent
 CYLINDER = ROOT / "objects" / "cylinder_r80.stl"

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from tapeplan.mapping import find_start, map_path
-from tapeplan.planar import planar_path_from_pieces
+from tapeplan.geometry.mapping import find_start, map_path
+from tapeplan.geometry.planar import planar_path_from_pieces
 from shapes import develop_cone, develop_cylinder, prism_cone, prism_cylinder
 
 # Mixed line / arc / clothoid tape, 340 mm, turning both ways.

@@ -5,9 +5,9 @@ import pytest
 
 pp3d = pytest.importorskip("potpourri3d")
 
-from tapeplan.flat import trace_flat
-from tapeplan.planar import planar_path_from_pieces
-from tapeplan.trace_types import OK, SurfaceStart
+from tapeplan.geometry.flat import trace_flat
+from tapeplan.geometry.planar import planar_path_from_pieces
+from tapeplan.geometry.trace_types import OK, SurfaceStart
 from shapes import height_field
 
 

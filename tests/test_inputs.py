@@ -10,8 +10,8 @@ import trimesh
 from scipy.integrate import quad
 
 from tapeplan.cli import main
-from tapeplan.mesh import load_mesh
-from tapeplan.planar import planar_path_from_pieces, planar_path_from_points
+from tapeplan.geometry.mesh import load_mesh
+from tapeplan.geometry.planar import planar_path_from_pieces, planar_path_from_points
 
 
 def test_planar_path_closed_forms_and_fresnel():
@@ -129,7 +129,7 @@ def test_demo_runs_the_pipeline_and_passes(tmp_path, capsys):
 
 
 def test_closest_points_on_triangles_match_trimesh():
-    from tapeplan.mesh import closest_points_on_triangles
+    from tapeplan.geometry.mesh import closest_points_on_triangles
 
     rng = np.random.default_rng(3)
     tri = rng.normal(size=(2000, 3, 3)) * [1, 1, 0.2]

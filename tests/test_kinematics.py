@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from tapeplan.cell import load_cell
-from tapeplan.ik import BRANCHES, arm_angle, srs_ik
-from tapeplan.kinematics import make_setup, output_jacobian, output_pose
-from tapeplan.robot import flange_pose, load_robot
+from tapeplan.robot.cell import load_cell
+from tapeplan.robot.ik import BRANCHES, arm_angle, srs_ik
+from tapeplan.robot.kinematics import make_setup, output_jacobian, output_pose
+from tapeplan.robot.model import flange_pose, load_robot
 
 
 def test_srs_ik_reproduces_the_pose_on_every_branch_and_arm_angle():
@@ -66,8 +66,8 @@ def sphere_table():
     """Controller path of a small circle on a sphere (κg ≠ 0, so the frame twists about e1)."""
     from shapes import sphere_circle
 
-    from tapeplan.controller_path import controller_path
-    from tapeplan.path_coordinates import path_table
+    from tapeplan.path.controller_path import controller_path
+    from tapeplan.robot.path_coordinates import path_table
 
     p = np.linspace(0.0, 150.0, 76)
     pts = sphere_circle(np.array([0.0, 0.0, 100.0]), np.array([1.0, 0.0, 0.0]), 1 / 150, p)
@@ -76,7 +76,7 @@ def sphere_table():
 
 
 def test_coordinates_invert_the_desired_pose(sphere_table):
-    from tapeplan.path_coordinates import coordinates, desired_pose, project
+    from tapeplan.robot.path_coordinates import coordinates, desired_pose, project
 
     rng = np.random.default_rng(1)
     for _ in range(50):
@@ -92,7 +92,7 @@ def test_coordinate_map_is_the_derivative_of_the_coordinates(sphere_table):
     """ξ̇ = L ẏ (32): L against central differences of ξ(y) with the projection redone."""
     from scipy.spatial.transform import Rotation
 
-    from tapeplan.path_coordinates import coordinate_map, coordinates, desired_pose, project
+    from tapeplan.robot.path_coordinates import coordinate_map, coordinates, desired_pose, project
 
     rng = np.random.default_rng(3)
     for _ in range(10):

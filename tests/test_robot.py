@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 
-from tapeplan.robot import dh_flange_pose, flange_pose, load_robot
+from tapeplan.robot.model import dh_flange_pose, flange_pose, load_robot
 
 
 def test_forward_kinematics_matches_the_dh_chain():
@@ -31,7 +31,7 @@ def test_datasheet_numbers():
 
 
 def test_numeric_ik_round_trip():
-    from tapeplan.ik import solve_ik
+    from tapeplan.robot.ik import solve_ik
 
     robot = load_robot()
     rng = np.random.default_rng(7)

@@ -17,13 +17,13 @@ def test_free_motion_conserves_energy_and_matches_pinocchio_aba():
     import pinocchio as pin
     from scipy.integrate import solve_ivp
 
-    from tapeplan.cell import load_cell
-    from tapeplan.contact import roll_contact
-    from tapeplan.controller_path import controller_path
-    from tapeplan.kinematics import make_setup
-    from tapeplan.path_coordinates import path_table
-    from tapeplan.robot import load_robot
-    from tapeplan.simulate import SimOptions, run_simulation
+    from tapeplan.robot.cell import load_cell
+    from tapeplan.robot.contact import roll_contact
+    from tapeplan.path.controller_path import controller_path
+    from tapeplan.robot.kinematics import make_setup
+    from tapeplan.robot.path_coordinates import path_table
+    from tapeplan.robot.model import load_robot
+    from tapeplan.robot.simulation import SimOptions, run_simulation
 
     robot, cell = load_robot(), load_cell()
     model = robot.model

@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 import trimesh
 
-from tapeplan.mesh import barycentric, prepare_mesh
-from tapeplan.planar import planar_path_from_pieces
-from tapeplan.smooth import (fitted_vertex_normals, phong_coefficients, smooth_geometry, trace_smooth,
+from tapeplan.geometry.mesh import barycentric, prepare_mesh
+from tapeplan.geometry.planar import planar_path_from_pieces
+from tapeplan.geometry.smooth import (fitted_vertex_normals, phong_coefficients, smooth_geometry, trace_smooth,
                              transfer_tangent)
-from tapeplan.trace_types import BOUNDARY, ITERATION_CAP, NON_MANIFOLD, OK, SurfaceStart
+from tapeplan.geometry.trace_types import BOUNDARY, ITERATION_CAP, NON_MANIFOLD, OK, SurfaceStart
 from shapes import sphere_circle, sphere_circle_tangent, prism_cylinder
 
 R_SPHERE = 100.0  # mm

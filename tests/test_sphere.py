@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 import trimesh
 
-from tapeplan.mapping import find_start, map_path
-from tapeplan.mesh import prepare_mesh
-from tapeplan.planar import planar_path_from_pieces
+from tapeplan.geometry.mapping import find_start, map_path
+from tapeplan.geometry.mesh import prepare_mesh
+from tapeplan.geometry.planar import planar_path_from_pieces
 from shapes import sphere_circle
 
 R = 100.0

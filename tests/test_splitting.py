@@ -9,8 +9,8 @@ import trimesh
 import yaml
 
 from tapeplan.cli import main
-from tapeplan.fileio import read_csv_columns
-from tapeplan.splitting import LATERAL, TURNING
+from tapeplan.formats.files import read_csv_columns
+from tapeplan.path.splitting import LATERAL, TURNING
 
 
 @pytest.fixture()

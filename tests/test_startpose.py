@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 import yaml
 
-from tapeplan.cell import DEFAULT_CELL, load_cell
+from tapeplan.robot.cell import DEFAULT_CELL, load_cell
 from tapeplan.cli import main
-from tapeplan.fileio import read_csv_columns
+from tapeplan.formats.files import read_csv_columns
 
 from planning import GRID, ROOT, assert_at_least_as_good_as_naive, plan_dome_straight
 
@@ -36,10 +36,10 @@ def _plan(planned):
 
 
 def _setup_and_table(plan):
-    from tapeplan.controller_path import controller_path_from_document
-    from tapeplan.kinematics import make_setup
-    from tapeplan.path_coordinates import path_table
-    from tapeplan.robot import load_robot
+    from tapeplan.path.controller_path import controller_path_from_document
+    from tapeplan.robot.kinematics import make_setup
+    from tapeplan.robot.path_coordinates import path_table
+    from tapeplan.robot.model import load_robot
 
     robot = load_robot()
     setup = make_setup(robot, load_cell(), plan["setup"]["roll_angle_rad"], plan["setup"]["mount_angle_rad"])
@@ -47,8 +47,8 @@ def _setup_and_table(plan):
 
 
 def test_q_start_puts_the_path_start_on_the_roll_at_the_approach_distance(planned):
-    from tapeplan.kinematics import output_pose
-    from tapeplan.path_coordinates import desired_pose
+    from tapeplan.robot.kinematics import output_pose
+    from tapeplan.robot.path_coordinates import desired_pose
 
     _, plan = _plan(planned)
     robot, setup, table = _setup_and_table(plan)
@@ -63,9 +63,9 @@ def test_q_start_puts_the_path_start_on_the_roll_at_the_approach_distance(planne
 
 
 def test_joints_keep_the_contact_frame_on_the_plan_without_collision_inside_the_limits(planned):
-    from tapeplan.collision import collision_world
-    from tapeplan.follow import FollowState, measure
-    from tapeplan.mesh import load_mesh
+    from tapeplan.robot.collision import collision_world
+    from tapeplan.robot.follow import FollowState, measure
+    from tapeplan.geometry.mesh import load_mesh
 
     d, plan = _plan(planned)
     robot, setup, table = _setup_and_table(plan)
@@ -88,7 +88,7 @@ def test_joints_keep_the_contact_frame_on_the_plan_without_collision_inside_the_
         if k % 5 == 0:
             assert not world.collides(state.data), f"collision at t = {j['t'][k]}"
     assert worst < 1e-4  # 0.1 mm
-    from tapeplan.trajectory import kinematic_contact_distance
+    from tapeplan.robot.trajectory import kinematic_contact_distance
 
     assert j["xi3"][j["phase"] == 2] == pytest.approx(kinematic_contact_distance(load_cell()) * 1000)
     margin = np.radians(5)
@@ -121,7 +121,7 @@ def test_plan_is_self_contained_and_scored(planned):
     assert plan["search"]["candidates"] == len(plan["candidates"])
     assert all(("scores" in c) != ("rejected" in c) for c in plan["candidates"])
     chosen, naive = plan["chosen"]["scores"], plan["naive"]["scores"]
-    from tapeplan.startpose import SCORE_RESOLUTION, SCORE_SENSE
+    from tapeplan.robot.search import SCORE_RESOLUTION, SCORE_SENSE
 
     for key, sense in SCORE_SENSE.items():
         assert sense * (chosen[key] - naive[key]) >= -SCORE_RESOLUTION[key], key
@@ -166,7 +166,7 @@ def test_every_example_tape_gets_a_plan_at_least_as_good_as_the_naive_start(tape
     as good as the naive single-IK start on every score and better overall (or the naive one
     is infeasible).  And (issue 5) every part passes the closed-loop check — where the roll
     rests nowhere beside the tape, as map reports for every example."""
-    from tapeplan.run import run_map, run_simulate, run_startpose
+    from tapeplan.verbs.run import run_map, run_simulate, run_startpose
 
     mapped = run_map(ROOT / "tapes" / tape, out_dir=tmp_path)
     assert mapped["roll_reach"]["ok"], mapped["roll_reach"]

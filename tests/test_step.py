@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from tapeplan.errors import InputError
-from tapeplan.mesh import load_mesh
+from tapeplan.geometry.mesh import load_mesh
 
 _spec = importlib.util.spec_from_file_location("make_step", Path(__file__).parent / "data" / "make_step.py")
 make_step = importlib.util.module_from_spec(_spec)

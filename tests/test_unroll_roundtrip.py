@@ -5,10 +5,10 @@ import pytest
 import yaml
 
 from tapeplan.cli import main
-from tapeplan.mapping import find_start, map_path
-from tapeplan.planar import planar_path_from_pieces
-from tapeplan.tape import load_tape
-from tapeplan.unroll import unroll_points, unroll_points_flat
+from tapeplan.geometry.mapping import find_start, map_path
+from tapeplan.geometry.planar import planar_path_from_pieces
+from tapeplan.formats.tape import load_tape
+from tapeplan.geometry.unroll import unroll_points, unroll_points_flat
 from shapes import height_field, prism_cylinder
 
 MIXED = planar_path_from_pieces([60, 100, 80, 100], [0, 1 / 150, 1 / 150, 0], [0, 1 / 150, -0.01, -0.005])
@@ -126,7 +126,7 @@ def test_unroll_ends_are_clamped_to_the_path_file(early_jump, capsys, surface):
     points, summary = _unrolled_points(d, capsys, d / "e.path.csv", "--surface", surface)
     assert summary["ends_from_file"] is True
     assert cKDTree(dense).query(points)[0].max() < 0.02
-    from tapeplan.fileio import read_csv_columns, write_csv
+    from tapeplan.formats.files import read_csv_columns, write_csv
 
     cols = read_csv_columns(d / "e.path.csv")
     write_csv(d / "bare.csv", [("x", cols["x"], "%.9f"), ("y", cols["y"], "%.9f"), ("z", cols["z"], "%.9f")], "x, y, z in mm")

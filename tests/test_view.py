@@ -15,8 +15,8 @@ from scipy.spatial import cKDTree
 
 from tapeplan.cli import main
 from tapeplan.errors import InputError
-from tapeplan.fileio import read_csv_columns
-from tapeplan.view import run_view
+from tapeplan.formats.files import read_csv_columns
+from tapeplan.render.view import run_view
 
 from planning import GRID, ROOT
 
@@ -44,7 +44,7 @@ def _scene(path):
 
 
 def _part(out):
-    from tapeplan.mesh import load_mesh
+    from tapeplan.geometry.mesh import load_mesh
 
     mesh = load_mesh(out / "dome.stl")
     return mesh, trimesh.Trimesh(mesh.vertices, mesh.faces, process=False)
@@ -62,7 +62,7 @@ def test_the_files_and_the_summary(made):
 
 def test_an_unchanged_view_is_not_redrawn(made):
     """The record (view.json) names the inputs by sha256: a second view does nothing."""
-    from tapeplan.view import run_view
+    from tapeplan.render.view import run_view
 
     out, _, p = made
     glb = out / "short.plan" / "view.glb"
@@ -117,7 +117,7 @@ def test_the_ribbon_lies_on_the_part_and_is_as_wide_as_the_tape(made):
 def test_the_robot_links_and_the_sensor_are_at_the_forward_kinematics_of_q_start(made):
     import pinocchio as pin
 
-    from tapeplan.robot import load_robot
+    from tapeplan.robot.model import load_robot
 
     out, _, p = made
     plan = json.loads((out / "short.plan" / "plan.json").read_text())
@@ -196,7 +196,7 @@ def test_bad_inputs_raise_input_error_and_write_nothing(made, tmp_path):
 
 
 def test_a_failure_while_writing_leaves_no_file(made, tmp_path, monkeypatch):
-    import tapeplan.view as view
+    import tapeplan.render.view as view
 
     out, _, _ = made
 

@@ -25,13 +25,13 @@ import trimesh
 import yaml
 
 from tapeplan.cli import main
-from tapeplan.fileio import read_csv_columns
-from tapeplan.mesh import load_mesh, prepare_mesh
-from tapeplan.planar import planar_path_from_pieces
-from tapeplan.smooth import PHONG_ALPHA, fitted_vertex_normals, trace_smooth
-from tapeplan.flat import trace_flat
-from tapeplan.mapping import find_start
-from tapeplan.trace_types import ITERATION_CAP
+from tapeplan.formats.files import read_csv_columns
+from tapeplan.geometry.mesh import load_mesh, prepare_mesh
+from tapeplan.geometry.planar import planar_path_from_pieces
+from tapeplan.geometry.smooth import PHONG_ALPHA, fitted_vertex_normals, trace_smooth
+from tapeplan.geometry.flat import trace_flat
+from tapeplan.geometry.mapping import find_start
+from tapeplan.geometry.trace_types import ITERATION_CAP
 
 SURFACES = ["flat", "smooth"]
 #: The flat model is exact on the polyhedron; NAME.path.csv prints mm with 9 decimals.

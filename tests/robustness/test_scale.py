@@ -17,7 +17,7 @@ PEAK_RSS_LIMIT_MB = 2500
 
 CHILD = r"""
 import json, resource, sys
-from tapeplan.run import run_map
+from tapeplan.verbs.run import run_map
 s = run_map(sys.argv[1], out_dir=sys.argv[2], surface="flat")
 print(json.dumps({"faces_crossed": s["faces_crossed"], "length_mm": s["length_mm"],
                   "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
@@ -29,7 +29,7 @@ def test_a_2_m_tape_on_a_2m_face_mesh(tmp_path):
     faces: mapped in a fresh process (its own peak RSS), 2000 mm long, on the cylinder."""
     from bench_scale import cylinder_stl, tape_yaml
 
-    from tapeplan.fileio import read_csv_columns
+    from tapeplan.formats.files import read_csv_columns
 
     mesh = tmp_path / "cyl.stl"
     cylinder_stl(mesh, 2_000_000)

@@ -17,10 +17,10 @@ import yaml
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from tapeplan.cell import DEFAULT_CELL
+from tapeplan.robot.cell import DEFAULT_CELL
 from tapeplan.cli import main
-from tapeplan.fileio import read_csv_columns
-from tapeplan.planar import planar_path_from_pieces
+from tapeplan.formats.files import read_csv_columns
+from tapeplan.geometry.planar import planar_path_from_pieces
 
 # CI runs a fixed set of examples (derandomize) so that a red run can be rerun as it was; set
 # TAPEPLAN_HYPOTHESIS_EXAMPLES=N to draw N fresh random examples per test instead.

@@ -56,10 +56,10 @@ except ImportError:  # pragma: no cover - same results, pure Python speed
     def njit(*args, **kwargs):
         return args[0] if args and callable(args[0]) else (lambda fn: fn)
 
-from .mesh import NON_MANIFOLD as MESH_NON_MANIFOLD, SurfaceMesh, barycentric
-from .planar import PlanarPath
-from .small_linalg import cholesky_into, cholesky_substitute_into
-from .trace_types import BOUNDARY, ITERATION_CAP, NON_MANIFOLD, OK, SurfaceStart, TraceResult
+from tapeplan.geometry.mesh import NON_MANIFOLD as MESH_NON_MANIFOLD, SurfaceMesh, barycentric
+from tapeplan.geometry.planar import PlanarPath
+from tapeplan.small_linalg import cholesky_into, cholesky_substitute_into
+from tapeplan.geometry.trace_types import BOUNDARY, ITERATION_CAP, NON_MANIFOLD, OK, SurfaceStart, TraceResult
 
 #: Phong shape factor α: with 1/2 the patch matches the surface to second order (module docstring).
 PHONG_ALPHA = 0.5

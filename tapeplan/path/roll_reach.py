@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .mesh import SurfaceMesh
+from tapeplan.geometry.mesh import SurfaceMesh
 
 
 def part_bvh(mesh: SurfaceMesh, near: np.ndarray | None = None, reach_mm: float = np.inf):
@@ -30,7 +30,7 @@ def part_bvh(mesh: SurfaceMesh, near: np.ndarray | None = None, reach_mm: float 
     import fcl
     from scipy.spatial import cKDTree
 
-    from .collision import bvh_model
+    from tapeplan.robot.collision import bvh_model
 
     faces = mesh.faces
     if near is not None and np.isfinite(reach_mm):

@@ -20,10 +20,10 @@ import warnings
 
 import numpy as np
 
-from .mapping import find_start, trace
-from .mesh import SurfaceMesh
-from .planar import planar_path_from_pieces
-from .trace_types import OK
+from tapeplan.geometry.mapping import find_start, trace
+from tapeplan.geometry.mesh import SurfaceMesh
+from tapeplan.geometry.planar import planar_path_from_pieces
+from tapeplan.geometry.trace_types import OK
 
 #: Centre-line intervals shorter than this (mm) are too short to difference the edge points over.
 NOISE_INTERVAL_MM = 1e-6

@@ -26,9 +26,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import GeometryError, InputError
-from .mesh import SurfaceMesh, barycentric
-from .planar import PlanarPath, arc_length_resample, planar_path_from_pieces
+from tapeplan.errors import GeometryError, InputError
+from tapeplan.geometry.mesh import SurfaceMesh, barycentric
+from tapeplan.geometry.planar import PlanarPath, arc_length_resample, planar_path_from_pieces
 
 #: Default: how far (mm) a path point may lie from the mesh (tessellation, smooth lift: as far
 #: as map's smooth model may lift a path, mapping.SMOOTH_LIFT_LIMIT_MM).
@@ -78,8 +78,8 @@ def smooth_normals(mesh: SurfaceMesh, points: np.ndarray, tolerance_mm: float = 
     The same patches the smooth tracer integrates on, at the barycentric coordinates
     of the closest mesh point, so that map → unroll is consistent.
     """
-    from .mapping import SMOOTH_LIFT_LIMIT_MM
-    from .smooth import surface_point_normal
+    from tapeplan.geometry.mapping import SMOOTH_LIFT_LIMIT_MM
+    from tapeplan.geometry.smooth import surface_point_normal
 
     out = np.empty_like(points)
     for i, x in enumerate(points):
@@ -157,9 +157,9 @@ def develop_points(mesh: SurfaceMesh, points, tolerance_mm: float = DEFAULT_TOLE
     path's unit tangents at the first and last sample, 3D) the report also gives their
     developed headings (rad): ``start_heading_rad`` and ``end_heading_rad``.
     """
-    from .flat import trace_flat
-    from .mapping import find_start
-    from .trace_types import OK, SurfaceStart
+    from tapeplan.geometry.flat import trace_flat
+    from tapeplan.geometry.mapping import find_start
+    from tapeplan.geometry.trace_types import OK, SurfaceStart
 
     pts = np.asarray(points, dtype=float)
     chords, d_out, t_in, n_out, n_in = [], [], [], [], []
@@ -217,7 +217,7 @@ def unroll_points_flat(mesh: SurfaceMesh, points, tolerance_mm: float = DEFAULT_
     ``ends`` (the path's tangents and geodesic curvatures at its first and last sample, as
     ``map`` writes them) clamp the fit there; see :func:`tapeplan.planar.arc_length_resample`.
     """
-    from .planar import planar_path_from_points
+    from tapeplan.geometry.planar import planar_path_from_points
 
     pts = np.asarray(points, dtype=float)
     keep = np.concatenate(([True], np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-9))

@@ -27,13 +27,13 @@ import numpy as np
 from numba import njit, types
 from numba.experimental import structref
 
-from .cell import NORMAL_FORCE_TOLERANCE
-from .contact import RollContact, _contact_in_o_into, _near_roll_among, _near_roll_in_grid, vertex_grid
-from .follow import _coordinate_error_into
-from .kinematics import Setup, tool_in_object_into, tool_jacobian_in_object_into
-from .path_coordinates import (PathTable, _coordinate_map_into, _coordinates_into, _evaluate, _evaluate_into,
+from tapeplan.robot.cell import NORMAL_FORCE_TOLERANCE
+from tapeplan.robot.contact import RollContact, _contact_in_o_into, _near_roll_among, _near_roll_in_grid, vertex_grid
+from tapeplan.robot.follow import _coordinate_error_into
+from tapeplan.robot.kinematics import Setup, tool_in_object_into, tool_jacobian_in_object_into
+from tapeplan.robot.path_coordinates import (PathTable, _coordinate_map_into, _coordinates_into, _evaluate, _evaluate_into,
                                _project_into)
-from .small_linalg import cholesky_solve_into, mm, mm_into, mv, mv_into
+from tapeplan.small_linalg import cholesky_solve_into, mm, mm_into, mv, mv_into
 
 #: Sample time of the F/T sensor (s), as on the paper's ATI sensor.
 SENSOR_PERIOD_S = 333e-6
@@ -86,7 +86,7 @@ def perturbed_setup(setup: Setup, offset_m: np.ndarray, tilt_rad: np.ndarray) ->
     """The same setup with the part mounted off by ``offset`` and turned by ``tilt`` (in O)."""
     from dataclasses import replace
 
-    from .path_coordinates import rotation_matrix
+    from tapeplan.robot.path_coordinates import rotation_matrix
 
     E = np.eye(4)
     E[:3, :3] = rotation_matrix(np.asarray(tilt_rad, dtype=float))

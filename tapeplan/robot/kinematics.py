@@ -14,9 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .cell import Cell
-from .robot import Robot
-from .small_linalg import mm_into
+from tapeplan.robot.cell import Cell
+from tapeplan.robot.model import Robot
+from tapeplan.small_linalg import mm_into
 
 
 def _rot_y(a: float) -> np.ndarray:

@@ -15,8 +15,8 @@ import numpy as np
 from numba import njit
 from scipy.spatial.transform import Rotation
 
-from .controller_path import FRAME_STEP_MM, ControllerPath, parallel_contact_frame, path_quantities
-from .small_linalg import cross_into, fdot, fma, mm_into
+from tapeplan.path.controller_path import FRAME_STEP_MM, ControllerPath, parallel_contact_frame, path_quantities
+from tapeplan.small_linalg import cross_into, fdot, fma, mm_into
 
 PROJECTION_TOL_M = 1e-12
 PROJECTION_ITERATIONS = 8

@@ -16,12 +16,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .follow import FollowState, coordinate_error, measure, newton_step, task_jacobian
-from .kinematics import Setup
-from .path_coordinates import PathTable
-from .robot import Robot
-from .startpose import ACCELERATION_LIMIT, CORRECTION_TOL_M, CORRECTION_TOL_RAD
-from .trajectory import PhasePlan, desired
+from tapeplan.robot.follow import FollowState, coordinate_error, measure, newton_step, task_jacobian
+from tapeplan.robot.kinematics import Setup
+from tapeplan.robot.path_coordinates import PathTable
+from tapeplan.robot.model import Robot
+from tapeplan.robot.search import ACCELERATION_LIMIT, CORRECTION_TOL_M, CORRECTION_TOL_RAD
+from tapeplan.robot.trajectory import PhasePlan, desired
 
 #: Largest joint step (rad) between collision tests along the approach motion.
 APPROACH_CHECK_STEP_RAD = np.radians(0.5)

@@ -16,10 +16,10 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .kinematics import Setup, output_jacobian, output_pose
-from .path_coordinates import (PathTable, coordinate_map, coordinates, project, rotation_matrix_into,
+from tapeplan.robot.kinematics import Setup, output_jacobian, output_pose
+from tapeplan.robot.path_coordinates import (PathTable, coordinate_map, coordinates, project, rotation_matrix_into,
                                rotation_vector)
-from .small_linalg import mm_into
+from tapeplan.small_linalg import mm_into
 
 
 @dataclass

@@ -12,8 +12,8 @@ import hashlib
 import json
 from pathlib import Path
 
-from . import FORMAT_VERSION, __version__
-from .fileio import read_input_bytes, to_jsonable
+from tapeplan import FORMAT_VERSION, __version__
+from tapeplan.formats.files import read_input_bytes, to_jsonable
 
 
 def file_sha256(path: Path) -> str:

@@ -12,10 +12,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import GeometryError, InputError
-from .mesh import SurfaceMesh, barycentric
-from .planar import PlanarPath
-from .trace_types import BOUNDARY, ITERATION_CAP, NON_MANIFOLD, OK, SurfaceStart, TraceResult
+from tapeplan.errors import GeometryError, InputError
+from tapeplan.geometry.mesh import SurfaceMesh, barycentric
+from tapeplan.geometry.planar import PlanarPath
+from tapeplan.geometry.trace_types import BOUNDARY, ITERATION_CAP, NON_MANIFOLD, OK, SurfaceStart, TraceResult
 
 SURFACE_MODELS = ("flat", "smooth")
 #: The smooth model is more accurate against the true surface on every reference
@@ -142,11 +142,11 @@ def find_start(mesh: SurfaceMesh, point, direction, tolerance_mm: float, where: 
 def trace(mesh: SurfaceMesh, path: PlanarPath, start: SurfaceStart, sample_p, surface: str) -> TraceResult:
     """Dispatch to the chosen surface model."""
     if surface == "flat":
-        from .flat import trace_flat
+        from tapeplan.geometry.flat import trace_flat
 
         return trace_flat(mesh, path, start, sample_p)
     if surface == "smooth":
-        from .smooth import trace_smooth
+        from tapeplan.geometry.smooth import trace_smooth
 
         return trace_smooth(mesh, path, start, sample_p)
     raise InputError(f"unknown surface model {surface!r} (use {' or '.join(SURFACE_MODELS)})")

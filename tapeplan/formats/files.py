@@ -9,12 +9,12 @@ from pathlib import Path
 
 import numpy as np
 
-from . import FORMAT_VERSION
+from tapeplan import FORMAT_VERSION
 
 
 def read_input_bytes(path: Path) -> bytes:
     """The bytes of an input file; InputError naming the file if it cannot be read."""
-    from .errors import InputError
+    from tapeplan.errors import InputError
 
     path = Path(path)
     try:
@@ -117,7 +117,7 @@ def write_csv(path: Path, columns: list[tuple[str, np.ndarray, str]], comment: s
 
 def read_csv_columns(path: Path) -> dict[str, np.ndarray]:
     """Read a CSV written by :func:`write_csv` (or any CSV with a header line)."""
-    from .errors import InputError
+    from tapeplan.errors import InputError
 
     path = Path(path)
     try:

@@ -18,10 +18,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .cell import Cell
-from .kinematics import Setup
-from .mesh import SurfaceMesh
-from .robot import URDF
+from tapeplan.robot.cell import Cell
+from tapeplan.robot.kinematics import Setup
+from tapeplan.geometry.mesh import SurfaceMesh
+from tapeplan.robot.model import URDF
 
 #: Links the part and the sensor may touch (they are next to or part of the wrist).
 PART_NEIGHBOURS = {"link_7", "flange"}
@@ -40,7 +40,7 @@ def _transform(T: np.ndarray):
 
 
 def _origin(el) -> np.ndarray:
-    from .cell import pose_from_mm_deg
+    from tapeplan.robot.cell import pose_from_mm_deg
 
     o = el.find("origin")
     xyz = [float(v) for v in o.get("xyz", "0 0 0").split()] if o is not None else [0, 0, 0]

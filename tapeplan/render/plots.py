@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .mesh import SurfaceMesh
+from tapeplan.geometry.mesh import SurfaceMesh
 
 
 def plot_tape(path_png: Path, mesh: SurfaceMesh, name: str, width_mm: float, q: dict, left: np.ndarray,

@@ -33,9 +33,9 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from .errors import InputError
-from .fileio import read_input_bytes
-from .planar import PlanarPath, planar_path_from_pieces, planar_path_from_points
+from tapeplan.errors import InputError
+from tapeplan.formats.files import read_input_bytes
+from tapeplan.geometry.planar import PlanarPath, planar_path_from_pieces, planar_path_from_points
 
 DEFAULT_TOLERANCE_MM = 2.0
 DEFAULT_STRAIN_LIMIT_PERCENT = 0.5
@@ -167,7 +167,7 @@ _CUT_OPTIONS = {"layer", "units", "start"}
 
 def _cut_spec(f: _Fields, spec: dict, name: str, base_dir: Path | None):
     """(kind, file, layer, units, start) of a ``{dxf: FILE}`` / ``{svg: FILE}`` mapping."""
-    from .cutfile import unit_scale
+    from tapeplan.formats.cutfile import unit_scale
 
     kind = next(k for k in _CUT_KINDS if k in spec)
     file = spec[kind]
@@ -194,7 +194,7 @@ def _cut_spec(f: _Fields, spec: dict, name: str, base_dir: Path | None):
 
 def parse_tape(data, where: str, base_dir: Path | None = None, stem: str = "tape") -> Tape:
     """Validate a tape document (already parsed YAML) and convert it to internal units."""
-    from . import cutfile
+    from tapeplan.formats import cutfile
 
     f = _Fields(where)
     # "unrolled" is provenance written by `tapeplan unroll`; it is not read.

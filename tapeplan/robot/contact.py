@@ -16,8 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .mesh import SurfaceMesh
-from .small_linalg import fma
+from tapeplan.geometry.mesh import SurfaceMesh
+from tapeplan.small_linalg import fma
 
 
 @dataclass(frozen=True)

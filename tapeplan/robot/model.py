@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-URDF = Path(__file__).resolve().parent / "data" / "iiwa14.urdf"
+URDF = Path(__file__).resolve().parents[1] / "data" / "iiwa14.urdf"
 FLANGE = "flange"
 #: Reflected rotor inertia per joint, kg·m² (a modelling choice, see the module docstring).
 ARMATURE_KG_M2 = np.array([0.40, 0.40, 0.20, 0.20, 0.08, 0.04, 0.04])

@@ -29,8 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import FORMAT_VERSION, __version__
-from .errors import InputError
+from tapeplan import FORMAT_VERSION, __version__
+from tapeplan.errors import InputError
 
 #: How far the tape ribbon and its edge lines float above the part (mm): enough for a
 #: viewer's depth buffer, well below anything that matters on the part.
@@ -81,7 +81,7 @@ class Node:
 
 def read_frames(path: Path) -> tuple[np.ndarray, np.ndarray]:
     """Centre points x (n, 3, mm) and parallel contact frames (n, 3, 3; rows e1, e2, e3) of a frames.csv."""
-    from .fileio import read_csv_columns
+    from tapeplan.formats.files import read_csv_columns
 
     cols = read_csv_columns(path)
     need = ["x", "y", "z"] + [f"e{i}{c}" for i in (1, 2, 3) for c in "xyz"]
@@ -97,7 +97,7 @@ def read_frames(path: Path) -> tuple[np.ndarray, np.ndarray]:
 
 def frames_of_path(cpath) -> tuple[np.ndarray, np.ndarray]:
     """x (mm) and the parallel contact frame every 1 mm of a controller path, as frames.csv has them."""
-    from .controller_path import parallel_contact_frame
+    from tapeplan.path.controller_path import parallel_contact_frame
 
     s = np.append(np.arange(0.0, cpath.length_mm, 1.0), cpath.length_mm)
     return cpath.position(s), parallel_contact_frame(cpath, s)
@@ -113,7 +113,7 @@ def cross_sections(mesh, surface: str, x: np.ndarray, e2: np.ndarray, width_mm: 
     """
     from scipy.spatial import cKDTree
 
-    from .strain import edge_points
+    from tapeplan.path.strain import edge_points
 
     # Faces near each centre point keep the traces' start searches local.
     hints = cKDTree(mesh.vertices[mesh.faces].mean(axis=1)).query(x)[1]
@@ -313,9 +313,9 @@ def scene_of(nodes: list[Node], metadata: dict):
 
 def manifest_nodes(path_json: Path) -> tuple[list[Node], dict]:
     """Part and tape nodes of a map manifest, in the part's frame O (mm)."""
-    from .run import read_path_manifest
+    from tapeplan.verbs.run import read_path_manifest
 
-    from .mapping import DEFAULT_SURFACE
+    from tapeplan.geometry.mapping import DEFAULT_SURFACE
 
     manifest = read_path_manifest(path_json)
     mesh = _load_part(_resolved(manifest, path_json), manifest["object"])
@@ -340,13 +340,13 @@ def plan_nodes(plan_dir: Path, plan: dict | None = None) -> tuple[list[Node], di
     """The cell at q_start in the robot base frame B (mm): part, tape, roll, robot, sensor, obstacles.
 
     ``plan``: plan.json as ``read_plan`` returned it, if it has been read already."""
-    from .cell import parse_cell
-    from .collision import collision_world
-    from .controller_path import controller_path_from_document
-    from .kinematics import make_setup, object_pose
-    from .mapping import DEFAULT_SURFACE
-    from .robot import load_robot
-    from .run import read_plan
+    from tapeplan.robot.cell import parse_cell
+    from tapeplan.robot.collision import collision_world
+    from tapeplan.path.controller_path import controller_path_from_document
+    from tapeplan.robot.kinematics import make_setup, object_pose
+    from tapeplan.geometry.mapping import DEFAULT_SURFACE
+    from tapeplan.robot.model import load_robot
+    from tapeplan.verbs.run import read_plan
 
     plan = read_plan(plan_dir) if plan is None else plan
     where = plan_dir / "plan.json"
@@ -378,7 +378,7 @@ def plan_nodes(plan_dir: Path, plan: dict | None = None) -> tuple[list[Node], di
 
 def _resolved(doc: dict, where: Path) -> Path:
     """The part's mesh file that a manifest or plan names (tapeplan.run.resolve_object), sha256 checked."""
-    from .run import resolve_object
+    from tapeplan.verbs.run import resolve_object
 
     try:
         return resolve_object(doc, where)
@@ -387,7 +387,7 @@ def _resolved(doc: dict, where: Path) -> Path:
 
 
 def _load_part(mesh_file: Path, obj: dict):
-    from .mesh import load_mesh
+    from tapeplan.geometry.mesh import load_mesh
 
     return load_mesh(mesh_file, units=obj.get("units", "mm"), flip_normals=bool(obj.get("flip_normals", False)),
                      step_tolerance_mm=float(obj.get("step_tolerance_mm", 0.01)))
@@ -650,8 +650,8 @@ def run_view(target: Path, out_dir: Path | None = None, png: bool = True, size_p
     """
     import json
 
-    from .fileio import AtomicOutputs, write_json
-    from .stamp import file_sha256, inputs_digest, up_to_date
+    from tapeplan.formats.files import AtomicOutputs, write_json
+    from tapeplan.formats.stamp import file_sha256, inputs_digest, up_to_date
 
     t0 = time.perf_counter()
     target = Path(target)
@@ -665,7 +665,7 @@ def run_view(target: Path, out_dir: Path | None = None, png: bool = True, size_p
     out_dir = Path(out_dir) if out_dir is not None else (plan_dir if is_plan else target.parent)
     plan = None
     if is_plan:
-        from .run import read_plan
+        from tapeplan.verbs.run import read_plan
 
         plan = read_plan(plan_dir)  # says what is missing before anything is hashed
     source = plan_dir / "plan.json" if is_plan else target

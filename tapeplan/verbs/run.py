@@ -11,13 +11,13 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from . import FORMAT_VERSION, __version__
-from .errors import GeometryError, InputError
-from .mapping import DEFAULT_SURFACE, MappedPath, find_start, map_path, sample_positions
-from .mesh import SurfaceMesh, load_mesh
-from .fileio import AtomicOutputs, read_csv_columns, read_input_bytes, write_csv, write_json
-from .tape import Tape, load_tape, tape_document
-from .unroll import DEFAULT_TOLERANCE_MM as UNROLL_TOLERANCE_MM
+from tapeplan import FORMAT_VERSION, __version__
+from tapeplan.errors import GeometryError, InputError
+from tapeplan.geometry.mapping import DEFAULT_SURFACE, MappedPath, find_start, map_path, sample_positions
+from tapeplan.geometry.mesh import SurfaceMesh, load_mesh
+from tapeplan.formats.files import AtomicOutputs, read_csv_columns, read_input_bytes, write_csv, write_json
+from tapeplan.formats.tape import Tape, load_tape, tape_document
+from tapeplan.geometry.unroll import DEFAULT_TOLERANCE_MM as UNROLL_TOLERANCE_MM
 
 FRAMES_CSV_COMMENT = (f"tapeplan frames.csv format_version={FORMAT_VERSION}; units: p,x,y,z,lateral,geodesic "
                       "in mm; e1,e2,e3 (parallel contact frame, eq. (16)/(38)) unit; kappa_g in 1/mm; phi in rad; "
@@ -54,7 +54,7 @@ def tape_edges(mesh: SurfaceMesh, surface: str, s: np.ndarray, x: np.ndarray, fr
     and their strain is against the planar cut edges: an edge of the cut tape is (1 ∓ κg w/2)
     times as long as its centre line (Remark 3: κg is the planar curvature).
     """
-    from .strain import edge_points, edge_strain
+    from tapeplan.path.strain import edge_points, edge_strain
 
     ph = np.asarray(phi)[:, None]
     across = np.cos(ph) * frame[:, 1] - np.sin(ph) * frame[:, 0]  # b = e3 × π′, π′ = cos φ e1 + sin φ e2
@@ -76,8 +76,8 @@ def frames_table(mesh: SurfaceMesh, surface: str, tape: Tape, cpath, mp: MappedP
     """
     from scipy.spatial import cKDTree
 
-    from .controller_path import parallel_contact_frame, path_quantities
-    from .strain import strain_summary
+    from tapeplan.path.controller_path import parallel_contact_frame, path_quantities
+    from tapeplan.path.strain import strain_summary
 
     s = sample_positions(cpath.length_mm, 1.0)
     frame = parallel_contact_frame(cpath, s)
@@ -106,15 +106,15 @@ def controller_stage(mesh: SurfaceMesh, tape: Tape, start, mp: MappedPath, cell,
     tape in one go (Remarks 1, 5) it is split; each part is a controller path of its
     own, re-fitted to the whole path's spline sampled every millimetre.
     """
-    from .controller_path import controller_path, interpolation_quality, spline_document
-    from .splitting import split_path
+    from tapeplan.path.controller_path import controller_path, interpolation_quality, spline_document
+    from tapeplan.path.splitting import split_path
 
     cpath = controller_path(mp.p, mp.points, mp.normals)
     cols, q, strain = frames_table(mesh, mp.surface, tape, cpath, mp)
     fine = map_path(mesh, tape.path, start, step_mm=mp.step_mm / 4, surface=mp.surface)
     quality = interpolation_quality(cpath, fine.p, fine.points, fine.normals)
-    from .cell import NORMAL_FORCE_TOLERANCE
-    from .roll_reach import bridging_limit_mm, core_collisions, reach_summary
+    from tapeplan.robot.cell import NORMAL_FORCE_TOLERANCE
+    from tapeplan.path.roll_reach import bridging_limit_mm, core_collisions, reach_summary
 
     roll = cell.roll
     hits = core_collisions(mesh, roll.radius_mm, roll.length_mm, roll.layer_thickness_mm, q["points"],
@@ -161,7 +161,7 @@ def controller_stage(mesh: SurfaceMesh, tape: Tape, start, mp: MappedPath, cell,
 def _bridging(mesh: SurfaceMesh, roll, q: dict, limit_mm: float) -> dict:
     """How deep the roll rests on the part beside the tape along one part, with the roll's
     middle where the plan puts it: ξ2 = −(π_l − c), c the middle of the part's π_l range."""
-    from .roll_reach import bridging_depths, bridging_summary
+    from tapeplan.path.roll_reach import bridging_depths, bridging_summary
 
     lateral = q["lateral"]
     offset = -(lateral - 0.5 * (lateral.min() + lateral.max()))
@@ -226,8 +226,8 @@ def run_map(tape_file: Path, object_file: Path | None = None, surface: str = DEF
     Nothing is redone when NAME.path.json records the same inputs (tape, mesh and cell by
     content, the options) and its files are there, unless ``force``."""
     t0 = time.perf_counter()
-    from .cell import load_cell
-    from .stamp import file_sha256, inputs_digest, up_to_date
+    from tapeplan.robot.cell import load_cell
+    from tapeplan.formats.stamp import file_sha256, inputs_digest, up_to_date
 
     tape = load_tape(Path(tape_file))
     cell = load_cell(cell_file)
@@ -271,7 +271,7 @@ def run_map(tape_file: Path, object_file: Path | None = None, surface: str = DEF
             part["frames_csv"] = f"{tape.name}.part{k}.frames.csv"
             write_csv(out.path(part["frames_csv"]), cols, FRAMES_CSV_COMMENT)
         if plot:
-            from .plot import plot_tape
+            from tapeplan.render.plots import plot_tape
 
             files["plot_png"] = f"{tape.name}.png"
             plot_tape(out.path(files["plot_png"]), mesh, tape.name, tape.width_mm, q, *q["edges"],
@@ -299,7 +299,7 @@ def run_unroll(path_csv: Path, object_file: Path, out_yaml: Path, dxf: Path | No
                tolerance_mm: float = UNROLL_TOLERANCE_MM, svg: Path | None = None) -> dict:
     """``tapeplan unroll``: 3D path CSV (x, y, z) on a mesh → planar tape YAML (+ DXF / SVG
     cut outline for the plotter)."""
-    from .unroll import (outline_polygon, path_ends, unroll_points, unroll_points_flat, write_outline_dxf,
+    from tapeplan.geometry.unroll import (outline_polygon, path_ends, unroll_points, unroll_points_flat, write_outline_dxf,
                          write_outline_svg)
 
     path_csv = Path(path_csv)
@@ -346,7 +346,7 @@ def run_unroll(path_csv: Path, object_file: Path, out_yaml: Path, dxf: Path | No
 
 def bundled_example() -> Path:
     """The demo tape (the repository's tapes/dome-mixed.yaml)."""
-    root = Path(__file__).resolve().parent.parent
+    root = Path(__file__).resolve().parents[2]
     tape = root / "tapes" / "dome-mixed.yaml"
     if not tape.exists():
         raise InputError(f"{tape}: the bundled example is missing (run from a source checkout)")
@@ -383,7 +383,7 @@ def run_demo(out_dir: Path | None = None, workers: int | None = None, force: boo
         tell("simulating the plans", k, len(plans["parts"]))
         sims.append(run_simulate(Path(part["plan_dir"]), plot=True, force=force))
     tell("simulating the plans", len(plans["parts"]), len(plans["parts"]))
-    from .view import run_view
+    from tapeplan.render.view import run_view
 
     views = []
     targets = [manifest_path] + [Path(p["plan_dir"]) for p in plans["parts"]]
@@ -447,7 +447,7 @@ def read_path_manifest(path_json: Path) -> dict:
 def resolve_object(manifest: dict, path_json: Path) -> Path:
     """The mesh a map manifest or a plan names: as written, else next to ``path_json`` (the
     manifest, or the plan directory); sha256 checked."""
-    from .stamp import file_sha256
+    from tapeplan.formats.stamp import file_sha256
 
     src = Path(manifest["object"]["source"])
     for cand in (src, Path(path_json).parent / src, Path(path_json).parent / src.name):
@@ -481,7 +481,7 @@ def with_mount(cell, mount: dict | None):
         return cell
     from dataclasses import replace
 
-    from .cell import pose_from_mm_deg
+    from tapeplan.robot.cell import pose_from_mm_deg
 
     doc = dict(cell.document, mount={**cell.document["mount"], **mount})
     return replace(cell, mount_pose=pose_from_mm_deg(mount["xyz"], mount["rpy"]), document=doc)
@@ -505,12 +505,12 @@ def run_startpose(path_json: Path, cell_file: Path | None = None, out_dir: Path 
     change the result) and its files are there, unless ``force``."""
     from dataclasses import asdict
 
-    from . import startpose as sp
-    from .stamp import file_sha256, inputs_digest, up_to_date
-    from .cell import load_cell
-    from .kinematics import make_setup
-    from .plan import approach_motion, follow_in_time, payload_model, speed_limits
-    from .trajectory import desired, kinematic_contact_distance, lateral_spline, phase_plan
+    from tapeplan.robot import search as sp
+    from tapeplan.formats.stamp import file_sha256, inputs_digest, up_to_date
+    from tapeplan.robot.cell import load_cell
+    from tapeplan.robot.kinematics import make_setup
+    from tapeplan.robot.plan import approach_motion, follow_in_time, payload_model, speed_limits
+    from tapeplan.robot.trajectory import desired, kinematic_contact_distance, lateral_spline, phase_plan
 
     t0 = time.perf_counter()
     path_json = Path(path_json)
@@ -653,7 +653,7 @@ def _plan_document(manifest, mesh_file, cell, label, path_doc, chosen, naive, re
                    motion, warnings, Ts, rate, grid, workers, lateral_centre_mm=0.0) -> dict:
     from dataclasses import asdict
 
-    from .trajectory import PHASE_NAMES
+    from tapeplan.robot.trajectory import PHASE_NAMES
 
     b = plan.boundaries
     imp = cell.impedance
@@ -725,7 +725,7 @@ def _plan_summary(label, plan_dir, doc, n, timings) -> dict:
 
 
 def _write_plan_files(out, files, doc, traj, joints, motion) -> None:
-    from .stamp import file_sha256
+    from tapeplan.formats.stamp import file_sha256
 
     t, phase, xi, dxi, ddxi = traj
     scale = np.array([1000.0, 1000.0, 1000.0, 1.0, 1.0, 1.0])  # m → mm for ξ1–ξ3
@@ -811,17 +811,17 @@ def run_simulate(plan_dir: Path, out_dir: Path | None = None, object_offset_mm=(
 
     Nothing is redone when sim.json records the same inputs (plan.json, trajectory.csv and
     the mesh by content, the options) and its files are there, unless ``force``."""
-    from .stamp import file_sha256, inputs_digest, up_to_date
+    from tapeplan.formats.stamp import file_sha256, inputs_digest, up_to_date
 
-    from .cell import parse_cell
-    from .collision import collision_world
-    from .contact import roll_contact, vertex_areas
-    from .controller_path import controller_path_from_document
-    from .kinematics import make_setup
-    from .path_coordinates import path_table
-    from .plan import payload_model
-    from .robot import load_robot
-    from .simulate import (THRESHOLDS, SimOptions, failed_criteria, perturbed_setup, phase_report,
+    from tapeplan.robot.cell import parse_cell
+    from tapeplan.robot.collision import collision_world
+    from tapeplan.robot.contact import roll_contact, vertex_areas
+    from tapeplan.path.controller_path import controller_path_from_document
+    from tapeplan.robot.kinematics import make_setup
+    from tapeplan.robot.path_coordinates import path_table
+    from tapeplan.robot.plan import payload_model
+    from tapeplan.robot.model import load_robot
+    from tapeplan.robot.simulation import (THRESHOLDS, SimOptions, failed_criteria, perturbed_setup, phase_report,
                            run_simulation)
 
     plan_dir = Path(plan_dir)
@@ -906,7 +906,7 @@ def run_simulate(plan_dir: Path, out_dir: Path | None = None, object_offset_mm=(
     with AtomicOutputs(out_dir) as out:
         write_csv(out.path(files["csv"]), _sim_columns(log), SIM_CSV_COMMENT)
         if plot:
-            from .plot import plot_simulation
+            from tapeplan.render.plots import plot_simulation
 
             files["plot"] = "sim.png"
             plot_simulation(out.path(files["plot"]), log, float(cell.process.normal_force_n))

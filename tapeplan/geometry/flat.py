@@ -29,9 +29,9 @@ import math
 import numpy as np
 from numba import njit
 
-from .mesh import SurfaceMesh
-from .planar import PlanarPath
-from .trace_types import BOUNDARY, ITERATION_CAP, NON_MANIFOLD, OK, SurfaceStart, TraceResult
+from tapeplan.geometry.mesh import SurfaceMesh
+from tapeplan.geometry.planar import PlanarPath
+from tapeplan.geometry.trace_types import BOUNDARY, ITERATION_CAP, NON_MANIFOLD, OK, SurfaceStart, TraceResult
 
 #: The curve counts as outside an edge only beyond this distance (mm): numerical noise
 #: of a path running exactly along an edge must not make it leave.

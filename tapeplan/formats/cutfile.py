@@ -32,9 +32,9 @@ from pathlib import Path
 import numpy as np
 from scipy.interpolate import BSpline
 
-from .errors import InputError
-from .fileio import read_input_bytes
-from .planar import PlanarPath, planar_path_from_pieces
+from tapeplan.errors import InputError
+from tapeplan.formats.files import read_input_bytes
+from tapeplan.geometry.planar import PlanarPath, planar_path_from_pieces
 
 #: Ends closer than this join (mm); farther apart they are a gap.
 JOIN_TOLERANCE_MM = 0.01

@@ -12,11 +12,11 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from .errors import InputError
-from .fileio import read_input_bytes
-from .tape import _Fields
+from tapeplan.errors import InputError
+from tapeplan.formats.files import read_input_bytes
+from tapeplan.formats.tape import _Fields
 
-DEFAULT_CELL = Path(__file__).resolve().parent / "data" / "default_cell.yaml"
+DEFAULT_CELL = Path(__file__).resolve().parents[1] / "data" / "default_cell.yaml"
 
 
 #: How far the normal force may stray from process.normal_force during application
@@ -142,7 +142,7 @@ def parse_cell(data, source: str) -> Cell:
     robot = f.mapping(data["robot"], "robot", {"base", "home", "joint_limit_margin"}, {"base"})
     margin = f.number(robot.get("joint_limit_margin", 5.0), "robot.joint_limit_margin", nonnegative=True)
     home = np.radians(f.vector(robot.get("home", DEFAULT_HOME_DEG), "robot.home", 7))
-    from .robot import load_robot
+    from tapeplan.robot.model import load_robot
 
     rb = load_robot()
     if np.any(home < rb.q_lower + np.radians(margin)) or np.any(home > rb.q_upper - np.radians(margin)):

@@ -16,12 +16,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .cell import Cell
-from .follow import FollowState, coordinate_error, measure, newton_step, task_jacobian
-from .ik import BRANCHES, solve_ik, srs_ik
-from .kinematics import Setup, make_setup
-from .path_coordinates import PathTable, desired_pose
-from .robot import Robot
+from tapeplan.robot.cell import Cell
+from tapeplan.robot.follow import FollowState, coordinate_error, measure, newton_step, task_jacobian
+from tapeplan.robot.ik import BRANCHES, solve_ik, srs_ik
+from tapeplan.robot.kinematics import Setup, make_setup
+from tapeplan.robot.path_coordinates import PathTable, desired_pose
+from tapeplan.robot.model import Robot
 
 #: Step along the path (m) of the candidate simulation; joints.csv is done at 1 ms.
 SEARCH_STEP_M = 0.002
@@ -148,7 +148,7 @@ class SearchContext:
     collisions: object = None  # the CollisionWorld, built on first use
 
     def world(self, setup: Setup):
-        from .collision import collision_world
+        from tapeplan.robot.collision import collision_world
 
         # The fixed bodies do not depend on the setup and the part's BVH is dear to build
         # (~4 µs a face): one world, told which setup places the part.
@@ -160,7 +160,7 @@ class SearchContext:
 
 def make_context(robot, cell, table, mesh) -> SearchContext:
     p = cell.process
-    from .trajectory import kinematic_contact_distance
+    from tapeplan.robot.trajectory import kinematic_contact_distance
 
     phases = Phases(approach_xi3=p.approach_distance_mm / 1000, contact_xi3=kinematic_contact_distance(cell),
                     length=float(table.xi1[-1]))
@@ -322,15 +322,15 @@ def _evaluate_chunk(chunk: list[Candidate]) -> list[dict]:
 def build_context(path_doc: dict, mesh_source: str, mesh_units: str, flip_normals: bool, cell_file,
                   mount: dict | None = None) -> SearchContext:
     """Everything a worker needs, from what can be sent to it (the spline document, file names)."""
-    from .cell import load_cell
-    from .controller_path import controller_path_from_document
-    from .mesh import load_mesh
-    from .path_coordinates import path_table
-    from .robot import load_robot
+    from tapeplan.robot.cell import load_cell
+    from tapeplan.path.controller_path import controller_path_from_document
+    from tapeplan.geometry.mesh import load_mesh
+    from tapeplan.robot.path_coordinates import path_table
+    from tapeplan.robot.model import load_robot
 
     table = path_table(controller_path_from_document(path_doc))
     mesh = load_mesh(mesh_source, units=mesh_units, flip_normals=flip_normals)
-    from .run import with_mount
+    from tapeplan.verbs.run import with_mount
 
     return make_context(load_robot(), with_mount(load_cell(cell_file), mount), table, mesh)
 
@@ -341,7 +341,7 @@ def refinement(results: list[dict], first_index: int, seeds: int = REFINE_SEEDS)
     Around each seed — the naive start's own arm angle and branch, and the ``seeds``
     best feasible candidates — the arm angle ±5°, ±10° and the roll angle ±5°.
     """
-    from .ik import arm_angle
+    from tapeplan.robot.ik import arm_angle
 
     picks = []
     naive = results[0]
@@ -373,7 +373,7 @@ def improve_on_naive(results: list[dict], evaluate_many, first_index: int) -> li
     axes and diagonals)
     that keep every score at least as good and raise the overall one.  Returns the results
     of every candidate it evaluated (numbered from ``first_index``)."""
-    from .ik import arm_angle
+    from tapeplan.robot.ik import arm_angle
 
     naive = results[0]
     if not naive["feasible"]:

@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
-from .fileio import read_input_bytes
+from tapeplan.errors import InputError
+from tapeplan.formats.files import read_input_bytes
 
 #: Length of one mesh unit in mm.
 UNIT_SCALE_MM = {"mm": 1.0, "m": 1000.0, "in": 25.4}
@@ -80,7 +80,7 @@ class SurfaceMesh:
     @cached_property
     def smooth_geometry(self):
         """Phong patches on fitted vertex normals for ``--surface smooth`` (built once)."""
-        from .smooth import build_smooth_geometry
+        from tapeplan.geometry.smooth import build_smooth_geometry
 
         return build_smooth_geometry(self)
 
