@@ -313,7 +313,7 @@ def scene_of(nodes: list[Node], metadata: dict):
 
 def manifest_nodes(path_json: Path) -> tuple[list[Node], dict]:
     """Part and tape nodes of a map manifest, in the part's frame O (mm)."""
-    from tapeplan.verbs.run import read_path_manifest
+    from tapeplan.formats.documents import read_path_manifest
 
     from tapeplan.geometry.mapping import DEFAULT_SURFACE
 
@@ -346,7 +346,7 @@ def plan_nodes(plan_dir: Path, plan: dict | None = None) -> tuple[list[Node], di
     from tapeplan.robot.kinematics import make_setup, object_pose
     from tapeplan.geometry.mapping import DEFAULT_SURFACE
     from tapeplan.robot.model import load_robot
-    from tapeplan.verbs.run import read_plan
+    from tapeplan.formats.documents import read_plan
 
     plan = read_plan(plan_dir) if plan is None else plan
     where = plan_dir / "plan.json"
@@ -377,8 +377,8 @@ def plan_nodes(plan_dir: Path, plan: dict | None = None) -> tuple[list[Node], di
 
 
 def _resolved(doc: dict, where: Path) -> Path:
-    """The part's mesh file that a manifest or plan names (tapeplan.run.resolve_object), sha256 checked."""
-    from tapeplan.verbs.run import resolve_object
+    """The part's mesh file that a manifest or plan names (tapeplan.formats.documents.resolve_object), sha256 checked."""
+    from tapeplan.formats.documents import resolve_object
 
     try:
         return resolve_object(doc, where)
@@ -665,7 +665,7 @@ def run_view(target: Path, out_dir: Path | None = None, png: bool = True, size_p
     out_dir = Path(out_dir) if out_dir is not None else (plan_dir if is_plan else target.parent)
     plan = None
     if is_plan:
-        from tapeplan.verbs.run import read_plan
+        from tapeplan.formats.documents import read_plan
 
         plan = read_plan(plan_dir)  # says what is missing before anything is hashed
     source = plan_dir / "plan.json" if is_plan else target

@@ -6,7 +6,7 @@ code is SI), the roll's dimensions stay in mm (the path geometry is in mm), mass
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -228,3 +228,11 @@ def _impedance(f: _Fields, spec) -> Impedance:
             f.fail(f"impedance.{k}", "must be positive for every coordinate (stability of eq. (35))")
         vals[k] = vec
     return Impedance(**vals)
+
+
+def with_mount(cell, mount: dict | None):
+    """The cell with the tape's own mount of the part (placement.mount), if it has one."""
+    if not mount:
+        return cell
+    doc = dict(cell.document, mount={**cell.document["mount"], **mount})
+    return replace(cell, mount_pose=pose_from_mm_deg(mount["xyz"], mount["rpy"]), document=doc)

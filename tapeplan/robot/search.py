@@ -330,7 +330,7 @@ def build_context(path_doc: dict, mesh_source: str, mesh_units: str, flip_normal
 
     table = path_table(controller_path_from_document(path_doc))
     mesh = load_mesh(mesh_source, units=mesh_units, flip_normals=flip_normals)
-    from tapeplan.verbs.run import with_mount
+    from tapeplan.robot.cell import with_mount
 
     return make_context(load_robot(), with_mount(load_cell(cell_file), mount), table, mesh)
 
