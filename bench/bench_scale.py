@@ -25,7 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 CHILD = r"""
 import json, resource, sys, time
-from tapeplan.verbs.run import run_map
+from tapeplan.verbs.map import run_map
 s = run_map(sys.argv[1], out_dir=sys.argv[2], surface=sys.argv[3], force=True)
 print(json.dumps({"timings": s["timings"], "faces_crossed": s["faces_crossed"], "length_mm": s["length_mm"],
                   "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))

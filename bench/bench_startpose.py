@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def main() -> None:
     from tapeplan.formats.documents import read_path_manifest
-    from tapeplan.verbs.run import run_map
+    from tapeplan.verbs.map import run_map
     from tapeplan.robot.search import SearchGrid, build_context, search
 
     with tempfile.TemporaryDirectory() as tmp:

@@ -15,7 +15,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from tapeplan.verbs.run import run_map, run_simulate, run_startpose  # noqa: E402
+from tapeplan.verbs.map import run_map  # noqa: E402
+from tapeplan.verbs.run import run_simulate, run_startpose  # noqa: E402
 
 
 def main(out: Path) -> None:

@@ -81,7 +81,7 @@ def map_cmd(
     force: bool = typer.Option(False, "--force", help="Redo the work even if its inputs (by sha256) are unchanged."),
 ):
     """Map a tape onto the part: NAME.path.csv, NAME.frames.csv (controller path) and NAME.path.json."""
-    from tapeplan.verbs.run import run_map
+    from tapeplan.verbs.map import run_map
 
     s = run_map(tape, object, surface.value, step, out, units.value, flip_normals, step_tolerance,
                 cell_file=cell, max_phi_deg=max_phi, plot=plot, force=force)
@@ -121,7 +121,7 @@ def unroll_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
 ):
     """Unroll a 3D path on the part into its planar tape path (Remark 3)."""
-    from tapeplan.verbs.run import run_unroll
+    from tapeplan.verbs.unroll import run_unroll
 
     s = run_unroll(path_csv, object, output, dxf, width, name, units.value, flip_normals,
                    surface=surface.value, tolerance_mm=tolerance, svg=svg)
@@ -296,7 +296,7 @@ def demo_cmd(
 ):
     """Run the whole pipeline on the bundled example (tapes/dome-mixed.yaml): map, startpose, simulate."""
     from tapeplan.errors import CheckFailed
-    from tapeplan.verbs.run import run_demo
+    from tapeplan.verbs.demo import run_demo
 
     with _progress() as progress:
         s = run_demo(out, workers, force, progress)

@@ -57,7 +57,7 @@ def test_frame_is_parallel(tape_name):
     assert np.abs(np.einsum("ij,ij->i", e3, e2)).max() < 1e-9
     # A Frenet-like tangent frame turns about e3 with κg: it would fail where κg ≠ 0.
     q = path_quantities(cp, s, f)
-    if np.abs(q["kappa_g"]).max() > 2e-3:
+    if np.abs(q.kappa_g).max() > 2e-3:
         t = cp.position.derivative(1)(s)
         dt = np.diff(t, axis=0) / h
         assert np.abs(np.einsum("ij,ij->i", dt, f[:-1, 1])).max() > 1e-3
@@ -95,22 +95,23 @@ def test_constant_kappa_on_a_prism_cylinder():
     cp = controller_path(mp.p, mp.points, mp.normals)
     s = np.arange(0.0, cp.length_mm, 1.0)
     q = path_quantities(cp, s, parallel_contact_frame(cp, s))
-    assert np.abs(q["lateral"] - Ra * (1 - np.cos(s / Ra))).max() < 0.01
-    assert np.abs(q["xi1"] - Ra * np.sin(s / Ra)).max() < 0.01
-    assert np.abs(q["phi"] - s / Ra).max() < 1e-3
+    assert np.abs(q.lateral - Ra * (1 - np.cos(s / Ra))).max() < 0.01
+    assert np.abs(q.xi1 - Ra * np.sin(s / Ra)).max() < 0.01
+    assert np.abs(q.phi - s / Ra).max() < 1e-3
 
 
 def _strain(mesh, path, point, direction, width):
     from tapeplan.path.controller_path import path_quantities
-    from tapeplan.verbs.run import tape_edges
+    from tapeplan.path.stage import tape_edges
 
     start = find_start(mesh, point, direction, 2.0)
     mp = map_path(mesh, path, start, step_mm=4.0)
     cp = controller_path(mp.p, mp.points, mp.normals)
     s = np.append(np.arange(0.0, cp.length_mm, 1.0), cp.length_mm)
     frame = parallel_contact_frame(cp, s)
-    phi = path_quantities(cp, s, frame)["phi"]
-    return tape_edges(mesh, "smooth", s, cp.position(s), frame, phi, width / 2)[2:]
+    phi = path_quantities(cp, s, frame).phi
+    edges = tape_edges(mesh, "smooth", s, cp.position(s), frame, phi, width / 2)
+    return edges.strain_left, edges.strain_right
 
 
 MIXED = planar_path_from_pieces([60, 100, 80, 100], [0, 1 / 150, 1 / 150, 0], [0, 1 / 150, -0.01, -0.005])

@@ -18,7 +18,7 @@ from scipy.spatial import cKDTree
 from tapeplan.formats import cutfile
 from tapeplan.cli import main
 from tapeplan.geometry.planar import planar_path_from_pieces
-from tapeplan.verbs.run import run_map
+from tapeplan.verbs.map import run_map
 from tapeplan.formats.tape import load_tape
 from tapeplan.geometry.unroll import outline_polygon, write_outline_dxf, write_outline_svg
 

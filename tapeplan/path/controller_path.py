@@ -256,7 +256,23 @@ def parallel_contact_frame(path: ControllerPath, s: np.ndarray) -> np.ndarray:
     return np.stack((e1s, np.cross(e3s, e1s), e3s), axis=1)
 
 
-def path_quantities(path: ControllerPath, s: np.ndarray, frame: np.ndarray) -> dict:
+@dataclass(frozen=True)
+class PathQuantities:
+    """Quantities along a controller path at arc lengths s (mm): κg (1/mm, Remark 3), φ =
+    ∠(e1, π′) (rad), and the lateral and geodesic positions (mm, eqs. (10), (11)); ξ1 is the
+    geodesic position (eq. (26))."""
+
+    kappa_g: np.ndarray
+    phi: np.ndarray
+    lateral: np.ndarray
+    geodesic: np.ndarray
+
+    @property
+    def xi1(self) -> np.ndarray:
+        return self.geodesic
+
+
+def path_quantities(path: ControllerPath, s: np.ndarray, frame: np.ndarray) -> PathQuantities:
     """κg (Remark 3), φ = ∠(e1, π′), lateral/geodesic positions and ξ1 (eqs. (10), (11), (26)).
 
     ``frame`` is the parallel contact frame at s.  The integrals use the composite
@@ -275,9 +291,7 @@ def path_quantities(path: ControllerPath, s: np.ndarray, frame: np.ndarray) -> d
     sin_phi = np.einsum("ij,ij->i", np.cross(fg[:, 0], dg), fg[:, 2])
     integ = lambda f: np.concatenate(([0.0], np.cumsum(0.5 * (f[1:] + f[:-1]) * np.diff(grid))))
     idx = np.searchsorted(grid, s)
-    geodesic = integ(cos_phi)[idx]
-    return {"kappa_g": kappa_g, "phi": phi, "lateral": integ(sin_phi)[idx], "geodesic": geodesic,
-            "xi1": geodesic}
+    return PathQuantities(kappa_g=kappa_g, phi=phi, lateral=integ(sin_phi)[idx], geodesic=integ(cos_phi)[idx])
 
 
 def spline_document(path: ControllerPath) -> dict:

@@ -10,17 +10,30 @@ parallel fields along a curve differ by a constant angle).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 LATERAL = "lateral travel would leave the roll (Remark 1)"
 TURNING = "turning point ahead: |phi| would exceed the limit (Remark 5)"
 
 
-def split_path(s: np.ndarray, phi: np.ndarray, usable_lateral_mm: float, max_phi_rad: float) -> list[dict]:
+@dataclass(frozen=True)
+class PathPart:
+    """One part of a split path: its first and last row, its arc lengths on the whole path
+    (mm) and why it ends (LATERAL, TURNING or "end of tape")."""
+
+    first_row: int
+    last_row: int
+    from_mm: float
+    to_mm: float
+    ends_because: str
+
+
+def split_path(s: np.ndarray, phi: np.ndarray, usable_lateral_mm: float, max_phi_rad: float) -> list[PathPart]:
     """Greedy parts over the rows s (mm) with φ of one parallel frame along the whole path.
 
-    ``usable_lateral_mm`` is the roll length minus the tape width.  Returns parts as
-    dicts: start/end row index, from/to arc length, and why the part ends.
+    ``usable_lateral_mm`` is the roll length minus the tape width.
     """
     parts = []
     a = 0
@@ -38,6 +51,6 @@ def split_path(s: np.ndarray, phi: np.ndarray, usable_lateral_mm: float, max_phi
                 end = max(k - 1, a + 1)
                 why = TURNING if abs(rel) > max_phi_rad else LATERAL
                 break
-        parts.append({"rows": (a, end), "from_mm": float(s[a]), "to_mm": float(s[end]), "ends_because": why})
+        parts.append(PathPart(first_row=a, last_row=end, from_mm=float(s[a]), to_mm=float(s[end]), ends_because=why))
         a = end
     return parts

@@ -12,18 +12,22 @@ from pathlib import Path
 import numpy as np
 
 from tapeplan.geometry.mesh import SurfaceMesh
+from tapeplan.path.stage import PathRows
 
 
-def plot_tape(path_png: Path, mesh: SurfaceMesh, name: str, width_mm: float, q: dict, left: np.ndarray,
-              right: np.ndarray, eps_left: np.ndarray, eps_right: np.ndarray, split_mm: list[float],
-              strain_limit: float) -> None:
+def plot_tape(path_png: Path, mesh: SurfaceMesh, name: str, width_mm: float, rows: PathRows,
+              split_mm: list[float], strain_limit: float) -> None:
+    """NAME.png of ``map --plot``: the tape's edges on the part coloured by strain, and κg, φ,
+    the lateral position and the edge strains over p (mm), split points marked."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
 
-    s, x = q["s"], q["points"]
+    s, x, q = rows.s, rows.points, rows.quantities
+    left, right, eps_left, eps_right = (rows.edges.left, rows.edges.right, rows.edges.strain_left,
+                                        rows.edges.strain_right)
     fig = plt.figure(figsize=(14, 7), dpi=110)
     ax = fig.add_subplot(1, 2, 1, projection="3d")
     centres = mesh.vertices[mesh.faces].mean(axis=1)
@@ -51,7 +55,7 @@ def plot_tape(path_png: Path, mesh: SurfaceMesh, name: str, width_mm: float, q: 
            zlim=(mid[2] - half, mid[2] + half), xlabel="x (mm)", ylabel="y (mm)", zlabel="z (mm)")
     ax.set_title(f"{name}: tape edges coloured by strain, split points ●")
     fig.colorbar(lc, ax=ax, shrink=0.6, label="edge strain (–)")
-    panels = [("κg (1/mm)", [q["kappa_g"]]), ("φ (rad)", [q["phi"]]), ("lateral π_l (mm)", [q["lateral"]]),
+    panels = [("κg (1/mm)", [q.kappa_g]), ("φ (rad)", [q.phi]), ("lateral π_l (mm)", [q.lateral]),
               ("edge strain (%)", [100 * eps_left, 100 * eps_right])]
     for i, (label, ys) in enumerate(panels):
         a = fig.add_subplot(4, 2, 2 * i + 2)

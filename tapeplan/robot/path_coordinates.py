@@ -78,7 +78,7 @@ def path_table(path: ControllerPath) -> PathTable:
     # Angular velocity of the frame: ω = ½ Σ e_i × e_i′ (exact for a rigid frame).
     omega = 0.5 * np.cross(frame, rate).sum(axis=1)
     return PathTable(s=s, position=path.position(s_mm) / 1000.0, frame=frame, tangent=tangent, frame_rate=rate,
-                     omega=omega, xi1=q["xi1"] / 1000.0, lateral=q["lateral"] / 1000.0)
+                     omega=omega, xi1=q.xi1 / 1000.0, lateral=q.lateral / 1000.0)
 
 
 def project(table: PathTable, y_p: np.ndarray, s_prev: float) -> float:

@@ -17,7 +17,7 @@ PEAK_RSS_LIMIT_MB = 2500
 
 CHILD = r"""
 import json, resource, sys
-from tapeplan.verbs.run import run_map
+from tapeplan.verbs.map import run_map
 s = run_map(sys.argv[1], out_dir=sys.argv[2], surface="flat")
 print(json.dumps({"faces_crossed": s["faces_crossed"], "length_mm": s["length_mm"],
                   "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
