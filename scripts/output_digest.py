@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import os
 import subprocess
 import sys
 from concurrent.futures import ThreadPoolExecutor
@@ -26,7 +27,9 @@ ROOT = Path(__file__).resolve().parent.parent
 def tapeplan(*args) -> tuple[str, int]:
     """One verb in a fresh process, as a user runs it; the command line and its exit code."""
     cmd = [sys.executable, "-m", "tapeplan", *map(str, args)]
-    done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+    # One hash seed for every run: ezdxf orders the DXF's CLASSES by a set of entity types.
+    env = dict(os.environ, PYTHONHASHSEED="0")
+    done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, env=env)
     return " ".join(map(str, args)), done.returncode
 
 
