@@ -108,3 +108,26 @@ def strain_summary(eps_left: np.ndarray, eps_right: np.ndarray, s: np.ndarray, l
             "max_left": max_left, "max_right": max_right,
             "limit": float(limit), "warnings": ranges,
             "edge_off_part": bool(np.any(~np.isfinite(both)))}
+
+
+def edge_direction(frame: np.ndarray, phi: np.ndarray) -> np.ndarray:
+    """The tape's across-the-path direction b = e3 × π′ (n, 3, unit) from the parallel contact
+    frame (n, 3, 3; rows e1, e2, e3) and the path's turn φ (n,, rad) against it.
+
+    π′ = cos φ e1 + sin φ e2, so b = cos φ e2 − sin φ e1: perpendicular to the path on the
+    surface (e2, the roll axis, turns away from it by φ and at |φ| = 90° runs along the path).
+    """
+    ph = np.asarray(phi)[:, None]
+    return np.cos(ph) * frame[:, 1] - np.sin(ph) * frame[:, 0]
+
+
+def edge_direction_of_points(points: np.ndarray, e3: np.ndarray) -> np.ndarray:
+    """b = e3 × π′ (n, 3, unit) where φ is not at hand: π′ from the centre points (n, 3, mm)
+    by central differences (np.gradient), e3 (n, 3) the surface normals there.
+
+    The same direction as :func:`edge_direction` to the differences' error (O(h²) for rows
+    h mm apart); each stays as its outputs were made (frames.csv's strain, the view's ribbon).
+    """
+    across = np.cross(e3, np.gradient(points, axis=0))
+    across /= np.linalg.norm(across, axis=1)[:, None]
+    return across
