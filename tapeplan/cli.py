@@ -273,7 +273,7 @@ def view_cmd(
 ):
     """Write a 3D scene (GLB) and a picture (PNG) of a mapped tape, or of a plan at its start pose."""
     from tapeplan.errors import InputError
-    from tapeplan.render.view import run_view
+    from tapeplan.verbs.view import run_view
 
     try:
         w, h = (int(v) for v in size.lower().split("x"))

@@ -16,7 +16,7 @@ from scipy.spatial import cKDTree
 from tapeplan.cli import main
 from tapeplan.errors import InputError
 from tapeplan.formats.files import read_csv_columns
-from tapeplan.render.view import run_view
+from tapeplan.verbs.view import run_view
 
 from planning import GRID, ROOT
 
@@ -62,7 +62,7 @@ def test_the_files_and_the_summary(made):
 
 def test_an_unchanged_view_is_not_redrawn(made):
     """The record (view.json) names the inputs by sha256: a second view does nothing."""
-    from tapeplan.render.view import run_view
+    from tapeplan.verbs.view import run_view
 
     out, _, p = made
     glb = out / "short.plan" / "view.glb"
@@ -196,7 +196,7 @@ def test_bad_inputs_raise_input_error_and_write_nothing(made, tmp_path):
 
 
 def test_a_failure_while_writing_leaves_no_file(made, tmp_path, monkeypatch):
-    import tapeplan.render.view as view
+    import tapeplan.verbs.view as view
 
     out, _, _ = made
 

@@ -143,3 +143,18 @@ def sim_columns(log) -> list:
     cols += [("fn", np.asarray(log.normal), "%.6g")]
     cols += [(f"tau{i + 1}", tau[:, i], "%.6g") for i in range(7)]
     return cols
+
+
+def read_frames(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Centre points x (n, 3, mm) and parallel contact frames (n, 3, 3; rows e1, e2, e3) of a frames.csv."""
+    cols = read_csv_columns(path)
+    need = ["x", "y", "z"] + [f"e{i}{c}" for i in (1, 2, 3) for c in "xyz"]
+    missing = [c for c in need if c not in cols]
+    if missing:
+        raise InputError(f"{path}: columns {', '.join(missing)} are missing (not a frames.csv of tapeplan map)")
+    x = np.column_stack([cols[c] for c in "xyz"])
+    frame = np.stack([np.column_stack([cols[f"e{i}{c}"] for c in "xyz"]) for i in (1, 2, 3)], axis=1)
+    if len(x) < 2:
+        raise InputError(f"{path}: needs at least two rows")
+    return x, frame
+

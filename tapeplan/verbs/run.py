@@ -373,7 +373,7 @@ def run_demo(out_dir: Path | None = None, workers: int | None = None, force: boo
         tell("simulating the plans", k, len(plans["parts"]))
         sims.append(run_simulate(Path(part["plan_dir"]), plot=True, force=force))
     tell("simulating the plans", len(plans["parts"]), len(plans["parts"]))
-    from tapeplan.render.view import run_view
+    from tapeplan.verbs.view import run_view
 
     views = []
     targets = [manifest_path] + [Path(p["plan_dir"]) for p in plans["parts"]]

@@ -1,0 +1,128 @@
+"""The tape drawn as a ribbon on the part: its cross-sections, triangles and edge lines (mm).
+
+Cross-sections every 1 mm along the path (the rows of frames.csv), each the geodesic of the
+tape's width across the path, perpendicular to it on the surface (b = e3 × π′, as the tape's
+edges are), traced on the part like the tape edges of :mod:`tapeplan.path.strain` and
+lifted ``RIBBON_OFFSET_MM`` off the surface so that a viewer draws it in front of the part.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import trimesh
+from scipy.spatial import cKDTree
+
+from tapeplan.errors import InputError
+from tapeplan.path.controller_path import parallel_contact_frame
+from tapeplan.path.strain import edge_direction_of_points, edge_points
+from tapeplan.render.scene import COLOURS, Node
+
+#: How far the tape ribbon and its edge lines float above the part (mm): enough for a
+#: viewer's depth buffer, well below anything that matters on the part.
+RIBBON_OFFSET_MM = 0.05
+#: Cross-section points on each side of the centre line: 4 give 2.5 mm chords on a
+#: 20 mm tape, which sag 2.5²/(8R) ≈ 0.01 mm below a part of radius R = 70 mm.
+RIBBON_HALF_COLUMNS = 4
+#: Cross-sections closer than this along the path (mm) are drawn once.
+MIN_ROW_SPACING_MM = 1e-3
+
+
+def frames_of_path(cpath) -> tuple[np.ndarray, np.ndarray]:
+    """x (mm) and the parallel contact frame every 1 mm of a controller path, as frames.csv has them."""
+    s = np.append(np.arange(0.0, cpath.length_mm, 1.0), cpath.length_mm)
+    return cpath.position(s), parallel_contact_frame(cpath, s)
+
+
+def cross_sections(mesh, surface: str, x: np.ndarray, e2: np.ndarray, width_mm: float,
+                   half_columns: int = RIBBON_HALF_COLUMNS) -> np.ndarray:
+    """Tape cross-sections on the part (n, 2·half_columns + 1, 3), mm.
+
+    Column j lies (half_columns − j)/half_columns · w/2 along the surface from the centre
+    line in the +e2 direction: column 0 is the left edge (+e2), the middle one the centre
+    line, the last the right edge (−e2).  NaN where a trace left the part.
+    """
+    # Faces near each centre point keep the traces' start searches local.
+    hints = cKDTree(mesh.vertices[mesh.faces].mean(axis=1)).query(x)[1]
+    n = half_columns
+    grid = np.empty((len(x), 2 * n + 1, 3))
+    grid[:, n] = x
+    for k in range(1, n + 1):
+        left, right = edge_points(mesh, surface, x, e2, 0.5 * width_mm * k / n, hints)
+        grid[:, n - k], grid[:, n + k] = left, right
+    return grid
+
+
+def grid_normals(grid: np.ndarray, e3: np.ndarray) -> np.ndarray:
+    """Unit normals (n, c, 3) of a ribbon grid (rows along, columns across), on e3's side.
+
+    From the grid itself (central differences): the traces give points only, and the
+    normal only moves the ribbon by the offset, so its small error does not matter.
+    """
+    along = np.gradient(grid, axis=0)
+    across = np.gradient(grid, axis=1)
+    nrm = np.cross(along, across)
+    nrm /= np.linalg.norm(nrm, axis=2, keepdims=True)
+    flip = np.einsum("ijk,ik->ij", nrm, e3) < 0
+    nrm[flip] *= -1
+    return nrm
+
+
+def ribbon_mesh(grid: np.ndarray, normals: np.ndarray, offset_mm: float = RIBBON_OFFSET_MM):
+    """Triangles of a ribbon grid lifted ``offset_mm`` along the normals.
+
+    Returns vertices (m·c, 3), faces (counter-clockwise seen from the normal's side) and
+    the kept row indices: rows with a NaN (a trace left the part) are dropped and
+    not bridged.
+    """
+    c = grid.shape[1]
+    ok = np.all(np.isfinite(grid) & np.isfinite(normals), axis=(1, 2))
+    keep = np.flatnonzero(ok)
+    vertices = (grid[keep] + offset_mm * normals[keep]).reshape(-1, 3)
+    pairs = np.flatnonzero(np.diff(keep) == 1)  # consecutive kept rows i, i+1 (in kept numbering)
+    j = np.arange(c - 1)
+    a = (pairs[:, None] * c + j[None, :]).ravel()
+    b, d, e = a + 1, a + c, a + c + 1
+    # Columns run +e2 → −e2 and rows along e1: (a, b, d) has normal (−e2) × e1 = e3.
+    faces = np.concatenate((np.column_stack((a, b, d)), np.column_stack((b, e, d))))
+    return vertices, faces.astype(np.int64), keep
+
+
+def edge_lines(rows: np.ndarray, columns: int) -> list[np.ndarray]:
+    """Index polylines of the ribbon's two outer columns, split where rows were dropped."""
+    runs = np.split(np.arange(len(rows)), np.flatnonzero(np.diff(rows) != 1) + 1)
+    lines = []
+    for col in (0, columns - 1):
+        lines += [r * columns + col for r in runs if len(r) >= 2]
+    return lines
+
+
+def tape_nodes(mesh, surface: str, rows: list[tuple[str, np.ndarray, np.ndarray]], width_mm: float,
+               transform: np.ndarray) -> list[Node]:
+    """Ribbon and edge-line nodes of each tape part (``rows``: name suffix, x, frame)."""
+    nodes = []
+    for k, (suffix, x, frame) in enumerate(rows):
+        # frames.csv ends with p = L after ⌊L⌋, which may be a hair apart: one cross-section there
+        distinct = np.concatenate(([True], np.linalg.norm(np.diff(x, axis=0), axis=1) > MIN_ROW_SPACING_MM))
+        x, frame = x[distinct], frame[distinct]
+        # cross-sections perpendicular to the path, b = e3 × π′, as the tape's edges are
+        # (tapeplan.path.strain.edge_direction); along e2 the split parts' ends would not meet
+        # (e2 turns by φ)
+        across = edge_direction_of_points(x, frame[:, 2])
+        grid = cross_sections(mesh, surface, x, across, width_mm)
+        normals = grid_normals(grid, frame[:, 2])
+        vertices, faces, keep = ribbon_mesh(grid, normals)
+        if len(faces) == 0:
+            raise InputError(f"the tape{suffix} leaves the part across its whole length; is it the right mesh?")
+        ribbon = trimesh.Trimesh(vertices, faces, process=False)
+        ribbon.visual.face_colors = COLOURS["tape_alt" if k % 2 else "tape"]
+        columns = grid.shape[1]
+        ribbon.metadata.update(kind="tape ribbon", width_mm=float(width_mm), columns=int(columns),
+                               offset_mm=RIBBON_OFFSET_MM, rows_dropped=int(len(grid) - len(keep)))
+        lines = edge_lines(keep, columns)
+        edges = trimesh.path.Path3D(entities=[trimesh.path.entities.Line(ix) for ix in lines],
+                                    vertices=vertices, colors=np.tile(COLOURS["tape_edges"], (len(lines), 1)))
+        edges.metadata.update(kind="tape edges", width_mm=float(width_mm))
+        nodes += [Node(f"tape{suffix}", "tape", ribbon, transform),
+                  Node(f"tape_edges{suffix}", "tape_edges", edges, transform)]
+    return nodes
+

@@ -1,0 +1,162 @@
+"""``tapeplan view``: a 3D scene (GLB) and a picture (PNG) of a mapped tape or of a plan.
+
+A map manifest ``NAME.path.json`` gives ``NAME.view.glb`` / ``NAME.view.png`` next to it: the part
+and the tape in the part's frame O.  A plan directory ``NAME[.partK].plan/`` gives
+``view.glb`` / ``view.png`` inside it (like ``sim.json``): the cell at the start pose
+q_start in the robot base frame B — the part where the robot holds it, the roll, the
+arm's links, the F/T sensor and the cell's obstacles.  Everything is in mm.
+
+This file reads the manifest or plan and the part, builds the nodes (:mod:`tapeplan.render.scene`,
+:mod:`tapeplan.render.ribbon`), writes the GLB and the picture (:mod:`tapeplan.render.raster`)
+and the record ``view.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from tapeplan import FORMAT_VERSION, __version__
+from tapeplan.errors import InputError
+from tapeplan.formats.documents import read_frames, read_path_manifest, read_plan, resolve_object
+from tapeplan.formats.files import AtomicOutputs, write_json
+from tapeplan.formats.stamp import file_sha256, inputs_digest, up_to_date
+from tapeplan.geometry.mapping import DEFAULT_SURFACE
+from tapeplan.geometry.mesh import load_mesh
+from tapeplan.path.controller_path import controller_path_from_document
+from tapeplan.render.raster import PNG_SIZE_PX, render_png
+from tapeplan.render.ribbon import frames_of_path, tape_nodes
+from tapeplan.render.scene import Node, fixed_nodes, mm_pose, part_node, robot_nodes, scene_of
+from tapeplan.robot.cell import parse_cell
+from tapeplan.robot.collision import collision_world
+from tapeplan.robot.kinematics import make_setup, object_pose
+from tapeplan.robot.model import load_robot
+
+
+def manifest_nodes(path_json: Path) -> tuple[list[Node], dict]:
+    """Part and tape nodes of a map manifest, in the part's frame O (mm)."""
+    manifest = read_path_manifest(path_json)
+    mesh = _load_part(_resolved(manifest, path_json), manifest["object"])
+    parts = manifest["splitting"]["parts"]
+    try:
+        csvs = ([p["frames_csv"] for p in parts] if len(parts) > 1 else [manifest["files"]["frames_csv"]])
+    except (KeyError, TypeError):
+        raise InputError(f"{path_json}: the frames.csv files are not listed (files.frames_csv, "
+                         "splitting.parts[].frames_csv)")
+    rows = []
+    for k, name in enumerate(csvs, start=1):
+        x, frame = read_frames(Path(path_json).parent / name)
+        rows.append((f".part{k}" if len(csvs) > 1 else "", x, frame))
+    eye = np.eye(4)
+    nodes = [part_node(mesh, eye)] + tape_nodes(mesh, manifest.get("surface", DEFAULT_SURFACE), rows,
+                                                float(manifest["tape"]["width_mm"]), eye)
+    return nodes, {"frame": "part (object frame O)", "tape": manifest["tape"]["name"], "parts": len(rows),
+                   "stem": manifest["tape"]["name"] + ".view"}
+
+
+def plan_nodes(plan_dir: Path, plan: dict | None = None) -> tuple[list[Node], dict]:
+    """The cell at q_start in the robot base frame B (mm): part, tape, roll, robot, sensor, obstacles.
+
+    ``plan``: plan.json as ``read_plan`` returned it, if it has been read already."""
+    plan = read_plan(plan_dir) if plan is None else plan
+    where = plan_dir / "plan.json"
+    cell = parse_cell(plan["cell"]["resolved"], f"{where}: cell.resolved")
+    # resolve_object looks next to the given path: for the plan directory that is where
+    # the manifest and the mesh copy are (as simulate does)
+    mesh = _load_part(_resolved(plan, plan_dir), plan["object"])
+    try:
+        cpath = controller_path_from_document(plan["controller_path"])
+        width = float(plan["tape"]["width_mm"])
+        roll_angle, mount_angle = float(plan["setup"]["roll_angle_rad"]), float(plan["setup"]["mount_angle_rad"])
+    except (KeyError, TypeError, ValueError):
+        raise InputError(f"{where}: controller_path, tape.width_mm or setup is malformed")
+    robot = load_robot()
+    setup = make_setup(robot, cell, roll_angle, mount_angle)
+    data = robot.model.createData()
+    q = np.asarray(plan["q_start_rad"], dtype=float)
+    T_bo = mm_pose(object_pose(setup, data, q))  # also leaves the FK of q in data
+    world = collision_world(cell, mesh, setup)
+    world.place(data)
+    x, frame = frames_of_path(cpath)
+    # plan.json does not say which surface model the tape was mapped with (yet): the default
+    surface = plan.get("surface", DEFAULT_SURFACE)
+    nodes = ([part_node(mesh, T_bo)] + tape_nodes(mesh, surface, [("", x, frame)], width, T_bo)
+             + fixed_nodes(world) + robot_nodes(world, data))
+    return nodes, {"frame": "robot base B", "tape": plan["tape"].get("part", plan["tape"].get("name")),
+                   "q_start_rad": q.tolist(), "stem": "view"}
+
+
+def _resolved(doc: dict, where: Path) -> Path:
+    """The part's mesh file that a manifest or plan names (tapeplan.formats.documents.resolve_object), sha256 checked."""
+    try:
+        return resolve_object(doc, where)
+    except (KeyError, TypeError):
+        raise InputError(f"{where}: object.source or object.sha256 is missing")
+
+
+def _load_part(mesh_file: Path, obj: dict):
+    """The part's mesh (mm) with the loading options that a manifest's or plan's ``object`` records."""
+    return load_mesh(mesh_file, units=obj.get("units", "mm"), flip_normals=bool(obj.get("flip_normals", False)),
+                     step_tolerance_mm=float(obj.get("step_tolerance_mm", 0.01)))
+
+
+def run_view(target: Path, out_dir: Path | None = None, png: bool = True, size_px=PNG_SIZE_PX,
+             force: bool = False) -> dict:
+    """``tapeplan view``: NAME.path.json → NAME.view.glb (+ .png, .json); a plan directory →
+    view.glb (+ view.png, view.json); the JSON records what was drawn from what.
+
+    ``out_dir`` defaults to the manifest's directory or the plan directory.  Lengths in
+    the scene are mm; a manifest's scene is in the part's frame, a plan's in the robot
+    base frame at q_start.  Nothing is redrawn when the record names the same inputs (the
+    manifest or plan.json by content, the options) and its files are there, unless ``force``.
+    """
+    t0 = time.perf_counter()
+    target = Path(target)
+    if not target.exists():
+        raise InputError(f"{target}: no such file or directory")
+    w, h = (int(v) for v in size_px)
+    if not (16 <= w <= 8000 and 16 <= h <= 8000):
+        raise InputError(f"the picture size must be 16 … 8000 pixels each way (got {w}×{h})")
+    is_plan = target.is_dir() or target.name == "plan.json"
+    plan_dir = (target if target.is_dir() else target.parent) if is_plan else None
+    out_dir = Path(out_dir) if out_dir is not None else (plan_dir if is_plan else target.parent)
+    plan = None
+    if is_plan:
+        plan = read_plan(plan_dir)  # says what is missing before anything is hashed
+    source = plan_dir / "plan.json" if is_plan else target
+    digest = inputs_digest("tapeplan.view", source=file_sha256(source), png=png, size_px=[w, h])
+    if not is_plan:
+        try:
+            name = json.loads(source.read_text(encoding="utf-8"))["tape"]["name"]
+        except (UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError):
+            name = None  # manifest_nodes says what is wrong with it
+    # NAME.view.*: NAME.png is map --plot's picture
+    record = out_dir / ("view.json" if is_plan else f"{name}.view.json")
+    done = None if force or (not is_plan and name is None) else up_to_date(record, digest)
+    if done is not None:
+        return done | {"written": [], "out_dir": out_dir.as_posix(), "skipped": True}
+    nodes, info = plan_nodes(plan_dir, plan) if is_plan else manifest_nodes(target)
+    t1 = time.perf_counter()
+    stem = info.pop("stem")
+    meta = {"generator": f"tapeplan {__version__} view", "units": "mm", **info}
+    scene = scene_of(nodes, meta)
+    files = {"glb": f"{stem}.glb"}
+    with AtomicOutputs(out_dir) as out:
+        out.path(files["glb"]).write_bytes(scene.export(file_type="glb"))
+        t2 = time.perf_counter()
+        if png:
+            files["png"] = f"{stem}.png"
+            render_png(out.path(files["png"]), nodes, str(info["tape"]), (w, h), plan=is_plan)
+        doc = {"format_version": FORMAT_VERSION, "kind": "tapeplan.view", "source": target.as_posix(),
+               "frame": info["frame"], "units": "mm",
+               "glb": (out_dir / files["glb"]).as_posix(),
+               "png": (out_dir / files["png"]).as_posix() if png else None,
+               "nodes": [n.name for n in nodes], "files": files, "inputs_sha256": digest}
+        write_json(out.path(record.name), doc)
+    t3 = time.perf_counter()
+    return doc | {"written": [f.name for f in out.finals], "out_dir": out_dir.as_posix(), "skipped": False,
+                  "timings": {"build_s": round(t1 - t0, 3), "glb_s": round(t2 - t1, 3), "png_s": round(t3 - t2, 3)}}
+
