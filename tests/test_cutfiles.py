@@ -1,4 +1,4 @@
-"""Tapes from cutting-plotter files: DXF and SVG paths and outlines (tapeplan.cutfile).
+"""Tapes from cutting-plotter files: DXF and SVG paths and outlines (formats.cutfile, geometry.drawing, .strip).
 
 The fixtures are generated here: DXF with ezdxf, SVG as text written from the SVG spec (y down,
 sweep-flag 0 = counter-clockwise on the page), both from closed-form geometry placed anywhere in

@@ -34,8 +34,12 @@ import numpy as np
 import yaml
 
 from tapeplan.errors import InputError
+from tapeplan.formats import cutfile
+from tapeplan.formats.cutfile import unit_scale
 from tapeplan.formats.files import read_input_bytes
+from tapeplan.geometry.drawing import to_frame
 from tapeplan.geometry.planar import PlanarPath, planar_path_from_pieces, planar_path_from_points
+from tapeplan.geometry.strip import centre_vs_path
 
 DEFAULT_TOLERANCE_MM = 2.0
 DEFAULT_STRAIN_LIMIT_PERCENT = 0.5
@@ -167,8 +171,6 @@ _CUT_OPTIONS = {"layer", "units", "start"}
 
 def _cut_spec(f: _Fields, spec: dict, name: str, base_dir: Path | None):
     """(kind, file, layer, units, start) of a ``{dxf: FILE}`` / ``{svg: FILE}`` mapping."""
-    from tapeplan.formats.cutfile import unit_scale
-
     kind = next(k for k in _CUT_KINDS if k in spec)
     file = spec[kind]
     if not isinstance(file, str) or not file:
@@ -194,8 +196,6 @@ def _cut_spec(f: _Fields, spec: dict, name: str, base_dir: Path | None):
 
 def parse_tape(data, where: str, base_dir: Path | None = None, stem: str = "tape") -> Tape:
     """Validate a tape document (already parsed YAML) and convert it to internal units."""
-    from tapeplan.formats import cutfile
-
     f = _Fields(where)
     # "unrolled" is provenance written by `tapeplan unroll`; it is not read.
     data = f.mapping(data, "", {"name", "width", "path", "outline", "placement", "strain_limit", "unrolled"},
@@ -267,10 +267,10 @@ def parse_tape(data, where: str, base_dir: Path | None = None, stem: str = "tape
         else:
             if frame is not None:
                 # A drawn path and its outline share the drawing's coordinates.
-                outline_report["centre_vs_path_mm"] = cutfile.centre_vs_path(centre, centre_frame, path, frame)
+                outline_report["centre_vs_path_mm"] = centre_vs_path(centre, centre_frame, path, frame)
             report["outline"] = outline_report
         # Placed with the drawn path; a segments/points path has no drawing, so by its own centre line.
-        outline_mm = cutfile.to_frame(polygon, *(frame if frame is not None else centre_frame))
+        outline_mm = to_frame(polygon, *(frame if frame is not None else centre_frame))
     if path.total_length < 1e-6:
         f.fail("path", "has zero length")
 
