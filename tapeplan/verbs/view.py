@@ -31,8 +31,6 @@ from tapeplan.render.raster import PNG_SIZE_PX, render_png
 from tapeplan.render.ribbon import frames_of_path, tape_nodes
 from tapeplan.render.scene import Node, fixed_nodes, mm_pose, part_node, robot_nodes, scene_of
 from tapeplan.robot.cell import parse_cell
-from tapeplan.robot.collision import collision_world
-from tapeplan.robot.kinematics import make_setup, object_pose
 from tapeplan.robot.model import load_robot
 
 
@@ -61,6 +59,10 @@ def plan_nodes(plan_dir: Path, plan: dict | None = None) -> tuple[list[Node], di
     """The cell at q_start in the robot base frame B (mm): part, tape, roll, robot, sensor, obstacles.
 
     ``plan``: plan.json as ``read_plan`` returned it, if it has been read already."""
+    # numba (the kinematics' compiled kernels) only for a plan's cell, not for a manifest's view
+    from tapeplan.robot.collision import collision_world
+    from tapeplan.robot.kinematics import make_setup, object_pose
+
     plan = read_plan(plan_dir) if plan is None else plan
     where = plan_dir / "plan.json"
     cell = parse_cell(plan["cell"]["resolved"], f"{where}: cell.resolved")
