@@ -481,7 +481,7 @@ def path_from_chain(chain: Chain, where: str, spacing: float = CURVE_SPACING_MM)
     return path, (origin, heading), report
 
 
-# --------------------------------------------------------------------------- strips
+# --------------------------------------------------------------------------- closed contours
 
 
 def _wrap(a):
