@@ -15,6 +15,7 @@ import numpy as np
 from tapeplan import FORMAT_VERSION, __version__
 from tapeplan.errors import InputError
 from tapeplan.formats.files import read_csv_columns, read_input_bytes
+from tapeplan.formats.stamp import file_sha256
 from tapeplan.formats.tape import Tape
 from tapeplan.geometry.mapping import DEFAULT_SURFACE, MappedPath
 from tapeplan.geometry.mesh import SurfaceMesh
@@ -63,6 +64,8 @@ def read_frames(path: Path) -> tuple[np.ndarray, np.ndarray]:
         raise InputError(f"{path}: columns {', '.join(missing)} are missing (not a frames.csv of tapeplan map)")
     x = np.column_stack([cols[c] for c in "xyz"])
     frame = np.stack([np.column_stack([cols[c] for c in names]) for names in FRAME_COLUMNS], axis=1)
+    if len(x) < 2:
+        raise InputError(f"{path}: needs at least two rows")
     return x, frame
 
 
@@ -210,6 +213,19 @@ def object_ref(doc: dict, where: Path) -> ObjectRef:
                          step_tolerance_mm=float(obj.get("step_tolerance_mm", 0.01)))
     except (KeyError, TypeError, AttributeError):
         raise InputError(f"{where}: object.source or object.sha256 is missing")
+
+
+def resolve_object(obj: ObjectRef, near: Path) -> Path:
+    """The mesh a map manifest or a plan names: as written, else next to ``near`` (the manifest,
+    or the plan directory); sha256 checked."""
+    src = Path(obj.source)
+    for cand in (src, Path(near).parent / src, Path(near).parent / src.name):
+        if cand.is_file():
+            if file_sha256(cand) != obj.sha256:
+                raise InputError(f"{cand}: the part's mesh changed since {Path(near).name} was made "
+                                 "(sha256 mismatch); run the verb that made it again")
+            return cand
+    raise InputError(f"{near}: the part's mesh {src} is not found")
 
 
 def read_path_document(path_json: Path) -> PathDocument:
