@@ -25,7 +25,7 @@ import numpy as np  # noqa: E402
 import pinocchio as pin  # noqa: E402
 from matplotlib.patches import Circle, Polygon, Rectangle  # noqa: E402
 
-from tapeplan.robot.cell import load_cell  # noqa: E402
+from tapeplan.formats.cell_file import load_cell  # noqa: E402
 from tapeplan.robot.model import load_robot  # noqa: E402
 
 OUT = Path(__file__).resolve().parent.parent / "docs" / "cell.png"

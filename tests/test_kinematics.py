@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from tapeplan.robot.cell import load_cell
+from tapeplan.formats.cell_file import load_cell
 from tapeplan.robot.ik import BRANCHES, arm_angle, srs_ik
 from tapeplan.robot.kinematics import make_setup, output_jacobian, output_pose
 from tapeplan.robot.model import flange_pose, load_robot

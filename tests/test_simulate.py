@@ -17,7 +17,7 @@ def test_free_motion_conserves_energy_and_matches_pinocchio_aba():
     import pinocchio as pin
     from scipy.integrate import solve_ivp
 
-    from tapeplan.robot.cell import load_cell
+    from tapeplan.formats.cell_file import load_cell
     from tapeplan.robot.contact import roll_contact
     from tapeplan.path.controller_path import controller_path
     from tapeplan.robot.kinematics import make_setup

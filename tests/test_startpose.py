@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import yaml
 
-from tapeplan.robot.cell import DEFAULT_CELL, load_cell
+from tapeplan.formats.cell_file import DEFAULT_CELL, load_cell
 from tapeplan.cli import main
 from tapeplan.formats.files import read_csv_columns
 

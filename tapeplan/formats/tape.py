@@ -34,6 +34,7 @@ import numpy as np
 import yaml
 
 from tapeplan.errors import InputError
+from tapeplan.formats.fields import Fields
 from tapeplan.formats.files import read_input_bytes
 from tapeplan.geometry.planar import PlanarPath, planar_path_from_pieces, planar_path_from_points
 
@@ -69,48 +70,7 @@ class Tape:
     outline_mm: np.ndarray | None = None
 
 
-class _Fields:
-    """Field access that raises InputError naming the file and the dotted field path."""
-
-    def __init__(self, where: str):
-        self.where = where
-
-    def fail(self, field_name: str, what: str):
-        raise InputError(f"{self.where}: {field_name} {what}")
-
-    def mapping(self, value, name: str, allowed: set[str], required: set[str] = frozenset()) -> dict:
-        if not isinstance(value, dict):
-            self.fail(name, f"must be a mapping (got {type(value).__name__})")
-        unknown = sorted(set(map(str, value)) - allowed)
-        if unknown:
-            self.fail(f"{name}.{unknown[0]}" if name else unknown[0],
-                      f"is not a known field (known: {', '.join(sorted(allowed))})")
-        for key in sorted(required):
-            if key not in value:
-                self.fail(f"{name}.{key}" if name else key, "is missing")
-        return value
-
-    def number(self, value, name: str, positive=False, nonzero=False, nonnegative=False) -> float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            self.fail(name, f"must be a number (got {value!r})")
-        x = float(value)
-        if not math.isfinite(x):
-            self.fail(name, f"must be finite (got {value!r})")
-        if positive and x <= 0:
-            self.fail(name, f"must be positive (got {value!r})")
-        if nonnegative and x < 0:
-            self.fail(name, f"must not be negative (got {value!r})")
-        if nonzero and x == 0:
-            self.fail(name, "must not be zero")
-        return x
-
-    def vector(self, value, name: str, n: int) -> np.ndarray:
-        if not isinstance(value, (list, tuple)) or len(value) != n:
-            self.fail(name, f"must be a list of {n} numbers (got {value!r})")
-        return np.array([self.number(v, f"{name}[{i}]") for i, v in enumerate(value)])
-
-
-def _segments(f: _Fields, segs) -> tuple[list, list, list]:
+def _segments(f: Fields, segs) -> tuple[list, list, list]:
     if not isinstance(segs, list) or not segs:
         f.fail("path.segments", "must be a non-empty list")
     lengths, k0s, k1s = [], [], []
@@ -142,7 +102,7 @@ def _segments(f: _Fields, segs) -> tuple[list, list, list]:
     return lengths, k0s, k1s
 
 
-def _point_ends(f: _Fields, spec) -> tuple[tuple[float, float], tuple[float, float]]:
+def _point_ends(f: Fields, spec) -> tuple[tuple[float, float], tuple[float, float]]:
     """``path.ends`` of a points path: ((heading rad, curvature 1/mm) at the first point, at the last).
 
     Headings are in degrees in the file, in the points' own coordinates; ``unroll`` writes them
@@ -165,7 +125,7 @@ _CUT_KINDS = ("dxf", "svg")
 _CUT_OPTIONS = {"layer", "units", "start"}
 
 
-def _cut_spec(f: _Fields, spec: dict, name: str, base_dir: Path | None):
+def _cut_spec(f: Fields, spec: dict, name: str, base_dir: Path | None):
     """(kind, file, layer, units, start) of a ``{dxf: FILE}`` / ``{svg: FILE}`` mapping."""
     from tapeplan.formats.cutfile import unit_scale
 
@@ -196,7 +156,7 @@ def parse_tape(data, where: str, base_dir: Path | None = None, stem: str = "tape
     """Validate a tape document (already parsed YAML) and convert it to internal units."""
     from tapeplan.formats import cutfile
 
-    f = _Fields(where)
+    f = Fields(where)
     # "unrolled" is provenance written by `tapeplan unroll`; it is not read.
     data = f.mapping(data, "", {"name", "width", "path", "outline", "placement", "strain_limit", "unrolled"},
                      {"placement"})

@@ -1,22 +1,15 @@
-"""The work cell file (YAML, mm and degrees) — see tapeplan/data/default_cell.yaml.
+"""The work cell as the planner sees it: roll, sensor, process, impedance, obstacles (records).
 
-Converted once here: poses to 4×4 homogeneous transforms in m (robot and control
-code is SI), the roll's dimensions stay in mm (the path geometry is in mm), masses in kg.
+Read from its file (YAML, mm and degrees) by :mod:`tapeplan.formats.cell_file`, which
+converts once: poses to 4×4 homogeneous transforms in m (robot and control code is SI),
+the roll's dimensions stay in mm (the path geometry is in mm), masses in kg.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from pathlib import Path
 
 import numpy as np
-import yaml
-
-from tapeplan.errors import InputError
-from tapeplan.formats.files import read_input_bytes
-from tapeplan.formats.tape import _Fields
-
-DEFAULT_CELL = Path(__file__).resolve().parents[1] / "data" / "default_cell.yaml"
 
 
 #: How far the normal force may stray from process.normal_force during application
@@ -117,117 +110,6 @@ def pose_from_mm_deg(xyz_mm, rpy_deg) -> np.ndarray:
     T[:3, :3] = Rotation.from_euler("xyz", np.radians(rpy_deg)).as_matrix()
     T[:3, 3] = np.asarray(xyz_mm, dtype=float) / 1000.0
     return T
-
-
-def _pose(f: _Fields, spec, name: str) -> np.ndarray:
-    spec = f.mapping(spec, name, {"xyz", "rpy"}, {"xyz", "rpy"})
-    return pose_from_mm_deg(f.vector(spec["xyz"], f"{name}.xyz", 3), f.vector(spec["rpy"], f"{name}.rpy", 3))
-
-
-def load_cell(path: Path | None = None) -> Cell:
-    """Read and validate a cell file (the package's default cell if None)."""
-    path = Path(path) if path is not None else DEFAULT_CELL
-    try:
-        data = yaml.safe_load(read_input_bytes(path).decode("utf-8"))
-    except (UnicodeDecodeError, yaml.YAMLError):
-        raise InputError(f"{path}: not a valid YAML text file")
-    return parse_cell(data, path.as_posix())
-
-
-def parse_cell(data, source: str) -> Cell:
-    """Validate a cell document (as read from YAML, mm and degrees); errors name ``source``."""
-    f = _Fields(source)
-    keys = {"robot", "tool", "roll", "sensor", "mount", "obstacles", "nullspace", "process", "impedance"}
-    data = f.mapping(data, "", keys, {"robot", "tool", "roll", "sensor", "mount", "nullspace"})
-    robot = f.mapping(data["robot"], "robot", {"base", "home", "joint_limit_margin"}, {"base"})
-    margin = f.number(robot.get("joint_limit_margin", 5.0), "robot.joint_limit_margin", nonnegative=True)
-    home = np.radians(f.vector(robot.get("home", DEFAULT_HOME_DEG), "robot.home", 7))
-    from tapeplan.robot.model import load_robot
-
-    rb = load_robot()
-    if np.any(home < rb.q_lower + np.radians(margin)) or np.any(home > rb.q_upper - np.radians(margin)):
-        f.fail("robot.home", "must lie inside the joint limits minus robot.joint_limit_margin")
-    r = f.mapping(data["roll"], "roll", {"radius", "length", "layer_thickness", "layer_stiffness",
-                                         "layer_damping", "rolling_resistance"},
-                  {"radius", "length", "layer_thickness", "layer_stiffness"})
-    roll = Roll(radius_mm=f.number(r["radius"], "roll.radius", positive=True),
-                length_mm=f.number(r["length"], "roll.length", positive=True),
-                layer_thickness_mm=f.number(r["layer_thickness"], "roll.layer_thickness", nonnegative=True),
-                layer_stiffness_n_per_mm3=f.number(r["layer_stiffness"], "roll.layer_stiffness", positive=True),
-                layer_damping_ns_per_mm3=f.number(r.get("layer_damping", 0.0), "roll.layer_damping",
-                                                  nonnegative=True),
-                rolling_resistance=f.number(r.get("rolling_resistance", 0.0), "roll.rolling_resistance",
-                                            nonnegative=True))
-    if roll.layer_thickness_mm >= roll.radius_mm:
-        f.fail("roll.layer_thickness", "must be smaller than roll.radius")
-    sk = {"diameter", "height", "mass", "adapter_thickness", "adapter_mass"}
-    s = f.mapping(data["sensor"], "sensor", sk, sk)
-    sensor = Sensor(diameter_m=f.number(s["diameter"], "sensor.diameter", positive=True) / 1000,
-                    height_m=f.number(s["height"], "sensor.height", positive=True) / 1000,
-                    mass_kg=f.number(s["mass"], "sensor.mass", nonnegative=True),
-                    adapter_thickness_m=f.number(s["adapter_thickness"], "sensor.adapter_thickness",
-                                                 nonnegative=True) / 1000,
-                    adapter_mass_kg=f.number(s["adapter_mass"], "sensor.adapter_mass", nonnegative=True))
-    boxes = []
-    obstacles = data.get("obstacles") or []
-    if not isinstance(obstacles, list):
-        f.fail("obstacles", "must be a list of boxes")
-    for i, ob in enumerate(obstacles):
-        name = f"obstacles[{i}]"
-        ob = f.mapping(ob, name, {"name", "size", "xyz", "rpy"}, {"size", "xyz", "rpy"})
-        size = f.vector(ob["size"], f"{name}.size", 3)
-        if np.any(size <= 0):
-            f.fail(f"{name}.size", "must be positive in every direction")
-        boxes.append(Box(name=str(ob.get("name", f"box {i}")), size_m=size / 1000,
-                         pose=pose_from_mm_deg(f.vector(ob["xyz"], f"{name}.xyz", 3),
-                                               f.vector(ob["rpy"], f"{name}.rpy", 3))))
-    ns = f.mapping(data["nullspace"], "nullspace", {"stiffness", "damping"}, {"stiffness", "damping"})
-    mount = f.mapping(data["mount"], "mount", {"xyz", "rpy", "mass", "com"}, {"xyz", "rpy"})
-    process = _process(f, data.get("process") or {})
-    impedance = _impedance(f, data.get("impedance") or {})
-    if process.contact_distance_mm >= process.approach_distance_mm:
-        f.fail("process.contact_distance", "must be smaller than process.approach_distance")
-    if process.contact_distance_mm <= roll.radius_mm - roll.layer_thickness_mm:
-        f.fail("process.contact_distance", "would press the part into the roll's rigid core (it must exceed "
-               "roll.radius − roll.layer_thickness)")
-    if process.approach_distance_mm <= roll.radius_mm:
-        f.fail("process.approach_distance", "must exceed roll.radius (the approach starts off the roll)")
-    return Cell(base_pose=_pose(f, robot["base"], "robot.base"), tool_pose=_pose(f, data["tool"], "tool"),
-                mount_pose=_pose(f, {"xyz": mount["xyz"], "rpy": mount["rpy"]}, "mount"), roll=roll,
-                sensor=sensor, obstacles=tuple(boxes),
-                joint_limit_margin_rad=float(np.radians(margin)),
-                nullspace_stiffness=f.number(ns["stiffness"], "nullspace.stiffness", positive=True),
-                nullspace_damping=f.number(ns["damping"], "nullspace.damping", positive=True),
-                source=source, home_q=home,
-                object_mass_kg=f.number(mount.get("mass", 0.0), "mount.mass", nonnegative=True),
-                object_com_m=f.vector(mount.get("com", [0, 0, 0]), "mount.com", 3) / 1000,
-                process=process, impedance=impedance, document=data)
-
-
-DEFAULT_HOME_DEG = [0, -20, 0, 75, 0, -60, 0]
-DEFAULT_PROCESS = {"speed": 30.0, "approach_distance": 30.0, "contact_distance": 14.0, "approach_time": 2.0,
-                   "ramp_time": 0.5, "sample_time": 0.000125, "normal_force": 3.0}
-DEFAULT_IMPEDANCE = {"mass": [2.0, 2.0, 2.0, 0.02, 0.02, 0.02], "damping": [80, 80, 55, 1.0, 1.0, 1.0],
-                     "stiffness": [1500, 1500, 600, 30, 30, 30]}
-
-
-def _process(f: _Fields, spec) -> Process:
-    spec = f.mapping(spec, "process", set(DEFAULT_PROCESS), set())
-    v = {k: f.number(spec.get(k, d), f"process.{k}", positive=True) for k, d in DEFAULT_PROCESS.items()}
-    return Process(speed_mm_s=v["speed"], approach_distance_mm=v["approach_distance"],
-                   contact_distance_mm=v["contact_distance"], approach_time_s=v["approach_time"],
-                   ramp_time_s=v["ramp_time"], sample_time_s=v["sample_time"], normal_force_n=v["normal_force"])
-
-
-def _impedance(f: _Fields, spec) -> Impedance:
-    spec = f.mapping(spec, "impedance", set(DEFAULT_IMPEDANCE), set())
-    vals = {}
-    for k, d in DEFAULT_IMPEDANCE.items():
-        vec = f.vector(spec.get(k, d), f"impedance.{k}", 6)
-        if np.any(vec <= 0):
-            f.fail(f"impedance.{k}", "must be positive for every coordinate (stability of eq. (35))")
-        vals[k] = vec
-    return Impedance(**vals)
 
 
 def with_mount(cell, mount: dict | None):

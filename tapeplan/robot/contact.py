@@ -113,7 +113,7 @@ def near_roll(contact: RollContact, points_o: np.ndarray, T_ot: np.ndarray, marg
 
 @dataclass(frozen=True)
 class VertexGrid:
-    """The part's vertices bucketed in a uniform grid of cubes (for ``_near_roll_in_grid``).
+    """The part's vertices bucketed in a uniform grid of cubes (for ``near_roll_in_grid``).
 
     Cell (i, j, l) spans ``origin + cell_m·(i, j, l)`` … ``+ cell_m``; its vertices are
     ``order[starts[c] : starts[c + 1]]`` with c = (i·dims[1] + j)·dims[2] + l."""
@@ -151,9 +151,11 @@ def _within_roll(points, v, T_ot, reach_r, reach_y):
 
 
 @njit(cache=True)
-def _near_roll_in_grid(points, order, starts, origin, cell_m, dims, T_ot, radius, half_length, margin, out):
-    """``near_roll`` over the grid cells the roll's cylinder (grown by ``margin``) can reach:
-    writes the indices, ascending, to ``out`` and returns how many."""
+def near_roll_in_grid(points, order, starts, origin, cell_m, dims, T_ot, radius, half_length, margin, out):
+    """``near_roll`` over the cells of a ``VertexGrid`` (its ``order``, ``starts``, ``origin``,
+    ``cell_m``, ``dims``) the roll's cylinder (``radius``, ``half_length``, m, grown by
+    ``margin``) can reach, the roll placed by ``T_ot`` (T in O): writes the indices of the
+    vertices ``points`` (m, in O) within it, ascending, to ``out`` and returns how many."""
     reach_r, reach_y = radius + margin, half_length + margin
     lo = np.empty(3, dtype=np.int64)
     hi = np.empty(3, dtype=np.int64)
@@ -177,9 +179,10 @@ def _near_roll_in_grid(points, order, starts, origin, cell_m, dims, T_ot, radius
 
 
 @njit(cache=True)
-def _near_roll_among(points, idx, T_ot, radius, half_length, margin, out):
-    """The entries of ``idx`` (vertex indices) within ``margin`` of the roll, in their order,
-    written to ``out``; returns how many."""
+def near_roll_among(points, idx, T_ot, radius, half_length, margin, out):
+    """The entries of ``idx`` (indices into ``points``, m in O) within ``margin`` (m) of the roll
+    (``radius``, ``half_length``, m; placed by ``T_ot``), in their order, written to ``out``;
+    returns how many."""
     n = 0
     for m in range(idx.shape[0]):
         if _within_roll(points, idx[m], T_ot, radius + margin, half_length + margin):
@@ -191,14 +194,18 @@ def _near_roll_among(points, idx, T_ot, radius, half_length, margin, out):
 @njit(cache=True)
 def _contact_in_o(points, areas, T_ot, v_o, omega_o, radius, half_length, k, c, mu):
     wrench = np.empty(6)
-    fn, n, deepest = _contact_in_o_into(points, areas, T_ot, v_o, omega_o, radius, half_length, k, c, mu,
+    fn, n, deepest = contact_in_o_into(points, areas, T_ot, v_o, omega_o, radius, half_length, k, c, mu,
                                         np.empty((3, 3)), np.empty(6), np.empty(3), wrench)
     return wrench[:3], wrench[3:], fn, n, deepest
 
 
 @njit(cache=True)
-def _contact_in_o_into(points, areas, T_ot, v_o, omega_o, radius, half_length, k, c, mu, R_to, lin, w_t, wrench):
-    """``contact_wrench``'s kernel: the wrench (f, m in O about O's origin) to ``wrench`` (6);
+def contact_in_o_into(points, areas, T_ot, v_o, omega_o, radius, half_length, k, c, mu, R_to, lin, w_t, wrench):
+    """``contact_wrench``'s kernel (the simulation's step calls it with its own buffers): the
+    Winkler roll's wrench on the vertices ``points`` (m, in O) with ``areas`` (m²), the part
+    moving with ``v_o``, ``omega_o`` (in O), the roll (``radius``, ``half_length`` m,
+    stiffness ``k`` N/m³, damping ``c``, rolling resistance ``mu``) placed by ``T_ot``: the
+    wrench (f, m in O about O's origin) to ``wrench`` (6);
     returns F_n, the number of contacts, the deepest penetration.  ``R_to`` (3×3), ``lin`` (6),
     ``w_t`` (3) are scratch: the O → T rotation, the part's position and velocity in T
     (``_wrench``'s v_lin) and its angular velocity in T.  Scalar loops in ``mv``'s order of sums."""

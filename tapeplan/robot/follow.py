@@ -38,12 +38,13 @@ def coordinate_error(xi_d: np.ndarray, xi: np.ndarray) -> np.ndarray:
 
 @njit(cache=True)
 def _coordinate_error(xi_d, xi):
-    return _coordinate_error_into(xi_d, xi, np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)), np.empty(6))
+    return coordinate_error_into(xi_d, xi, np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)), np.empty(6))
 
 
 @njit(cache=True)
-def _coordinate_error_into(xi_d, xi, R_d, R, R_e, out):
-    """``coordinate_error`` into ``out`` (6), with the rotations R(ξ^d_o), R(ξ_o) and
+def coordinate_error_into(xi_d, xi, R_d, R, R_e, out):
+    """``coordinate_error`` (ξ^d − ξ, m and rad; the simulation's step calls it with its own
+    buffers) into ``out`` (6), with the rotations R(ξ^d_o), R(ξ_o) and
     R(ξ^d_o) R(ξ_o)ᵀ formed in ``R_d``, ``R``, ``R_e`` (3×3)."""
     for i in range(3):
         out[i] = xi_d[i] - xi[i]

@@ -47,7 +47,7 @@ class PathTable:
 
     def evaluate(self, s: float):
         """π, (e1, e2, e3) as rows, π′, de/ds, π_o′ at s (linear between grid points, s clamped)."""
-        return _evaluate(self.s, self.position, self.frame, self.tangent, self.frame_rate, self.omega, float(s))
+        return evaluate_path(self.s, self.position, self.frame, self.tangent, self.frame_rate, self.omega, float(s))
 
     def s_at_xi1(self, xi1: float) -> float:
         """The path parameter where the geodesic position is xi1 (ξ1 grows with s, Remark 5)."""
@@ -108,6 +108,10 @@ def coordinate_map(table: PathTable, y_p: np.ndarray, s_star: float) -> np.ndarr
 
 
 # -- compiled kernels (the start-pose search calls these a few hundred thousand times) --
+# The public ones (evaluate_path, evaluate_path_into, project_into, coordinates_into,
+# coordinate_map_into) are the simulation's step's too: they take a PathTable's arrays
+# (grid = s, position, frame, tangent, rate = frame_rate, omega; m, rad) and write into
+# the buffers they are given, so the step allocates nothing.
 
 @njit(cache=True)
 def _interval(grid, s):
@@ -118,16 +122,19 @@ def _interval(grid, s):
 
 
 @njit(cache=True)
-def _evaluate(grid, position, frame, tangent, rate, omega, s):
+def evaluate_path(grid, position, frame, tangent, rate, omega, s):
+    """π(s), C(s) (rows e1, e2, e3), π′(s), C′(s), π_o′(s) of a path table at s (m), interpolated
+    linearly between the grid's samples and C re-orthonormalised."""
     pi, e, d1, de, om = np.empty(3), np.empty((3, 3)), np.empty(3), np.empty((3, 3)), np.empty(3)
-    _evaluate_into(grid, position, frame, tangent, rate, omega, s, pi, e, d1, de, om)
+    evaluate_path_into(grid, position, frame, tangent, rate, omega, s, pi, e, d1, de, om)
     return pi, e, d1, de, om
 
 
 @njit(cache=True)
-def _evaluate_into(grid, position, frame, tangent, rate, omega, s, pi, e, d1, de, om):
-    """``_evaluate`` into given arrays (the simulation's step evaluates a few times a step and
-    reuses its buffers); returns the grid interval i and weight w of s."""
+def evaluate_path_into(grid, position, frame, tangent, rate, omega, s, pi, e, d1, de, om):
+    """``evaluate_path`` into given arrays ``pi`` (3), ``e`` (3×3), ``d1`` (3), ``de`` (3×3), ``om``
+    (3) (the simulation's step evaluates a few times a step and reuses its buffers); returns the
+    grid interval i and weight w of s."""
     i, w = _interval(grid, s)
     u = 1.0 - w
     for a in range(3):
@@ -154,16 +161,17 @@ def _evaluate_into(grid, position, frame, tangent, rate, omega, s, pi, e, d1, de
 @njit(cache=True)
 def _project(grid, position, frame, tangent, rate, omega, y_p, s):
     pi, e, d1, de, om = np.empty(3), np.empty((3, 3)), np.empty(3), np.empty((3, 3)), np.empty(3)
-    return _project_into(grid, position, frame, tangent, rate, omega, y_p, s, pi, e, d1, de, om)
+    return project_into(grid, position, frame, tangent, rate, omega, y_p, s, pi, e, d1, de, om)
 
 
 @njit(cache=True)
-def _project_into(grid, position, frame, tangent, rate, omega, y_p, s, pi, e, d1, de, om):
-    """``_project`` with the buffers of ``_evaluate_into`` given (left holding π, e … at the
+def project_into(grid, position, frame, tangent, rate, omega, y_p, s, pi, e, d1, de, om):
+    """s* (m) of the point ``y_p`` (m, in O): the projection (39) onto the path by Newton steps
+    from ``s``, with the buffers of ``evaluate_path_into`` given (left holding π, e … at the
     last iterate before s*, not at s*)."""
     r = np.empty(3)
     for _ in range(PROJECTION_ITERATIONS):
-        _evaluate_into(grid, position, frame, tangent, rate, omega, s, pi, e, d1, de, om)
+        evaluate_path_into(grid, position, frame, tangent, rate, omega, s, pi, e, d1, de, om)
         for a in range(3):
             r[a] = y_p[a] - pi[a]
         s_new = min(max(s - fdot(r, e[0]) / (-fdot(d1, e[0]) + fdot(r, de[0])), grid[0]), grid[-1])
@@ -224,19 +232,21 @@ def rotation_matrix_into(v, out):
 @njit(cache=True)
 def _coordinates(grid, position, frame, tangent, rate, omega, xi1_table, T, s):
     pi, e, d1, de, om = np.empty(3), np.empty((3, 3)), np.empty(3), np.empty((3, 3)), np.empty(3)
-    i, w = _evaluate_into(grid, position, frame, tangent, rate, omega, s, pi, e, d1, de, om)
+    i, w = evaluate_path_into(grid, position, frame, tangent, rate, omega, s, pi, e, d1, de, om)
     return _coordinates_at(xi1_table, i, w, pi, e, T)
 
 
 @njit(cache=True)
 def _coordinates_at(xi1_table, i, w, pi, e, T):
-    """``_coordinates`` from π(s*), C(s*) and the grid interval i, weight w of s* (``_evaluate_into``)."""
-    return _coordinates_into(xi1_table, i, w, pi, e, T, np.empty((3, 3)), np.empty(6))
+    """``_coordinates`` from π(s*), C(s*) and the grid interval i, weight w of s* (``evaluate_path_into``)."""
+    return coordinates_into(xi1_table, i, w, pi, e, T, np.empty((3, 3)), np.empty(6))
 
 
 @njit(cache=True)
-def _coordinates_into(xi1_table, i, w, pi, e, T, R, out):
-    """``_coordinates_at`` into ``out`` (6), with R_y R_Cᵀ formed in ``R`` (3×3)."""
+def coordinates_into(xi1_table, i, w, pi, e, T, R, out):
+    """ξ (26)–(30) of the pose ``T`` (4×4, T in O, m) into ``out`` (6: m, rad), from π(s*), C(s*)
+    and the grid interval i, weight w of s* (``evaluate_path_into``; ``xi1_table``: the
+    table's ξ1 at its grid), with R_y R_Cᵀ formed in ``R`` (3×3)."""
     out[0] = (1.0 - w) * xi1_table[i] + w * xi1_table[i + 1]
     for a in (1, 2):  # (T's origin − π)·e_a, as ``dot`` sums
         acc = 0.0
@@ -249,19 +259,20 @@ def _coordinates_into(xi1_table, i, w, pi, e, T, R, out):
 
 @njit(cache=True)
 def _coordinate_map(grid, position, frame, tangent, rate, omega, y_p, s):
-    pi, e, d1, de, om = _evaluate(grid, position, frame, tangent, rate, omega, s)
+    pi, e, d1, de, om = evaluate_path(grid, position, frame, tangent, rate, omega, s)
     return _coordinate_map_at(pi, e, d1, de, om, y_p)
 
 
 @njit(cache=True)
 def _coordinate_map_at(pi, e, d1, de, om, y_p):
-    """``_coordinate_map`` from π, C, π′, C′ and π_o′ at s* (``_evaluate_into``)."""
-    return _coordinate_map_into(pi, e, d1, de, om, y_p, np.empty((6, 6)))
+    """``_coordinate_map`` from π, C, π′, C′ and π_o′ at s* (``evaluate_path_into``)."""
+    return coordinate_map_into(pi, e, d1, de, om, y_p, np.empty((6, 6)))
 
 
 @njit(cache=True)
-def _coordinate_map_into(pi, e, d1, de, om, y_p, L):
-    """``_coordinate_map_at`` into ``L`` (6×6)."""
+def coordinate_map_into(pi, e, d1, de, om, y_p, L):
+    """The map L (32) (6×6) into ``L``, from π, C, π′, C′, π_o′ at s* (``evaluate_path_into``)
+    and T's position ``y_p`` in O (m)."""
     r = y_p - pi
     beta = 1.0 / (fdot(e[0], d1) - fdot(r, de[0]))
     L[:, :] = 0.0

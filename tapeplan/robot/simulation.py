@@ -28,11 +28,11 @@ from numba import njit, types
 from numba.experimental import structref
 
 from tapeplan.robot.cell import NORMAL_FORCE_TOLERANCE
-from tapeplan.robot.contact import RollContact, _contact_in_o_into, _near_roll_among, _near_roll_in_grid, vertex_grid
-from tapeplan.robot.follow import _coordinate_error_into
+from tapeplan.robot.contact import RollContact, contact_in_o_into, near_roll_among, near_roll_in_grid, vertex_grid
+from tapeplan.robot.follow import coordinate_error_into
 from tapeplan.robot.kinematics import Setup, tool_in_object_into, tool_jacobian_in_object_into
-from tapeplan.robot.path_coordinates import (PathTable, _coordinate_map_into, _coordinates_into, _evaluate, _evaluate_into,
-                               _project_into)
+from tapeplan.robot.path_coordinates import (PathTable, coordinate_map_into, coordinates_into, evaluate_path, evaluate_path_into,
+                               project_into)
 from tapeplan.small_linalg import cholesky_solve_into, mm, mm_into, mv, mv_into
 
 #: Sample time of the F/T sensor (s), as on the paper's ATI sensor.
@@ -147,7 +147,7 @@ _SIM_FIELDS = [
     ("J_prev", _F2), ("state", _F1), ("sensor_value", _F1), ("sensor_wrench_o", _F1),
     # the log (SimLog's arrays)
     ("log_e", _F2), ("log_xi", _F2), ("log_f", _F2), ("log_tau", _F2), ("log_q", _F2), ("log_fn", _F1),
-    # buffers of _evaluate_into: π, C, π′, C′, π_o′ at s*
+    # buffers of evaluate_path_into: π, C, π′, C′, π_o′ at s*
     ("pi", _F1), ("e", _F2), ("d1", _F1), ("de", _F2), ("om", _F1),
     # the step's intermediate results, written anew every step: held here because a numba
     # allocation costs ~30 ns and a step made ~70 of them.  The poses T_BF, T_BO, T_OT (4×4);
@@ -223,9 +223,9 @@ def _full_mass_matrix_into(M, Ms):
 @njit(cache=True)
 def _task_jacobian(sim, J_f, y):
     """Ĵ = L(s*) J(q) (32), (19) on the nominal kinematics, to ``sim.J``; ``y``: T's position
-    in O.  Needs π … π_o′ at s* in the buffers (``_evaluate_into``)."""
+    in O.  Needs π … π_o′ at s* in the buffers (``evaluate_path_into``)."""
     tool_jacobian_in_object_into(mm_into(sim.ad_nom, J_f, sim.J_o), y, sim.Jy)
-    mm_into(_coordinate_map_into(sim.pi, sim.e, sim.d1, sim.de, sim.om, y, sim.L), sim.Jy, sim.J)
+    mm_into(coordinate_map_into(sim.pi, sim.e, sim.d1, sim.de, sim.om, y, sim.L), sim.Jy, sim.J)
 
 
 @njit(cache=True)
@@ -236,15 +236,15 @@ def _controller(sim, J_f, tau_e, k):
     ``sim.err``; returns s*."""
     T_ot = tool_in_object_into(sim.T_bf, sim.O_in_F, sim.T_in_B, sim.T_bo, sim.T_ot)
     y = T_ot[:3, 3]
-    s = _project_into(sim.grid, sim.position, sim.frame, sim.tangent, sim.rate, sim.omega, y, sim.state[0],
+    s = project_into(sim.grid, sim.position, sim.frame, sim.tangent, sim.rate, sim.omega, y, sim.state[0],
                       sim.pi, sim.e, sim.d1, sim.de, sim.om)
     # ξ (26)–(30) and L (32) both at s*: one evaluation of the path for the two
-    i, w = _evaluate_into(sim.grid, sim.position, sim.frame, sim.tangent, sim.rate, sim.omega, s,
+    i, w = evaluate_path_into(sim.grid, sim.position, sim.frame, sim.tangent, sim.rate, sim.omega, s,
                           sim.pi, sim.e, sim.d1, sim.de, sim.om)
-    xi = _coordinates_into(sim.xi1, i, w, sim.pi, sim.e, T_ot, sim.R_e, sim.xi)
+    xi = coordinates_into(sim.xi1, i, w, sim.pi, sim.e, T_ot, sim.R_e, sim.xi)
     _task_jacobian(sim, J_f, y)
     J = sim.J
-    e = _coordinate_error_into(sim.xi_d[k], xi, sim.R_d, sim.R_c, sim.R_e, sim.err)
+    e = coordinate_error_into(sim.xi_d[k], xi, sim.R_d, sim.R_c, sim.R_e, sim.err)
     for j in range(6):
         e[j] = -e[j]
     v, q = sim.v, sim.q
@@ -300,7 +300,7 @@ def _contact_torques(sim, J_f):
     J_o = mm_into(sim.ad_true, J_f, sim.J_o)
     twist = mv_into(J_o, sim.v, sim.twist)
     n = sim.n_close
-    fn, _, _ = _contact_in_o_into(sim.close_pts[:n], sim.close_areas[:n], sim.T_ot, twist[:3], twist[3:],
+    fn, _, _ = contact_in_o_into(sim.close_pts[:n], sim.close_areas[:n], sim.T_ot, twist[:3], twist[3:],
                                   sim.radius, sim.half_length, sim.stiffness, sim.damping, sim.mu, sim.R_to, sim.lin,
                                   sim.w_t, sim.wrench)
     mv_into(J_o.T, sim.wrench, sim.tau_e)
@@ -311,7 +311,7 @@ def _contact_torques(sim, J_f):
 def _refresh_near(sim, T_ot):
     """The vertices within CONTACT_MARGIN_M of the roll (``T_ot``: where the part really is),
     ascending by index, to ``near_idx``."""
-    sim.n_near = _near_roll_in_grid(sim.points, sim.order, sim.starts, sim.origin, sim.cell_m, sim.dims, T_ot,
+    sim.n_near = near_roll_in_grid(sim.points, sim.order, sim.starts, sim.origin, sim.cell_m, sim.dims, T_ot,
                                     sim.radius, sim.half_length, sim.margin, sim.near_idx)
 
 
@@ -319,7 +319,7 @@ def _refresh_near(sim, T_ot):
 def _refresh_close(sim, T_ot):
     """Those of ``near_idx`` within CONTACT_CLOSE_MARGIN_M, in the same (ascending) order — the
     order the contact sums in — copied to ``close_pts``, ``close_areas``."""
-    n = _near_roll_among(sim.points, sim.near_idx[:sim.n_near], T_ot, sim.radius, sim.half_length,
+    n = near_roll_among(sim.points, sim.near_idx[:sim.n_near], T_ot, sim.radius, sim.half_length,
                          CONTACT_CLOSE_MARGIN_M, sim.close_idx)
     idx, points, areas, close_pts, close_areas = sim.close_idx, sim.points, sim.areas, sim.close_pts, sim.close_areas
     for m in range(n):
@@ -393,7 +393,7 @@ def _step(sim, k, J_f):
         state[1] = 1.0
     if sim.sample[k]:
         if not sim.controller:  # (the controller left π(s*), C(s*) in the buffers)
-            _evaluate_into(sim.grid, sim.position, sim.frame, sim.tangent, sim.rate, sim.omega, s,
+            evaluate_path_into(sim.grid, sim.position, sim.frame, sim.tangent, sim.rate, sim.omega, s,
                            sim.pi, sim.e, sim.d1, sim.de, sim.om)
         _sensor_into(sim.pi, sim.e, wrench[:3], wrench[3:], sim.sensor_value)
         for j in range(6):
@@ -417,7 +417,7 @@ def _compiled_step(sim: _Sim):
 @njit(cache=True)
 def _wrench_to_o(grid, position, frame, tangent, rate, omega, s):
     """6×6 map of a wrench in C(p*) about π(p*) to O about O's origin (inverse of ``_sensor_into``)."""
-    pi, e, _, _, _ = _evaluate(grid, position, frame, tangent, rate, omega, s)
+    pi, e, _, _, _ = evaluate_path(grid, position, frame, tangent, rate, omega, s)
     A = np.zeros((6, 6))
     R = e.T  # C → O
     A[:3, :3] = R

@@ -19,6 +19,7 @@ from tapeplan.formats.documents import (APPROACH_CSV_COMMENT, FRAMES_CSV_COMMENT
                                         PATH_CSV_COMMENT, SIM_CSV_COMMENT, TRAJECTORY_CSV_COMMENT,
                                         path_csv_columns, read_path_manifest, read_plan, read_trajectory,
                                         resolve_object, sim_columns)
+from tapeplan.formats.cell_file import load_cell
 from tapeplan.formats.files import AtomicOutputs, read_csv_columns, write_csv, write_json
 from tapeplan.robot.cell import with_mount
 from tapeplan.formats.tape import Tape, load_tape, tape_document
@@ -216,7 +217,6 @@ def run_map(tape_file: Path, object_file: Path | None = None, surface: str = DEF
     Nothing is redone when NAME.path.json records the same inputs (tape, mesh and cell by
     content, the options) and its files are there, unless ``force``."""
     t0 = time.perf_counter()
-    from tapeplan.robot.cell import load_cell
     from tapeplan.formats.stamp import file_sha256, inputs_digest, up_to_date
 
     tape = load_tape(Path(tape_file))

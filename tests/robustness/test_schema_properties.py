@@ -17,7 +17,7 @@ import yaml
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from tapeplan.robot.cell import DEFAULT_CELL
+from tapeplan.formats.cell_file import DEFAULT_CELL
 from tapeplan.cli import main
 from tapeplan.formats.files import read_csv_columns
 from tapeplan.geometry.planar import planar_path_from_pieces
