@@ -58,7 +58,9 @@ def main() -> None:
     import json
 
     from tapeplan.robot.model import load_robot
-    from tapeplan.verbs.run import run_map, run_simulate, run_startpose
+    from tapeplan.verbs.run import run_map
+    from tapeplan.verbs.simulate import run_simulate
+    from tapeplan.verbs.startpose import run_startpose
     from tapeplan.robot.search import SearchGrid
 
     with tempfile.TemporaryDirectory() as tmp:

@@ -11,6 +11,7 @@ Prints one line per measurement; nothing here is asserted.
 
 from __future__ import annotations
 
+import functools
 import sys
 import tempfile
 import time
@@ -22,9 +23,11 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def main() -> None:
+    from tapeplan.formats.cell_file import load_cell
     from tapeplan.formats.documents import read_path_manifest
+    from tapeplan.robot.search import SearchGrid, search
     from tapeplan.verbs.run import run_map
-    from tapeplan.robot.search import SearchGrid, build_context, search
+    from tapeplan.verbs.startpose import search_context
 
     with tempfile.TemporaryDirectory() as tmp:
         tape = yaml.safe_load((ROOT / "tapes" / "cylinder-helix.yaml").read_text())
@@ -35,16 +38,17 @@ def main() -> None:
         run_map(Path(tmp) / "t.yaml", out_dir=Path(tmp))
         manifest = read_path_manifest(Path(tmp) / "helix300.path.json")
         assert len(manifest["splitting"]["parts"]) == 1
-        args = (manifest["controller_path"], manifest["object"]["source"], "mm", False, None)
-        ctx = build_context(*args)
+        factory = functools.partial(search_context, manifest["controller_path"], manifest["object"]["source"], "mm",
+                                    False, load_cell())
+        ctx = factory()
         grid = SearchGrid()
         rates = {}
         for workers in (1, 2):
             t = time.perf_counter()
-            results = search(ctx, grid, workers, args)
+            results = search(ctx, grid, workers, factory)
             dt = time.perf_counter() - t
-            n, feasible = len(results), sum(r["feasible"] for r in results)
-            started = sum("q_start" in r for r in results)
+            n, feasible = len(results), sum(r.feasible for r in results)
+            started = sum(r.q_start is not None for r in results)
             rates[workers] = n / dt
             print(f"search, {workers} worker(s): {n} candidates ({started} with a start pose, {feasible} feasible) "
                   f"in {dt:.2f} s = {n / dt:.1f} candidates/s")
@@ -61,12 +65,12 @@ def main() -> None:
             pin.framesForwardKinematics(robot.model, data, q)
             pin.computeFrameJacobian(robot.model, data, q, robot.flange_frame, pin.ReferenceFrame.LOCAL)
         per_candidate = (time.perf_counter() - t) / 50
-        full = [r for r in results if r["feasible"]]
+        full = [r for r in results if r.feasible]
         t = time.perf_counter()
         from tapeplan.robot.search import candidates, evaluate
 
         cands = {c.index: c for c in candidates(grid)}
-        sample = [cands[r["candidate"]["index"]] for r in full[:40] if r["candidate"]["index"] in cands]
+        sample = [cands[r.candidate.index] for r in full[:40] if r.candidate.index in cands]
         for c in sample:
             evaluate(ctx, c)
         per_feasible = (time.perf_counter() - t) / max(len(sample), 1)

@@ -15,7 +15,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from tapeplan.verbs.run import run_map, run_simulate, run_startpose  # noqa: E402
+from tapeplan.verbs.run import run_map  # noqa: E402
+from tapeplan.verbs.simulate import run_simulate  # noqa: E402
+from tapeplan.verbs.startpose import run_startpose  # noqa: E402
 
 
 def main(out: Path) -> None:

@@ -148,7 +148,7 @@ def startpose_cmd(
     force: bool = typer.Option(False, "--force", help="Redo the work even if its inputs (by sha256) are unchanged."),
 ):
     """Search a collision-free start pose and write the controller-ready plan NAME.plan/."""
-    from tapeplan.verbs.run import run_startpose
+    from tapeplan.verbs.startpose import run_startpose
     from tapeplan.robot.search import SearchGrid
 
     for opt, v in (("--arm-angle-step", arm_angle_step), ("--roll-angle-step", roll_angle_step)):
@@ -215,7 +215,7 @@ def simulate_cmd(
 ):
     """Check a plan in closed loop: robot dynamics, the path following controller and the compliant roll."""
     from tapeplan.errors import CheckFailed
-    from tapeplan.verbs.run import run_simulate
+    from tapeplan.verbs.simulate import run_simulate
 
     s = run_simulate(plan_dir, out, _three(object_offset, "--object-offset"), _three(object_tilt, "--object-tilt"),
                      trials, seed, sensor_noise, plot, sensor_feedback, force)

@@ -23,7 +23,8 @@ def test_free_motion_conserves_energy_and_matches_pinocchio_aba():
     from tapeplan.robot.kinematics import make_setup
     from tapeplan.robot.path_coordinates import path_table
     from tapeplan.robot.model import load_robot
-    from tapeplan.robot.simulation import SimOptions, run_simulation
+    from tapeplan.robot.simulation import Controller, PartContact, Plant, SimOptions, run_simulation
+    from tapeplan.robot.trajectory import DesiredTrajectory
 
     robot, cell = load_robot(), load_cell()
     model = robot.model
@@ -31,12 +32,12 @@ def test_free_motion_conserves_energy_and_matches_pinocchio_aba():
     p = np.linspace(0, 50, 26)
     table = path_table(controller_path(p, np.column_stack((p, 0 * p, 0 * p)), np.tile([0, 0, 1.0], (26, 1))))
     Ts, n = 125e-6, 2400  # 0.3 s
-    traj = {"t": np.arange(n) * Ts, "phase": np.ones(n, dtype=int), "xi": np.zeros((n, 6)),
-            "dxi": np.zeros((n, 6)), "ddxi": np.zeros((n, 6))}
+    traj = DesiredTrajectory(t=np.arange(n) * Ts, phase=np.ones(n, dtype=int), xi=np.zeros((n, 6)),
+                             dxi=np.zeros((n, 6)), ddxi=np.zeros((n, 6)))
     q0 = np.radians([10, 40, -20, -60, 30, 50, 0])
-    log, _, _, _ = run_simulation(model, setup, setup, table, roll_contact(cell), np.zeros((0, 3)), np.zeros(0),
-                                  traj, q0, q0, cell.impedance, (1.0, 1.0), robot.torque_limit,
-                                  SimOptions(controller=False, contact=False))
+    log = run_simulation(Plant(model, setup, robot.torque_limit), Controller(setup, table, cell.impedance, 1.0, 1.0, q0),
+                         PartContact(roll_contact(cell), np.zeros((0, 3)), np.zeros(0)), traj, q0,
+                         SimOptions(controller=False, contact=False)).log
     data = model.createData()
 
     def energy(q, v):

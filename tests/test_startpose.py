@@ -166,7 +166,9 @@ def test_every_example_tape_gets_a_plan_at_least_as_good_as_the_naive_start(tape
     as good as the naive single-IK start on every score and better overall (or the naive one
     is infeasible).  And (issue 5) every part passes the closed-loop check — where the roll
     rests nowhere beside the tape, as map reports for every example."""
-    from tapeplan.verbs.run import run_map, run_simulate, run_startpose
+    from tapeplan.verbs.run import run_map
+    from tapeplan.verbs.simulate import run_simulate
+    from tapeplan.verbs.startpose import run_startpose
 
     mapped = run_map(ROOT / "tapes" / tape, out_dir=tmp_path)
     assert mapped["roll_reach"]["ok"], mapped["roll_reach"]

@@ -1,6 +1,6 @@
 """The files tapeplan writes and reads back: CSV layouts (columns, formats, header comments)
-and the JSON documents (path.json, plan.json), each with one reader that checks what the next
-verb needs.
+and the JSON documents (path.json, plan.json, sim.json), each with one reader that checks what
+the next verb needs (plan.json's: ``read_plan`` → ``PlanDocument``) and one builder.
 
 Units as the headers say: mm, rad, N, N·m, s.
 """
@@ -8,15 +8,29 @@ Units as the headers say: mm, rad, N, N·m, s.
 from __future__ import annotations
 
 import json
+from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from tapeplan import FORMAT_VERSION
+from tapeplan import FORMAT_VERSION, __version__
 from tapeplan.errors import InputError
+from tapeplan.formats.cell_file import parse_cell
 from tapeplan.formats.files import read_csv_columns, read_input_bytes
 from tapeplan.formats.stamp import file_sha256
-from tapeplan.geometry.mapping import MappedPath
+from tapeplan.geometry.mapping import DEFAULT_SURFACE, MappedPath
+from tapeplan.path.controller_path import ControllerPath, controller_path_from_document
+from tapeplan.robot.cell import Cell
+from tapeplan.robot.trajectory import PHASE_NAMES, DesiredTrajectory
+from tapeplan.units import XI_M_TO_MM, XI_MM_TO_M
+
+if TYPE_CHECKING:  # (records only named in signatures: their modules are dear to import for map)
+    from tapeplan.robot.part_plan import PartPlan
+    from tapeplan.robot.plan import ApproachMotion, JointTrajectory
+    from tapeplan.robot.search import Candidate, CandidateResult, Scores, SearchGrid
+    from tapeplan.robot.simulation import SimLog
+    from tapeplan.robot.trials import PlanCheck
 
 
 FRAMES_CSV_COMMENT = (f"tapeplan frames.csv format_version={FORMAT_VERSION}; units: p,x,y,z,lateral,geodesic "
@@ -69,13 +83,31 @@ def read_path_manifest(path_json: Path) -> dict:
     return doc
 
 
+@dataclass(frozen=True)
+class MeshReference:
+    """The part's mesh a manifest or plan names: its file as written (``source``), its sha256,
+    and how it is read (units, flip_normals, step_tolerance_mm)."""
+
+    source: str
+    sha256: str
+    units: str = "mm"
+    flip_normals: bool = False
+    step_tolerance_mm: float = 0.01
+
+
 def resolve_object(manifest: dict, path_json: Path) -> Path:
-    """The mesh a map manifest or a plan names: as written, else next to ``path_json`` (the
-    manifest, or the plan directory); sha256 checked."""
-    src = Path(manifest["object"]["source"])
+    """The mesh a map manifest (or a plan, as a dict) names: ``resolve_mesh`` of its object."""
+    return resolve_mesh(MeshReference(source=manifest["object"]["source"], sha256=manifest["object"]["sha256"]),
+                        path_json)
+
+
+def resolve_mesh(ref: MeshReference, path_json: Path) -> Path:
+    """The mesh file of ``ref``: as written, else next to ``path_json`` (the manifest, or the
+    plan directory); sha256 checked."""
+    src = Path(ref.source)
     for cand in (src, Path(path_json).parent / src, Path(path_json).parent / src.name):
         if cand.is_file():
-            if file_sha256(cand) != manifest["object"]["sha256"]:
+            if file_sha256(cand) != ref.sha256:
                 raise InputError(f"{cand}: the part's mesh changed since {Path(path_json).name} was made "
                                  "(sha256 mismatch); run the verb that made it again")
             return cand
@@ -90,7 +122,49 @@ SIM_CSV_COMMENT = (f"tapeplan sim.csv format_version={FORMAT_VERSION}; closed-lo
 PLAN_FILES = ("plan.json", "trajectory.csv")
 
 
-def read_plan(plan_dir: Path) -> dict:
+@dataclass(frozen=True)
+class PhaseSpan:
+    """One phase of a plan: its number (1–3), name and time span (s)."""
+
+    phase: int
+    name: str
+    t_start_s: float
+    t_end_s: float
+
+
+@dataclass(frozen=True)
+class PlanDocument:
+    """plan.json as the verbs after startpose need it (units as in the file: mm for the tape,
+    rad, s; the cell parsed to SI).
+
+    ``tape_part`` is the part's label (NAME or NAME.partK); ``setup`` angles in rad;
+    ``q_start_rad`` the start configuration and ``q0_nullspace_rad`` the nullspace's rest;
+    ``controller_path`` the part's path rebuilt from its spline document;
+    ``files_sha256`` the recorded sha256 of the plan's CSV files by their role."""
+
+    plan_dir: Path
+    tape_name: str
+    tape_part: str
+    tape_width_mm: float
+    object: MeshReference
+    surface: str
+    cell: Cell
+    Ts_s: float
+    q_start_rad: np.ndarray
+    q0_nullspace_rad: np.ndarray
+    roll_angle_rad: float
+    mount_angle_rad: float
+    controller_path: ControllerPath
+    phases: tuple[PhaseSpan, ...]
+    files_sha256: dict
+
+    @property
+    def path(self) -> Path:
+        """The plan.json file."""
+        return self.plan_dir / "plan.json"
+
+
+def read_plan(plan_dir: Path) -> PlanDocument:
     """plan.json of a plan directory, checked for what a controller needs."""
     plan_dir = Path(plan_dir)
     if not plan_dir.is_dir():
@@ -98,27 +172,53 @@ def read_plan(plan_dir: Path) -> dict:
     for name in PLAN_FILES:
         if not (plan_dir / name).is_file():
             raise InputError(f"{plan_dir}: {name} is missing")
+    where = plan_dir / "plan.json"
     try:
-        plan = json.loads(read_input_bytes(plan_dir / "plan.json").decode("utf-8"))
+        plan = json.loads(read_input_bytes(where).decode("utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError):
-        raise InputError(f"{plan_dir / 'plan.json'}: not valid JSON")
+        raise InputError(f"{where}: not valid JSON")
     if not isinstance(plan, dict) or plan.get("kind") != "tapeplan.plan":
-        raise InputError(f"{plan_dir / 'plan.json'}: not a plan (kind must be 'tapeplan.plan')")
+        raise InputError(f"{where}: not a plan (kind must be 'tapeplan.plan')")
     if plan.get("format_version") != FORMAT_VERSION:
-        raise InputError(f"{plan_dir / 'plan.json'}: format_version {plan.get('format_version')!r} is not "
-                         f"{FORMAT_VERSION}")
+        raise InputError(f"{where}: format_version {plan.get('format_version')!r} is not {FORMAT_VERSION}")
     for key in ("object", "cell", "q_start_rad", "q0_nullspace_rad", "setup", "impedance", "nullspace",
                 "controller_path", "Ts_s", "phases"):
         if key not in plan:
-            raise InputError(f"{plan_dir / 'plan.json'}: the field {key!r} is missing")
+            raise InputError(f"{where}: the field {key!r} is missing")
     for key in ("q_start_rad", "q0_nullspace_rad"):
         v = plan[key]
         if not (isinstance(v, list) and len(v) == 7 and all(isinstance(x, (int, float)) for x in v)):
-            raise InputError(f"{plan_dir / 'plan.json'}: {key} must be a list of 7 numbers")
-    return plan
+            raise InputError(f"{where}: {key} must be a list of 7 numbers")
+    resolved = plan["cell"].get("resolved") if isinstance(plan["cell"], dict) else None
+    cell = parse_cell(resolved, f"{where}: cell.resolved")
+    try:
+        obj = plan["object"]
+        ref = MeshReference(source=str(obj["source"]), sha256=str(obj["sha256"]), units=obj.get("units", "mm"),
+                            flip_normals=bool(obj.get("flip_normals", False)),
+                            step_tolerance_mm=float(obj.get("step_tolerance_mm", 0.01)))
+    except (KeyError, TypeError, AttributeError, ValueError):
+        raise InputError(f"{where}: object.source or object.sha256 is missing")
+    try:
+        cpath = controller_path_from_document(plan["controller_path"])
+        tape = plan.get("tape") or {}
+        width = float(tape["width_mm"])
+        setup = plan["setup"]
+        roll_angle, mount_angle = float(setup["roll_angle_rad"]), float(setup["mount_angle_rad"])
+        phases = tuple(PhaseSpan(phase=int(p["phase"]), name=str(p["name"]), t_start_s=float(p["t_start_s"]),
+                                 t_end_s=float(p["t_end_s"])) for p in plan["phases"])
+        Ts = float(plan["Ts_s"])
+    except (KeyError, TypeError, ValueError, AttributeError):
+        raise InputError(f"{where}: controller_path, tape.width_mm, setup, phases or Ts_s is malformed")
+    return PlanDocument(plan_dir=plan_dir, tape_name=str(tape.get("name")), tape_part=str(tape.get("part", tape.get("name"))),
+                        tape_width_mm=width, object=ref, surface=plan.get("surface", DEFAULT_SURFACE), cell=cell,
+                        Ts_s=Ts, q_start_rad=np.array(plan["q_start_rad"]),
+                        q0_nullspace_rad=np.array(plan["q0_nullspace_rad"]), roll_angle_rad=roll_angle,
+                        mount_angle_rad=mount_angle, controller_path=cpath, phases=phases,
+                        files_sha256=dict(plan.get("files_sha256") or {}))
 
 
-def read_trajectory(path: Path, Ts: float) -> dict:
+def read_trajectory(path: Path, Ts: float) -> DesiredTrajectory:
+    """trajectory.csv (mm, rad) as the desired trajectory in SI, checked to be every Ts (s)."""
     cols = read_csv_columns(path)
     need = ["t", "phase"] + [f"{p}{i}" for p in ("xi", "dxi", "ddxi") for i in range(1, 7)]
     missing = [c for c in need if c not in cols]
@@ -127,18 +227,143 @@ def read_trajectory(path: Path, Ts: float) -> dict:
     t = cols["t"]
     if len(t) < 2 or np.abs(np.diff(t) - Ts).max() > 1e-6:
         raise InputError(f"{path}: rows are not every Ts = {Ts} s")
-    scale = np.array([1e-3, 1e-3, 1e-3, 1.0, 1.0, 1.0])  # mm → m for ξ1–ξ3
-    out = {"t": t, "phase": cols["phase"].astype(int)}
-    for pre in ("xi", "dxi", "ddxi"):
-        out[pre] = np.column_stack([cols[f"{pre}{i}"] for i in range(1, 7)]) * scale
-    return out
+    xi, dxi, ddxi = (np.column_stack([cols[f"{pre}{i}"] for i in range(1, 7)]) * XI_MM_TO_M
+                     for pre in ("xi", "dxi", "ddxi"))
+    return DesiredTrajectory(t=t, phase=cols["phase"].astype(int), xi=xi, dxi=dxi, ddxi=ddxi)
 
 
-def sim_columns(log) -> list:
+def trajectory_csv_columns(traj: DesiredTrajectory) -> list:
+    """trajectory.csv's columns: t, phase, ξ, ξ̇, ξ̈ (mm and rad)."""
+    cols = [("t", traj.t, "%.6f"), ("phase", traj.phase, "%d")]
+    for pre, arr in (("xi", traj.xi), ("dxi", traj.dxi), ("ddxi", traj.ddxi)):
+        cols += [(f"{pre}{i + 1}", arr[:, i] * XI_M_TO_MM[i], "%.9g") for i in range(6)]
+    return cols
+
+
+def joints_csv_columns(joints: JointTrajectory) -> list:
+    """joints.csv's columns: t, phase, q, q̇ and the followed ξ1–ξ3 (mm)."""
+    jcols = [("t", joints.t, "%.6f"), ("phase", joints.phase, "%d")]
+    jcols += [(f"q{i + 1}", joints.q[:, i], "%.10f") for i in range(7)]
+    jcols += [(f"dq{i + 1}", joints.dq[:, i], "%.10f") for i in range(7)]
+    jcols += [(f"xi{i + 1}", joints.xi_desired[:, i] * 1000, "%.9g") for i in range(3)]
+    return jcols
+
+
+def approach_csv_columns(motion: ApproachMotion) -> list:
+    """approach.csv's columns: t, q, q̇."""
+    acols = [("t", motion.t, "%.6f")] + [(f"q{i + 1}", motion.q[:, i], "%.10f") for i in range(7)]
+    acols += [(f"dq{i + 1}", motion.dq[:, i], "%.10f") for i in range(7)]
+    return acols
+
+
+def candidate_document(c: Candidate) -> dict:
+    """A search candidate as plan.json lists it."""
+    # The naive start has no grid arm angle (None, not NaN: strict JSON parsers refuse NaN).
+    return {"index": c.index, "arm_angle_rad": None if c.naive else c.arm_angle, "branch": list(c.branch),
+            "roll_angle_rad": c.roll_angle, "mount_angle_rad": c.mount_angle, "naive": c.naive}
+
+
+def scores_document(s: Scores) -> dict:
+    """A candidate's scores as plan.json lists them."""
+    return {"clearance_mm": s.clearance_mm, "clearance_pair": s.clearance_pair,
+            "joint_reserve_rad": s.joint_reserve_rad, "peak_joint_speed": s.peak_joint_speed,
+            "peak_joint_acceleration": s.peak_joint_acceleration, "manipulability": s.manipulability,
+            "overall": s.overall}
+
+
+def _candidate_entry(r: CandidateResult) -> dict:
+    entry = candidate_document(r.candidate)
+    if r.feasible:
+        entry["scores"] = scores_document(r.scores)
+        entry["q_start_rad"] = r.q_start
+    else:
+        entry["rejected"] = r.reason
+    return entry
+
+
+def plan_document(manifest: dict, mesh_file: Path, cell: Cell, label: str, path_doc: dict, part: PartPlan,
+                  warnings: list[str], grid: SearchGrid, inputs_sha256: str) -> dict:
+    """plan.json of a part (without its files, which the writer adds): ``manifest`` the path.json
+    it was planned from, ``path_doc`` the part's controller-path spline document."""
+    plan, joints, motion, speed = part.phases, part.joints, part.approach, part.speed_limits
+    chosen, naive, results = part.chosen, part.naive, part.results
+    b = plan.boundaries
+    imp = cell.impedance
+    phases = [{"phase": k, "name": PHASE_NAMES[k], "t_start_s": float(b[k - 1]), "t_end_s": float(b[k])}
+              for k in (1, 2, 3)]
+    phases[0].update(xi3_from_mm=plan.approach_xi3 * 1000, xi3_to_mm=cell.process.contact_distance_mm,
+                     xi3_pressed_mm=plan.contact_xi3 * 1000)
+    phases[1].update(xi1_from_mm=0.0, xi1_to_mm=plan.length * 1000, speed_mm_s=plan.speed * 1000,
+                     ramp_time_s=plan.ramp_time,
+                     xi2="-(pi_l(xi1) - c): the path's lateral position (Sec. IV-E), centred on the roll",
+                     lateral_centre_mm=part.lateral_centre_m * 1000)
+    phases[2].update(xi3_from_mm=cell.process.contact_distance_mm, xi3_to_mm=plan.approach_xi3 * 1000)
+    c = chosen.candidate
+    chosen_doc = candidate_document(c)
+    return {
+        "kind": "tapeplan.plan",
+        "tool": {"name": "tapeplan", "version": __version__},
+        "units": {"length": "mm", "angle": "rad", "time": "s", "force": "N", "torque": "N·m",
+                  "joint": "rad", "robot_poses": "m"},
+        "tape": {"name": manifest["tape"]["name"], "part": label, "sha256": manifest["tape"]["sha256"],
+                 "width_mm": manifest["tape"]["width_mm"]},
+        # absolute: `simulate` runs from any directory (and falls back to the plan's parent)
+        "object": {"source": mesh_file.resolve().as_posix(), "sha256": manifest["object"]["sha256"],
+                   "units": manifest["object"].get("units", "mm"),
+                   "flip_normals": bool(manifest["object"].get("flip_normals", False))},
+        "surface": manifest["surface"],  # the surface model the tape was mapped on (for view)
+        "cell": {"source": cell.source, "resolved": cell.document},
+        "robot": {"model": "KUKA LBR iiwa 14 R820", "urdf": "tapeplan/data/iiwa14.urdf"},
+        "Ts_s": part.Ts_s,
+        "q_start_rad": chosen.q_start,
+        "q0_nullspace_rad": chosen.q_start,
+        "setup": {"roll_angle_rad": chosen_doc["roll_angle_rad"], "mount_angle_rad": chosen_doc["mount_angle_rad"],
+                  "arm_angle_rad": chosen_doc["arm_angle_rad"], "branch": chosen_doc["branch"]},
+        "impedance": {"coordinates": ["xi1", "xi2", "xi3", "xi4", "xi5", "xi6"],
+                      "mass": imp.mass, "damping": imp.damping, "stiffness": imp.stiffness,
+                      "units": "SI: kg, N·s/m, N/m for xi1-xi3; kg·m², N·m·s/rad, N·m/rad for xi4-xi6"},
+        "nullspace": {"stiffness_1_s2": cell.nullspace_stiffness, "damping_1_s": cell.nullspace_damping},
+        "phases": phases,
+        "duration_s": float(b[-1]),
+        "controller_path": path_doc,
+        "speed_limits": asdict(speed),
+        "approach": {"duration_s": float(motion.t[-1]), "via_rad": motion.via, "home_rad": cell.home_q},
+        "tracking": {"max_position_error_mm": joints.max_position_error_m * 1000,
+                     "max_orientation_error_rad": joints.max_orientation_error_rad},
+        "search": {"grid": asdict(grid), "candidates": len(results),
+                   "feasible": int(sum(r.feasible for r in results))},
+        "naive": {"candidate": candidate_document(naive.candidate),
+                  "scores": scores_document(naive.scores) if naive.feasible else {},
+                  "rejected": None if naive.feasible else naive.reason},
+        "chosen": {"candidate": chosen_doc, "scores": scores_document(chosen.scores)},
+        "candidates": [_candidate_entry(r) for r in results],
+        "warnings": warnings,
+        "inputs_sha256": inputs_sha256,
+    }
+
+
+def sim_document(plan_dir: Path, check: PlanCheck, thresholds: dict, normal_force_n: float, options: dict,
+                 inputs_sha256: str) -> dict:
+    """sim.json (without its files, which the writer adds): the check of the plan in
+    ``plan_dir``, the pass ``thresholds`` with the normal force target (N), the ``options``
+    as given (mm, degrees)."""
+    main = check.main
+    trials = [{"passed": r.passed, "failed": r.failed, "object_offset_mm": r.object_offset_mm,
+               "object_tilt_deg": r.object_tilt_deg, "application": r.phases.get("2")} for r in check.trials]
+    return {"kind": "tapeplan.sim", "tool": {"name": "tapeplan", "version": __version__},
+            "plan": plan_dir.as_posix(), "passed": check.passed, "failed": main.failed,
+            "thresholds": thresholds | {"normal_force_target_n": normal_force_n},
+            "units": {"length": "mm", "force": "N", "torque": "N·m", "angle": "rad", "time": "s"},
+            "options": options,
+            "phases": main.phases, "min_clearance_mm": main.min_clearance_mm,
+            "max_torque_fraction": main.max_torque_fraction,
+            "torque_saturated": main.torque_saturated, "trials": trials,
+            "inputs_sha256": inputs_sha256}
+def sim_columns(log: SimLog) -> list:
+    """sim.csv's columns: t, phase, e = ξ − ξ^d (mm, rad), the F/T sensor in C (N, N·m), F_n (N), τ (N·m)."""
     e, f, tau = np.asarray(log.e), np.asarray(log.force_c), np.asarray(log.tau)
-    scale = np.array([1000.0, 1000.0, 1000.0, 1.0, 1.0, 1.0])
     cols = [("t", np.asarray(log.t), "%.6f"), ("phase", np.asarray(log.phase), "%d")]
-    cols += [(f"e{i + 1}", e[:, i] * scale[i], "%.6g") for i in range(6)]
+    cols += [(f"e{i + 1}", e[:, i] * XI_M_TO_MM[i], "%.6g") for i in range(6)]
     cols += [(n, f[:, i], "%.6g") for i, n in enumerate(("f1", "f2", "f3", "m1", "m2", "m3"))]
     cols += [("fn", np.asarray(log.normal), "%.6g")]
     cols += [(f"tau{i + 1}", tau[:, i], "%.6g") for i in range(7)]

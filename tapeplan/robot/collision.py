@@ -271,3 +271,23 @@ def collision_world(cell: Cell, mesh: SurfaceMesh, setup: Setup) -> CollisionWor
     return CollisionWorld(robot_bodies=robot_bodies, sensor=sensor, part=part, part_hull=part_hull,
                           fixed_for_robot=boxes + [roll], fixed_for_part=boxes + [roll_core], setup=setup,
                           link_pairs=pairs)
+
+
+def placed_along(robot, qs):
+    """The arm's pinocchio data with its frames placed (forward kinematics) at each joint
+    configuration of ``qs`` (rad) in turn — one data object, refreshed before each yield."""
+    import pinocchio as pin
+
+    data = robot.model.createData()
+    for q in qs:
+        pin.framesForwardKinematics(robot.model, data, q)
+        yield data
+
+
+def first_collision(world: CollisionWorld, robot, qs):
+    """(i, data) of the first configuration of ``qs`` at which ``world`` collides (data placed
+    there, for ``world.collisions``), or None."""
+    for i, data in enumerate(placed_along(robot, qs)):
+        if world.collides(data):
+            return i, data
+    return None

@@ -21,6 +21,10 @@ from tapeplan.robot.path_coordinates import (PathTable, coordinate_map, coordina
                                rotation_vector)
 from tapeplan.small_linalg import mm_into
 
+#: A Newton correction on one sample has converged within these (m, rad).
+CORRECTION_TOL_M = 1e-5
+CORRECTION_TOL_RAD = 1e-4
+
 
 @dataclass
 class FollowState:
@@ -77,3 +81,24 @@ def _newton_step(J, err, q, q0, pull):
     z = -pull * (q - q0)
     # Ĵ⁺ (e − Ĵ z) + z: the task step plus the part of z in the nullspace of Ĵ.
     return J.T @ np.linalg.solve(J @ J.T, err - J @ z) + z
+
+
+def track(setup: Setup, table: PathTable, state: FollowState, target: np.ndarray, q0: np.ndarray, pulls,
+          tolerance: tuple[float, float] | None = None, check_first: bool = True, measured=None):
+    """Newton steps of (33) that move ``state`` (in place) towards the coordinates ``target``,
+    the nullspace pulled to ``q0``: one step per entry of ``pulls`` (each its pull, (36)).
+
+    Before each step ξ is measured (the first time ``measured`` = (T_ot, ξ) is used instead,
+    when given) and, with a ``tolerance`` (m, rad), the steps stop once both parts of the
+    error are below it (not before the first step unless ``check_first``).  Returns the last
+    measured (T_ot, ξ), the error there and whether the tolerance stopped the steps.
+    """
+    for i, pull in enumerate(pulls):
+        T, xi = measured if i == 0 and measured is not None else measure(setup, table, state)
+        err = coordinate_error(target, xi)
+        if (tolerance is not None and (i or check_first) and np.linalg.norm(err[:3]) < tolerance[0]
+                and np.linalg.norm(err[3:]) < tolerance[1]):
+            return T, xi, err, True
+        J = task_jacobian(setup, table, state, T)
+        state.q = state.q + newton_step(J, err, state.q, q0, pull)
+    return T, xi, err, False

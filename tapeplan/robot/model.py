@@ -24,6 +24,8 @@ ARMATURE_KG_M2 = np.array([0.40, 0.40, 0.20, 0.20, 0.08, 0.04, 0.04])
 #: Standard DH parameters (m, rad) of the same arm (SRS: shoulder A1–A3, wrist A5–A7).
 DH_D = np.array([0.36, 0.0, 0.42, 0.0, 0.40, 0.0, 0.126])
 DH_ALPHA = np.array([-np.pi / 2, np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, np.pi / 2, 0.0])
+#: Joint acceleration limits (rad/s²) — Drake's values, not KUKA data (unverified); the URDF has none.
+ACCELERATION_LIMIT = np.array([8.57, 8.57, 8.74, 11.36, 12.23, 15.72, 15.72])
 
 
 @dataclass(frozen=True)

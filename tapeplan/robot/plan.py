@@ -16,11 +16,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tapeplan.robot.follow import FollowState, coordinate_error, measure, newton_step, task_jacobian
+from tapeplan.robot.cell import Cell
+from tapeplan.robot.collision import first_collision
+from tapeplan.robot.follow import CORRECTION_TOL_M, CORRECTION_TOL_RAD, FollowState, track
 from tapeplan.robot.kinematics import Setup
 from tapeplan.robot.path_coordinates import PathTable
-from tapeplan.robot.model import Robot
-from tapeplan.robot.search import ACCELERATION_LIMIT, CORRECTION_TOL_M, CORRECTION_TOL_RAD
+from tapeplan.robot.model import ACCELERATION_LIMIT, Robot
 from tapeplan.robot.trajectory import PhasePlan, desired
 
 #: Largest joint step (rad) between collision tests along the approach motion.
@@ -55,27 +56,29 @@ def follow_in_time(setup: Setup, table: PathTable, plan: PhasePlan, lateral, q_s
     """Joint trajectory at ``rate_s`` that keeps ξ(q(t)) on ξ^d(t): Newton steps of (33) on
     the measured coordinates (32), the nullspace pulled to q_start by (36)."""
     t = np.arange(0.0, plan.boundaries[-1] + 0.5 * rate_s, rate_s)
-    phase, xi_d, _, _ = desired(plan, lateral, t)
+    want = desired(plan, lateral, t)
+    phase, xi_d = want.phase, want.xi
     data = setup.robot.model.createData()
     state = FollowState(q=np.array(q_start, dtype=float), s_star=0.0, data=data)
     qs, xis = np.empty((len(t), 7)), np.empty((len(t), 6))
+    # Up to four steps a sample, the first with the nullspace pull; converged 100× tighter
+    # than the search's corrections (checked from the second step on).
+    pulls = (nullspace_pull * rate_s, 0.0, 0.0, 0.0)
+    tolerance = (CORRECTION_TOL_M * 1e-2, CORRECTION_TOL_RAD * 1e-2)
     for k in range(len(t)):
-        for it in range(4):
-            T, xi = measure(setup, table, state)
-            err = coordinate_error(xi_d[k], xi)
-            if it and np.linalg.norm(err[:3]) < CORRECTION_TOL_M * 1e-2 and np.linalg.norm(err[3:]) < CORRECTION_TOL_RAD * 1e-2:
-                break
-            J = task_jacobian(setup, table, state, T)
-            state.q = state.q + newton_step(J, err, state.q, q_start, nullspace_pull * rate_s if it == 0 else 0.0)
+        _, xi, _, _ = track(setup, table, state, xi_d[k], q_start, pulls, tolerance, check_first=False)
         qs[k], xis[k] = state.q, xi
     return JointTrajectory(t=t, phase=phase, q=qs, dq=np.gradient(qs, t, axis=0), xi=xis, xi_desired=xi_d)
 
 
-def payload_model(robot: Robot, mass_kg: float, com_in_flange: np.ndarray):
-    """A copy of the arm's model with the payload (sensor, adapters, part) on the flange,
-    as a point-like body (the part's inertia about its centre is not in the cell file)."""
+def payload_model(robot: Robot, cell: Cell, setup: Setup):
+    """A copy of the arm's model with the payload on the flange — the sensor, its adapter and
+    the part (kg), at the part's centre of mass (the cell's, in O, placed in the flange by
+    ``setup``) — as a point-like body (the part's inertia about its centre is not in the cell file)."""
     import pinocchio as pin
 
+    mass_kg = cell.sensor.mass_kg + cell.sensor.adapter_mass_kg + cell.object_mass_kg
+    com_in_flange = (setup.object_in_flange @ np.append(cell.object_com_m, 1.0))[:3]
     model = pin.Model(robot.model)
     frame = model.frames[robot.flange_frame]
     placement = frame.placement * pin.SE3(np.eye(3), np.asarray(com_in_flange, dtype=float))
@@ -83,7 +86,20 @@ def payload_model(robot: Robot, mass_kg: float, com_in_flange: np.ndarray):
     return model
 
 
-def speed_limits(model, robot: Robot, xi1: np.ndarray, q: np.ndarray, requested_m_s: float) -> dict:
+@dataclass(frozen=True)
+class SpeedLimits:
+    """The fastest constant process speed the joint limits admit on a part's path (mm/s), the
+    limit that binds it, the requested speed (mm/s) and whether it is admissible, and
+    toppra's time-optimal traverse (s; None when toppra finds none)."""
+
+    max_constant_speed_mm_s: float
+    binding_limit: str
+    requested_speed_mm_s: float
+    admissible: bool
+    time_optimal_traverse_s: float | None
+
+
+def speed_limits(model, robot: Robot, xi1: np.ndarray, q: np.ndarray, requested_m_s: float) -> SpeedLimits:
     """The fastest constant speed along ξ1 (m/s) that the limits admit on the joint path q(ξ1).
 
     At constant speed v, q̇ = q′v, q̈ = q″v², τ = (M q″ + C(q, q′)q′) v² + g(q):
@@ -91,9 +107,7 @@ def speed_limits(model, robot: Robot, xi1: np.ndarray, q: np.ndarray, requested_
     Also toppra's time-optimal traverse under the same velocity and acceleration limits.
     """
     import pinocchio as pin
-    import toppra as ta
-    import toppra.algorithm as algo
-    import toppra.constraint as constraint
+    import toppra as ta  # (toppra: only startpose needs it, and it is slow to import)
     from scipy.interpolate import make_interp_spline
 
     # On a uniform 1 mm grid: the time samples crowd at the speed ramps, where a spline
@@ -120,47 +134,44 @@ def speed_limits(model, robot: Robot, xi1: np.ndarray, q: np.ndarray, requested_
                 v_tau = min(v_tau, np.sqrt(bound))
     limit = float(min(v_vel, v_acc, v_tau))
     binding = ["joint velocity", "joint acceleration", "joint torque"][int(np.argmin([v_vel, v_acc, v_tau]))]
-    path = ta.SplineInterpolator(xi1, q)
+    traj = _time_optimal(robot, ta.SplineInterpolator(xi1, q))
+    return SpeedLimits(max_constant_speed_mm_s=limit * 1000, binding_limit=binding,
+                       requested_speed_mm_s=requested_m_s * 1000, admissible=bool(requested_m_s <= limit),
+                       time_optimal_traverse_s=float(traj.duration) if traj is not None else None)
+
+
+def _time_optimal(robot: Robot, path, gridpoints=None):
+    """toppra's rest-to-rest time-optimal parametrisation of the joint ``path`` under the arm's
+    velocity and ACCELERATION_LIMIT (None when it finds none); ``gridpoints``: toppra's own when None."""
+    import toppra.algorithm as algo  # (toppra: see speed_limits)
+    import toppra.constraint as constraint
+
     vlim = np.column_stack((-robot.velocity_limit, robot.velocity_limit))
     alim = np.column_stack((-ACCELERATION_LIMIT, ACCELERATION_LIMIT))
     instance = algo.TOPPRA([constraint.JointVelocityConstraint(vlim), constraint.JointAccelerationConstraint(alim)],
-                           path, parametrizer="ParametrizeConstAccel")
-    traj = instance.compute_trajectory(0, 0)
-    return {"max_constant_speed_mm_s": limit * 1000, "binding_limit": binding,
-            "requested_speed_mm_s": requested_m_s * 1000, "admissible": bool(requested_m_s <= limit),
-            "time_optimal_traverse_s": float(traj.duration) if traj is not None else None}
+                           path, gridpoints=gridpoints, parametrizer="ParametrizeConstAccel")
+    return instance.compute_trajectory(0, 0)
 
 
 def _time_optimal_line(robot: Robot, q_from: np.ndarray, q_to: np.ndarray, rate_s: float):
     """Rest-to-rest time-optimal motion along the joint-space line (toppra), sampled at rate_s."""
-    import toppra as ta
-    import toppra.algorithm as algo
-    import toppra.constraint as constraint
+    import toppra as ta  # (toppra: see speed_limits)
 
     if np.allclose(q_from, q_to):
         return np.zeros(1), q_from[None, :], np.zeros((1, 7))
     ss = np.linspace(0.0, 1.0, 8)
-    path = ta.SplineInterpolator(ss, q_from + ss[:, None] * (q_to - q_from))
-    vlim = np.column_stack((-robot.velocity_limit, robot.velocity_limit))
-    alim = np.column_stack((-ACCELERATION_LIMIT, ACCELERATION_LIMIT))
-    instance = algo.TOPPRA([constraint.JointVelocityConstraint(vlim), constraint.JointAccelerationConstraint(alim)],
-                           path, gridpoints=np.linspace(0, 1, 201), parametrizer="ParametrizeConstAccel")
-    traj = instance.compute_trajectory(0, 0)
+    traj = _time_optimal(robot, ta.SplineInterpolator(ss, q_from + ss[:, None] * (q_to - q_from)),
+                         gridpoints=np.linspace(0, 1, 201))
     t = np.arange(0.0, traj.duration + 0.5 * rate_s, rate_s)
     t[-1] = min(t[-1], traj.duration)
     return t, traj(t), traj(t, 1)
 
 
 def line_collides(world, robot: Robot, q_from: np.ndarray, q_to: np.ndarray) -> bool:
+    """Does the joint-space line q_from → q_to collide (tested every APPROACH_CHECK_STEP_RAD)?"""
     n = max(int(np.ceil(np.max(np.abs(q_to - q_from)) / APPROACH_CHECK_STEP_RAD)), 1)
-    data = robot.model.createData()
-    import pinocchio as pin
-
-    for u in np.linspace(0.0, 1.0, n + 1):
-        pin.framesForwardKinematics(robot.model, data, q_from + u * (q_to - q_from))
-        if world.collides(data):
-            return True
-    return False
+    line = (q_from + u * (q_to - q_from) for u in np.linspace(0.0, 1.0, n + 1))
+    return first_collision(world, robot, line) is not None
 
 
 def retreat_pose(setup: Setup, table: PathTable, q_start: np.ndarray, approach_xi3: float) -> np.ndarray:
@@ -171,16 +182,24 @@ def retreat_pose(setup: Setup, table: PathTable, q_start: np.ndarray, approach_x
     goal = np.array([0.0, y0, approach_xi3 + RETREAT_M, 0, 0, 0])
     for step in np.linspace(0.0, 1.0, 16)[1:]:
         target = goal * step + np.array([0, y0, approach_xi3, 0, 0, 0]) * (1 - step)
-        for _ in range(3):
-            T, xi = measure(setup, table, state)
-            J = task_jacobian(setup, table, state, T)
-            state.q = state.q + newton_step(J, coordinate_error(target, xi), state.q, q_start, 0.0)
+        track(setup, table, state, target, q_start, (0.0, 0.0, 0.0))
     return state.q
 
 
+@dataclass(frozen=True)
+class ApproachMotion:
+    """The joint motion home → start: q(t), q̇(t) (rad, rad/s) at times t (s), and the retreat
+    pose it passes through (rad; None on the straight route)."""
+
+    t: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    via: np.ndarray | None
+
+
 def approach_motion(world, setup: Setup, table: PathTable, home: np.ndarray, q_start: np.ndarray,
-                    approach_xi3: float, margin: float, rate_s: float):
-    """Home → start: (t, q, dq, via) or None when neither route is free of collisions."""
+                    approach_xi3: float, margin: float, rate_s: float) -> ApproachMotion | None:
+    """Home → start, or None when neither route is free of collisions."""
     robot = setup.robot
     routes = [[home, q_start]]
     via = retreat_pose(setup, table, q_start, approach_xi3)
@@ -196,5 +215,6 @@ def approach_motion(world, setup: Setup, table: PathTable, home: np.ndarray, q_s
             qs.append(q)
             dqs.append(dq)
             t0 += t[-1]
-        return np.concatenate(ts), np.concatenate(qs), np.concatenate(dqs), (route[1] if len(route) == 3 else None)
+        return ApproachMotion(t=np.concatenate(ts), q=np.concatenate(qs), dq=np.concatenate(dqs),
+                              via=route[1] if len(route) == 3 else None)
     return None

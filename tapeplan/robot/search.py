@@ -17,11 +17,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from tapeplan.robot.cell import Cell
-from tapeplan.robot.follow import FollowState, coordinate_error, measure, newton_step, task_jacobian
-from tapeplan.robot.ik import BRANCHES, solve_ik, srs_ik
+from tapeplan.robot.collision import collision_world
+from tapeplan.robot.follow import (CORRECTION_TOL_M, CORRECTION_TOL_RAD, FollowState, coordinate_error, measure,
+                                   newton_step, task_jacobian, track)
+from tapeplan.robot.ik import BRANCHES, arm_angle, solve_ik, srs_ik
 from tapeplan.robot.kinematics import Setup, make_setup
 from tapeplan.robot.path_coordinates import PathTable, desired_pose
-from tapeplan.robot.model import Robot
+from tapeplan.robot.model import ACCELERATION_LIMIT, Robot
+from tapeplan.robot.trajectory import kinematic_contact_distance
 
 #: Step along the path (m) of the candidate simulation; joints.csv is done at 1 ms.
 SEARCH_STEP_M = 0.002
@@ -32,12 +35,8 @@ COLLISION_EVERY = 2
 CLEARANCE_EVERY = 20
 #: A sample whose residual after the Newton step exceeds this cannot be followed (m).
 MAX_TRACKING_RESIDUAL_M = 1e-4
-#: Extra Newton steps on one sample when the residual exceeds these (m, rad).
+#: Extra Newton steps on one sample while the residual exceeds follow.CORRECTION_TOL_M, _RAD.
 CORRECTIONS = 3
-CORRECTION_TOL_M = 1e-5
-CORRECTION_TOL_RAD = 1e-4
-#: Joint acceleration limits (rad/s²) — Drake's values, not KUKA data (unverified).
-ACCELERATION_LIMIT = np.array([8.57, 8.57, 8.74, 11.36, 12.23, 15.72, 15.72])
 #: How many of the best grid candidates the refinement looks around (besides the naive start).
 REFINE_SEEDS = 4
 #: Most accepted moves per step size of the pattern search from the naive start.
@@ -56,13 +55,6 @@ class Candidate:
     roll_angle: float
     mount_angle: float
     naive: bool = False
-
-    def document(self) -> dict:
-        # The naive start has no grid arm angle (None, not NaN: strict JSON parsers refuse NaN).
-        return {"index": self.index, "arm_angle_rad": None if self.naive else self.arm_angle,
-                "branch": list(self.branch),
-                "roll_angle_rad": self.roll_angle, "mount_angle_rad": self.mount_angle,
-                "naive": self.naive}
 
 
 @dataclass(frozen=True)
@@ -133,6 +125,38 @@ def _limit_violation(robot: Robot, q: np.ndarray, margin: float):
     return int(bad[0]) if len(bad) else None
 
 
+@dataclass(frozen=True)
+class Scores:
+    """How well a candidate follows the application: the smallest clearance (mm) and the pair
+    of bodies there, the joint-limit reserve beyond the margin (rad), the peak joint speed and
+    acceleration at the process speed (fractions of the limits), the smallest manipulability
+    √det(ĴĴᵀ) in the traverse, and ``overall`` (see ``overall``)."""
+
+    clearance_mm: float
+    clearance_pair: str
+    joint_reserve_rad: float
+    peak_joint_speed: float
+    peak_joint_acceleration: float
+    manipulability: float
+    overall: float
+
+
+@dataclass(frozen=True)
+class CandidateResult:
+    """A candidate's evaluation: its start configuration (rad; None when there is none), its
+    scores (None when it was rejected while followed), and why it is rejected (None: feasible).
+    A candidate rejected later (when planned in time) keeps its scores and gets a reason."""
+
+    candidate: Candidate
+    q_start: np.ndarray | None = None
+    scores: Scores | None = None
+    reason: str | None = None
+
+    @property
+    def feasible(self) -> bool:
+        return self.reason is None
+
+
 @dataclass
 class SearchContext:
     """What every candidate's evaluation needs (built once per process)."""
@@ -148,8 +172,6 @@ class SearchContext:
     collisions: object = None  # the CollisionWorld, built on first use
 
     def world(self, setup: Setup):
-        from tapeplan.robot.collision import collision_world
-
         # The fixed bodies do not depend on the setup and the part's BVH is dear to build
         # (~4 µs a face): one world, told which setup places the part.
         if self.collisions is None:
@@ -159,9 +181,8 @@ class SearchContext:
 
 
 def make_context(robot, cell, table, mesh) -> SearchContext:
+    """The context of a part's search: the arm, the cell, the part's path table and mesh (mm)."""
     p = cell.process
-    from tapeplan.robot.trajectory import kinematic_contact_distance
-
     phases = Phases(approach_xi3=p.approach_distance_mm / 1000, contact_xi3=kinematic_contact_distance(cell),
                     length=float(table.xi1[-1]))
     targets, phase = search_targets(table, phases)
@@ -186,7 +207,7 @@ def start_configuration(ctx: SearchContext, cand: Candidate):
     return setup, q, None
 
 
-def evaluate(ctx: SearchContext, cand: Candidate) -> dict:
+def evaluate(ctx: SearchContext, cand: Candidate) -> CandidateResult:
     """Follow the whole application from the candidate's start; scores or the rejection reason.
 
     Scores: minimum clearance (mm), joint-limit reserve (rad, beyond the margin), peak
@@ -194,10 +215,8 @@ def evaluate(ctx: SearchContext, cand: Candidate) -> dict:
     limits; the latter measures smoothness), minimum manipulability √det(ĴĴᵀ).
     """
     setup, q, reason = start_configuration(ctx, cand)
-    out = {"candidate": cand.document()}
     if q is None:
-        return out | {"feasible": False, "reason": reason}
-    out["q_start"] = q
+        return CandidateResult(cand, reason=reason)
     robot, cell, table = ctx.robot, ctx.cell, ctx.table
     world = ctx.world(setup)
     data = robot.model.createData()
@@ -213,23 +232,19 @@ def evaluate(ctx: SearchContext, cand: Candidate) -> dict:
         if k > 0:
             # Where one Newton step left a residual (fast turns of the frame), correct
             # towards the same target before going on.
-            for _ in range(CORRECTIONS):
-                res = coordinate_error(targets[k - 1], xi)
-                if np.linalg.norm(res[:3]) < CORRECTION_TOL_M and np.linalg.norm(res[3:]) < CORRECTION_TOL_RAD:
-                    break
-                J = task_jacobian(setup, table, state, T)
-                state.q = state.q + newton_step(J, res, state.q, q, 0.0)
+            T, xi, _, converged = track(setup, table, state, targets[k - 1], q, (0.0,) * CORRECTIONS,
+                                        (CORRECTION_TOL_M, CORRECTION_TOL_RAD), measured=(T, xi))
+            if not converged:
                 T, xi = measure(setup, table, state)
-            else:
                 res = coordinate_error(targets[k - 1], xi)
                 if np.linalg.norm(res[:3]) > MAX_TRACKING_RESIDUAL_M:
-                    return out | {"feasible": False, "reason": f"cannot follow the path {where} (singular)"}
+                    return CandidateResult(cand, q, reason=f"cannot follow the path {where} (singular)")
         bad = _limit_violation(robot, state.q, margin)
         if bad is not None:
-            return out | {"feasible": False, "reason": f"A{bad + 1} reaches its limit minus the margin {where}"}
+            return CandidateResult(cand, q, reason=f"A{bad + 1} reaches its limit minus the margin {where}")
         last = k == len(targets) - 1
         if (k % COLLISION_EVERY == 0 or last) and world.collides(data, with_roll_core=False):
-            return out | {"feasible": False, "reason": f"collision {world.collisions(data)[0]} {where}"}
+            return CandidateResult(cand, q, reason=f"collision {world.collisions(data)[0]} {where}")
         if k % CLEARANCE_EVERY == 0 or last:
             c, pair = world.clearance(data)
             if c < clearance:
@@ -246,12 +261,10 @@ def evaluate(ctx: SearchContext, cand: Candidate) -> dict:
     qt = qs[trav]
     vel = np.abs(np.diff(qt, axis=0)) / dt / robot.velocity_limit
     acc = np.abs(np.diff(qt, 2, axis=0)) / dt**2 / ACCELERATION_LIMIT
-    scores = {"clearance_mm": clearance * 1000, "clearance_pair": clear_pair, "joint_reserve_rad": reserve,
-              "peak_joint_speed": float(vel.max()) if len(vel) else 0.0,
-              "peak_joint_acceleration": float(acc.max()) if len(acc) else 0.0,
-              "manipulability": manip}
-    scores["overall"] = overall(scores)
-    return out | {"feasible": True, "scores": scores}
+    measured = dict(clearance_mm=clearance * 1000, clearance_pair=clear_pair, joint_reserve_rad=reserve,
+                    peak_joint_speed=float(vel.max()) if len(vel) else 0.0,
+                    peak_joint_acceleration=float(acc.max()) if len(acc) else 0.0, manipulability=manip)
+    return CandidateResult(cand, q, Scores(**measured, overall=overall(measured)))
 
 
 def _sample_time(ctx: SearchContext, k: int) -> float:
@@ -289,20 +302,25 @@ SCORE_RESOLUTION = {"clearance_mm": 0.5, "joint_reserve_rad": 1e-3, "manipulabil
                     "peak_joint_speed": 1e-3, "peak_joint_acceleration": 1e-3}
 
 
-def at_least_as_good(a: dict, b: dict) -> bool:
+def at_least_as_good(a: Scores, b: Scores) -> bool:
     """Is score set a at least as good as b on every score (within SCORE_RESOLUTION)?"""
-    return all(sense * (a[k] - b[k]) >= -SCORE_RESOLUTION[k] for k, sense in SCORE_SENSE.items())
+    return all(sense * (getattr(a, k) - getattr(b, k)) >= -SCORE_RESOLUTION[k] for k, sense in SCORE_SENSE.items())
 
 
-def choose(results: list[dict]) -> dict | None:
+def _rank(r: CandidateResult):
+    """Best first by max(): the overall score, then the lower index."""
+    return r.scores.overall, -r.candidate.index
+
+
+def choose(results: list[CandidateResult]) -> CandidateResult | None:
     """The feasible candidate with the best overall score among those at least as good on
     every score as the naive start (when the naive start is feasible); ties: lower index."""
-    feasible = [r for r in results if r["feasible"]]
+    feasible = [r for r in results if r.feasible]
     if not feasible:
         return None
-    naive = next((r for r in feasible if r["candidate"]["naive"]), None)
-    pool = [r for r in feasible if naive is None or at_least_as_good(r["scores"], naive["scores"])]
-    return max(pool, key=lambda r: (r["scores"]["overall"], -r["candidate"]["index"]))
+    naive = next((r for r in feasible if r.candidate.naive), None)
+    pool = [r for r in feasible if naive is None or at_least_as_good(r.scores, naive.scores)]
+    return max(pool, key=_rank)
 
 
 # -- the search over all candidates, in one or several processes --------------------------
@@ -310,49 +328,31 @@ def choose(results: list[dict]) -> dict | None:
 _WORKER_CONTEXT: SearchContext | None = None  # one per worker process, set by its initializer
 
 
-def _init_worker(build_args) -> None:
+def _init_worker(context_factory) -> None:
     global _WORKER_CONTEXT
-    _WORKER_CONTEXT = build_context(*build_args)
+    _WORKER_CONTEXT = context_factory()
 
 
-def _evaluate_chunk(chunk: list[Candidate]) -> list[dict]:
+def _evaluate_chunk(chunk: list[Candidate]) -> list[CandidateResult]:
     return [evaluate(_WORKER_CONTEXT, c) for c in chunk]
 
 
-def build_context(path_doc: dict, mesh_source: str, mesh_units: str, flip_normals: bool, cell_file,
-                  mount: dict | None = None) -> SearchContext:
-    """Everything a worker needs, from what can be sent to it (the spline document, file names)."""
-    from tapeplan.robot.cell import load_cell
-    from tapeplan.path.controller_path import controller_path_from_document
-    from tapeplan.geometry.mesh import load_mesh
-    from tapeplan.robot.path_coordinates import path_table
-    from tapeplan.robot.model import load_robot
-
-    table = path_table(controller_path_from_document(path_doc))
-    mesh = load_mesh(mesh_source, units=mesh_units, flip_normals=flip_normals)
-    from tapeplan.robot.cell import with_mount
-
-    return make_context(load_robot(), with_mount(load_cell(cell_file), mount), table, mesh)
-
-
-def refinement(results: list[dict], first_index: int, seeds: int = REFINE_SEEDS) -> list[Candidate]:
+def refinement(results: list[CandidateResult], first_index: int, seeds: int = REFINE_SEEDS) -> list[Candidate]:
     """A finer look around the naive start and the best grid candidates.
 
     Around each seed — the naive start's own arm angle and branch, and the ``seeds``
     best feasible candidates — the arm angle ±5°, ±10° and the roll angle ±5°.
     """
-    from tapeplan.robot.ik import arm_angle
-
     picks = []
     naive = results[0]
-    if "q_start" in naive:
-        psi, branch = arm_angle(naive["q_start"])
+    if naive.q_start is not None:
+        psi, branch = arm_angle(naive.q_start)
         picks.append((psi, branch, 0.0, 0.0, True))
-    best = sorted((r for r in results if r["feasible"] and not r["candidate"]["naive"]),
-                  key=lambda r: (-r["scores"]["overall"], r["candidate"]["index"]))[:seeds]
+    best = sorted((r for r in results if r.feasible and not r.candidate.naive),
+                  key=lambda r: (-r.scores.overall, r.candidate.index))[:seeds]
     for r in best:
-        c = r["candidate"]
-        picks.append((c["arm_angle_rad"], tuple(c["branch"]), c["roll_angle_rad"], c["mount_angle_rad"], False))
+        c = r.candidate
+        picks.append((c.arm_angle, tuple(c.branch), c.roll_angle, c.mount_angle, False))
     out, seen = [], set()
     for psi, branch, roll, mount, with_centre in picks:
         for dpsi in np.radians([-10.0, -5.0, 0.0, 5.0, 10.0]):
@@ -368,19 +368,17 @@ def refinement(results: list[dict], first_index: int, seeds: int = REFINE_SEEDS)
     return out
 
 
-def improve_on_naive(results: list[dict], evaluate_many, first_index: int) -> list[dict]:
+def improve_on_naive(results: list[CandidateResult], evaluate_many, first_index: int) -> list[CandidateResult]:
     """Pattern search from the naive start: moves of the arm and roll angle (4°, 2°, 1°, ½°,
     axes and diagonals)
     that keep every score at least as good and raise the overall one.  Returns the results
     of every candidate it evaluated (numbered from ``first_index``)."""
-    from tapeplan.robot.ik import arm_angle
-
     naive = results[0]
-    if not naive["feasible"]:
+    if not naive.feasible:
         return []
-    psi, branch = arm_angle(naive["q_start"])
-    current = (psi, 0.0, naive["scores"])
-    extra: list[dict] = []
+    psi, branch = arm_angle(naive.q_start)
+    current = (psi, 0.0, naive.scores)
+    extra: list[CandidateResult] = []
     for step in np.radians([4.0, 2.0, 1.0, 0.5]):
         for _ in range(IMPROVE_MOVES):
             psi, roll, scores = current
@@ -391,19 +389,24 @@ def improve_on_naive(results: list[dict], evaluate_many, first_index: int) -> li
                      for i, (a, g) in enumerate(moves)]
             found = evaluate_many(cands)
             extra.extend(found)
-            better = [r for r in found if r["feasible"] and at_least_as_good(r["scores"], scores)
-                      and r["scores"]["overall"] > scores["overall"]]
+            better = [r for r in found if r.feasible and at_least_as_good(r.scores, scores)
+                      and r.scores.overall > scores.overall]
             if not better:
                 break
-            best = max(better, key=lambda r: (r["scores"]["overall"], -r["candidate"]["index"]))
-            current = (best["candidate"]["arm_angle_rad"], best["candidate"]["roll_angle_rad"], best["scores"])
+            best = max(better, key=_rank)
+            current = (best.candidate.arm_angle, best.candidate.roll_angle, best.scores)
     return extra
 
 
-def search(ctx: SearchContext, grid: SearchGrid, workers: int = 1, build_args=None, progress=None) -> list[dict]:
+def search(ctx: SearchContext, grid: SearchGrid, workers: int = 1, context_factory=None,
+           progress=None) -> list[CandidateResult]:
     """Evaluate every candidate of the grid, then a refinement around the best ones
     (``refinement``) and a pattern search from the naive start (``improve_on_naive``).
-    The result list is in candidate order whatever ``workers`` is, and each evaluation
+
+    With ``workers`` > 1 the candidates are evaluated in that many processes, each of which
+    builds its own context by calling ``context_factory()`` (a picklable callable returning a
+    SearchContext equal to ``ctx``: the search reads no files).  The result list is in
+    candidate order (result i is candidate i) whatever ``workers`` is, and each evaluation
     is deterministic, so the outcome does not depend on it.
     ``progress(done, total)`` is called as chunks finish."""
     cands = candidates(grid)
@@ -414,20 +417,20 @@ def search(ctx: SearchContext, grid: SearchGrid, workers: int = 1, build_args=No
         results += improve_on_naive(results, lambda c: _run_all(mapper, c, None, 0, chunk=1), len(results))
         return results
 
-    if workers <= 1 or build_args is None:
+    if workers <= 1 or context_factory is None:
         return stages(lambda chunks: ([evaluate(ctx, x) for x in c] for c in chunks))
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
     method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
     with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(method), initializer=_init_worker,
-                             initargs=(build_args,)) as pool:
+                             initargs=(context_factory,)) as pool:
         return stages(lambda chunks: pool.map(_evaluate_chunk, chunks))
 
 
-def _run_all(mapper, cands: list[Candidate], progress, done_before: int, chunk: int = 16) -> list[dict]:
+def _run_all(mapper, cands: list[Candidate], progress, done_before: int, chunk: int = 16) -> list[CandidateResult]:
     chunks = [cands[i:i + chunk] for i in range(0, len(cands), chunk)]
-    results: list[dict] = []
+    results: list[CandidateResult] = []
     for part in mapper(chunks):
         results.extend(part)
         if progress:

@@ -20,19 +20,20 @@ it verifies and is not fed back.  SI inside; reports in mm, N, N·m.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numba
 import numpy as np
 from numba import njit, types
 from numba.experimental import structref
 
-from tapeplan.robot.cell import NORMAL_FORCE_TOLERANCE
+from tapeplan.robot.cell import Impedance
 from tapeplan.robot.contact import RollContact, contact_in_o_into, near_roll_among, near_roll_in_grid, vertex_grid
 from tapeplan.robot.follow import coordinate_error_into
 from tapeplan.robot.kinematics import Setup, tool_in_object_into, tool_jacobian_in_object_into
-from tapeplan.robot.path_coordinates import (PathTable, coordinate_map_into, coordinates_into, evaluate_path, evaluate_path_into,
-                               project_into)
+from tapeplan.robot.path_coordinates import (PathTable, coordinate_map_into, coordinates_into, evaluate_path,
+                                             evaluate_path_into, project_into, rotation_matrix)
+from tapeplan.robot.trajectory import DesiredTrajectory
 from tapeplan.small_linalg import cholesky_solve_into, mm, mm_into, mv, mv_into
 
 #: Sample time of the F/T sensor (s), as on the paper's ATI sensor.
@@ -55,6 +56,39 @@ CONTACT_GRID_CELL = 0.25
 LOG_EVERY = 8
 #: Sensor noise: the option gives the force σ (N); torques get 1 % of it per N·m.
 SENSOR_NOISE_SCALE = np.array([1, 1, 1, 0.01, 0.01, 0.01])
+
+
+@dataclass(frozen=True)
+class Plant:
+    """The simulated arm: its pinocchio model (the payload on the flange included), ``setup``
+    the true kinematics (where the part really is), the torque limits (N·m)."""
+
+    model: object
+    setup: Setup
+    torque_limit: np.ndarray
+
+
+@dataclass(frozen=True)
+class Controller:
+    """The paper's controller as the plan sets it: the nominal kinematics ``setup``, the path
+    ``table``, the impedance (35), the nullspace PD law (36) — K_n (1/s²), D_n (1/s) — and its
+    rest configuration q0 (rad)."""
+
+    setup: Setup
+    table: PathTable
+    impedance: Impedance
+    nullspace_stiffness: float
+    nullspace_damping: float
+    q0: np.ndarray
+
+
+@dataclass(frozen=True)
+class PartContact:
+    """The roll and the part's surface it presses on: the mesh vertices (m, in O) with their areas (m²)."""
+
+    roll: RollContact
+    points_o: np.ndarray
+    areas_m2: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -82,12 +116,18 @@ class SimLog:
     normal: np.ndarray     # contact F_n (N)
 
 
+@dataclass(frozen=True)
+class SimRun:
+    """One simulation: its log, the largest |τ|/τ_max, whether a torque hit its limit, the wall time (s)."""
+
+    log: SimLog
+    max_torque_fraction: float
+    torque_saturated: bool
+    wall_s: float
+
+
 def perturbed_setup(setup: Setup, offset_m: np.ndarray, tilt_rad: np.ndarray) -> Setup:
     """The same setup with the part mounted off by ``offset`` and turned by ``tilt`` (in O)."""
-    from dataclasses import replace
-
-    from tapeplan.robot.path_coordinates import rotation_matrix
-
     E = np.eye(4)
     E[:3, :3] = rotation_matrix(np.asarray(tilt_rad, dtype=float))
     E[:3, 3] = offset_m
@@ -442,32 +482,32 @@ def _sensor_into(pi, e, f_o, m_o, out):
     return out
 
 
-def run_simulation(model, setup: Setup, true_setup: Setup, table: PathTable, contact: RollContact,
-                   points_o: np.ndarray, areas_m2: np.ndarray, traj: dict, q_start: np.ndarray, q0: np.ndarray,
-                   impedance, nullspace: tuple[float, float], torque_limit: np.ndarray, options: SimOptions):
-    """Simulate the plan's trajectory ``traj`` (t, phase, xi, dxi, ddxi at Ts; SI) from q_start.
+def run_simulation(plant: Plant, controller: Controller, part: PartContact, trajectory: DesiredTrajectory,
+                   q_start: np.ndarray, options: SimOptions) -> SimRun:
+    """Simulate the plan's ``trajectory`` (at Ts; SI) in closed loop from q_start (rad).
 
-    ``model`` is the plant's pinocchio model (payload included); ``setup`` the controller's
-    (nominal) kinematics, ``true_setup`` where the part really is.  Per step: pinocchio's
-    computeAllTerms (M, nle, Jacobians) and the flange Jacobian, then one compiled step
-    (``_step``: the contact, the controller, the plant), which reads pinocchio's results in
-    place.  Returns the log, the largest torque fraction, whether torques saturated, the wall
-    time (s).
+    The ``plant`` moves the part where it really is, the ``controller`` works on the nominal
+    kinematics.  Per step: pinocchio's computeAllTerms (M, nle, Jacobians) and the flange
+    Jacobian, then one compiled step (``_step``: the contact, the controller, the plant),
+    which reads pinocchio's results in place.
     """
     import pinocchio as pin
 
+    model, setup, true_setup, table = plant.model, controller.setup, plant.setup, controller.table
+    contact, impedance, torque_limit = part.roll, controller.impedance, plant.torque_limit
     rng = np.random.default_rng(options.seed)
     data = model.createData()
     fid = setup.robot.flange_frame
-    t_arr, phase = traj["t"], traj["phase"]
-    xi_d, dxi_d, ddxi_d = (np.ascontiguousarray(traj[key], dtype=float) for key in ("xi", "dxi", "ddxi"))
+    t_arr, phase = trajectory.t, trajectory.phase
+    xi_d, dxi_d, ddxi_d = (np.ascontiguousarray(a, dtype=float) for a in (trajectory.xi, trajectory.dxi,
+                                                                           trajectory.ddxi))
     Ts = float(t_arr[1] - t_arr[0])
     Md, Dd, Kd = (np.asarray(a, dtype=float) for a in (impedance.mass, impedance.damping, impedance.stiffness))
-    Kn, Dn = (float(x) for x in nullspace)
+    Kn, Dn = (float(x) for x in (controller.nullspace_stiffness, controller.nullspace_damping))
     tab = tuple(np.ascontiguousarray(a, dtype=float) for a in (table.s, table.position, table.frame, table.tangent,
                                                                table.frame_rate, table.omega, table.xi1))
     q, v = np.array(q_start, dtype=float), np.zeros(7)
-    q0 = np.asarray(q0, dtype=float)
+    q0 = np.asarray(controller.q0, dtype=float)
     ad_nom = pin.SE3(setup.object_in_flange).inverse().action
     ad_true = pin.SE3(true_setup.object_in_flange).inverse().action
     kinematics = tuple(np.ascontiguousarray(a, dtype=float) for a in (
@@ -488,7 +528,7 @@ def run_simulation(model, setup: Setup, true_setup: Setup, table: PathTable, con
     noise = np.zeros((n, 6))
     if options.sensor_noise_n > 0:
         noise[sample] = rng.normal(0.0, options.sensor_noise_n, (int(sample.sum()), 6)) * SENSOR_NOISE_SCALE
-    points = np.ascontiguousarray(points_o, dtype=float).reshape(-1, 3)
+    points = np.ascontiguousarray(part.points_o, dtype=float).reshape(-1, 3)
     reach = np.hypot(0.5 * contact.length, contact.radius) + CONTACT_MARGIN_M
     grid = vertex_grid(points, CONTACT_GRID_CELL * reach)
     state = np.zeros(3)  # s*, whether Ĵ of the previous step exists, the largest |τ|/τ_max
@@ -503,7 +543,7 @@ def run_simulation(model, setup: Setup, true_setup: Setup, table: PathTable, con
                    (xi_d, dxi_d, ddxi_d, noise, sample), tab, kinematics,
                    (q0, Md, Dd, Kd, Kn, Dn, Ts, np.ascontiguousarray(torque_limit, dtype=float)),
                    (bool(options.controller), bool(options.contact), bool(options.sensor_feedback)),
-                   (points, np.ascontiguousarray(areas_m2, dtype=float), grid.order, grid.starts, grid.origin,
+                   (points, np.ascontiguousarray(part.areas_m2, dtype=float), grid.order, grid.starts, grid.origin,
                     grid.cell_m, grid.dims),
                    (float(contact.radius), 0.5 * contact.length, float(contact.stiffness), float(contact.damping),
                     float(contact.rolling_resistance), CONTACT_MARGIN_M),
@@ -519,73 +559,4 @@ def run_simulation(model, setup: Setup, true_setup: Setup, table: PathTable, con
         step(sim, k, J_f)
     wall = time.perf_counter() - wall
     max_tau_frac = float(state[2])
-    return log, max_tau_frac, max_tau_frac > 1.0, wall
-
-
-#: Pass thresholds (paper Sec. VI): errors in mm, forces in N, torques in N·m.
-THRESHOLDS = {"max_abs_e1_mm": 1.2, "max_abs_e2_mm": 1.2, "normal_force_tolerance": NORMAL_FORCE_TOLERANCE,
-              "max_tangential_force_n": 1.0, "max_torque_nm": 0.15, "min_clearance_mm": 0.0}
-#: The normal force is judged after it settled: from this long into the application (s).
-FORCE_SETTLE_S = 0.2
-
-
-def phase_report(log: SimLog, robot, torque_limit: np.ndarray) -> dict:
-    """Per phase: max |e1|, |e2| (mm), normal force mean/min/max (N), max tangential forces
-    (N), max torques (N·m) in C(p*), joint-limit reserve (rad) and torque reserve (fraction)."""
-    t, ph = np.asarray(log.t), np.asarray(log.phase)
-    e, f = np.asarray(log.e), np.asarray(log.force_c)
-    q, tau = np.asarray(log.q), np.asarray(log.tau)
-    out = {}
-    for p, name in ((1, "contact establishment"), (2, "application"), (3, "contact release")):
-        m = ph == p
-        if not m.any():
-            continue
-        normal = -f[m, 2]  # the roll pushes the part along −e3
-        entry = {"name": name, "t_start_s": float(t[m][0]), "t_end_s": float(t[m][-1]),
-                 "max_abs_e1_mm": float(np.abs(e[m, 0]).max() * 1000),
-                 "max_abs_e2_mm": float(np.abs(e[m, 1]).max() * 1000),
-                 "max_abs_e3_mm": float(np.abs(e[m, 2]).max() * 1000),
-                 "normal_force_n": {"mean": float(normal.mean()), "min": float(normal.min()),
-                                    "max": float(normal.max())},
-                 "max_tangential_force_n": [float(np.abs(f[m, 0]).max()), float(np.abs(f[m, 1]).max())],
-                 "max_torque_nm": [float(x) for x in np.abs(f[m, 3:]).max(axis=0)],
-                 "joint_limit_reserve_rad": float(np.min(np.minimum(q[m] - robot.q_lower, robot.q_upper - q[m]))),
-                 "torque_reserve": float(1.0 - np.max(np.abs(tau[m]) / torque_limit))}
-        if p == 2:
-            settled = m & (t >= t[m][0] + FORCE_SETTLE_S)
-            n2 = -f[settled, 2] if settled.any() else normal
-            entry["normal_force_settled_n"] = {"mean": float(n2.mean()), "min": float(n2.min()),
-                                               "max": float(n2.max())}
-        out[str(p)] = entry
-    return out
-
-
-def failed_criteria(phases: dict, target_n: float, saturated: bool, clearance_mm: float,
-                    thresholds: dict = THRESHOLDS) -> list[str]:
-    """The criteria the application phase misses (empty: passed)."""
-    fails = []
-    a = phases.get("2")
-    if a is None:
-        return ["the plan has no application phase"]
-    if a["max_abs_e1_mm"] > thresholds["max_abs_e1_mm"]:
-        fails.append(f"|e1| reaches {a['max_abs_e1_mm']:.2f} mm (limit {thresholds['max_abs_e1_mm']} mm)")
-    if a["max_abs_e2_mm"] > thresholds["max_abs_e2_mm"]:
-        fails.append(f"|e2| reaches {a['max_abs_e2_mm']:.2f} mm (limit {thresholds['max_abs_e2_mm']} mm)")
-    nf = a["normal_force_settled_n"]
-    lo, hi = (1 - thresholds["normal_force_tolerance"]) * target_n, (1 + thresholds["normal_force_tolerance"]) * target_n
-    if nf["min"] < lo:
-        fails.append(f"the normal force drops to {max(nf['min'], 0.0):.2f} N (below {lo:.2f} N: the part lifts off)"
-                     if nf["min"] < 0.05 * target_n else f"the normal force drops to {nf['min']:.2f} N (below {lo:.2f} N)")
-    if nf["max"] > hi:
-        fails.append(f"the normal force reaches {nf['max']:.2f} N (above {hi:.2f} N)")
-    ft = max(a["max_tangential_force_n"])
-    if ft > thresholds["max_tangential_force_n"]:
-        fails.append(f"a tangential force reaches {ft:.2f} N (limit {thresholds['max_tangential_force_n']} N)")
-    mt = max(a["max_torque_nm"])
-    if mt > thresholds["max_torque_nm"]:
-        fails.append(f"a contact torque reaches {mt:.3f} N·m (limit {thresholds['max_torque_nm']} N·m)")
-    if saturated:
-        fails.append("a joint torque hits its limit")
-    if clearance_mm <= thresholds["min_clearance_mm"]:
-        fails.append("a collision")
-    return fails
+    return SimRun(log=log, max_torque_fraction=max_tau_frac, torque_saturated=max_tau_frac > 1.0, wall_s=wall)

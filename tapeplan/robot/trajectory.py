@@ -18,7 +18,20 @@ from scipy.interpolate import make_interp_spline
 from tapeplan.robot.cell import Process
 from tapeplan.robot.path_coordinates import PathTable
 
+#: The three phases by number (trajectory.csv's phase column, plan.json, sim.json).
 PHASE_NAMES = {1: "contact establishment", 2: "application", 3: "contact release"}
+
+
+@dataclass(frozen=True)
+class DesiredTrajectory:
+    """The desired path coordinates ξ^d, ξ̇^d, ξ̈^d ((n, 6) each: m, rad; per s, per s²) at
+    times t (s), with the phase (1–3) of each sample."""
+
+    t: np.ndarray
+    phase: np.ndarray
+    xi: np.ndarray
+    dxi: np.ndarray
+    ddxi: np.ndarray
 
 
 def smoothstep(tau: np.ndarray, nu: int = 0) -> np.ndarray:
@@ -82,8 +95,8 @@ def lateral_spline(table: PathTable):
     return make_interp_spline(x, y, k=5 if len(x) > 5 else 1)
 
 
-def desired(plan: PhasePlan, lateral, t: np.ndarray):
-    """Phase (1–3), ξ^d, ξ̇^d, ξ̈^d (each (n, 6)) at times t (s)."""
+def desired(plan: PhasePlan, lateral, t: np.ndarray) -> DesiredTrajectory:
+    """The desired trajectory of the plan's phases at times t (s)."""
     t = np.asarray(t, dtype=float)
     b = plan.boundaries
     phase = np.where(t < b[1], 1, np.where(t < b[2], 2, 3))
@@ -110,7 +123,7 @@ def desired(plan: PhasePlan, lateral, t: np.ndarray):
     xi[:, 1] = -l0
     dxi[:, 1] = -l1 * dxi[:, 0]
     ddxi[:, 1] = -(l2 * dxi[:, 0] ** 2 + l1 * ddxi[:, 0])
-    return phase, xi, dxi, ddxi
+    return DesiredTrajectory(t=t, phase=phase, xi=xi, dxi=dxi, ddxi=ddxi)
 
 
 def kinematic_contact_distance(cell) -> float:

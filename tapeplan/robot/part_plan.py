@@ -1,0 +1,161 @@
+"""One part's plan: the best start pose of the search that survives planning in time, and
+what the controller needs from it (Sec. VI).
+
+``choose_start`` takes the search's candidates best first (``search.choose``) and plans
+each in time — the joint trajectory at the joints rate (``plan.follow_in_time``), checked
+for tracking, joint limits, joint speeds and collisions, and a collision-free approach
+from the cell's home pose — until one passes; those that fail are rejected with the
+reason.  ``plan_part`` adds the speed limits on the chosen joint path and the desired
+trajectory at the controller's Ts.  SI: m, rad, s.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from tapeplan.errors import GeometryError
+from tapeplan.robot.collision import first_collision
+from tapeplan.robot.kinematics import Setup, make_setup
+from tapeplan.robot.model import Robot
+from tapeplan.robot.plan import (ApproachMotion, JointTrajectory, SpeedLimits, approach_motion, follow_in_time,
+                                 payload_model, speed_limits)
+from tapeplan.robot.search import CandidateResult, SearchContext, choose
+from tapeplan.robot.trajectory import (DesiredTrajectory, PhasePlan, desired, kinematic_contact_distance,
+                                       lateral_spline, phase_plan)
+
+#: The chosen plan's joint trajectory must keep the contact frame this close to the plan (m).
+PLAN_TRACKING_TOL_M = 1e-4
+#: The chosen plan is tested for collisions at every n-th joints.csv sample.
+PLAN_COLLISION_EVERY = 10
+
+
+@dataclass(frozen=True)
+class StartChoice:
+    """The start pose chosen and planned in time.
+
+    ``results``: every candidate in index order, with the reasons of those rejected when
+    planned in time; ``chosen`` the one that passed, ``setup`` its kinematics; ``phases`` the
+    phases the joint motion follows (the part pressed where the roll stops it); ``lateral``
+    π_l − c as a spline of ξ1 (m → m); ``joints`` the joint trajectory at the joints rate and
+    ``approach`` the motion from the cell's home pose."""
+
+    results: tuple[CandidateResult, ...]
+    chosen: CandidateResult
+    setup: Setup
+    phases: PhasePlan
+    lateral: object
+    joints: JointTrajectory
+    approach: ApproachMotion
+
+
+@dataclass(frozen=True)
+class PartPlan:
+    """A part's plan: the start choice's records, the speed limits on the chosen joint path,
+    the desired trajectory at ``Ts_s`` (s) — the impedance's set point, deeper in the roll than
+    the joint motion — and the lateral centre c of the path on the roll (m)."""
+
+    results: tuple[CandidateResult, ...]
+    chosen: CandidateResult
+    setup: Setup
+    phases: PhasePlan
+    joints: JointTrajectory
+    approach: ApproachMotion
+    speed_limits: SpeedLimits
+    trajectory: DesiredTrajectory
+    Ts_s: float
+    lateral_centre_m: float
+
+    @property
+    def naive(self) -> CandidateResult:
+        """The plain-IK start (candidate 0)."""
+        return self.results[0]
+
+
+def rejection_summary(results) -> str:
+    """'N× reason, …' over the rejected candidates, most frequent first (positions dropped)."""
+    kinds = Counter(r.reason.split(" at ξ1")[0].split(" at the start")[0] for r in results if not r.feasible)
+    return "; ".join(f"{n}× {k}" for k, n in kinds.most_common())
+
+
+def joint_trajectory_problem(jt: JointTrajectory, robot: Robot, world, margin: float) -> str | None:
+    """Why the time-sampled joint trajectory is not acceptable, or None."""
+    err = np.linalg.norm(jt.xi[:, :3] - jt.xi_desired[:, :3], axis=1)
+    if err.max() > PLAN_TRACKING_TOL_M:
+        k = int(np.argmax(err))
+        return f"the contact frame leaves the plan by {err[k] * 1000:.3f} mm at t = {jt.t[k]:.3f} s"
+    low = jt.q < robot.q_lower + margin
+    high = jt.q > robot.q_upper - margin
+    if np.any(low | high):
+        k, j = np.argwhere(low | high)[0]
+        return f"A{j + 1} reaches its limit minus the margin at t = {jt.t[k]:.3f} s"
+    over = np.abs(jt.dq) > robot.velocity_limit
+    if np.any(over):
+        k, j = np.argwhere(over)[0]
+        return f"A{j + 1} exceeds its velocity limit at t = {jt.t[k]:.3f} s"
+    idx = list(range(0, len(jt.t), PLAN_COLLISION_EVERY)) + [len(jt.t) - 1]
+    hit = first_collision(world, robot, (jt.q[k] for k in idx))
+    if hit is not None:
+        i, data = hit
+        return f"collision {world.collisions(data)[0]} at t = {jt.t[idx[i]]:.3f} s"
+    return None
+
+
+def choose_start(ctx: SearchContext, results: list[CandidateResult], joints_rate_s: float) -> StartChoice:
+    """The best candidate (``search.choose``) whose joint trajectory at ``joints_rate_s`` (s)
+    and approach motion pass; each that fails is rejected and the next best tried.  Raises
+    GeometryError (with the reasons) when none passes.  ``results``: the search's, result i
+    being candidate i."""
+    robot, cell, table = ctx.robot, ctx.cell, ctx.table
+    margin = cell.joint_limit_margin_rad
+    # The joint motion follows the part where the roll stops it; the trajectory for the
+    # controller (plan_part) is the impedance's set point, deeper in the roll.
+    plan = phase_plan(cell.process, float(table.xi1[-1]), contact_xi3_m=kinematic_contact_distance(cell))
+    lateral = lateral_spline(table)
+    pull = cell.nullspace_stiffness / cell.nullspace_damping
+    results = list(results)
+    while True:
+        pick = choose(results)  # those rejected below drop out
+        if pick is None:
+            raise GeometryError(f"no feasible start pose among {len(results)} candidates — "
+                                f"{rejection_summary(results)}")
+        c = pick.candidate
+        setup = make_setup(robot, cell, c.roll_angle, c.mount_angle)
+        world = ctx.world(setup)
+        jt = follow_in_time(setup, table, plan, lateral, pick.q_start, pull, joints_rate_s)
+        problem = joint_trajectory_problem(jt, robot, world, margin)
+        motion = None
+        if problem is None:
+            motion = approach_motion(world, setup, table, cell.home_q, pick.q_start, plan.approach_xi3, margin,
+                                     joints_rate_s)
+            problem = None if motion is not None else "no collision-free motion from the home pose"
+        if problem is None:
+            return StartChoice(results=tuple(results), chosen=pick, setup=setup, phases=plan, lateral=lateral,
+                               joints=jt, approach=motion)
+        assert results[c.index] is pick
+        results[c.index] = replace(pick, reason=f"rejected when planned in time: {problem}")
+
+
+def plan_part(ctx: SearchContext, start: StartChoice) -> PartPlan:
+    """The speed limits on the chosen joint path (with the payload on the flange) and the
+    desired trajectory at the cell's Ts."""
+    robot, cell, table = ctx.robot, ctx.cell, ctx.table
+    plan, joints = start.phases, start.joints
+    payload = payload_model(robot, cell, start.setup)
+    # The cruise only: during the speed ramps the nullspace pull moves q while ξ1 barely
+    # does, so q is a function of ξ1 alone only at constant speed.
+    b = plan.boundaries
+    trav = (joints.t >= b[1] + plan.ramp_time) & (joints.t <= b[2] - plan.ramp_time)
+    if trav.sum() < 8:
+        trav = joints.phase == 2
+    x1 = joints.xi_desired[trav, 0]
+    keep = np.concatenate(([True], np.diff(x1) > 1e-6))
+    speed = speed_limits(payload, robot, x1[keep], joints.q[trav][keep], plan.speed)
+    Ts = cell.process.sample_time_s
+    t_ts = np.arange(0.0, plan.boundaries[-1] + 0.5 * Ts, Ts)
+    setpoint_plan = phase_plan(cell.process, float(table.xi1[-1]))
+    return PartPlan(results=start.results, chosen=start.chosen, setup=start.setup, phases=plan, joints=joints,
+                    approach=start.approach, speed_limits=speed, trajectory=desired(setpoint_plan, start.lateral, t_ts),
+                    Ts_s=Ts, lateral_centre_m=table.lateral_centre)

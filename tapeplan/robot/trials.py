@@ -1,0 +1,205 @@
+"""The closed-loop check of a plan (``tapeplan simulate``): trials of the simulation with the
+part mounted off, and their verdicts against the paper's figures (Sec. VI).
+
+``trial_bench`` gathers what every trial of a plan shares (the plant's model with the
+payload, the controller, the contact, the collision world); ``run_trial`` simulates one
+mounting error and judges it; ``check_plan`` runs the given error and then seeded
+Monte-Carlo trials within it.  SI inside; reports in mm, N, N·m, degrees.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from tapeplan.robot.cell import NORMAL_FORCE_TOLERANCE, Cell
+from tapeplan.robot.collision import CollisionWorld, collision_world, placed_along
+from tapeplan.robot.contact import roll_contact, vertex_areas
+from tapeplan.robot.kinematics import Setup, make_setup
+from tapeplan.robot.model import Robot
+from tapeplan.robot.path_coordinates import PathTable
+from tapeplan.robot.plan import payload_model
+from tapeplan.robot.simulation import (Controller, PartContact, Plant, SimLog, SimOptions, perturbed_setup,
+                                       run_simulation)
+from tapeplan.robot.trajectory import PHASE_NAMES, DesiredTrajectory
+
+#: Pass thresholds (paper Sec. VI): errors in mm, forces in N, torques in N·m.
+THRESHOLDS = {"max_abs_e1_mm": 1.2, "max_abs_e2_mm": 1.2, "normal_force_tolerance": NORMAL_FORCE_TOLERANCE,
+              "max_tangential_force_n": 1.0, "max_torque_nm": 0.15, "min_clearance_mm": 0.0}
+#: The normal force is judged after it settled: from this long into the application (s).
+FORCE_SETTLE_S = 0.2
+
+
+def phase_report(log: SimLog, robot, torque_limit: np.ndarray) -> dict:
+    """Per phase: max |e1|, |e2| (mm), normal force mean/min/max (N), max tangential forces
+    (N), max torques (N·m) in C(p*), joint-limit reserve (rad) and torque reserve (fraction)."""
+    t, ph = np.asarray(log.t), np.asarray(log.phase)
+    e, f = np.asarray(log.e), np.asarray(log.force_c)
+    q, tau = np.asarray(log.q), np.asarray(log.tau)
+    out = {}
+    for p, name in PHASE_NAMES.items():
+        m = ph == p
+        if not m.any():
+            continue
+        normal = -f[m, 2]  # the roll pushes the part along −e3
+        entry = {"name": name, "t_start_s": float(t[m][0]), "t_end_s": float(t[m][-1]),
+                 "max_abs_e1_mm": float(np.abs(e[m, 0]).max() * 1000),
+                 "max_abs_e2_mm": float(np.abs(e[m, 1]).max() * 1000),
+                 "max_abs_e3_mm": float(np.abs(e[m, 2]).max() * 1000),
+                 "normal_force_n": {"mean": float(normal.mean()), "min": float(normal.min()),
+                                    "max": float(normal.max())},
+                 "max_tangential_force_n": [float(np.abs(f[m, 0]).max()), float(np.abs(f[m, 1]).max())],
+                 "max_torque_nm": [float(x) for x in np.abs(f[m, 3:]).max(axis=0)],
+                 "joint_limit_reserve_rad": float(np.min(np.minimum(q[m] - robot.q_lower, robot.q_upper - q[m]))),
+                 "torque_reserve": float(1.0 - np.max(np.abs(tau[m]) / torque_limit))}
+        if p == 2:
+            settled = m & (t >= t[m][0] + FORCE_SETTLE_S)
+            n2 = -f[settled, 2] if settled.any() else normal
+            entry["normal_force_settled_n"] = {"mean": float(n2.mean()), "min": float(n2.min()),
+                                               "max": float(n2.max())}
+        out[str(p)] = entry
+    return out
+
+
+def failed_criteria(phases: dict, target_n: float, saturated: bool, clearance_mm: float,
+                    thresholds: dict = THRESHOLDS) -> list[str]:
+    """The criteria the application phase misses (empty: passed)."""
+    fails = []
+    a = phases.get("2")
+    if a is None:
+        return ["the plan has no application phase"]
+    if a["max_abs_e1_mm"] > thresholds["max_abs_e1_mm"]:
+        fails.append(f"|e1| reaches {a['max_abs_e1_mm']:.2f} mm (limit {thresholds['max_abs_e1_mm']} mm)")
+    if a["max_abs_e2_mm"] > thresholds["max_abs_e2_mm"]:
+        fails.append(f"|e2| reaches {a['max_abs_e2_mm']:.2f} mm (limit {thresholds['max_abs_e2_mm']} mm)")
+    nf = a["normal_force_settled_n"]
+    lo, hi = (1 - thresholds["normal_force_tolerance"]) * target_n, (1 + thresholds["normal_force_tolerance"]) * target_n
+    if nf["min"] < lo:
+        fails.append(f"the normal force drops to {max(nf['min'], 0.0):.2f} N (below {lo:.2f} N: the part lifts off)"
+                     if nf["min"] < 0.05 * target_n else f"the normal force drops to {nf['min']:.2f} N (below {lo:.2f} N)")
+    if nf["max"] > hi:
+        fails.append(f"the normal force reaches {nf['max']:.2f} N (above {hi:.2f} N)")
+    ft = max(a["max_tangential_force_n"])
+    if ft > thresholds["max_tangential_force_n"]:
+        fails.append(f"a tangential force reaches {ft:.2f} N (limit {thresholds['max_tangential_force_n']} N)")
+    mt = max(a["max_torque_nm"])
+    if mt > thresholds["max_torque_nm"]:
+        fails.append(f"a contact torque reaches {mt:.3f} N·m (limit {thresholds['max_torque_nm']} N·m)")
+    if saturated:
+        fails.append("a joint torque hits its limit")
+    if clearance_mm <= thresholds["min_clearance_mm"]:
+        fails.append("a collision")
+    return fails
+
+
+def log_clearance(world: CollisionWorld, robot: Robot, true_setup: Setup, log: SimLog, every: int = 50) -> float:
+    """Smallest clearance (mm) at every ``every``-th logged sample (0 on a collision), the part
+    where it really is (``true_setup``; the world is moved there)."""
+    world.setup = true_setup
+    best = np.inf
+    for data in placed_along(robot, list(log.q[::every]) + [log.q[-1]]):
+        if world.collides(data):
+            return 0.0
+        best = min(best, world.clearance(data)[0] * 1000)
+    return float(best)
+
+
+@dataclass(frozen=True)
+class TrialBench:
+    """What every trial of a plan shares: the arm and the cell, the nominal kinematics, the
+    plant's pinocchio model (payload included), the controller, the contact, the collision
+    world (moved to each trial's true kinematics), the trajectory at Ts and q_start (rad)."""
+
+    robot: Robot
+    cell: Cell
+    setup: Setup
+    model: object
+    controller: Controller
+    contact: PartContact
+    world: CollisionWorld
+    trajectory: DesiredTrajectory
+    q_start: np.ndarray
+
+
+def trial_bench(robot: Robot, cell: Cell, roll_angle_rad: float, mount_angle_rad: float, table: PathTable, mesh,
+                trajectory: DesiredTrajectory, q_start: np.ndarray, q0: np.ndarray) -> TrialBench:
+    """The bench of a plan: its setup angles, path table, part mesh (mm), trajectory, q_start and
+    the nullspace's rest q0 (rad)."""
+    setup = make_setup(robot, cell, roll_angle_rad, mount_angle_rad)
+    model = payload_model(robot, cell, setup)
+    contact = PartContact(roll=roll_contact(cell), points_o=mesh.vertices / 1000.0, areas_m2=vertex_areas(mesh) * 1e-6)
+    controller = Controller(setup=setup, table=table, impedance=cell.impedance,
+                            nullspace_stiffness=cell.nullspace_stiffness, nullspace_damping=cell.nullspace_damping,
+                            q0=q0)
+    return TrialBench(robot=robot, cell=cell, setup=setup, model=model, controller=controller, contact=contact,
+                      world=collision_world(cell, mesh, setup), trajectory=trajectory, q_start=q_start)
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    """One trial's verdict: passed, the criteria it failed, the per-phase report (``phase_report``),
+    the smallest clearance (mm), the largest |τ|/τ_max and whether a torque hit its limit,
+    the mounting error it ran with (mm, degrees), its wall time (s) and real-time factor."""
+
+    passed: bool
+    failed: list
+    phases: dict
+    min_clearance_mm: float
+    max_torque_fraction: float
+    torque_saturated: bool
+    object_offset_mm: np.ndarray
+    object_tilt_deg: np.ndarray
+    wall_s: float
+    real_time_factor: float
+
+
+@dataclass(frozen=True)
+class PlanCheck:
+    """The check of a plan: the trial with the given mounting error (and its log, for sim.csv)
+    and the Monte-Carlo trials within it."""
+
+    main: TrialResult
+    log: SimLog
+    trials: tuple[TrialResult, ...]
+
+    @property
+    def passed(self) -> bool:
+        return self.main.passed and all(r.passed for r in self.trials)
+
+
+def run_trial(bench: TrialBench, offset_m: np.ndarray, tilt_rad: np.ndarray, seed: int, sensor_noise_n: float,
+              sensor_feedback: bool) -> tuple[SimLog, TrialResult]:
+    """One simulation with the part mounted off by ``offset_m`` and turned by ``tilt_rad`` (in O),
+    its log and its verdict."""
+    robot = bench.robot
+    true_setup = perturbed_setup(bench.setup, offset_m, tilt_rad)
+    opts = SimOptions(object_offset_m=offset_m, object_tilt_rad=tilt_rad, sensor_noise_n=sensor_noise_n, seed=seed,
+                      sensor_feedback=sensor_feedback)
+    run = run_simulation(Plant(model=bench.model, setup=true_setup, torque_limit=robot.torque_limit),
+                         bench.controller, bench.contact, bench.trajectory, bench.q_start, opts)
+    log = run.log
+    clearance = log_clearance(bench.world, robot, true_setup, log)
+    phases = phase_report(log, robot, robot.torque_limit)
+    fails = failed_criteria(phases, bench.cell.process.normal_force_n, run.torque_saturated, clearance)
+    duration = float(bench.trajectory.t[-1])
+    return log, TrialResult(passed=not fails, failed=fails, phases=phases, min_clearance_mm=clearance,
+                            max_torque_fraction=run.max_torque_fraction, torque_saturated=run.torque_saturated,
+                            object_offset_mm=offset_m * 1000, object_tilt_deg=np.degrees(tilt_rad), wall_s=run.wall_s,
+                            real_time_factor=duration / run.wall_s)
+
+
+def check_plan(bench: TrialBench, offset_m: np.ndarray, tilt_rad: np.ndarray, trials: int, seed: int,
+               sensor_noise_n: float, sensor_feedback: bool) -> PlanCheck:
+    """The trial with the given mounting error (seeded ``seed``), then ``trials`` trials with
+    errors drawn uniformly within ±|offset|, ±|tilt| per axis (seeded ``seed`` + 1 + i)."""
+    log, main = run_trial(bench, offset_m, tilt_rad, seed, sensor_noise_n, sensor_feedback)
+    results = []
+    if trials:
+        rng = np.random.default_rng(seed)
+        for i in range(trials):
+            off = rng.uniform(-1, 1, 3) * np.abs(offset_m)
+            til = rng.uniform(-1, 1, 3) * np.abs(tilt_rad)
+            _, res = run_trial(bench, off, til, seed + 1 + i, sensor_noise_n, sensor_feedback)
+            results.append(res)
+    return PlanCheck(main=main, log=log, trials=tuple(results))

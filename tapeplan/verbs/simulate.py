@@ -1,0 +1,90 @@
+"""``tapeplan simulate``: a plan directory's plan in closed loop (robot/trials), with the part
+mounted off as asked and seeded Monte-Carlo trials; writes sim.json, sim.csv (and sim.png)
+and summarises.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from tapeplan import FORMAT_VERSION
+from tapeplan.errors import InputError
+from tapeplan.formats.documents import (SIM_CSV_COMMENT, read_plan, read_trajectory, resolve_mesh, sim_columns,
+                                        sim_document)
+from tapeplan.formats.files import AtomicOutputs, write_csv, write_json
+from tapeplan.formats.stamp import file_sha256, inputs_digest, up_to_date
+from tapeplan.geometry.mesh import load_mesh
+from tapeplan.robot.model import load_robot
+from tapeplan.robot.path_coordinates import path_table
+from tapeplan.robot.trials import THRESHOLDS, check_plan, trial_bench
+
+
+def run_simulate(plan_dir: Path, out_dir: Path | None = None, object_offset_mm=(0.0, 0.0, 0.0),
+                 object_tilt_deg=(0.0, 0.0, 0.0), trials: int = 0, seed: int = 0, sensor_noise_n: float = 0.0,
+                 plot: bool = False, sensor_feedback: bool = False, force: bool = False) -> dict:
+    """``tapeplan simulate``: the plan in closed loop; writes sim.json, sim.csv (and sim.png).
+
+    Nothing is redone when sim.json records the same inputs (plan.json, trajectory.csv and
+    the mesh by content, the options) and its files are there, unless ``force``."""
+    plan_dir = Path(plan_dir)
+    plan = read_plan(plan_dir)
+    cell = plan.cell
+    recorded = plan.files_sha256.get("trajectory")
+    if recorded is None:
+        raise InputError(f"{plan.path}: files_sha256.trajectory is missing (plan it again with tapeplan startpose)")
+    if file_sha256(plan_dir / "trajectory.csv") != recorded:
+        raise InputError(f"{plan_dir / 'trajectory.csv'}: changed since the plan was made (sha256 mismatch)")
+    traj = read_trajectory(plan_dir / "trajectory.csv", plan.Ts_s)
+    mesh_file = resolve_mesh(plan.object, plan_dir)
+    offset = np.asarray(object_offset_mm, dtype=float) / 1000
+    tilt = np.radians(np.asarray(object_tilt_deg, dtype=float))
+    if offset.shape != (3,) or tilt.shape != (3,) or not (np.all(np.isfinite(offset)) and np.all(np.isfinite(tilt))):
+        raise InputError("--object-offset and --object-tilt take three finite numbers (mm, degrees)")
+    if trials < 0:
+        raise InputError(f"--trials must be 0 or more (got {trials})")
+    out_dir = Path(out_dir) if out_dir is not None else plan_dir
+    digest = inputs_digest("tapeplan.sim", plan=file_sha256(plan.path),
+                           trajectory=file_sha256(plan_dir / "trajectory.csv"), object=plan.object.sha256,
+                           object_offset_mm=offset, object_tilt_rad=tilt, trials=trials, seed=seed,
+                           sensor_noise_n=sensor_noise_n, plot=plot, sensor_feedback=sensor_feedback)
+    done = None if force else up_to_date(out_dir / "sim.json", digest)
+    if done is not None:
+        return _sim_summary(done, plan_dir, out_dir, None, [], skipped=True)
+    mesh = load_mesh(mesh_file, units=plan.object.units, flip_normals=plan.object.flip_normals)
+    bench = trial_bench(load_robot(), cell, plan.roll_angle_rad, plan.mount_angle_rad, path_table(plan.controller_path),
+                        mesh, traj, plan.q_start_rad, plan.q0_nullspace_rad)
+    check = check_plan(bench, offset, tilt, trials, seed, sensor_noise_n, sensor_feedback)
+    options = {"object_offset_mm": np.asarray(object_offset_mm, float),
+               "object_tilt_deg": np.asarray(object_tilt_deg, float), "trials": trials, "seed": seed,
+               "sensor_noise_n": sensor_noise_n,
+               "force_feedback": ("F/T sensor (f_e = J^+T J_O^T w_sensor)" if sensor_feedback
+                                  else "joint torques (f_e = J^+T tau_e)"),
+               "Ts_s": plan.Ts_s}
+    doc = sim_document(plan_dir, check, THRESHOLDS, cell.process.normal_force_n, options, digest)
+    files = {"report": "sim.json", "csv": "sim.csv"}
+    with AtomicOutputs(out_dir) as out:
+        write_csv(out.path(files["csv"]), sim_columns(check.log), SIM_CSV_COMMENT)
+        if plot:
+            from tapeplan.render.plots import plot_simulation  # (matplotlib: only with --plot)
+
+            files["plot"] = "sim.png"
+            plot_simulation(out.path(files["plot"]), check.log, float(cell.process.normal_force_n))
+        doc["files"] = files
+        write_json(out.path(files["report"]), doc)
+    return _sim_summary(doc, plan_dir, out_dir, check.main.real_time_factor, [f.name for f in out.finals],
+                        skipped=False)
+
+
+def _sim_summary(doc: dict, plan_dir: Path, out_dir: Path, real_time_factor, written: list[str],
+                 skipped: bool) -> dict:
+    """The ``--json`` summary of a simulation from its sim.json (the real-time factor only
+    when it ran: it is not an output, as it differs from run to run)."""
+    trials = doc["trials"]
+    return {"format_version": FORMAT_VERSION, "kind": "tapeplan.simulate", "plan": Path(plan_dir).as_posix(),
+            "passed": doc["passed"], "failed": doc["failed"] + [f"trial {i + 1}: {f}" for i, r in enumerate(trials)
+                                                              for f in r["failed"]],
+            "application": doc["phases"].get("2"), "min_clearance_mm": doc["min_clearance_mm"],
+            "real_time_factor": real_time_factor, "trials": len(trials), "out_dir": Path(out_dir).as_posix(),
+            "written": written, "skipped": skipped}

@@ -1,0 +1,152 @@
+"""``tapeplan startpose``: for each part of a mapped tape, the start-pose search and the plan
+(robot/search, robot/part_plan), written to NAME[.partK].plan/ (plan.json, trajectory.csv,
+joints.csv, approach.csv) and summarised.
+"""
+
+from __future__ import annotations
+
+import functools
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from tapeplan import FORMAT_VERSION
+from tapeplan.errors import GeometryError, InputError
+from tapeplan.formats.cell_file import load_cell
+from tapeplan.formats.documents import (APPROACH_CSV_COMMENT, JOINTS_CSV_COMMENT, TRAJECTORY_CSV_COMMENT,
+                                        approach_csv_columns, joints_csv_columns, plan_document, read_path_manifest,
+                                        resolve_object, trajectory_csv_columns)
+from tapeplan.formats.files import AtomicOutputs, write_csv, write_json
+from tapeplan.formats.stamp import file_sha256, inputs_digest, up_to_date
+from tapeplan.geometry.mesh import load_mesh
+from tapeplan.path.controller_path import controller_path_from_document
+from tapeplan.robot.cell import Cell, with_mount
+from tapeplan.robot.model import load_robot
+from tapeplan.robot.part_plan import PartPlan, choose_start, plan_part
+from tapeplan.robot.path_coordinates import path_table
+from tapeplan.robot.search import SearchContext, SearchGrid, make_context, search
+
+
+def search_context(path_doc: dict, mesh_source: str, mesh_units: str, flip_normals: bool,
+                   cell: Cell) -> SearchContext:
+    """A part's search context from what can be sent to a worker process: the part's
+    controller-path spline document, the mesh file and how to read it, the cell.  Called in
+    each worker's initializer (``search``'s context factory) and once here, so the search
+    itself reads no files."""
+    table = path_table(controller_path_from_document(path_doc))
+    mesh = load_mesh(mesh_source, units=mesh_units, flip_normals=flip_normals)
+    return make_context(load_robot(), cell, table, mesh)
+
+
+def _plan_parts(manifest: dict, name: str) -> list[tuple[str, dict, dict | None]]:
+    """(label, controller-path document, roll bridging report) of each part of a manifest."""
+    parts = manifest["splitting"]["parts"]
+    if len(parts) <= 1:
+        return [(name, manifest["controller_path"], parts[0].get("roll_bridging") if parts else None)]
+    return [(f"{name}.part{k}", p["controller_path"], p.get("roll_bridging")) for k, p in enumerate(parts, start=1)]
+
+
+def bridging_warning(bridging: dict | None) -> list[str]:
+    """The plan's warning where ``map`` found the roll resting on the part beside the tape."""
+    if not bridging or bridging["ok"]:
+        return []
+    return [f"the roll rests on the part beside the tape, {bridging['max_depth_mm']:.2f} mm deep at p = "
+            f"{bridging['at_p_mm']:.0f} mm (limit {bridging['limit_mm']:.2f} mm): the normal force will stray "
+            f"beyond its tolerance (check with tapeplan simulate)"]
+
+
+def run_startpose(path_json: Path, cell_file: Path | None = None, out_dir: Path | None = None,
+                  grid=None, workers: int = 1, joints_rate_s: float = 0.001, progress=None,
+                  force: bool = False) -> dict:
+    """``tapeplan startpose``: search the start pose of each part and write NAME[.partK].plan/.
+
+    Nothing is redone when every part's plan.json records the same inputs (the path
+    manifest and the cell by content, the grid and rate; not the workers, which do not
+    change the result) and its files are there, unless ``force``."""
+    t0 = time.perf_counter()
+    path_json = Path(path_json)
+    manifest = read_path_manifest(path_json)
+    cell = with_mount(load_cell(cell_file), manifest["tape"].get("mount"))
+    if not (joints_rate_s > 0 and np.isfinite(joints_rate_s)):
+        raise InputError(f"--rate must be a positive number of ms (got {joints_rate_s * 1000})")
+    if workers < 1:
+        raise InputError(f"--workers must be at least 1 (got {workers})")
+    grid = grid or SearchGrid()
+    mesh_file = resolve_object(manifest, path_json)
+    obj = manifest["object"]
+    name = manifest["tape"]["name"]
+    out_dir = Path(out_dir) if out_dir is not None else path_json.parent
+    manifest_sha = file_sha256(path_json)
+
+    def digest_of(label):
+        return inputs_digest("tapeplan.plan", path_manifest=manifest_sha, cell=cell.document, grid=asdict(grid),
+                             joints_rate_s=joints_rate_s, part=label)
+
+    parts = _plan_parts(manifest, name)
+    done = [None if force else up_to_date(out_dir / f"{label}.plan" / "plan.json", digest_of(label))
+            for label, _, _ in parts]
+    if all(d is not None for d in done):
+        return _startpose_summary(name, [_plan_summary(label, out_dir / f"{label}.plan", d, len(d["candidates"]), {})
+                                         for (label, _, _), d in zip(parts, done)], out_dir, skipped=True)
+    summaries, writes = [], []
+    for label, doc, bridging in parts:
+        factory = functools.partial(search_context, doc, mesh_file.as_posix(), obj.get("units", "mm"),
+                                    bool(obj.get("flip_normals", False)), cell)
+        ctx = factory()
+        t1 = time.perf_counter()
+        results = search(ctx, grid, workers, factory, progress=(lambda d, n, lb=label: progress(f"searching {lb}", d, n))
+                         if progress else None)
+        t2 = time.perf_counter()
+        try:
+            start = choose_start(ctx, results, joints_rate_s)
+        except GeometryError as exc:
+            raise GeometryError(f"{path_json}: {label}: {exc}") from None
+        t3 = time.perf_counter()
+        part = plan_part(ctx, start)
+        t4 = time.perf_counter()
+        plan_dir = out_dir / f"{label}.plan"
+        files = {"plan": "plan.json", "trajectory": "trajectory.csv", "joints": "joints.csv",
+                 "approach": "approach.csv"}
+        warnings = bridging_warning(bridging)
+        speed = part.speed_limits
+        if not speed.admissible:
+            warnings.append(f"the process speed {part.phases.speed * 1000:g} mm/s is not admissible on this path: "
+                            f"the {speed.binding_limit} limit allows {speed.max_constant_speed_mm_s:.1f} mm/s")
+        doc_out = plan_document(manifest, mesh_file, cell, label, doc, part, warnings, grid, digest_of(label))
+        # Timings go to the summary only: the plan's files are the same for the same inputs.
+        timings = {"prepare_s": round(t1 - t0, 3), "search_s": round(t2 - t1, 3), "plan_s": round(t3 - t2, 3),
+                   "limits_s": round(t4 - t3, 3)}
+        writes.append((plan_dir, files, doc_out, part))
+        summaries.append(_plan_summary(label, plan_dir, doc_out, len(part.results), timings))
+        t0 = time.perf_counter()
+    # All parts planned: only now write (a failure above leaves nothing behind).
+    for plan_dir, files, doc_out, part in writes:
+        with AtomicOutputs(plan_dir) as out:
+            _write_plan_files(out, files, doc_out, part)
+    return _startpose_summary(name, summaries, out_dir, skipped=False)
+
+
+def _write_plan_files(out: AtomicOutputs, files: dict, doc: dict, part: PartPlan) -> None:
+    write_csv(out.path(files["trajectory"]), trajectory_csv_columns(part.trajectory), TRAJECTORY_CSV_COMMENT)
+    write_csv(out.path(files["joints"]), joints_csv_columns(part.joints), JOINTS_CSV_COMMENT)
+    write_csv(out.path(files["approach"]), approach_csv_columns(part.approach), APPROACH_CSV_COMMENT)
+    doc["files"] = files
+    # What a controller (and simulate) runs is checked against these: an edited or truncated
+    # CSV is refused instead of executed.
+    doc["files_sha256"] = {name: file_sha256(tmp) for name, tmp in out.pending_for(files, exclude=("plan",))}
+    write_json(out.path(files["plan"]), doc)
+
+
+def _plan_summary(label, plan_dir, doc, n, timings) -> dict:
+    return {"part": label, "plan_dir": plan_dir.as_posix(), "candidates": n, "feasible": doc["search"]["feasible"],
+            "search_s": timings.get("search_s", 0.0), "timings": timings, "chosen": doc["chosen"], "naive": doc["naive"],
+            "q_start_rad": doc["q_start_rad"], "duration_s": doc["duration_s"], "speed_limits": doc["speed_limits"],
+            "tracking": doc["tracking"], "warnings": doc["warnings"]}
+
+
+def _startpose_summary(name: str, summaries: list[dict], out_dir: Path, skipped: bool) -> dict:
+    return {"format_version": FORMAT_VERSION, "kind": "tapeplan.startpose", "tape": name, "parts": summaries,
+            "warnings": [w for s in summaries for w in s["warnings"]], "out_dir": Path(out_dir).as_posix(),
+            "skipped": skipped}
