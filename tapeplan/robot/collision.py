@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from tapeplan.robot.cell import Cell
+from tapeplan.robot.cell import Cell, pose_from_mm_deg
 from tapeplan.robot.kinematics import Setup
 from tapeplan.geometry.mesh import SurfaceMesh
 from tapeplan.robot.model import URDF
@@ -34,14 +34,12 @@ LINK_PAIRS = [("link_7", "link_0"), ("link_7", "link_1"), ("link_7", "link_2"), 
 
 
 def _transform(T: np.ndarray):
-    import fcl
+    import fcl  # (python-fcl: heavy to import, not needed by map)
 
     return fcl.Transform(T[:3, :3], T[:3, 3])
 
 
 def _origin(el) -> np.ndarray:
-    from tapeplan.robot.cell import pose_from_mm_deg
-
     o = el.find("origin")
     xyz = [float(v) for v in o.get("xyz", "0 0 0").split()] if o is not None else [0, 0, 0]
     rpy = [float(v) for v in o.get("rpy", "0 0 0").split()] if o is not None else [0, 0, 0]
@@ -50,7 +48,7 @@ def _origin(el) -> np.ndarray:
 
 def link_shapes(urdf=URDF) -> list[tuple[str, object, np.ndarray]]:
     """(link name, fcl geometry, pose in the link frame) for every URDF collision element."""
-    import fcl
+    import fcl  # (python-fcl: heavy to import, not needed by map)
 
     shapes = []
     for link in ET.parse(urdf).getroot().iter("link"):
@@ -72,7 +70,7 @@ def link_shapes(urdf=URDF) -> list[tuple[str, object, np.ndarray]]:
 
 def bvh_model(vertices: np.ndarray, faces: np.ndarray):
     """python-fcl BVH of a triangle mesh (in the vertices' units)."""
-    import fcl
+    import fcl  # (python-fcl: heavy to import, not needed by map)
 
     model = fcl.BVHModel()
     model.beginModel(len(vertices), len(faces))
@@ -83,7 +81,7 @@ def bvh_model(vertices: np.ndarray, faces: np.ndarray):
 
 def _manager(bodies: list):
     """A python-fcl broad-phase manager over the bodies' collision objects."""
-    import fcl
+    import fcl  # (python-fcl: heavy to import, not needed by map)
 
     m = fcl.DynamicAABBTreeCollisionManager()
     m.registerObjects([b.obj for b in bodies])
@@ -131,7 +129,7 @@ class CollisionWorld:
         the application that relation is fixed by the path coordinates alone, the same for
         every start pose (``tapeplan map`` checks it, Remark 2), so the search skips it.
         """
-        import fcl
+        import fcl  # (python-fcl: heavy to import, not needed by map)
 
         self.place(data)
         if self._managers is None:
@@ -167,7 +165,7 @@ class CollisionWorld:
 
     def collisions(self, data) -> list[str]:
         """Names of the colliding pairs (empty if free) at the placed configuration."""
-        import fcl
+        import fcl  # (python-fcl: heavy to import, not needed by map)
 
         if not self.collides(data):
             return []
@@ -199,7 +197,7 @@ class CollisionWorld:
         is not counted — touching it is the process.  One broad-phase distance query per
         group (python-fcl managers); the pair is named by the bodies' geometry ids.
         """
-        import fcl
+        import fcl  # (python-fcl: heavy to import, not needed by map)
 
         self.place(data)
         if self._distance is None:
@@ -232,8 +230,8 @@ class CollisionWorld:
 
 def collision_world(cell: Cell, mesh: SurfaceMesh, setup: Setup) -> CollisionWorld:
     """Build the cell's bodies (the part's mesh converted from mm to m)."""
-    import fcl
-    import trimesh
+    import fcl  # (python-fcl: heavy to import, not needed by map)
+    import trimesh  # (trimesh: heavy to import, not needed by map)
 
     model = setup.robot.model
     robot_bodies = []
@@ -276,7 +274,7 @@ def collision_world(cell: Cell, mesh: SurfaceMesh, setup: Setup) -> CollisionWor
 def placed_along(robot, qs):
     """The arm's pinocchio data with its frames placed (forward kinematics) at each joint
     configuration of ``qs`` (rad) in turn — one data object, refreshed before each yield."""
-    import pinocchio as pin
+    import pinocchio as pin  # (pinocchio: heavy to import, not needed by map)
 
     data = robot.model.createData()
     for q in qs:

@@ -11,6 +11,7 @@ motion.  SI: m, N, s; T-frame coordinates.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -256,8 +257,6 @@ def press_depth(contact: RollContact, force_n: float) -> float:
     pushed back with ``force_n``: F(δ) = 2 k L h (R asinh(b/h) − b), h = R − δ,
     b = √(R² − h²) (tests/test_contact.py checks the contact against it).  A curved part
     touches less of the roll and sinks a little deeper."""
-    import math
-
     R, L, k = contact.radius, contact.length, contact.stiffness
 
     def force(d):

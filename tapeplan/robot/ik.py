@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tapeplan.robot.model import Robot
+from tapeplan.robot.model import DH_ALPHA, DH_D, Robot, dh_flange_pose, flange_pose
 
 #: Converged when the pose error (log of the relative transform) is below these.
 POSITION_TOL_M = 1e-10
@@ -38,7 +38,7 @@ def solve_ik(robot: Robot, target: np.ndarray, q0: np.ndarray, max_iterations: i
     the step to the others.  The 7th degree of freedom stays
     where the minimum-norm steps leave it (near q0).
     """
-    import pinocchio as pin
+    import pinocchio as pin  # (pinocchio: heavy to import, not needed by map)
 
     model, data = robot.model, robot.model.createData()
     goal = pin.SE3(np.asarray(target, dtype=float))
@@ -71,8 +71,6 @@ BRANCHES = tuple((s, e, w) for s in (1, -1) for e in (1, -1) for w in (1, -1))
 
 def _dh_flange_offset(robot: Robot) -> np.ndarray:
     """Constant rotation from the DH end frame to the URDF flange frame (FK at q = 0)."""
-    from tapeplan.robot.model import dh_flange_pose, flange_pose
-
     return dh_flange_pose(np.zeros(7))[:3, :3].T @ flange_pose(robot, np.zeros(7))[:3, :3]
 
 
@@ -102,10 +100,6 @@ def _arm_angle_reference(u: np.ndarray) -> np.ndarray:
 def arm_angle(q: np.ndarray) -> tuple[float, tuple]:
     """The arm angle ψ (rad) and branch (signs of A2, A4, A6) of a configuration: the inverse
     of ``srs_ik``'s parametrisation (srs_ik(FK(q), *arm_angle(q)) = q)."""
-    from tapeplan.robot.model import DH_D
-
-    from tapeplan.robot.model import dh_flange_pose
-
     q = np.asarray(q, dtype=float)
     d_bs, d_se, d_wf = DH_D[0], DH_D[2], DH_D[6]
 
@@ -133,8 +127,6 @@ def srs_ik(robot: Robot, target: np.ndarray, arm_angle: float, branch=(1, 1, 1),
     reaches them), or None where the pose is out of reach.  Not clipped: the caller
     checks the limits.
     """
-    from tapeplan.robot.model import DH_D
-
     d_bs, d_se, d_ew, d_wf = DH_D[0], DH_D[2], DH_D[4], DH_D[6]
     off = _dh_flange_offset(robot) if flange_offset is None else flange_offset
     R = np.asarray(target, dtype=float)[:3, :3] @ off.T  # the DH end frame's orientation
@@ -155,8 +147,6 @@ def srs_ik(robot: Robot, target: np.ndarray, arm_angle: float, branch=(1, 1, 1),
     c4 = (dist**2 - d_se**2 - d_ew**2) / (2 * d_se * d_ew)
     q4 = elbow_sign * np.arccos(np.clip(c4, -1.0, 1.0))
     # A3: the forearm in frame 2 is (−c3 s4, −s3 s4, c4).
-    from tapeplan.robot.model import DH_ALPHA
-
     def rot(q, alpha):
         c, s, ca, sa = np.cos(q), np.sin(q), np.cos(alpha), np.sin(alpha)
         return np.array([[c, -s * ca, s * sa], [s, c * ca, -c * sa], [0.0, sa, ca]])

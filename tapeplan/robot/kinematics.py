@@ -54,7 +54,7 @@ def make_setup(robot: Robot, cell: Cell, roll_angle: float = 0.0, mount_angle: f
 
 def object_pose(setup: Setup, data, q: np.ndarray) -> np.ndarray:
     """T_BO(q) (4×4, m): forward kinematics to the flange, then the sensor and the mount."""
-    import pinocchio as pin
+    import pinocchio as pin  # (pinocchio: heavy to import, not needed by map)
 
     pin.framesForwardKinematics(setup.robot.model, data, q)
     return data.oMf[setup.robot.flange_frame].homogeneous @ setup.object_in_flange
@@ -81,7 +81,7 @@ def output_jacobian(setup: Setup, data, q: np.ndarray, T_ot: np.ndarray) -> np.n
     the twist is carried to O by the adjoint of the constant T_FO.
     Call after ``output_pose`` (it uses the kinematics computed there).
     """
-    import pinocchio as pin
+    import pinocchio as pin  # (pinocchio: heavy to import, not needed by map)
 
     model = setup.robot.model
     J_f = pin.computeFrameJacobian(model, data, q, setup.robot.flange_frame, pin.ReferenceFrame.LOCAL)

@@ -43,7 +43,7 @@ class Robot:
 @lru_cache(maxsize=1)
 def load_robot() -> Robot:
     """The iiwa 14 model, built once per process (the model is immutable; data is per user)."""
-    import pinocchio as pin
+    import pinocchio as pin  # (pinocchio: heavy to import, not needed by map)
 
     model = pin.buildModelFromUrdf(str(URDF))
     model.armature = ARMATURE_KG_M2.copy()
@@ -54,7 +54,7 @@ def load_robot() -> Robot:
 
 def flange_pose(robot: Robot, q: np.ndarray, data=None) -> np.ndarray:
     """4×4 pose of the flange in the base frame (m) at joint angles q (rad)."""
-    import pinocchio as pin
+    import pinocchio as pin  # (pinocchio: heavy to import, not needed by map)
 
     data = robot.model.createData() if data is None else data
     pin.framesForwardKinematics(robot.model, data, np.asarray(q, dtype=float))

@@ -75,7 +75,7 @@ def payload_model(robot: Robot, cell: Cell, setup: Setup):
     """A copy of the arm's model with the payload on the flange — the sensor, its adapter and
     the part (kg), at the part's centre of mass (the cell's, in O, placed in the flange by
     ``setup``) — as a point-like body (the part's inertia about its centre is not in the cell file)."""
-    import pinocchio as pin
+    import pinocchio as pin  # (pinocchio: heavy to import, not needed by map)
 
     mass_kg = cell.sensor.mass_kg + cell.sensor.adapter_mass_kg + cell.object_mass_kg
     com_in_flange = (setup.object_in_flange @ np.append(cell.object_com_m, 1.0))[:3]
@@ -106,7 +106,7 @@ def speed_limits(model, robot: Robot, xi1: np.ndarray, q: np.ndarray, requested_
     v ≤ q̇_max/|q′|, v² ≤ q̈_max/|q″|, and |a v² + g| ≤ τ_max with a = rnea(q, q′, q″) − g.
     Also toppra's time-optimal traverse under the same velocity and acceleration limits.
     """
-    import pinocchio as pin
+    import pinocchio as pin  # (pinocchio: heavy to import, not needed by map)
     import toppra as ta  # (toppra: only startpose needs it, and it is slow to import)
     from scipy.interpolate import make_interp_spline
 

@@ -12,6 +12,8 @@ naive start it must beat.  SI inside (m, rad, s); reports in mm and rad.
 
 from __future__ import annotations
 
+import multiprocessing as mp
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -419,9 +421,6 @@ def search(ctx: SearchContext, grid: SearchGrid, workers: int = 1, context_facto
 
     if workers <= 1 or context_factory is None:
         return stages(lambda chunks: ([evaluate(ctx, x) for x in c] for c in chunks))
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor
-
     method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
     with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(method), initializer=_init_worker,
                              initargs=(context_factory,)) as pool:

@@ -491,7 +491,7 @@ def run_simulation(plant: Plant, controller: Controller, part: PartContact, traj
     Jacobian, then one compiled step (``_step``: the contact, the controller, the plant),
     which reads pinocchio's results in place.
     """
-    import pinocchio as pin
+    import pinocchio as pin  # (pinocchio: heavy to import, not needed by map)
 
     model, setup, true_setup, table = plant.model, controller.setup, plant.setup, controller.table
     contact, impedance, torque_limit = part.roll, controller.impedance, plant.torque_limit

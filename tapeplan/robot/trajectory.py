@@ -16,6 +16,7 @@ import numpy as np
 from scipy.interpolate import make_interp_spline
 
 from tapeplan.robot.cell import Process
+from tapeplan.robot.contact import press_depth, roll_contact
 from tapeplan.robot.path_coordinates import PathTable
 
 #: The three phases by number (trajectory.csv's phase column, plan.json, sim.json).
@@ -130,7 +131,5 @@ def kinematic_contact_distance(cell) -> float:
     """ξ3 (m) of the part pressed onto the roll with the process's normal force: the roll
     radius less the layer's depth under that force.  The impedance set point
     (process.contact_distance) lies deeper inside the roll; the layer stops the part here."""
-    from tapeplan.robot.contact import press_depth, roll_contact
-
     set_point = cell.process.contact_distance_mm / 1000
     return max(cell.roll.radius_mm / 1000 - press_depth(roll_contact(cell), cell.process.normal_force_n), set_point)
