@@ -1,12 +1,13 @@
 """From the chosen start pose to the controller-ready plan: joint motion, time limits, approach.
 
-- ``follow_in_time``: the kinematic joint trajectory that realises the desired
-  path-coordinate trajectory (trajectory.py) at a fixed rate, with its tracking error;
+- ``follow_in_time``: the kinematic joint trajectory (``JointTrajectory``) that realises the
+  desired path-coordinate trajectory (trajectory.py) at a fixed rate, with its tracking error;
 - ``speed_limits``: the fastest constant process speed the joint velocity, acceleration
-  and torque limits admit along the path, and toppra's time-optimal traverse;
+  and torque limits admit along the path, and toppra's time-optimal traverse (``SpeedLimits``);
 - ``approach_motion``: a time-optimal (toppra), collision-checked joint motion from the
-  cell's home pose to the start pose — straight in joint space, or through a retreat
-  pose above the start when the straight line collides.
+  cell's home pose to the start pose (``ApproachMotion``) — straight in joint space, or
+  through a retreat pose above the start when the straight line collides;
+- ``payload_model``: the arm's dynamics with the sensor, adapter and part on the flange.
 SI: m, rad, s, N·m.
 """
 

@@ -282,7 +282,8 @@ def overall(scores: dict) -> float:
     """One number to rank feasible candidates (higher is better), each score a utility in [0, 1):
 
     1 − exp(−x/ref) for clearance, joint reserve and manipulability; 1 − min(r, 1) for
-    the peak speed and acceleration fractions r; the mean of the five.
+    the peak speed and acceleration fractions r; the mean of the five.  ``scores``: the
+    measured values by the field names of ``Scores``.
     """
     r = SCORE_REFERENCES
     u = [1 - np.exp(-max(scores["clearance_mm"], 0.0) / r["clearance_mm"]),

@@ -15,6 +15,10 @@ v_n = (I − Ĵ⁺Ĵ)(−D_n q̇ − K_n (q − q0)).  With τ_e compensated, th
 impedance M_d ë + D_d ė + K_d e = f̂_e.  The F/T sensor is sampled every 333 µs, the
 part's weight compensated, and transformed into C(p*) at π(p*) like the paper's f̂_e;
 it verifies and is not fed back.  SI inside; reports in mm, N, N·m.
+
+``run_simulation`` takes the ``Plant``, the ``Controller``, the ``PartContact``, the desired
+trajectory and ``SimOptions`` and returns a ``SimRun`` (its ``SimLog``); robot/trials.py
+runs and judges the trials of a plan.
 """
 
 from __future__ import annotations
