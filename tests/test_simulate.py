@@ -35,7 +35,8 @@ def test_free_motion_conserves_energy_and_matches_pinocchio_aba():
     traj = DesiredTrajectory(t=np.arange(n) * Ts, phase=np.ones(n, dtype=int), xi=np.zeros((n, 6)),
                              dxi=np.zeros((n, 6)), ddxi=np.zeros((n, 6)))
     q0 = np.radians([10, 40, -20, -60, 30, 50, 0])
-    log = run_simulation(Plant(model, setup, robot.torque_limit), Controller(setup, table, cell.impedance, 1.0, 1.0, q0),
+    log = run_simulation(Plant(model, setup, robot.torque_limit),
+                         Controller(setup, table, cell.impedance, 1.0, 1.0, q0),
                          PartContact(roll_contact(cell), np.zeros((0, 3)), np.zeros(0)), traj, q0,
                          SimOptions(controller=False, contact=False)).log
     data = model.createData()

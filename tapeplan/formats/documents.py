@@ -209,9 +209,10 @@ def read_plan(plan_dir: Path) -> PlanDocument:
         Ts = float(plan["Ts_s"])
     except (KeyError, TypeError, ValueError, AttributeError):
         raise InputError(f"{where}: controller_path, tape.width_mm, setup, phases or Ts_s is malformed")
-    return PlanDocument(plan_dir=plan_dir, tape_name=str(tape.get("name")), tape_part=str(tape.get("part", tape.get("name"))),
-                        tape_width_mm=width, object=ref, surface=plan.get("surface", DEFAULT_SURFACE), cell=cell,
-                        Ts_s=Ts, q_start_rad=np.array(plan["q_start_rad"]),
+    return PlanDocument(plan_dir=plan_dir, tape_name=str(tape.get("name")),
+                        tape_part=str(tape.get("part", tape.get("name"))), tape_width_mm=width, object=ref,
+                        surface=plan.get("surface", DEFAULT_SURFACE), cell=cell, Ts_s=Ts,
+                        q_start_rad=np.array(plan["q_start_rad"]),
                         q0_nullspace_rad=np.array(plan["q0_nullspace_rad"]), roll_angle_rad=roll_angle,
                         mount_angle_rad=mount_angle, controller_path=cpath, phases=phases,
                         files_sha256=dict(plan.get("files_sha256") or {}))

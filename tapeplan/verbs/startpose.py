@@ -96,8 +96,8 @@ def run_startpose(path_json: Path, cell_file: Path | None = None, out_dir: Path 
                                     bool(obj.get("flip_normals", False)), cell)
         ctx = factory()
         t1 = time.perf_counter()
-        results = search(ctx, grid, workers, factory, progress=(lambda d, n, lb=label: progress(f"searching {lb}", d, n))
-                         if progress else None)
+        told = (lambda d, n, lb=label: progress(f"searching {lb}", d, n)) if progress else None
+        results = search(ctx, grid, workers, factory, progress=told)
         t2 = time.perf_counter()
         try:
             start = choose_start(ctx, results, joints_rate_s)
