@@ -58,9 +58,10 @@ def main() -> None:
     import json
 
     from tapeplan.robot.model import load_robot
-    from tapeplan.verbs.map import run_map
-    from tapeplan.verbs.run import run_simulate, run_startpose
     from tapeplan.robot.search import SearchGrid
+    from tapeplan.verbs.map import run_map
+    from tapeplan.verbs.simulate import run_simulate
+    from tapeplan.verbs.startpose import run_startpose
 
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)

@@ -7,12 +7,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-
-from tapeplan.robot.cell import DEFAULT_CELL, load_cell
-from tapeplan.cli import main
-from tapeplan.formats.files import read_csv_columns
-
 from planning import GRID, ROOT, assert_at_least_as_good_as_naive, plan_dome_straight
+
+from tapeplan.cli import main
+from tapeplan.formats.cell_file import DEFAULT_CELL, load_cell
+from tapeplan.formats.files import read_csv_columns
 
 
 def _cli(capsys, *args):
@@ -38,8 +37,8 @@ def _plan(planned):
 def _setup_and_table(plan):
     from tapeplan.path.controller_path import controller_path_from_document
     from tapeplan.robot.kinematics import make_setup
-    from tapeplan.robot.path_coordinates import path_table
     from tapeplan.robot.model import load_robot
+    from tapeplan.robot.path_coordinates import path_table
 
     robot = load_robot()
     setup = make_setup(robot, load_cell(), plan["setup"]["roll_angle_rad"], plan["setup"]["mount_angle_rad"])
@@ -63,9 +62,9 @@ def test_q_start_puts_the_path_start_on_the_roll_at_the_approach_distance(planne
 
 
 def test_joints_keep_the_contact_frame_on_the_plan_without_collision_inside_the_limits(planned):
+    from tapeplan.geometry.mesh import load_mesh
     from tapeplan.robot.collision import collision_world
     from tapeplan.robot.follow import FollowState, measure
-    from tapeplan.geometry.mesh import load_mesh
 
     d, plan = _plan(planned)
     robot, setup, table = _setup_and_table(plan)
@@ -167,7 +166,8 @@ def test_every_example_tape_gets_a_plan_at_least_as_good_as_the_naive_start(tape
     is infeasible).  And (issue 5) every part passes the closed-loop check — where the roll
     rests nowhere beside the tape, as map reports for every example."""
     from tapeplan.verbs.map import run_map
-    from tapeplan.verbs.run import run_simulate, run_startpose
+    from tapeplan.verbs.simulate import run_simulate
+    from tapeplan.verbs.startpose import run_startpose
 
     mapped = run_map(ROOT / "tapes" / tape, out_dir=tmp_path)
     assert mapped["roll_reach"]["ok"], mapped["roll_reach"]

@@ -164,9 +164,10 @@ def path_summary(doc: dict) -> dict:
 # -- reading it back -----------------------------------------------------------------------------
 
 @dataclass(frozen=True)
-class ObjectRef:
-    """The part's mesh file a document names: as written (absolute since plans name it so),
-    its sha256 and how it was read (units, normals flipped, STEP tessellation tolerance mm)."""
+class MeshReference:
+    """The part's mesh a manifest or plan names: its file as written (``source``; absolute, as
+    map and startpose write it), its sha256, and how it is read (units, flip_normals,
+    step_tolerance_mm)."""
 
     source: str
     sha256: str
@@ -194,9 +195,9 @@ class PathDocument:
     file: Path
     tape_name: str
     tape_sha256: str
-    tape_width_mm: float
+    tape_width_mm: float  # as written (plan.json copies it)
     mount: dict | None
-    object: ObjectRef
+    object: MeshReference
     surface: str
     length_mm: float
     parts: tuple[DocumentPart, ...]
@@ -204,24 +205,24 @@ class PathDocument:
     outputs: tuple[str, ...]
 
 
-def object_ref(doc: dict, where: Path) -> ObjectRef:
+def mesh_reference(doc: dict, where: Path) -> MeshReference:
     """The ``object`` entry of a path or plan document."""
     try:
         obj = doc["object"]
-        return ObjectRef(source=obj["source"], sha256=obj["sha256"], units=obj.get("units", "mm"),
-                         flip_normals=bool(obj.get("flip_normals", False)),
-                         step_tolerance_mm=float(obj.get("step_tolerance_mm", 0.01)))
-    except (KeyError, TypeError, AttributeError):
+        return MeshReference(source=str(obj["source"]), sha256=str(obj["sha256"]), units=obj.get("units", "mm"),
+                             flip_normals=bool(obj.get("flip_normals", False)),
+                             step_tolerance_mm=float(obj.get("step_tolerance_mm", 0.01)))
+    except (KeyError, TypeError, AttributeError, ValueError):
         raise InputError(f"{where}: object.source or object.sha256 is missing")
 
 
-def resolve_object(obj: ObjectRef, near: Path) -> Path:
-    """The mesh a map manifest or a plan names: as written, else next to ``near`` (the manifest,
-    or the plan directory); sha256 checked."""
-    src = Path(obj.source)
+def resolve_mesh(ref: MeshReference, near: Path) -> Path:
+    """The mesh file of ``ref``: as written, else next to ``near`` (the manifest, or the plan
+    directory); sha256 checked."""
+    src = Path(ref.source)
     for cand in (src, Path(near).parent / src, Path(near).parent / src.name):
         if cand.is_file():
-            if file_sha256(cand) != obj.sha256:
+            if file_sha256(cand) != ref.sha256:
                 raise InputError(f"{cand}: the part's mesh changed since {Path(near).name} was made "
                                  "(sha256 mismatch); run the verb that made it again")
             return cand
@@ -256,8 +257,8 @@ def read_path_document(path_json: Path) -> PathDocument:
                                        roll_bridging=p.get("roll_bridging"), length_mm=p["length_mm"],
                                        frames_csv=p.get("frames_csv")) for k, p in enumerate(entries, start=1))
         return PathDocument(file=path_json, tape_name=name, tape_sha256=tape["sha256"],
-                            tape_width_mm=float(tape["width_mm"]), mount=tape.get("mount"),
-                            object=object_ref(doc, path_json), surface=doc.get("surface", DEFAULT_SURFACE),
+                            tape_width_mm=tape["width_mm"], mount=tape.get("mount"),
+                            object=mesh_reference(doc, path_json), surface=doc.get("surface", DEFAULT_SURFACE),
                             length_mm=float(doc["length_mm"]), parts=parts, outputs=tuple(path_outputs(doc)))
     except (KeyError, TypeError, AttributeError, ValueError):
         raise InputError(f"{path_json}: the tape, splitting or length fields are malformed")

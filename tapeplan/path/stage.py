@@ -25,7 +25,7 @@ from tapeplan.path.controller_path import (ControllerPath, PathQuantities, contr
 from tapeplan.path.roll_reach import (bridging_depths, bridging_summary, core_collisions,
                                       reach_summary)
 from tapeplan.path.splitting import PathPart, split_path
-from tapeplan.path.strain import edge_points, edge_strain, strain_summary
+from tapeplan.path.strain import edge_direction, edge_points, edge_strain, strain_summary
 
 #: Spacing of the rows of frames.csv (and of every check along the controller path), mm.
 ROW_SPACING_MM = 1.0
@@ -91,9 +91,7 @@ def tape_edges(mesh: SurfaceMesh, surface, s: np.ndarray, x: np.ndarray, frame: 
     and their strain is against the planar cut edges: an edge of the cut tape is (1 ∓ κg w/2)
     times as long as its centre line (Remark 3: κg is the planar curvature).
     """
-    ph = np.asarray(phi)[:, None]
-    across = np.cos(ph) * frame[:, 1] - np.sin(ph) * frame[:, 0]  # b = e3 × π′, π′ = cos φ e1 + sin φ e2
-    left, right = edge_points(mesh, surface, x, across, half_width_mm, hints)
+    left, right = edge_points(mesh, surface, x, edge_direction(frame, phi), half_width_mm, hints)
     # The cut edges' own arc length: ∫ (1 ∓ κg w/2) ds = s ∓ (w/2) Δφ, as φ = ∫ κg ds (the
     # path turns by φ against the parallel frame).  The controller path's own κg, not the
     # design's: the C³ spline rounds a curvature jump over a few mm, and the design's edges

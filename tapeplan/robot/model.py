@@ -24,6 +24,8 @@ ARMATURE_KG_M2 = np.array([0.40, 0.40, 0.20, 0.20, 0.08, 0.04, 0.04])
 #: Standard DH parameters (m, rad) of the same arm (SRS: shoulder A1–A3, wrist A5–A7).
 DH_D = np.array([0.36, 0.0, 0.42, 0.0, 0.40, 0.0, 0.126])
 DH_ALPHA = np.array([-np.pi / 2, np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, np.pi / 2, 0.0])
+#: Joint acceleration limits (rad/s²) — Drake's values, not KUKA data (unverified); the URDF has none.
+ACCELERATION_LIMIT = np.array([8.57, 8.57, 8.74, 11.36, 12.23, 15.72, 15.72])
 
 
 @dataclass(frozen=True)
@@ -41,7 +43,7 @@ class Robot:
 @lru_cache(maxsize=1)
 def load_robot() -> Robot:
     """The iiwa 14 model, built once per process (the model is immutable; data is per user)."""
-    import pinocchio as pin
+    import pinocchio as pin  # (pinocchio: heavy to import, not needed by map)
 
     model = pin.buildModelFromUrdf(str(URDF))
     model.armature = ARMATURE_KG_M2.copy()
@@ -52,7 +54,7 @@ def load_robot() -> Robot:
 
 def flange_pose(robot: Robot, q: np.ndarray, data=None) -> np.ndarray:
     """4×4 pose of the flange in the base frame (m) at joint angles q (rad)."""
-    import pinocchio as pin
+    import pinocchio as pin  # (pinocchio: heavy to import, not needed by map)
 
     data = robot.model.createData() if data is None else data
     pin.framesForwardKinematics(robot.model, data, np.asarray(q, dtype=float))

@@ -8,17 +8,25 @@ from pathlib import Path
 import numpy as np
 
 from tapeplan.errors import InputError
+from tapeplan.formats.cell_file import load_cell
 from tapeplan.formats.files import AtomicOutputs, write_csv, write_json
-from tapeplan.formats.path_document import (FRAMES_CSV_COMMENT, PATH_CSV_COMMENT, frames_csv_columns,
-                                            part_frames_csv, path_csv_columns, path_document, path_outputs,
-                                            path_summary)
+from tapeplan.formats.path_document import (
+    FRAMES_CSV_COMMENT,
+    PATH_CSV_COMMENT,
+    frames_csv_columns,
+    part_frames_csv,
+    path_csv_columns,
+    path_document,
+    path_outputs,
+    path_summary,
+)
 from tapeplan.formats.stamp import file_sha256, inputs_digest, up_to_date
 from tapeplan.formats.tape import load_tape
 from tapeplan.geometry.mapping import DEFAULT_SURFACE, find_start, map_path
 from tapeplan.geometry.mesh import load_mesh
 from tapeplan.path.roll_reach import bridging_limit_mm
 from tapeplan.path.stage import controller_stage
-from tapeplan.robot.cell import NORMAL_FORCE_TOLERANCE, load_cell
+from tapeplan.robot.cell import NORMAL_FORCE_TOLERANCE
 
 
 def run_map(tape_file: Path, object_file: Path | None = None, surface: str = DEFAULT_SURFACE,

@@ -21,25 +21,33 @@ import numpy as np
 
 from tapeplan import FORMAT_VERSION, __version__
 from tapeplan.errors import InputError
-from tapeplan.formats.documents import read_plan, resolve_object
-from tapeplan.formats.path_document import ObjectRef, read_frames, read_path_document
-from tapeplan.formats.path_document import resolve_object as resolve_object_ref
 from tapeplan.formats.files import AtomicOutputs, write_json
+from tapeplan.formats.path_document import (
+    MeshReference,
+    read_frames,
+    read_path_document,
+    resolve_mesh,
+)
+from tapeplan.formats.plan_document import PlanDocument, read_plan
 from tapeplan.formats.stamp import file_sha256, inputs_digest, up_to_date
-from tapeplan.geometry.mapping import DEFAULT_SURFACE
 from tapeplan.geometry.mesh import load_mesh
-from tapeplan.path.controller_path import controller_path_from_document
 from tapeplan.render.raster import PNG_SIZE_PX, render_png
 from tapeplan.render.ribbon import frames_of_path, tape_nodes
-from tapeplan.render.scene import Node, fixed_nodes, mm_pose, part_node, robot_nodes, scene_of
-from tapeplan.robot.cell import parse_cell
+from tapeplan.render.scene import (
+    Node,
+    fixed_nodes,
+    mm_pose,
+    part_node,
+    robot_nodes,
+    scene_of,
+)
 from tapeplan.robot.model import load_robot
 
 
 def manifest_nodes(path_json: Path) -> tuple[list[Node], dict]:
     """Part and tape nodes of a map manifest, in the part's frame O (mm)."""
     doc = read_path_document(path_json)
-    mesh = load_part(doc.object, resolve_object_ref(doc.object, path_json))
+    mesh = load_part(doc.object, resolve_mesh(doc.object, path_json))
     csvs = [p.frames_csv for p in doc.parts]
     if any(name is None for name in csvs):
         raise InputError(f"{path_json}: the frames.csv files are not listed (files.frames_csv, "
@@ -54,60 +62,36 @@ def manifest_nodes(path_json: Path) -> tuple[list[Node], dict]:
                    "stem": doc.tape_name + ".view"}
 
 
-def plan_nodes(plan_dir: Path, plan: dict | None = None) -> tuple[list[Node], dict]:
+def plan_nodes(plan_dir: Path, plan: PlanDocument | None = None) -> tuple[list[Node], dict]:
     """The cell at q_start in the robot base frame B (mm): part, tape, roll, robot, sensor, obstacles.
 
-    ``plan``: plan.json as ``read_plan`` returned it, if it has been read already."""
+    ``plan``: the PlanDocument ``read_plan`` returned, if it has been read already."""
     # numba (the kinematics' compiled kernels) only for a plan's cell, not for a manifest's view
     from tapeplan.robot.collision import collision_world
     from tapeplan.robot.kinematics import make_setup, object_pose
 
     plan = read_plan(plan_dir) if plan is None else plan
-    where = plan_dir / "plan.json"
-    cell = parse_cell(plan["cell"]["resolved"], f"{where}: cell.resolved")
-    # resolve_object looks next to the given path: for the plan directory that is where
+    cell = plan.cell
+    # resolve_mesh looks next to the given path: for the plan directory that is where
     # the manifest and the mesh copy are (as simulate does)
-    mesh = _load_part(_resolved(plan, plan_dir), plan["object"])
-    try:
-        cpath = controller_path_from_document(plan["controller_path"])
-        width = float(plan["tape"]["width_mm"])
-        roll_angle, mount_angle = float(plan["setup"]["roll_angle_rad"]), float(plan["setup"]["mount_angle_rad"])
-    except (KeyError, TypeError, ValueError):
-        raise InputError(f"{where}: controller_path, tape.width_mm or setup is malformed")
+    mesh = load_part(plan.object, resolve_mesh(plan.object, plan_dir))
     robot = load_robot()
-    setup = make_setup(robot, cell, roll_angle, mount_angle)
+    setup = make_setup(robot, cell, plan.roll_angle_rad, plan.mount_angle_rad)
     data = robot.model.createData()
-    q = np.asarray(plan["q_start_rad"], dtype=float)
+    q = np.asarray(plan.q_start_rad, dtype=float)
     T_bo = mm_pose(object_pose(setup, data, q))  # also leaves the FK of q in data
     world = collision_world(cell, mesh, setup)
     world.place(data)
-    x, frame = frames_of_path(cpath)
-    # plan.json does not say which surface model the tape was mapped with (yet): the default
-    surface = plan.get("surface", DEFAULT_SURFACE)
-    nodes = ([part_node(mesh, T_bo)] + tape_nodes(mesh, surface, [("", x, frame)], width, T_bo)
+    x, frame = frames_of_path(plan.controller_path)
+    nodes = ([part_node(mesh, T_bo)] + tape_nodes(mesh, plan.surface, [("", x, frame)], plan.tape_width_mm, T_bo)
              + fixed_nodes(world) + robot_nodes(world, data))
-    return nodes, {"frame": "robot base B", "tape": plan["tape"].get("part", plan["tape"].get("name")),
-                   "q_start_rad": q.tolist(), "stem": "view"}
+    return nodes, {"frame": "robot base B", "tape": plan.tape_part, "q_start_rad": q.tolist(), "stem": "view"}
 
 
-def _resolved(doc: dict, where: Path) -> Path:
-    """The part's mesh file that a manifest or plan names (tapeplan.formats.documents.resolve_object), sha256 checked."""
-    try:
-        return resolve_object(doc, where)
-    except (KeyError, TypeError):
-        raise InputError(f"{where}: object.source or object.sha256 is missing")
-
-
-def _load_part(mesh_file: Path, obj: dict):
-    """The part's mesh (mm) with the loading options that a manifest's or plan's ``object`` records."""
-    return load_mesh(mesh_file, units=obj.get("units", "mm"), flip_normals=bool(obj.get("flip_normals", False)),
-                     step_tolerance_mm=float(obj.get("step_tolerance_mm", 0.01)))
-
-
-def load_part(obj: ObjectRef, mesh_file: Path):
+def load_part(ref: MeshReference, mesh_file: Path):
     """The part's mesh (mm) read as the document's ``object`` says (units, flipped normals, STEP tolerance)."""
-    return load_mesh(mesh_file, units=obj.units, flip_normals=obj.flip_normals,
-                     step_tolerance_mm=obj.step_tolerance_mm)
+    return load_mesh(mesh_file, units=ref.units, flip_normals=ref.flip_normals,
+                     step_tolerance_mm=ref.step_tolerance_mm)
 
 
 def run_view(target: Path, out_dir: Path | None = None, png: bool = True, size_px=PNG_SIZE_PX,
