@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from tapeplan.geometry.bvh import bvh_model
 from tapeplan.geometry.mesh import SurfaceMesh
 
 
@@ -29,8 +30,6 @@ def part_bvh(mesh: SurfaceMesh, near: np.ndarray | None = None, reach_mm: float 
     points ``near`` (all faces if None) — building the BVH costs ~4 µs a face."""
     import fcl
     from scipy.spatial import cKDTree
-
-    from tapeplan.robot.collision import bvh_model
 
     faces = mesh.faces
     if near is not None and np.isfinite(reach_mm):

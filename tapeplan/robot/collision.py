@@ -20,6 +20,7 @@ import numpy as np
 
 from tapeplan.robot.cell import Cell
 from tapeplan.robot.kinematics import Setup
+from tapeplan.geometry.bvh import bvh_model
 from tapeplan.geometry.mesh import SurfaceMesh
 from tapeplan.robot.model import URDF
 
@@ -68,17 +69,6 @@ def link_shapes(urdf=URDF) -> list[tuple[str, object, np.ndarray]]:
                 continue
             shapes.append((link.get("name"), geom, _origin(col)))
     return shapes
-
-
-def bvh_model(vertices: np.ndarray, faces: np.ndarray):
-    """python-fcl BVH of a triangle mesh (in the vertices' units)."""
-    import fcl
-
-    model = fcl.BVHModel()
-    model.beginModel(len(vertices), len(faces))
-    model.addSubModel(np.ascontiguousarray(vertices, dtype=float), np.ascontiguousarray(faces, dtype=np.int32))
-    model.endModel()
-    return model
 
 
 def _manager(bodies: list):
