@@ -20,7 +20,8 @@ from tapeplan.cli import main
 from tapeplan.geometry.planar import planar_path_from_pieces
 from tapeplan.verbs.run import run_map
 from tapeplan.formats.tape import load_tape
-from tapeplan.geometry.unroll import outline_polygon, write_outline_dxf, write_outline_svg
+from tapeplan.formats.outline import write_outline_dxf, write_outline_svg
+from tapeplan.geometry.unroll import outline_polygon
 
 ROOT = Path(__file__).resolve().parent.parent
 CYLINDER = ROOT / "objects" / "cylinder_r80.stl"

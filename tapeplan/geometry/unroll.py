@@ -18,6 +18,8 @@ normal of the smooth surface model (the Phong patches of :mod:`tapeplan.smooth`)
 that map → unroll is consistent and the normal components of π″ that come from
 sampling a polyhedron do not leak into κg.  The planar path is the clothoid chain through κg
 sampled every ``spacing`` mm, integrated exactly (:mod:`tapeplan.planar`).
+The cut outline of the unrolled tape is :func:`outline_polygon` (written to DXF / SVG by
+:mod:`tapeplan.formats.outline`).
 """
 
 from __future__ import annotations
@@ -244,63 +246,3 @@ def outline_polygon(path: PlanarPath, width_mm: float, spacing: float = 1.0) -> 
     left = xy + 0.5 * width_mm * nrm
     right = xy - 0.5 * width_mm * nrm
     return np.vstack((right, left[::-1]))
-
-
-def write_outline_dxf(path_out, outline: np.ndarray, centre: np.ndarray, name: str) -> None:
-    """DXF (R2010, mm) with the closed cut outline and the centre line on their own layers."""
-    import ezdxf
-
-    # ezdxf stamps the time (when the document is made and saved) and fresh GUIDs unless
-    # told to write fixed metadata; the file must be the same for the same inputs, so the
-    # (global) option is set around this function and restored.
-    fixed = ezdxf.options.write_fixed_meta_data_for_testing
-    ezdxf.options.write_fixed_meta_data_for_testing = True
-    try:
-        doc = ezdxf.new("R2010", setup=False)
-        doc.header["$INSUNITS"] = 4  # millimetres
-        doc.header["$MEASUREMENT"] = 1
-        doc.layers.add("CUT", color=1)
-        doc.layers.add("CENTRE", color=5)
-        msp = doc.modelspace()
-        msp.add_lwpolyline([tuple(map(float, q)) for q in outline], close=True, dxfattribs={"layer": "CUT"})
-        msp.add_lwpolyline([tuple(map(float, q)) for q in centre], dxfattribs={"layer": "CENTRE"})
-        doc.saveas(path_out)
-    finally:
-        ezdxf.options.write_fixed_meta_data_for_testing = fixed
-
-
-def write_outline_svg(path_out, outline: np.ndarray, centre: np.ndarray, name: str) -> None:
-    """SVG (mm; viewBox in mm) with the closed cut outline and the centre line in their own groups.
-
-    Same arguments as :func:`write_outline_dxf`.  SVG's y axis points down, so y is written
-    negated: the drawing looks as the tape does from the side its normal points to (a left
-    turn stays counter-clockwise on paper), and tapeplan reads it back the same way.  Groups
-    ``CUT`` (a closed ``<path>``) and ``CENTRE`` (a ``<polyline>``); coordinates to 1e-7 mm.
-    """
-    from xml.sax.saxutils import escape, quoteattr
-
-    outline = np.asarray(outline, dtype=float)
-    centre = np.asarray(centre, dtype=float)
-    both = np.vstack((outline, centre)) * [1.0, -1.0]
-    margin = 1.0  # mm around the drawing, so that the strokes are not clipped
-    lo, hi = both.min(axis=0) - margin, both.max(axis=0) + margin
-    w, h = hi - lo
-
-    def xy(p):
-        return f"{p[0]:.7f},{-p[1]:.7f}"
-
-    d = "M " + " L ".join(xy(p) for p in outline) + " Z"
-    text = (
-        '<?xml version="1.0" encoding="UTF-8"?>\n'
-        f'<svg xmlns="http://www.w3.org/2000/svg" width="{w:.7f}mm" height="{h:.7f}mm" '
-        f'viewBox="{lo[0]:.7f} {lo[1]:.7f} {w:.7f} {h:.7f}">\n'
-        f"  <title>{escape(name)}</title>\n"
-        '  <g id="CUT" fill="none" stroke="#ff0000" stroke-width="0.1">\n'
-        f"    <path id={quoteattr(name + '-cut')} d=\"{d}\"/>\n"
-        "  </g>\n"
-        '  <g id="CENTRE" fill="none" stroke="#0000ff" stroke-width="0.1">\n'
-        f"    <polyline id={quoteattr(name + '-centre')} points=\"{' '.join(xy(p) for p in centre)}\"/>\n"
-        "  </g>\n"
-        "</svg>\n")
-    with open(path_out, "w", encoding="utf-8", newline="\n") as fh:
-        fh.write(text)

@@ -20,6 +20,7 @@ from tapeplan.formats.documents import (APPROACH_CSV_COMMENT, FRAMES_CSV_COMMENT
                                         path_csv_columns, read_path_manifest, read_plan, read_trajectory,
                                         resolve_object, sim_columns)
 from tapeplan.formats.files import AtomicOutputs, read_csv_columns, write_csv, write_json
+from tapeplan.formats.outline import write_outline_dxf, write_outline_svg
 from tapeplan.robot.cell import with_mount
 from tapeplan.formats.tape import Tape, load_tape, tape_document
 from tapeplan.geometry.unroll import DEFAULT_TOLERANCE_MM as UNROLL_TOLERANCE_MM
@@ -289,8 +290,7 @@ def run_unroll(path_csv: Path, object_file: Path, out_yaml: Path, dxf: Path | No
                tolerance_mm: float = UNROLL_TOLERANCE_MM, svg: Path | None = None) -> dict:
     """``tapeplan unroll``: 3D path CSV (x, y, z) on a mesh → planar tape YAML (+ DXF / SVG
     cut outline for the plotter)."""
-    from tapeplan.geometry.unroll import (outline_polygon, path_ends, unroll_points, unroll_points_flat, write_outline_dxf,
-                         write_outline_svg)
+    from tapeplan.geometry.unroll import outline_polygon, path_ends, unroll_points, unroll_points_flat
 
     path_csv = Path(path_csv)
     cols = read_csv_columns(path_csv)
