@@ -8,8 +8,8 @@ import pytest
 
 from tapeplan.path.controller_path import (controller_path, interpolation_quality, parallel_contact_frame,
                                       path_quantities)
+from tapeplan.formats.mesh_file import load_mesh
 from tapeplan.geometry.mapping import find_start, map_path
-from tapeplan.geometry.mesh import load_mesh
 from tapeplan.geometry.planar import planar_path_from_pieces
 from tapeplan.formats.tape import load_tape
 from shapes import prism_cylinder

@@ -10,7 +10,7 @@ import trimesh
 from scipy.integrate import quad
 
 from tapeplan.cli import main
-from tapeplan.geometry.mesh import load_mesh
+from tapeplan.formats.mesh_file import load_mesh
 from tapeplan.geometry.planar import planar_path_from_pieces, planar_path_from_points
 
 

@@ -65,7 +65,7 @@ def test_q_start_puts_the_path_start_on_the_roll_at_the_approach_distance(planne
 def test_joints_keep_the_contact_frame_on_the_plan_without_collision_inside_the_limits(planned):
     from tapeplan.robot.collision import collision_world
     from tapeplan.robot.follow import FollowState, measure
-    from tapeplan.geometry.mesh import load_mesh
+    from tapeplan.formats.mesh_file import load_mesh
 
     d, plan = _plan(planned)
     robot, setup, table = _setup_and_table(plan)

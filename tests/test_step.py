@@ -1,4 +1,4 @@
-"""STEP import (tapeplan.mesh.load_mesh through cascadio / OpenCASCADE).
+"""STEP import (tapeplan.formats.mesh_file.load_mesh through cascadio / OpenCASCADE).
 
 The parts are written by tests/data/make_step.py into a temporary directory: a
 100 × 60 × 40 mm box (planes and lines only, so its tessellation is exact) and a
@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from tapeplan.errors import InputError
-from tapeplan.geometry.mesh import load_mesh
+from tapeplan.formats.mesh_file import load_mesh
 
 _spec = importlib.util.spec_from_file_location("make_step", Path(__file__).parent / "data" / "make_step.py")
 make_step = importlib.util.module_from_spec(_spec)
@@ -181,7 +181,7 @@ def test_missing_cascadio_is_input_error(tmp_path):
         "import sys\n"
         "sys.modules['cascadio'] = None\n"
         "from tapeplan.errors import InputError\n"
-        "from tapeplan.mesh import load_mesh\n"
+        "from tapeplan.formats.mesh_file import load_mesh\n"
         "try:\n"
         f"    load_mesh({str(path)!r})\n"
         "except InputError as exc:\n"

@@ -44,7 +44,7 @@ def _scene(path):
 
 
 def _part(out):
-    from tapeplan.geometry.mesh import load_mesh
+    from tapeplan.formats.mesh_file import load_mesh
 
     mesh = load_mesh(out / "dome.stl")
     return mesh, trimesh.Trimesh(mesh.vertices, mesh.faces, process=False)

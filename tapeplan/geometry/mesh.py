@@ -1,28 +1,19 @@
-"""Surface meshes: loading, repair and the connectivity the path tracer walks.
+"""Surface meshes: repair and the connectivity the path tracers walk.
 
-Meshes are read with trimesh (STL, OBJ, PLY, GLB, STEP through cascadio), converted
-once to mm, repaired (duplicate vertices merged, degenerate and duplicate faces
-dropped, winding made consistent, closed solids turned outward) and prepared into a
-:class:`SurfaceMesh` of plain arrays.  The tape lies on the side the face normals
-point to.
+A mesh read from a file (:mod:`tapeplan.formats.mesh_file`, in mm) or made in memory is
+repaired (duplicate vertices merged, degenerate and duplicate faces dropped, winding made
+consistent, closed solids turned outward: :func:`repair_arrays`) and prepared into a
+:class:`SurfaceMesh` of plain arrays (:func:`prepare_mesh`).  The tape lies on the side
+the face normals point to.
 """
 
 from __future__ import annotations
 
-import hashlib
 import math
 from dataclasses import dataclass, field
 from functools import cached_property
-from pathlib import Path
 
 import numpy as np
-
-from tapeplan.errors import InputError
-from tapeplan.formats.files import read_input_bytes
-
-#: Length of one mesh unit in mm.
-UNIT_SCALE_MM = {"mm": 1.0, "m": 1000.0, "in": 25.4}
-MESH_SUFFIXES = (".stl", ".obj", ".ply", ".glb", ".gltf", ".off", ".step", ".stp")
 
 BOUNDARY = -1      # no face across this edge
 NON_MANIFOLD = -2  # more than two faces share this edge
@@ -475,98 +466,3 @@ def _has_twin_neighbour(faces: np.ndarray, neighbors: np.ndarray) -> bool:
     a = np.sort(faces[has], axis=1)
     b = np.sort(faces[g[has]], axis=1)
     return bool(np.any(np.all(a == b, axis=1)))
-
-
-def _read_binary_stl(data: bytes):
-    """Triangles of a binary STL, or None if the data is not one (then trimesh reads it)."""
-    if len(data) < 84:
-        return None
-    n = int(np.frombuffer(data, dtype="<u4", count=1, offset=80)[0])
-    if n == 0 or len(data) != 84 + 50 * n:
-        return None
-    rec = np.dtype([("normal", "<f4", 3), ("v", "<f4", (3, 3)), ("attr", "<u2")])
-    tri = np.frombuffer(data, dtype=rec, count=n, offset=84)["v"].reshape(-1, 3).astype(np.float64)
-    return tri, np.arange(3 * n, dtype=np.int64).reshape(n, 3)
-
-
-def load_mesh(path, units: str = "mm", flip_normals: bool = False,
-              step_tolerance_mm: float = 0.01) -> SurfaceMesh:
-    """Load, convert to mm, repair and prepare a mesh file.
-
-    ``units`` is the length unit the file's coordinates are in (mm, m, in);
-    ``step_tolerance_mm`` is the linear tessellation tolerance for STEP files.
-    """
-    path = Path(path)
-    if units not in UNIT_SCALE_MM:
-        raise InputError(f"{path}: unknown mesh units {units!r} (use one of {', '.join(UNIT_SCALE_MM)})")
-    data = read_input_bytes(path)
-    suffix = path.suffix.lower()
-    if suffix not in MESH_SUFFIXES:
-        raise InputError(f"{path}: unsupported mesh format {suffix or '(none)'} "
-                         f"(use {', '.join(MESH_SUFFIXES)})")
-    sha = hashlib.sha256(data).hexdigest()
-    try:
-        stl = _read_binary_stl(data) if suffix == ".stl" else None
-        if stl is not None:
-            vertices, faces = stl
-            vertices = vertices * UNIT_SCALE_MM[units]
-        elif suffix in (".step", ".stp"):
-            import trimesh
-
-            # OpenCASCADE (cascadio) reads the B-rep, converts it from the length unit
-            # the file declares (mm, m, inch, ...) to its working unit, mm, and
-            # tessellates it there: ``step_tolerance_mm`` is passed as is, and ``units``
-            # does not apply (a STEP file always declares its unit).  The mesh is
-            # recorded as mm.  cascadio's STEP->GLB route (what trimesh.load uses)
-            # rescales to metres in float32 as glTF prescribes, 100 mm coming back as
-            # 100.0000015 mm; its OBJ export stays in mm, written to 1e-6 mm.
-            import os
-            import tempfile
-
-            try:
-                import cascadio
-            except ImportError:
-                raise ImportError("install the optional cascadio package: pip install 'tapeplan[step]'")
-            tol = float(step_tolerance_mm)
-            if not (np.isfinite(tol) and tol > 0):  # NaN hangs OpenCASCADE, <= 0 raises
-                raise ValueError(f"the STEP tolerance must be a positive number of mm, not {step_tolerance_mm}")
-            with tempfile.TemporaryDirectory(prefix="tapeplan-step-") as tmp:
-                # OpenCASCADE reports parse errors naming this copy: give it the file's name.
-                src = os.path.join(tmp, path.name if path.name.isascii() else "part" + suffix)
-                obj = os.path.join(tmp, "part.obj")
-                with open(src, "wb") as fh:
-                    fh.write(data)
-                if cascadio.step_to_obj(src, obj, tol_linear=tol) != 0 or not os.path.exists(obj):
-                    raise ValueError("OpenCASCADE could not read it")
-                loaded = trimesh.load(obj, file_type="obj", force="mesh", process=False)
-            vertices = np.asarray(loaded.vertices, dtype=np.float64)
-            faces = np.asarray(loaded.faces, dtype=np.int64).reshape(-1, 3)
-            units = "mm"
-        else:
-            import io
-
-            import trimesh
-
-            loaded = trimesh.load(io.BytesIO(data), file_type=suffix[1:], force="mesh", process=False)
-            vertices = np.asarray(loaded.vertices, dtype=np.float64) * UNIT_SCALE_MM[units]
-            faces = np.asarray(loaded.faces, dtype=np.int64)
-        if faces.ndim != 2 or faces.shape[1] != 3:
-            raise ValueError("no triangles found")
-    except ImportError as exc:
-        raise InputError(f"{path}: cannot read {suffix} files here ({exc})")
-    except Exception as exc:  # trimesh raises many kinds on corrupt data
-        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise InputError(f"{path}: not a readable {suffix[1:].upper()} mesh ({reason[:120]})")
-    try:
-        vertices, faces, report, adjacency = repair_arrays(vertices, faces)
-    except ValueError as exc:
-        raise InputError(f"{path}: {exc}")
-    if flip_normals:
-        faces = faces[:, ::-1].copy()
-        adjacency = None
-    report["flipped_normals"] = bool(flip_normals)
-    # STL (and tessellated STEP) store every triangle's corners: merging them is reading,
-    # not repairing, in those formats.
-    report["shared_vertices_in_file"] = suffix not in (".stl", ".step", ".stp")
-    return prepare_mesh(vertices, faces, repairs=report, source=path.as_posix(), sha256=sha, units=units,
-                        adjacency=adjacency)

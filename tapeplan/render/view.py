@@ -31,6 +31,7 @@ import numpy as np
 
 from tapeplan import FORMAT_VERSION, __version__
 from tapeplan.errors import InputError
+from tapeplan.formats.mesh_file import load_mesh
 
 #: How far the tape ribbon and its edge lines float above the part (mm): enough for a
 #: viewer's depth buffer, well below anything that matters on the part.
@@ -387,8 +388,6 @@ def _resolved(doc: dict, where: Path) -> Path:
 
 
 def _load_part(mesh_file: Path, obj: dict):
-    from tapeplan.geometry.mesh import load_mesh
-
     return load_mesh(mesh_file, units=obj.get("units", "mm"), flip_normals=bool(obj.get("flip_normals", False)),
                      step_tolerance_mm=float(obj.get("step_tolerance_mm", 0.01)))
 

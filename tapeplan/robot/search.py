@@ -324,7 +324,7 @@ def build_context(path_doc: dict, mesh_source: str, mesh_units: str, flip_normal
     """Everything a worker needs, from what can be sent to it (the spline document, file names)."""
     from tapeplan.robot.cell import load_cell
     from tapeplan.path.controller_path import controller_path_from_document
-    from tapeplan.geometry.mesh import load_mesh
+    from tapeplan.formats.mesh_file import load_mesh
     from tapeplan.robot.path_coordinates import path_table
     from tapeplan.robot.model import load_robot
 

@@ -14,7 +14,8 @@ import yaml
 from tapeplan import FORMAT_VERSION, __version__
 from tapeplan.errors import GeometryError, InputError
 from tapeplan.geometry.mapping import DEFAULT_SURFACE, MappedPath, find_start, map_path, sample_positions
-from tapeplan.geometry.mesh import SurfaceMesh, load_mesh
+from tapeplan.geometry.mesh import SurfaceMesh
+from tapeplan.formats.mesh_file import load_mesh
 from tapeplan.formats.documents import (APPROACH_CSV_COMMENT, FRAMES_CSV_COMMENT, JOINTS_CSV_COMMENT,
                                         PATH_CSV_COMMENT, SIM_CSV_COMMENT, TRAJECTORY_CSV_COMMENT,
                                         path_csv_columns, read_path_manifest, read_plan, read_trajectory,

@@ -26,7 +26,8 @@ import yaml
 
 from tapeplan.cli import main
 from tapeplan.formats.files import read_csv_columns
-from tapeplan.geometry.mesh import load_mesh, prepare_mesh
+from tapeplan.formats.mesh_file import load_mesh
+from tapeplan.geometry.mesh import prepare_mesh
 from tapeplan.geometry.planar import planar_path_from_pieces
 from tapeplan.geometry.smooth import PHONG_ALPHA, fitted_vertex_normals, trace_smooth
 from tapeplan.geometry.flat import trace_flat
