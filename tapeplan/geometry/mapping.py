@@ -2,7 +2,7 @@
 
 This module is the ``map`` stage: Tape + SurfaceMesh → MappedPath.  The trace itself
 is done by :func:`tapeplan.flat.trace_flat` (exact on the polyhedron) or
-:func:`tapeplan.smooth.trace_smooth` (on a smooth surface fitted to the mesh).
+:func:`tapeplan.geometry.smooth_trace.trace_smooth` (on a smooth surface fitted to the mesh).
 """
 
 from __future__ import annotations
@@ -146,9 +146,9 @@ def trace(mesh: SurfaceMesh, path: PlanarPath, start: SurfaceStart, sample_p, su
 
         return trace_flat(mesh, path, start, sample_p)
     if surface == "smooth":
-        from tapeplan.geometry.smooth import trace_smooth
+        from tapeplan.geometry.smooth_trace import trace_smooth
 
-        return trace_smooth(mesh, path, start, sample_p)
+        return trace_smooth(mesh, mesh.smooth_geometry, path, start, sample_p)
     raise InputError(f"unknown surface model {surface!r} (use {' or '.join(SURFACE_MODELS)})")
 
 

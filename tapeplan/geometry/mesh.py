@@ -71,7 +71,7 @@ class SurfaceMesh:
     @cached_property
     def smooth_geometry(self):
         """Phong patches on fitted vertex normals for ``--surface smooth`` (built once)."""
-        from tapeplan.geometry.smooth import build_smooth_geometry
+        from tapeplan.geometry.smooth_surface import build_smooth_geometry
 
         return build_smooth_geometry(self)
 

@@ -14,7 +14,7 @@ Given an arc-length parametrised path π(p) on the surface, its geodesic curvatu
 
 and the planar tape path follows from eqs. (9)–(11).  The sampled 3D points are
 interpolated by a quintic spline (C⁴), whose derivatives give π′ and π″; σ_n is the
-normal of the smooth surface model (the Phong patches of :mod:`tapeplan.smooth`), so
+normal of the smooth surface model (the Phong patches of :mod:`tapeplan.geometry.smooth_surface`), so
 that map → unroll is consistent and the normal components of π″ that come from
 sampling a polyhedron do not leak into κg.  The planar path is the clothoid chain through κg
 sampled every ``spacing`` mm, integrated exactly (:mod:`tapeplan.planar`).
@@ -81,14 +81,14 @@ def smooth_normals(mesh: SurfaceMesh, points: np.ndarray, tolerance_mm: float = 
     of the closest mesh point, so that map → unroll is consistent.
     """
     from tapeplan.geometry.mapping import SMOOTH_LIFT_LIMIT_MM
-    from tapeplan.geometry.smooth import surface_point_normal
+    from tapeplan.geometry.smooth_surface import patch_point_normal
 
     out = np.empty_like(points)
     for i, x in enumerate(points):
         face, q, dist = mesh.closest_point(x)
         if dist > tolerance_mm:
             raise _off_surface(i, x, dist, tolerance_mm)
-        lifted, out[i] = surface_point_normal(mesh, face, np.clip(barycentric(mesh, face, q), 0.0, 1.0))
+        lifted, out[i] = patch_point_normal(mesh.smooth_geometry, face, np.clip(barycentric(mesh, face, q), 0.0, 1.0))
         lift = float(np.linalg.norm(lifted - q))
         if lift > SMOOTH_LIFT_LIMIT_MM:  # as map refuses it: σ_n there is not the part's normal
             raise GeometryError(f"the smooth surface model lies {lift:.2f} mm off the mesh at row {i + 1} "

@@ -29,7 +29,8 @@ from tapeplan.formats.files import read_csv_columns
 from tapeplan.formats.mesh_file import load_mesh
 from tapeplan.geometry.mesh import prepare_mesh
 from tapeplan.geometry.planar import planar_path_from_pieces
-from tapeplan.geometry.smooth import PHONG_ALPHA, fitted_vertex_normals, trace_smooth
+from tapeplan.geometry.smooth_surface import PHONG_ALPHA, fitted_vertex_normals
+from tapeplan.geometry.smooth_trace import trace_smooth
 from tapeplan.geometry.flat import trace_flat
 from tapeplan.geometry.mapping import find_start
 from tapeplan.geometry.trace_types import ITERATION_CAP
@@ -949,7 +950,8 @@ def test_iteration_cap_stops_the_trace(tracer):
     mesh = prepare_mesh(V, F)
     start = find_start(mesh, [1.0, 0.7, 2.0], [1.0, 0.31, 0.0], 1e-6)
     path = planar_path_from_pieces([1000.0], [0.0], [0.0])
-    result = tracer(mesh, path, start, np.array([0.0, 1000.0]), max_transitions=20)
+    patches = () if tracer is trace_flat else (mesh.smooth_geometry,)
+    result = tracer(mesh, *patches, path, start, np.array([0.0, 1000.0]), max_transitions=20)
     assert result.status == ITERATION_CAP and 0 < result.end_p < 1000.0
     # flat counts 20 (the refused transition is not made), smooth 21 (its docstring says
     # "as in the flat model, the transition that exceeds the cap is counted").

@@ -1,26 +1,7 @@
-"""Algorithm 1 on a smooth surface fitted to the mesh (``--surface smooth``).
+"""The smooth surface model's tracer: Algorithm 1 as an ODE on the Phong patches.
 
-The polyhedron's own geodesics err by the order of the edge length times the surface
-curvature, and that error only falls linearly with the edge length.  Here the path is
-traced on a smooth surface through the mesh vertices instead.  Every triangle f carries
-a Phong tessellation patch (Boubekeur & Alexa 2008) built from its corner positions
-P_i and vertex normals n_i,
-
-.. math::
-
-    \\sigma_f(b) = p(b) + \\alpha \\sum_i b_i \\,((P_i - p(b))\\cdot n_i)\\, n_i,
-    \\qquad p(b) = \\sum_i b_i P_i ,
-
-in the barycentric coordinates b = (1 − u − v, u, v) with the surface parameters
-s = (u, v).  With α = 1/2 and exact normals the offset is the height of the surface's
-osculating quadric over the triangle, i.e. the patch matches the surface to second
-order (Boubekeur & Alexa's α = 3/4 overshoots).  σ_f is a quadratic polynomial in (u, v); neighbouring patches agree
-along shared edges (C0), and where all normals are equal (a plane) the patch *is* the
-triangle.  The vertex normals come from a local cubic fit (:func:`fitted_vertex_normals`):
-the Phong surface inherits the normals' error times the edge length, and the fit is
-~30–60× more accurate than angle weighting on smooth surfaces.
-
-On a patch, eq. (12) (D π′/dp = κg σ_n × π′) with (13) gives eq. (14); with
+On a patch of :mod:`tapeplan.geometry.smooth_surface`, eq. (12) (D π′/dp = κg σ_n × π′)
+with (13) gives eq. (14); with
 J = [σ_u σ_v] and G = JᵀJ the Christoffel terms Γ^i_jk s′^j s′^k are
 G⁻¹ Jᵀ σ_jk s′^j s′^k, so eq. (14) reads
 
@@ -43,12 +24,10 @@ installed (cached on disk); without it the same code runs in Python, ~100× slow
 
 from __future__ import annotations
 
+import functools
 import math
-from dataclasses import dataclass
 
 import numpy as np
-# The Dormand–Prince 8(5,3) tableau, as scipy's DOP853 uses it.
-from scipy.integrate import DOP853 as _DOP853
 
 try:
     from numba import njit
@@ -58,11 +37,9 @@ except ImportError:  # pragma: no cover - same results, pure Python speed
 
 from tapeplan.geometry.mesh import NON_MANIFOLD as MESH_NON_MANIFOLD, SurfaceMesh, barycentric
 from tapeplan.geometry.planar import PlanarPath
-from tapeplan.small_linalg import cholesky_into, cholesky_substitute_into
+from tapeplan.geometry.smooth_surface import STEP_TURN_RAD, SmoothGeometry, patch_frame
 from tapeplan.geometry.trace_types import BOUNDARY, ITERATION_CAP, NON_MANIFOLD, OK, SurfaceStart, TraceResult
 
-#: Phong shape factor α: with 1/2 the patch matches the surface to second order (module docstring).
-PHONG_ALPHA = 0.5
 #: The curve has left a triangle only once a barycentric coordinate is below −EPS_OUTSIDE:
 #: noise on a path running exactly along an edge must not make it leave (≈ 1e-12 × edge mm).
 EPS_OUTSIDE = 1e-12
@@ -72,9 +49,6 @@ EPS_VERTEX = 1e-9
 EPS_START = 1e-9
 #: Exit location tolerance, arc length (mm).
 ROOT_TOL_MM = 1e-13
-#: A step turns the tangent (κg) or the surface normal (patch curvature) by at most this (rad);
-#: with the 8th-order formula the local error is ~1e-12 of the radius of curvature.
-STEP_TURN_RAD = 0.1
 #: A step moves the barycentric coordinates by at most this much.
 STEP_BARY = 1.0
 #: A vertex fan face is rejected when the tangent leaves its corner by more than this
@@ -92,259 +66,26 @@ CAP_BASE = 1000
 #: Integration steps allowed in one call of the in-face integrator.
 MAX_STEPS_PER_FACE = 1_000_000
 
-#: Vertex normals: cubic fit over this many rings of neighbours, fitted this many times
-#: in the frame of the previous estimate (a refit changed nothing measurable); rejected
-#: when turned more than this from the area-weighted normal (rad); Cholesky pivots below
-#: this relative size mean "not determined".
-JET_RINGS = 2
-JET_ITERATIONS = 1
-JET_MAX_DEVIATION_RAD = 0.25
-JET_PIVOT_TOL = 1e-10
-#: In-plane distance (in units of the neighbourhood's mean distance) below which a
-#: neighbour's fit weight stops growing (see _jet_normals).
-JET_MIN_DISTANCE = 0.1
 
-# Dormand–Prince 8(5,3) (Hairer, Nørsett & Wanner), its 12 stages used at a fixed step.
-# scipy's public DOP853 class carries the 12-stage tableau as class attributes.
-_RK_A = np.ascontiguousarray(_DOP853.A[:_DOP853.n_stages, :_DOP853.n_stages], dtype=np.float64)
-_RK_B = np.ascontiguousarray(_DOP853.B, dtype=np.float64)
-_RK_C = np.ascontiguousarray(_DOP853.C[:_DOP853.n_stages], dtype=np.float64)
+@functools.cache
+def _dop853_tableau() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Dormand–Prince 8(5,3) (Hairer, Nørsett & Wanner): (A, B, C) of its 12 stages, used at a fixed step.
+
+    scipy's public DOP853 class carries the 12-stage tableau as class attributes.
+    """
+    # Imported here: scipy.integrate costs ~0.2 s to import, and only a smooth trace needs it.
+    from scipy.integrate import DOP853
+
+    return (np.ascontiguousarray(DOP853.A[:DOP853.n_stages, :DOP853.n_stages], dtype=np.float64),
+            np.ascontiguousarray(DOP853.B, dtype=np.float64),
+            np.ascontiguousarray(DOP853.C[:DOP853.n_stages], dtype=np.float64))
+
 
 # Kernel return codes.
 _REACHED, _EXITED, _STEP_CAP, _FAILED = 0, 1, 2, 3
 
 
-# --------------------------------------------------------------------------- patches
-
-
-@dataclass(frozen=True, eq=False)
-class SmoothGeometry:
-    """Per-face Phong patches of a mesh, in monomial form.
-
-    Attributes:
-        coef: (F, 6, 3) rows (a, b, c, d, e, g) of σ_f(u, v) = a + b u + c v + d u² + e uv + g v², mm.
-        step_mm: (F,) longest integration step on the face (curvature bound), mm.
-        min_edge_mm: shortest edge of the mesh, mm.
-    """
-
-    coef: np.ndarray
-    step_mm: np.ndarray
-    min_edge_mm: float
-
-
-def phong_coefficients(P: np.ndarray, n: np.ndarray, alpha: float = PHONG_ALPHA) -> np.ndarray:
-    """Monomial coefficients of Phong patches.
-
-    Args:
-        P: (F, 3, 3) corner positions, mm.  n: (F, 3, 3) unit corner normals.
-    Returns:
-        (F, 6, 3) rows (a, b, c, d, e, g) of σ = a + b u + c v + d u² + e uv + g v² with
-        (u, v) = (b1, b2).  Expanding the module docstring's σ with
-        (P_i − p)·n_i = m_i − u (e1·n_i) − v (e2·n_i), e_k = P_k − P0, m_i = (P_i − P0)·n_i.
-    """
-    e1 = P[:, 1] - P[:, 0]
-    e2 = P[:, 2] - P[:, 0]
-    n0, n1, n2 = n[:, 0], n[:, 1], n[:, 2]
-    dot = lambda x, y: np.einsum("ij,ij->i", x, y)[:, None]
-    a01, a02 = dot(e1, n0), dot(e2, n0)
-    m11, m12 = dot(e1, n1), dot(e2, n1)
-    m21, m22 = dot(e1, n2), dot(e2, n2)
-    coef = np.empty((len(P), 6, 3))
-    coef[:, 0] = P[:, 0]
-    coef[:, 1] = e1 + alpha * (-a01 * n0 + m11 * n1)
-    coef[:, 2] = e2 + alpha * (-a02 * n0 + m22 * n2)
-    coef[:, 3] = alpha * (a01 * n0 - m11 * n1)
-    coef[:, 4] = alpha * ((a01 + a02) * n0 - m12 * n1 - m21 * n2)
-    coef[:, 5] = alpha * (a02 * n0 - m22 * n2)
-    return coef
-
-
-def face_step_lengths(P: np.ndarray, n: np.ndarray) -> np.ndarray:
-    """Longest step per face (mm): STEP_TURN_RAD / normal curvature of the patch.
-
-    The normal curvature is estimated as max |n_i − n_j| / |P_i − P_j| over the edges.
-    """
-    edge = np.linalg.norm(P - np.roll(P, 1, axis=1), axis=2)
-    turn = np.linalg.norm(n - np.roll(n, 1, axis=1), axis=2)
-    curv = np.max(turn / np.maximum(edge, 1e-300), axis=1)
-    return STEP_TURN_RAD / np.maximum(curv, 1e-300)
-
-
-# --------------------------------------------------------------------------- normals
-
-
-def _vertex_rings(faces: np.ndarray, n_vertices: int, rings: int):
-    """CSR (ptr, idx) of the vertices within ``rings`` edges of each vertex (itself included)."""
-    import scipy.sparse as sp
-
-    a = faces.ravel()
-    b = np.roll(faces, -1, axis=1).ravel()
-    adj = sp.csr_matrix((np.ones(2 * len(a)), (np.concatenate((a, b)), np.concatenate((b, a)))),
-                        shape=(n_vertices, n_vertices)) + sp.identity(n_vertices, format="csr")
-    reach = adj
-    for _ in range(rings - 1):
-        reach = reach @ adj
-    reach = reach.tocsr()
-    reach.sort_indices()
-    return reach.indptr.astype(np.int64), reach.indices.astype(np.int64)
-
-
-@njit(cache=True)
-def _solve_spd(N, r, m):
-    """Cholesky solve of the leading m×m block of N x = r; None-like (ok=False) if not well posed."""
-    scale = 0.0
-    for i in range(m):
-        scale = max(scale, N[i, i])
-    L = np.zeros((m, m))
-    if not cholesky_into(N, m, L, JET_PIVOT_TOL * scale):
-        return np.zeros(m), False
-    return cholesky_substitute_into(L, m, r[:m].copy().reshape(m, 1), np.zeros((m, 1)))[:, 0], True
-
-
-@njit(cache=True)
-def _jet_normals(V, n0, ptr, idx, n_iter, max_dev_cos):
-    """Normals of a least-squares cubic height function over each vertex's neighbourhood.
-
-    z(x, y) = c1 x + c2 y + quadratic + cubic terms through the vertex, in a frame whose
-    z axis is the current normal estimate (the osculating jet of Cazals & Pouget); the
-    fitted normal is (−c1, −c2, 1).  Residuals are weighted by 1/r² (r the in-plane
-    distance): of the weights 1, 1/r, …, 1/r⁴ this gave the smallest normal errors on
-    regular and irregular meshes of spheres, ellipsoids and tori.
-    n0 is the first frame.  Falls back to a quadratic fit, then to n0, when the
-    neighbourhood does not determine the cubic, and to n0 when the fit turns away from
-    it by more than arccos(max_dev_cos) (a crease, not a smooth surface).
-    """
-    nv = V.shape[0]
-    n = n0.copy()
-    row = np.empty(9)
-    for _ in range(n_iter):
-        out = np.empty_like(n)
-        for v in range(nv):
-            zx, zy, zz = n[v, 0], n[v, 1], n[v, 2]
-            # Frame (a, b, z): a ⟂ z from the coordinate axis least aligned with z.
-            if abs(zx) < 0.9:
-                ax, ay, az = 0.0, zz, -zy
-            else:
-                ax, ay, az = -zz, 0.0, zx
-            la = math.sqrt(ax * ax + ay * ay + az * az)
-            ax, ay, az = ax / la, ay / la, az / la
-            bx, by, bz = zy * az - zz * ay, zz * ax - zx * az, zx * ay - zy * ax
-            # Length scale of the neighbourhood, for conditioning.
-            ell, cnt = 0.0, 0
-            for q in range(ptr[v], ptr[v + 1]):
-                w = idx[q]
-                if w != v:
-                    dx, dy, dz = V[w, 0] - V[v, 0], V[w, 1] - V[v, 1], V[w, 2] - V[v, 2]
-                    ell += math.sqrt(dx * dx + dy * dy + dz * dz)
-                    cnt += 1
-            if cnt < 5:
-                out[v] = n0[v]
-                continue
-            ell /= cnt
-            N = np.zeros((9, 9))
-            r = np.zeros(9)
-            for q in range(ptr[v], ptr[v + 1]):
-                w = idx[q]
-                if w == v:
-                    continue
-                dx, dy, dz = V[w, 0] - V[v, 0], V[w, 1] - V[v, 1], V[w, 2] - V[v, 2]
-                x = (dx * ax + dy * ay + dz * az) / ell
-                y = (dx * bx + dy * by + dz * bz) / ell
-                h = (dx * zx + dy * zy + dz * zz) / ell
-                r2 = x * x + y * y
-                # Floored: a neighbour almost on top of the vertex (a sliver's other end,
-                # 1e-4 mm away) would get ~1e18 times the others' weight, the Cholesky
-                # pivots of the rest fall below JET_PIVOT_TOL and the normal drops to the
-                # area-weighted fallback — on a prism cylinder with one 1e-4 mm facet that
-                # moved the surface by 0.025 mm instead of 1e-4 mm.  The floor only
-                # touches neighbours nearer than JET_MIN_DISTANCE × the mean distance.
-                r2f = max(r2, JET_MIN_DISTANCE * JET_MIN_DISTANCE)
-                wt = 1.0 / (r2f * r2f)
-                row[0], row[1], row[2], row[3], row[4] = x, y, x * x, x * y, y * y
-                row[5], row[6], row[7], row[8] = x * x * x, x * x * y, x * y * y, y * y * y
-                for i in range(9):
-                    r[i] += wt * row[i] * h
-                    for j in range(i + 1):
-                        N[i, j] += wt * row[i] * row[j]
-            for i in range(9):
-                for j in range(i + 1, 9):
-                    N[i, j] = N[j, i]
-            c, ok = _solve_spd(N, r, 9) if cnt >= 12 else _solve_spd(N, r, 5)
-            if not ok:
-                c, ok = _solve_spd(N, r, 5)
-            if not ok:
-                out[v] = n0[v]
-                continue
-            mx = zx - c[0] * ax - c[1] * bx
-            my = zy - c[0] * ay - c[1] * by
-            mz = zz - c[0] * az - c[1] * bz
-            lm = math.sqrt(mx * mx + my * my + mz * mz)
-            mx, my, mz = mx / lm, my / lm, mz / lm
-            if mx * n0[v, 0] + my * n0[v, 1] + mz * n0[v, 2] < max_dev_cos:
-                out[v] = n0[v]
-            else:
-                out[v, 0], out[v, 1], out[v, 2] = mx, my, mz
-        n = out
-    return n
-
-
-def fitted_vertex_normals(mesh: SurfaceMesh) -> np.ndarray:
-    """(V, 3) unit vertex normals from a cubic fit over each vertex's 2-ring.
-
-    On smooth surfaces these are ~30× (regular meshes) to ~60× (irregular meshes) closer
-    to the true normals than the angle-weighted ones, whose error is second order in
-    the edge length (and first order on irregular meshes); the Phong surface inherits
-    that error as position error ~ edge × normal error.
-    """
-    ptr, idx = _vertex_rings(mesh.faces, len(mesh.vertices), JET_RINGS)
-    return _jet_normals(mesh.vertices, area_weighted_normals(mesh), ptr, idx,
-                        JET_ITERATIONS, math.cos(JET_MAX_DEVIATION_RAD))
-
-
-def area_weighted_normals(mesh: SurfaceMesh) -> np.ndarray:
-    """(V, 3) unit area-weighted vertex normals: the fit's frame and fallback.
-
-    Unlike angle weights, area weights give a folded-over sliver (a corner angle near π,
-    next to no area) next to no say, so the frame stays usable on such defects.
-    """
-    tri = mesh.vertices[mesh.faces]
-    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    corners = mesh.faces.ravel()
-    n = np.column_stack([np.bincount(corners, weights=np.repeat(cross[:, c], 3), minlength=len(mesh.vertices))
-                         for c in range(3)])
-    norm = np.linalg.norm(n, axis=1)
-    bad = norm <= 0.0
-    n[bad] = mesh.vertex_normals[bad]
-    norm[bad] = 1.0
-    return np.ascontiguousarray(n / norm[:, None])
-
-
-def build_smooth_geometry(mesh: SurfaceMesh) -> SmoothGeometry:
-    """The mesh's Phong patches (use ``mesh.smooth_geometry``, which builds them once)."""
-    P = mesh.vertices[mesh.faces]
-    n = fitted_vertex_normals(mesh)[mesh.faces]
-    edge = np.linalg.norm(P - np.roll(P, 1, axis=1), axis=2)
-    return SmoothGeometry(coef=np.ascontiguousarray(phong_coefficients(P, n)),
-                          step_mm=face_step_lengths(P, n), min_edge_mm=float(edge.min()))
-
-
-def smooth_geometry(mesh: SurfaceMesh) -> SmoothGeometry:
-    """The mesh's Phong patches, built on first use and kept on the mesh."""
-    return mesh.smooth_geometry
-
-
 # --------------------------------------------------------------------------- kernels
-
-
-@njit(cache=True)
-def _patch_frame(cf, u, v):
-    """Point σ, tangents σ_u, σ_v and unit normal σ_n (eq. (2)) of a patch at (u, v)."""
-    x = cf[0] + cf[1] * u + cf[2] * v + cf[3] * (u * u) + cf[4] * (u * v) + cf[5] * (v * v)
-    su = cf[1] + 2.0 * cf[3] * u + cf[4] * v
-    sv = cf[2] + cf[4] * u + 2.0 * cf[5] * v
-    nrm = np.cross(su, sv)
-    nrm /= math.sqrt(nrm[0] ** 2 + nrm[1] ** 2 + nrm[2] ** 2)
-    return x, su, sv, nrm
 
 
 @njit(cache=True)
@@ -523,7 +264,7 @@ def _slide_project(cf, y, i):
     ia, ib = (i + 1) % 3, (i + 2) % 3
     du = (1.0 if ib == 1 else 0.0) - (1.0 if ia == 1 else 0.0)
     dv = (1.0 if ib == 2 else 0.0) - (1.0 if ia == 2 else 0.0)
-    _, su, sv, _ = _patch_frame(cf, y[0], y[1])
+    _, su, sv, _ = patch_frame(cf, y[0], y[1])
     e = su * du + sv * dv
     t = su * y[2] + sv * y[3]
     along = e[0] * t[0] + e[1] * t[1] + e[2] * t[2]
@@ -535,7 +276,7 @@ def _slide_project(cf, y, i):
 @njit(cache=True)
 def _emit(cf, y, face, k, out_pts, out_tan, out_nrm, out_face):
     """Write sample k: point, unit tangent J s′ and unit normal of the patch."""
-    x, su, sv, nrm = _patch_frame(cf, y[0], y[1])
+    x, su, sv, nrm = patch_frame(cf, y[0], y[1])
     t = su * y[2] + sv * y[3]
     t /= math.sqrt(t[0] ** 2 + t[1] ** 2 + t[2] ** 2)
     out_pts[k] = x
@@ -683,7 +424,7 @@ def _cross_edge(mesh: SurfaceMesh, coef: np.ndarray, f: int, y: np.ndarray, i_ex
         return g, None, -1
     ia, ib = e, (e + 1) % 3
     b = _state_bary(y)
-    _, su, sv, n_f = _patch_frame(coef[f], y[0], y[1])
+    _, su, sv, n_f = patch_frame(coef[f], y[0], y[1])
     t = su * y[2] + sv * y[3]
     du, dv = _bary_direction(ia, ib)
     edge = _unit(su * du + sv * dv)
@@ -692,7 +433,7 @@ def _cross_edge(mesh: SurfaceMesh, coef: np.ndarray, f: int, y: np.ndarray, i_ex
     jb = int(np.flatnonzero(gv == fv[ib])[0])
     bg = np.zeros(3)
     bg[ja], bg[jb] = b[ia], b[ib]
-    _, su_g, sv_g, n_g = _patch_frame(coef[g], bg[1], bg[2])
+    _, su_g, sv_g, n_g = patch_frame(coef[g], bg[1], bg[2])
     ds = _param_velocity(su_g, sv_g, transfer_tangent(t, edge, n_f, n_g))
     return g, np.array([bg[1], bg[2], ds[0], ds[1]]), 3 - ja - jb
 
@@ -746,7 +487,7 @@ def _through_vertex(mesh: SurfaceMesh, coef: np.ndarray, v: int, t: np.ndarray, 
         h = int(h)
         iv = int(np.flatnonzero(mesh.faces[h] == v)[0])
         u0, v0 = _CORNER_UV[iv]
-        _, su, sv, n_h = _patch_frame(coef[h], u0, v0)
+        _, su, sv, n_h = patch_frame(coef[h], u0, v0)
         if n_h @ n_ref <= 0.0:  # another sheet folded over (non-manifold fan)
             continue
         da, db = _bary_direction(iv, (iv + 1) % 3), _bary_direction(iv, (iv + 2) % 3)
@@ -784,24 +525,12 @@ def _start_state(mesh: SurfaceMesh, coef: np.ndarray, start: SurfaceStart) -> np
     b /= b.sum()
     if b.max() > 1.0 - EPS_START:
         b = (b == b.max()).astype(float)
-    _, su, sv, nrm = _patch_frame(coef[start.face], b[1], b[2])
+    _, su, sv, nrm = patch_frame(coef[start.face], b[1], b[2])
     d = np.asarray(start.direction if start.requested_direction is None else start.requested_direction,
                    dtype=float)
     t = _unit(d - (d @ nrm) * nrm)
     ds = _param_velocity(su, sv, t)
     return np.array([b[1], b[2], ds[0], ds[1]])
-
-
-def surface_normal(mesh: SurfaceMesh, face: int, bary) -> np.ndarray:
-    """Unit normal σ_n of the smooth surface on ``face`` at barycentric coordinates ``bary``."""
-    return surface_point_normal(mesh, face, bary)[1]
-
-
-def surface_point_normal(mesh: SurfaceMesh, face: int, bary) -> tuple[np.ndarray, np.ndarray]:
-    """Point σ (mm) and unit normal σ_n of the smooth surface on ``face`` at barycentric ``bary``."""
-    b = np.asarray(bary, dtype=float)
-    x, _, _, n = _patch_frame(mesh.smooth_geometry.coef[face], float(b[1]), float(b[2]))
-    return x, n
 
 
 def default_transition_cap(path_length_mm: float, geo: SmoothGeometry) -> int:
@@ -812,9 +541,9 @@ def default_transition_cap(path_length_mm: float, geo: SmoothGeometry) -> int:
 # --------------------------------------------------------------------------- tracer
 
 
-def trace_smooth(mesh: SurfaceMesh, path: PlanarPath, start: SurfaceStart, sample_p: np.ndarray,
-                 max_transitions: int | None = None) -> TraceResult:
-    """Map ``path`` onto the smooth (Phong) surface of ``mesh`` from ``start`` (Algorithm 1).
+def trace_smooth(mesh: SurfaceMesh, geo: SmoothGeometry, path: PlanarPath, start: SurfaceStart,
+                 sample_p: np.ndarray, max_transitions: int | None = None) -> TraceResult:
+    """Map ``path`` onto the smooth (Phong) surface ``geo`` of ``mesh`` from ``start`` (Algorithm 1).
 
     Solves eq. (14) with the imposed geodesic curvature κg(p) = path.curvature(p)
     (1/mm) from the start point lifted onto the smooth surface, with the start
@@ -822,6 +551,7 @@ def trace_smooth(mesh: SurfaceMesh, path: PlanarPath, start: SurfaceStart, sampl
     smooth surface.
 
     Args:
+        geo: the mesh's patches (:func:`tapeplan.geometry.smooth_surface.build_smooth_geometry`).
         sample_p: ascending arc lengths in [0, L] (mm) where the result is sampled.
         max_transitions: cap on face transitions (default :func:`default_transition_cap`).
 
@@ -833,7 +563,6 @@ def trace_smooth(mesh: SurfaceMesh, path: PlanarPath, start: SurfaceStart, sampl
         the cap is counted in faces_crossed.  A degenerate patch (the integration fails)
         also stops with ITERATION_CAP.
     """
-    geo = smooth_geometry(mesh)
     coef = geo.coef
     sample_p = np.ascontiguousarray(sample_p, dtype=np.float64)
     L = path.total_length
@@ -846,9 +575,10 @@ def trace_smooth(mesh: SurfaceMesh, path: PlanarPath, start: SurfaceStart, sampl
     p_end_piece = path.p_start + path.length
     p_end_piece[-1] = L
 
+    rk_a, rk_b, rk_c = _dop853_tableau()
     f = int(start.face)
     y = _start_state(mesh, coef, start)
-    x0 = _patch_frame(coef[f], y[0], y[1])[0]
+    x0 = patch_frame(coef[f], y[0], y[1])[0]
     node_p, node_pts = [0.0], [x0]
     p, k, j = 0.0, 0, 0
     transitions = vertex_hits = 0
@@ -867,7 +597,7 @@ def trace_smooth(mesh: SurfaceMesh, path: PlanarPath, start: SurfaceStart, sampl
         if slide_i >= 0:  # revisit the sliding decision now and then
             p_stop = min(p_stop, p + max(SLIDE_CHUNK_FRACTION * _edge_length(mesh, f, slide_i), MIN_SLIDE_CHUNK_MM))
         code, p, k, i_exit = _advance(coef[f], y, p, p_stop, h_max, path.k0[j], kappa_slope[j],
-                                      path.p_start[j], _RK_A, _RK_B, _RK_C, sample_p, k, f,
+                                      path.p_start[j], rk_a, rk_b, rk_c, sample_p, k, f,
                                       out_p, out_pts, out_tan, out_nrm, out_face, MAX_STEPS_PER_FACE, slide_i)
         if code == _REACHED:
             if p >= p_end_piece[j]:
@@ -885,7 +615,7 @@ def trace_smooth(mesh: SurfaceMesh, path: PlanarPath, start: SurfaceStart, sampl
                     slide_i = -1  # f takes the curve: integrate on freely
                 elif not out_g:  # g takes it: cross, along the edge
                     node_p.append(p)
-                    node_pts.append(_patch_frame(coef[f], y[0], y[1])[0])
+                    node_pts.append(patch_frame(coef[f], y[0], y[1])[0])
                     transitions += 1
                     f, y, slide_i = g, y_g, -1
                     if transitions > max_transitions:
@@ -896,7 +626,7 @@ def trace_smooth(mesh: SurfaceMesh, path: PlanarPath, start: SurfaceStart, sampl
         if code != _EXITED:
             status = ITERATION_CAP
             break
-        x, su, sv, nrm = _patch_frame(coef[f], y[0], y[1])
+        x, su, sv, nrm = patch_frame(coef[f], y[0], y[1])
         b = _state_bary(y)
         e = (i_exit + 1) % 3
         corner = e if b[e] >= b[(e + 1) % 3] else (e + 1) % 3
@@ -944,7 +674,7 @@ def trace_smooth(mesh: SurfaceMesh, path: PlanarPath, start: SurfaceStart, sampl
             k += 1
     if node_p[-1] != end_p or len(node_p) == 1:  # a stop at an edge is already a node
         node_p.append(end_p)
-        node_pts.append(_patch_frame(coef[f], y[0], y[1])[0])
+        node_pts.append(patch_frame(coef[f], y[0], y[1])[0])
     return TraceResult(p=out_p[:k].copy(), points=out_pts[:k].copy(), tangents=out_tan[:k].copy(),
                        normals=out_nrm[:k].copy(), faces=out_face[:k].copy(),
                        node_p=np.array(node_p), node_points=np.array(node_pts),
