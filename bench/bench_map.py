@@ -40,6 +40,7 @@ def bench_against_potpourri3d():
     from tapeplan.geometry.mapping import map_path
     from tapeplan.geometry.mesh import prepare_mesh
     from tapeplan.geometry.planar import planar_path_from_pieces
+    from tapeplan.geometry.surface_models import surface_model
     from tapeplan.geometry.trace_types import SurfaceStart
 
     sphere = trimesh.creation.icosphere(subdivisions=6, radius=100.0)
@@ -50,8 +51,9 @@ def bench_against_potpourri3d():
     mesh = prepare_mesh(sphere.vertices, sphere.faces)
     mesh.mean_edge_length
     build_ours = time.perf_counter() - t
+    flat = surface_model(mesh, "flat")
     t = time.perf_counter()
-    mesh.smooth_geometry
+    smooth_model = surface_model(mesh, "smooth")
     build_smooth = time.perf_counter() - t
 
     rng = np.random.default_rng(1)
@@ -66,8 +68,8 @@ def bench_against_potpourri3d():
         line = planar_path_from_pieces([250.0], [0.0], [0.0])
         ref = median_time(lambda: tracer.trace_geodesic_from_face(face, bary, d * 250.0))
         ours = median_time(lambda: trace_flat(mesh, line, start, np.array([0.0, 250.0])))
-        mapped = median_time(lambda: map_path(mesh, line, start, step_mm=4.0, surface="flat"))
-        smooth = median_time(lambda: map_path(mesh, line, start, step_mm=4.0, surface="smooth"), repeat=5)
+        mapped = median_time(lambda: map_path(flat, line, start, step_mm=4.0))
+        smooth = median_time(lambda: map_path(smooth_model, line, start, step_mm=4.0), repeat=5)
         end_ref = tracer.trace_geodesic_from_face(face, bary, d * 250.0)[-1]
         end = trace_flat(mesh, line, start, np.array([0.0, 250.0])).points[-1]
         rows.append((ref, ours, mapped, float(np.linalg.norm(end - end_ref)), smooth))

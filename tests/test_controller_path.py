@@ -11,6 +11,7 @@ from tapeplan.path.controller_path import (controller_path, interpolation_qualit
 from tapeplan.formats.mesh_file import load_mesh
 from tapeplan.geometry.mapping import find_start, map_path
 from tapeplan.geometry.planar import planar_path_from_pieces
+from tapeplan.geometry.surface_models import surface_model
 from tapeplan.formats.tape import load_tape
 from shapes import prism_cylinder
 
@@ -21,7 +22,7 @@ def _mapped(tape_name, step):
     tape = load_tape(ROOT / "tapes" / tape_name)
     mesh = load_mesh(tape.placement.object_path)
     start = find_start(mesh, tape.placement.start_mm, tape.placement.direction, 2.0)
-    return mesh, tape, start, map_path(mesh, tape.path, start, step_mm=step)
+    return mesh, tape, start, map_path(surface_model(mesh, "smooth"), tape.path, start, step_mm=step)
 
 
 @pytest.mark.parametrize("tape_name", ["dome-mixed.yaml", "sphere-arc.yaml"])
@@ -30,7 +31,7 @@ def test_interpolation_errors(tape_name):
     for step in (4.0, 1.0):
         mesh, tape, start, mp = _mapped(tape_name, step)
         cp = controller_path(mp.p, mp.points, mp.normals)
-        fine = map_path(mesh, tape.path, start, step_mm=0.5)  # between the samples
+        fine = map_path(mp.surface, tape.path, start, step_mm=0.5)  # between the samples
         errors[step] = interpolation_quality(cp, fine.p, fine.points, fine.normals)
         speed = np.linalg.norm(cp.position.derivative(1)(np.linspace(0, cp.length_mm, 4001)), axis=1)
         assert np.abs(speed - 1).max() < 1e-9  # arc-length parametrised
@@ -91,7 +92,7 @@ def test_constant_kappa_on_a_prism_cylinder():
     Ra = 150.0
     path = planar_path_from_pieces([200.0], [1 / Ra], [1 / Ra])
     start = find_start(mesh, [80.0, 0.5, 100.0], [0, 1, 0.2], 1.0)
-    mp = map_path(mesh, path, start, step_mm=4.0)
+    mp = map_path(surface_model(mesh, "smooth"), path, start, step_mm=4.0)
     cp = controller_path(mp.p, mp.points, mp.normals)
     s = np.arange(0.0, cp.length_mm, 1.0)
     q = path_quantities(cp, s, parallel_contact_frame(cp, s))
@@ -105,12 +106,12 @@ def _strain(mesh, path, point, direction, width):
     from tapeplan.verbs.run import tape_edges
 
     start = find_start(mesh, point, direction, 2.0)
-    mp = map_path(mesh, path, start, step_mm=4.0)
+    mp = map_path(surface_model(mesh, "smooth"), path, start, step_mm=4.0)
     cp = controller_path(mp.p, mp.points, mp.normals)
     s = np.append(np.arange(0.0, cp.length_mm, 1.0), cp.length_mm)
     frame = parallel_contact_frame(cp, s)
     phi = path_quantities(cp, s, frame)["phi"]
-    return tape_edges(mesh, "smooth", s, cp.position(s), frame, phi, width / 2)[2:]
+    return tape_edges(mp.surface, s, cp.position(s), frame, phi, width / 2)[2:]
 
 
 MIXED = planar_path_from_pieces([60, 100, 80, 100], [0, 1 / 150, 1 / 150, 0], [0, 1 / 150, -0.01, -0.005])

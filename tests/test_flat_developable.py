@@ -7,6 +7,7 @@ import pytest
 
 from tapeplan.geometry.mapping import find_start, map_path
 from tapeplan.geometry.planar import planar_path_from_pieces
+from tapeplan.geometry.surface_models import surface_model
 from shapes import develop_cone, develop_cylinder, prism_cone, prism_cylinder
 
 # Mixed line / arc / clothoid tape, 340 mm, turning both ways.
@@ -29,7 +30,7 @@ def test_prism_cylinder_development_is_the_planar_path():
     apothem = R * math.cos(math.pi / N)
     start = find_start(mesh, [apothem * math.cos(0.3 * math.pi / N), apothem * math.sin(0.3 * math.pi / N), 60],
                        [0, 1, 0.35], 1.0)
-    mp = map_path(mesh, MIXED, start, step_mm=1.0, surface="flat")
+    mp = map_path(surface_model(mesh, "flat"), MIXED, start, step_mm=1.0)
     assert mp.length_mm >= 300
     develop = lambda x: develop_cylinder(x, R, N)
     dev = _aligned(develop(mp.points), mp, develop)
@@ -45,7 +46,7 @@ def test_prism_cone_development_is_the_planar_path():
     r = (r0 + (r1 - r0) * z / H) * math.cos(math.pi / N)
     a = 0.37 * 2 * math.pi / N
     start = find_start(mesh, [r * math.cos(a), r * math.sin(a), z], [0, 1, 0.4], 1.0)
-    mp = map_path(mesh, MIXED, start, step_mm=1.0, surface="flat")
+    mp = map_path(surface_model(mesh, "flat"), MIXED, start, step_mm=1.0)
     assert mp.points[:, 2].max() < H and mp.points[:, 2].min() > 0
     develop = lambda x: develop_cone(x, r0, r1, H, N)
     dev = _aligned(develop(mp.points), mp, develop)
@@ -62,7 +63,7 @@ def test_path_along_edges_and_through_vertices(direction):
     start = find_start(mesh, mesh.vertices[v], direction, 1e-6)
     assert start.on == "vertex"
     path = planar_path_from_pieces([200.0], [0.0], [0.0])
-    mp = map_path(mesh, path, start, step_mm=2.0, surface="flat")
+    mp = map_path(surface_model(mesh, "flat"), path, start, step_mm=2.0)
     dev = develop_cylinder(mp.points, R, N)
     dist = np.linalg.norm(dev - dev[0], axis=1)
     assert np.abs(dist - mp.p).max() < 1e-9

@@ -16,8 +16,9 @@ import trimesh
 
 from tapeplan.geometry.mesh import barycentric, prepare_mesh
 from tapeplan.geometry.planar import planar_path_from_pieces
-from tapeplan.geometry.smooth_surface import fitted_vertex_normals, phong_coefficients
-from tapeplan.geometry.smooth_trace import trace_smooth, transfer_tangent
+from tapeplan.geometry.smooth_surface import build_smooth_geometry, fitted_vertex_normals, phong_coefficients
+from tapeplan.geometry.smooth_trace import transfer_tangent
+from tapeplan.geometry.surface_models import surface_model
 from tapeplan.geometry.trace_types import BOUNDARY, ITERATION_CAP, NON_MANIFOLD, OK, SurfaceStart
 from shapes import sphere_circle, sphere_circle_tangent, prism_cylinder
 
@@ -47,11 +48,17 @@ def start_at(mesh, point, direction):
 
 
 @functools.lru_cache(maxsize=None)
+def smooth_surface(mesh):
+    """The mesh's smooth surface model, built once per mesh (meshes hash by identity)."""
+    return surface_model(mesh, "smooth")
+
+
+@functools.lru_cache(maxsize=None)
 def icosphere_mesh(subdivisions):
     """icosphere(subdivisions, radius=100) with its smooth patches built."""
     ico = trimesh.creation.icosphere(subdivisions=subdivisions, radius=R_SPHERE)
     mesh = prepare_mesh(ico.vertices, ico.faces)
-    mesh.smooth_geometry  # build the patches outside the timed traces
+    smooth_surface(mesh)  # build the patches outside the timed traces
     return mesh
 
 
@@ -73,7 +80,7 @@ def sphere_starts(mesh, n=4, seed=0):
 def trace_error_on_sphere(mesh, kg, start, length=LENGTH):
     """End error (mm) against the exact curve from the trace's own (smooth) start, and the result."""
     path = planar_path_from_pieces([length], [kg], [kg])
-    res = trace_smooth(mesh, mesh.smooth_geometry, path, start, np.linspace(0.0, length, 26))
+    res = smooth_surface(mesh).trace(path, start, np.linspace(0.0, length, 26))
     assert res.status == OK
     ref = sphere_circle(res.points[0], res.tangents[0], kg, res.p)
     return np.linalg.norm(res.points - ref, axis=1).max(), res
@@ -142,7 +149,7 @@ def test_phong_coefficients_are_the_phong_patch():
 
 def test_neighbouring_patches_agree_on_the_shared_edge():
     mesh = prism_cylinder(80.0, 40, height=100, rings=6)
-    coef = mesh.smooth_geometry.coef
+    coef = build_smooth_geometry(mesh).coef
     corner = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
     sigma = lambda f, uv: coef[f, 0] + coef[f, 1] * uv[0] + coef[f, 2] * uv[1] + coef[f, 3] * uv[0] ** 2 \
         + coef[f, 4] * uv[0] * uv[1] + coef[f, 5] * uv[1] ** 2
@@ -202,7 +209,7 @@ def test_curvature_jumps_between_pieces_on_the_sphere(icosphere):
     lengths, kappas = [70.0, 90.0, 90.0], [0.0, 2 * KG_SMALL_CIRCLE, -KG_SMALL_CIRCLE]
     path = planar_path_from_pieces(lengths, kappas, kappas)
     start = sphere_starts(mesh, n=1, seed=11)[0]
-    res = trace_smooth(mesh, mesh.smooth_geometry, path, start, path.breakpoints())
+    res = smooth_surface(mesh).trace(path, start, path.breakpoints())
     assert res.status == OK
     x, t = res.points[0], res.tangents[0]
     for i, (length, kg) in enumerate(zip(lengths, kappas)):
@@ -305,7 +312,7 @@ CYL_TOL_MM = 2e-5
 def test_cylinder_development_is_the_planar_path(cylinder, path):
     a = 0.37 * 2 * math.pi / N_CYL
     start = start_at(cylinder, [R_CYL * math.cos(a), R_CYL * math.sin(a), 60.0], [-math.sin(a), math.cos(a), 0.45])
-    res = trace_smooth(cylinder, cylinder.smooth_geometry, path, start, np.linspace(0, path.total_length, 100))
+    res = smooth_surface(cylinder).trace(path, start, np.linspace(0, path.total_length, 100))
     assert res.status == OK
     assert development_error(res, path) < CYL_TOL_MM
     assert np.abs(np.hypot(res.points[:, 0], res.points[:, 1]) - R_CYL).max() < 1e-5
@@ -316,7 +323,7 @@ def test_cylinder_along_a_generator_through_vertices(cylinder):
     v = 5 * N_CYL + 3
     start = start_at(cylinder, cylinder.vertices[v], [0, 0, 1])
     path = planar_path_from_pieces([200.0], [0.0], [0.0])
-    res = trace_smooth(cylinder, cylinder.smooth_geometry, path, start, np.linspace(0, 200, 41))
+    res = smooth_surface(cylinder).trace(path, start, np.linspace(0, 200, 41))
     assert res.status == OK
     assert np.abs(res.points[:, :2] - cylinder.vertices[v, :2]).max() < 1e-9
     assert np.abs(res.points[:, 2] - cylinder.vertices[v, 2] - res.p).max() < 1e-9
@@ -328,7 +335,7 @@ def test_helix_off_the_open_end_stops_at_the_boundary(cylinder):
     z0 = 360.0
     start = start_at(cylinder, [0.0, R_CYL, z0], [-math.cos(psi), 0.0, math.sin(psi)])
     path = planar_path_from_pieces([250.0], [0.0], [0.0])
-    res = trace_smooth(cylinder, cylinder.smooth_geometry, path, start, np.linspace(0, 250, 51))
+    res = smooth_surface(cylinder).trace(path, start, np.linspace(0, 250, 51))
     assert res.status == BOUNDARY
     expected = (400.0 - res.points[0, 2]) / res.tangents[0, 2]  # a helix climbs at a constant rate
     assert abs(res.end_p - expected) < 1e-5
@@ -393,7 +400,7 @@ def test_torus_against_the_exact_torus(seed):
     r = TORUS_A + TORUS_B * math.cos(v)
     start = start_at(mesh, [r * math.cos(u), r * math.sin(u), TORUS_B * math.sin(v)], rng.normal(size=3))
     path = MIXED if seed % 2 else planar_path_from_pieces([140.0], [0.0], [0.0])
-    res = trace_smooth(mesh, mesh.smooth_geometry, path, start, np.array([0.0, path.total_length]))
+    res = smooth_surface(mesh).trace(path, start, np.array([0.0, path.total_length]))
     assert res.status == OK
     ref = torus_reference(path, res.points[0], res.tangents[0])
     assert np.linalg.norm(res.points[-1] - ref) < TORUS_TOL_MM
@@ -409,7 +416,7 @@ def test_plane_reproduces_the_planar_path():
     start = start_at(mesh, x, [1.0, 0.1, 0.0])
     path = MIXED
     p = np.linspace(0, path.total_length, 171)
-    res = trace_smooth(mesh, mesh.smooth_geometry, path, start, p)
+    res = smooth_surface(mesh).trace(path, start, p)
     assert res.status == OK and res.faces_crossed > 50
     ref = planar_reference(path, p, start.point, start.direction, normal)
     assert np.abs(res.points - ref).max() < FLAT_TOL_MM
@@ -447,7 +454,7 @@ def test_plane_vertices_and_edges(case):
     x, d = np.asarray(x, float), np.asarray(d, float) / np.linalg.norm(d)
     start = start_at(mesh, x, d) if face is None else SurfaceStart(face, x, d)
     p = np.linspace(0, path.total_length, 61)
-    res = trace_smooth(mesh, mesh.smooth_geometry, path, start, p)
+    res = smooth_surface(mesh).trace(path, start, p)
     assert res.status == OK
     ref = planar_reference(path, p, x, d, normal)
     assert np.abs(res.points - ref).max() < FLAT_TOL_MM
@@ -461,7 +468,7 @@ def test_plane_boundary_returns_where_the_path_leaves():
     start = start_at(mesh, [100.0, 60.0, 0], [1.0, 0.2, 0])
     path = planar_path_from_pieces([20.0, 60.0], [0.0, 1 / 80], [0.0, 1 / 80])
     sample_p = np.linspace(0, path.total_length, 81)
-    res = trace_smooth(mesh, mesh.smooth_geometry, path, start, sample_p)
+    res = smooth_surface(mesh).trace(path, start, sample_p)
     assert res.status == BOUNDARY
     assert abs(res.points[-1, 0] - 150.0) < FLAT_TOL_MM
     ref = planar_reference(path, np.array([res.end_p]), start.point, start.direction, normal)[0]
@@ -472,12 +479,12 @@ def test_plane_boundary_returns_where_the_path_leaves():
 
 def test_leaving_through_a_boundary_corner_and_running_along_the_boundary():
     mesh, normal = regular_plane(n=21, size=100.0)
-    res = trace_smooth(mesh, mesh.smooth_geometry, planar_path_from_pieces([80.0], [0.0], [0.0]),
-                       start_at(mesh, [70.0, 70.0, 0], [1.0, 1.0, 0]), np.linspace(0, 80, 9))
+    res = smooth_surface(mesh).trace(planar_path_from_pieces([80.0], [0.0], [0.0]),
+                                     start_at(mesh, [70.0, 70.0, 0], [1.0, 1.0, 0]), np.linspace(0, 80, 9))
     assert res.status == BOUNDARY and abs(res.end_p - 30 * math.sqrt(2)) < 1e-9
     assert np.abs(res.points[-1] - [100.0, 100.0, 0.0]).max() < 1e-9
-    along = trace_smooth(mesh, mesh.smooth_geometry, planar_path_from_pieces([60.0], [0.0], [0.0]),
-                         start_at(mesh, [20.0, 0.0, 0], [1.0, 0.0, 0]), np.linspace(0, 60, 7))
+    along = smooth_surface(mesh).trace(planar_path_from_pieces([60.0], [0.0], [0.0]),
+                                       start_at(mesh, [20.0, 0.0, 0], [1.0, 0.0, 0]), np.linspace(0, 60, 7))
     assert along.status == OK and np.abs(along.points[:, 1]).max() < 1e-12
 
 
@@ -488,7 +495,7 @@ def test_non_manifold_edge_stops_the_trace():
     F = np.array([[0, 1, 2], [0, 2, 3], [1, 4, 5], [1, 5, 2], [1, 2, 7], [1, 7, 6]])
     mesh = prepare_mesh(V, F)
     start = SurfaceStart(1, np.array([3.0, 5.0, 0.0]), np.array([1.0, 0.0, 0.0]))
-    res = trace_smooth(mesh, mesh.smooth_geometry, planar_path_from_pieces([15.0], [0.0], [0.0]), start, np.array([0.0, 15.0]))
+    res = smooth_surface(mesh).trace(planar_path_from_pieces([15.0], [0.0], [0.0]), start, np.array([0.0, 15.0]))
     assert res.status == NON_MANIFOLD
     # The fin bends the vertex normals on that edge, so the patch is not flat there.
     assert 6.0 < res.end_p < 8.0 and abs(res.points[-1, 0] - 10.0) < 1e-9
@@ -497,7 +504,7 @@ def test_non_manifold_edge_stops_the_trace():
 def test_iteration_cap():
     mesh, _ = regular_plane()
     start = start_at(mesh, [12.3, 40.1, 0], [1.0, 0.1, 0])
-    res = trace_smooth(mesh, mesh.smooth_geometry, planar_path_from_pieces([80.0], [0.0], [0.0]), start, np.linspace(0, 80, 9),
-                       max_transitions=5)
+    res = smooth_surface(mesh).trace(planar_path_from_pieces([80.0], [0.0], [0.0]), start, np.linspace(0, 80, 9),
+                                     max_transitions=5)
     assert res.status == ITERATION_CAP
     assert res.faces_crossed == 6 and 0 < res.end_p < 80 and res.p[-1] == res.end_p

@@ -14,6 +14,7 @@ import trimesh
 from tapeplan.geometry.mapping import find_start, map_path
 from tapeplan.geometry.mesh import prepare_mesh
 from tapeplan.geometry.planar import planar_path_from_pieces
+from tapeplan.geometry.surface_models import surface_model
 from shapes import sphere_circle
 
 R = 100.0
@@ -32,10 +33,11 @@ def end_errors(mesh, rho, starts):
     path = planar_path_from_pieces([LENGTH], [kappa], [kappa])
     out = {}
     for surface in ("flat", "smooth"):
+        model = surface_model(mesh, surface)
         errs = []
         for point, direction in starts:
             start = find_start(mesh, point, direction, 1.0)
-            mp = map_path(mesh, path, start, step_mm=LENGTH, surface=surface)
+            mp = map_path(model, path, start, step_mm=LENGTH)
             # Exact curve from the surface start on the true sphere, with the tangent there.
             x0 = start.point / np.linalg.norm(start.point) * R
             n0 = x0 / R

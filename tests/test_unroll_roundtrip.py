@@ -8,7 +8,8 @@ from tapeplan.cli import main
 from tapeplan.geometry.mapping import find_start, map_path
 from tapeplan.geometry.planar import planar_path_from_pieces
 from tapeplan.formats.tape import load_tape
-from tapeplan.geometry.unroll import unroll_points, unroll_points_flat
+from tapeplan.geometry.surface_models import surface_model
+from tapeplan.geometry.unroll import DEFAULT_TOLERANCE_MM
 from shapes import height_field, prism_cylinder
 
 MIXED = planar_path_from_pieces([60, 100, 80, 100], [0, 1 / 150, 1 / 150, 0], [0, 1 / 150, -0.01, -0.005])
@@ -16,8 +17,8 @@ CURVED = planar_path_from_pieces([40, 60, 50], [0, 1 / 120, 1 / 120], [0, 1 / 12
 
 
 def _roundtrip_error(mesh, path, start, step, surface):
-    mp = map_path(mesh, path, start, step_mm=step, surface=surface)
-    planar, _ = (unroll_points_flat if surface == "flat" else unroll_points)(mesh, mp.points)
+    mp = map_path(surface_model(mesh, surface), path, start, step_mm=step)
+    planar, _ = mp.surface.unroll(mp.points, DEFAULT_TOLERANCE_MM)
     assert planar.total_length == pytest.approx(path.total_length, abs=1e-3)
     p = np.linspace(0.0, path.total_length, 400)
     return float(np.abs(planar.position(p) - path.position(p)).max())

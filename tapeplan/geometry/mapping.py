@@ -1,8 +1,9 @@
 """Map a tape onto a part: the start on the surface, the trace, the sampled path.
 
-This module is the ``map`` stage: Tape + SurfaceMesh → MappedPath.  The trace itself
-is done by :func:`tapeplan.flat.trace_flat` (exact on the polyhedron) or
-:func:`tapeplan.geometry.smooth_trace.trace_smooth` (on a smooth surface fitted to the mesh).
+This module is the ``map`` stage: planar path + SurfaceModel → MappedPath.  The trace
+itself is the surface model's (:mod:`tapeplan.geometry.surface_models`): exact on the
+polyhedron (``flat``, :func:`tapeplan.geometry.flat.trace_flat`) or on a smooth surface
+fitted to the mesh (``smooth``, :func:`tapeplan.geometry.smooth_trace.trace_smooth`).
 """
 
 from __future__ import annotations
@@ -15,12 +16,9 @@ import numpy as np
 from tapeplan.errors import GeometryError, InputError
 from tapeplan.geometry.mesh import SurfaceMesh, barycentric
 from tapeplan.geometry.planar import PlanarPath
+from tapeplan.geometry.surface import SurfaceModel
 from tapeplan.geometry.trace_types import BOUNDARY, ITERATION_CAP, NON_MANIFOLD, OK, SurfaceStart, TraceResult
 
-SURFACE_MODELS = ("flat", "smooth")
-#: The smooth model is more accurate against the true surface on every reference
-#: (sphere, prism cylinder and cone, freeform; docs/accuracy.md), so it is the default.
-DEFAULT_SURFACE = "smooth"
 #: A start within this barycentric margin of an edge or vertex counts as on it.
 ON_EDGE_BARY = 1e-9
 #: The start direction must lean at least this much (sine of the angle) into the tangent plane.
@@ -42,10 +40,11 @@ class MappedPath:
 
     Per sample (shape (n,) or (n, 3)): p (mm), points (mm), normals, tangents (unit),
     faces, kappa_g (1/mm, eq. (8)), lateral π_l and geodesic π_g (mm, eqs. (10)–(11));
+    surface: the surface model the path was mapped on (path.json records its name);
     max_surface_lift_mm: how far the surface model lifts the samples off the triangles.
     """
 
-    surface: str
+    surface: SurfaceModel
     step_mm: float
     length_mm: float
     p: np.ndarray
@@ -139,29 +138,8 @@ def find_start(mesh: SurfaceMesh, point, direction, tolerance_mm: float, where: 
                         requested_direction=unit)
 
 
-def trace(mesh: SurfaceMesh, path: PlanarPath, start: SurfaceStart, sample_p, surface: str) -> TraceResult:
-    """Dispatch to the chosen surface model."""
-    if surface == "flat":
-        from tapeplan.geometry.flat import trace_flat
-
-        return trace_flat(mesh, path, start, sample_p)
-    if surface == "smooth":
-        from tapeplan.geometry.smooth_trace import trace_smooth
-
-        return trace_smooth(mesh, mesh.smooth_geometry, path, start, sample_p)
-    raise InputError(f"unknown surface model {surface!r} (use {' or '.join(SURFACE_MODELS)})")
-
-
-def surface_lift(mesh: SurfaceMesh, points: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Distance (mm) of each sample from the plane of its triangle: 0 on the flat model, the
-    Phong patch's offset on the smooth one."""
-    corner = mesh.vertices[mesh.faces[faces, 0]]
-    return np.abs(np.einsum("ij,ij->i", points - corner, mesh.face_normals[faces]))
-
-
-def map_path(mesh: SurfaceMesh, path: PlanarPath, start: SurfaceStart, step_mm: float = 4.0,
-             surface: str = DEFAULT_SURFACE) -> MappedPath:
-    """Map a planar path onto the surface and sample it every ``step_mm`` (Algorithm 1).
+def map_path(surface: SurfaceModel, path: PlanarPath, start: SurfaceStart, step_mm: float = 4.0) -> MappedPath:
+    """Map a planar path onto the surface model and sample it every ``step_mm`` (Algorithm 1).
 
     A path shorter than (MIN_SAMPLES − 1) steps is sampled every (MIN_SAMPLES − 1)th of
     its length instead (``MappedPath.step_mm`` says which).  Raises GeometryError when
@@ -176,13 +154,13 @@ def map_path(mesh: SurfaceMesh, path: PlanarPath, start: SurfaceStart, step_mm: 
     # (ValueError: The number of derivatives at boundaries does not match ...)".
     step_mm = min(float(step_mm), L / (MIN_SAMPLES - 1))
     p = sample_positions(L, step_mm)
-    result = trace(mesh, path, start, p, surface)
+    result = surface.trace(path, start, p)
     if result.status != OK:
         why = {BOUNDARY: "reaches a mesh boundary (hole or open edge)",
                NON_MANIFOLD: "reaches a non-manifold edge",
                ITERATION_CAP: "did not finish within the iteration cap"}[result.status]
         raise GeometryError(f"the path {why} at p = {result.end_p:.3f} mm of {L:.3f} mm", p=result.end_p)
-    lift = surface_lift(mesh, result.points, result.faces)
+    lift = surface.lift(result.points, result.faces)
     if lift.size and lift.max() > SMOOTH_LIFT_LIMIT_MM:
         k = int(np.argmax(lift > SMOOTH_LIFT_LIMIT_MM))  # where it starts
         raise GeometryError(f"the smooth surface model lies up to {lift.max():.2f} mm off the mesh, beyond "

@@ -69,13 +69,6 @@ class SurfaceMesh:
         return float(np.max(np.linalg.norm(v - np.roll(v, 1, axis=1), axis=2)))
 
     @cached_property
-    def smooth_geometry(self):
-        """Phong patches on fitted vertex normals for ``--surface smooth`` (built once)."""
-        from tapeplan.geometry.smooth_surface import build_smooth_geometry
-
-        return build_smooth_geometry(self)
-
-    @cached_property
     def _face_boxes(self) -> tuple[np.ndarray, np.ndarray]:
         tri = self.vertices[self.faces]
         return tri.min(axis=1), tri.max(axis=1)

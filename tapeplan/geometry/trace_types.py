@@ -1,4 +1,4 @@
-"""Values that flow between the start-point search, the tracers and the writers."""
+"""Values that flow between the start-point search, the tracers, unrolling and the writers."""
 
 from __future__ import annotations
 
@@ -67,3 +67,12 @@ class TraceResult:
     vertex_hits: int
     status: str
     end_p: float
+
+
+@dataclass(frozen=True)
+class PathEnds:
+    """What a path file says of its two ends: unit tangents (3D) and geodesic curvatures
+    (1/mm, positive turning left about the mesh's outward normal), first sample then last."""
+
+    tangents: tuple[np.ndarray, np.ndarray]
+    kappa_g: tuple[float, float]

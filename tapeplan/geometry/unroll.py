@@ -1,12 +1,13 @@
 """Unroll a 3D path on the part into its planar tape (paper Remark 3).
 
-Two surface models, as for mapping:
+Each surface model unrolls by one of the two routes here (:meth:`SurfaceModel.unroll
+<tapeplan.geometry.surface.SurfaceModel.unroll>`), the inverse of its mapping:
 
 * ``flat`` (exact on the polyhedron): consecutive samples are joined by the
   straightest geodesic between them (a 2-parameter shooting on the exact tracer),
   and the strip of triangles is developed into the plane; the developed samples are
-  the planar path's samples, the inverse of Algorithm 1.
-* ``smooth``: Remark 3 on a smooth interpolation, below.
+  the planar path's samples, the inverse of Algorithm 1 (:func:`unroll_points_flat`).
+* ``smooth``: Remark 3 on a smooth interpolation, below (:func:`unroll_points`).
 
 Given an arc-length parametrised path π(p) on the surface, its geodesic curvature is
 
@@ -14,36 +15,30 @@ Given an arc-length parametrised path π(p) on the surface, its geodesic curvatu
 
 and the planar tape path follows from eqs. (9)–(11).  The sampled 3D points are
 interpolated by a quintic spline (C⁴), whose derivatives give π′ and π″; σ_n is the
-normal of the smooth surface model (the Phong patches of :mod:`tapeplan.geometry.smooth_surface`), so
-that map → unroll is consistent and the normal components of π″ that come from
-sampling a polyhedron do not leak into κg.  The planar path is the clothoid chain through κg
-sampled every ``spacing`` mm, integrated exactly (:mod:`tapeplan.planar`).
+normal of the surface model (the Phong patches of :mod:`tapeplan.geometry.smooth_surface`
+for the smooth one), so that map → unroll is consistent and the normal components of π″
+that come from sampling a polyhedron do not leak into κg.  The planar path is the clothoid
+chain through κg sampled every ``spacing`` mm, integrated exactly (:mod:`tapeplan.geometry.planar`).
 The cut outline of the unrolled tape is :func:`outline_polygon` (written to DXF / SVG by
 :mod:`tapeplan.formats.outline`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from tapeplan.errors import GeometryError, InputError
+from tapeplan.geometry.flat import trace_flat
+from tapeplan.geometry.mapping import SMOOTH_LIFT_LIMIT_MM, find_start
 from tapeplan.geometry.mesh import SurfaceMesh, barycentric
-from tapeplan.geometry.planar import PlanarPath, arc_length_resample, planar_path_from_pieces
+from tapeplan.geometry.planar import (PlanarPath, arc_length_resample, planar_path_from_pieces,
+                                      planar_path_from_points)
+from tapeplan.geometry.surface import SurfaceModel
+from tapeplan.geometry.trace_types import OK, PathEnds, SurfaceStart
 
 #: Default: how far (mm) a path point may lie from the mesh (tessellation, smooth lift: as far
 #: as map's smooth model may lift a path, mapping.SMOOTH_LIFT_LIMIT_MM).
 DEFAULT_TOLERANCE_MM = 1.0
-
-
-@dataclass(frozen=True)
-class PathEnds:
-    """What a path file says of its two ends: unit tangents (3D) and geodesic curvatures
-    (1/mm, positive turning left about the mesh's outward normal), first sample then last."""
-
-    tangents: tuple[np.ndarray, np.ndarray]
-    kappa_g: tuple[float, float]
 
 
 def path_ends(mesh: SurfaceMesh, cols: dict) -> PathEnds | None:
@@ -74,32 +69,32 @@ def _off_surface(k: int, x, dist: float, tolerance_mm: float) -> InputError:
                       f"(tolerance {tolerance_mm:g} mm): is this the mesh the path was mapped on?")
 
 
-def smooth_normals(mesh: SurfaceMesh, points: np.ndarray, tolerance_mm: float = DEFAULT_TOLERANCE_MM) -> np.ndarray:
-    """Unit normals σ_n of the smooth surface model (``--surface smooth``) at the points.
+def surface_normals(surface: SurfaceModel, points: np.ndarray,
+                    tolerance_mm: float = DEFAULT_TOLERANCE_MM) -> np.ndarray:
+    """Unit normals σ_n of the surface model at the points.
 
-    The same patches the smooth tracer integrates on, at the barycentric coordinates
-    of the closest mesh point, so that map → unroll is consistent.
+    The same surface the model's tracer maps on (for the smooth model: its patches), at the
+    barycentric coordinates of the closest mesh point, so that map → unroll is consistent.
     """
-    from tapeplan.geometry.mapping import SMOOTH_LIFT_LIMIT_MM
-    from tapeplan.geometry.smooth_surface import patch_point_normal
-
+    mesh = surface.mesh
     out = np.empty_like(points)
     for i, x in enumerate(points):
         face, q, dist = mesh.closest_point(x)
         if dist > tolerance_mm:
             raise _off_surface(i, x, dist, tolerance_mm)
-        lifted, out[i] = patch_point_normal(mesh.smooth_geometry, face, np.clip(barycentric(mesh, face, q), 0.0, 1.0))
+        lifted, out[i] = surface.point_normal(face, np.clip(barycentric(mesh, face, q), 0.0, 1.0))
         lift = float(np.linalg.norm(lifted - q))
         if lift > SMOOTH_LIFT_LIMIT_MM:  # as map refuses it: σ_n there is not the part's normal
-            raise GeometryError(f"the smooth surface model lies {lift:.2f} mm off the mesh at row {i + 1} "
+            raise GeometryError(f"the {surface.name} surface model lies {lift:.2f} mm off the mesh at row {i + 1} "
                                 f"(limit {SMOOTH_LIFT_LIMIT_MM:g} mm: long faces beside a crease, or a mesh too coarse "
                                 f"for its curvature); unroll with --surface flat")
     return out
 
 
-def unroll_points(mesh: SurfaceMesh, points, spacing: float = 0.5,
+def unroll_points(surface: SurfaceModel, points, spacing: float = 0.5,
                   tolerance_mm: float = DEFAULT_TOLERANCE_MM, ends: PathEnds | None = None) -> tuple[PlanarPath, dict]:
-    """Planar tape path of a 3D path (points (n, 3), mm, in order along the path).
+    """Planar tape path of a 3D path (points (n, 3), mm, in order along the path) on a surface
+    model with normals (Remark 3; ``--surface smooth``).
 
     ``ends`` clamp the spline's ends: r′ = t and r″ = κg (σ_n × t) + κn σ_n, with the normal
     curvature κn (which no geodesic-curvature change disturbs) from the not-a-knot spline.
@@ -111,7 +106,7 @@ def unroll_points(mesh: SurfaceMesh, points, spacing: float = 0.5,
     if len(pts) < 4:
         raise InputError("the path needs at least four distinct points")
     # Every input point must lie on the part (checked here, before any fitting).
-    point_normals = smooth_normals(mesh, pts, tolerance_mm)
+    point_normals = surface_normals(surface, pts, tolerance_mm)
     s, t, spline, chord = arc_length_resample(pts, spacing)
     if ends is not None:
         clamp = []
@@ -125,7 +120,7 @@ def unroll_points(mesh: SurfaceMesh, points, spacing: float = 0.5,
     total = float(s[-1])
     d1, d2 = spline.derivative(1), spline.derivative(2)
     r1, r2 = d1(t), d2(t)
-    normals = smooth_normals(mesh, spline(t), np.inf)  # along the spline
+    normals = surface_normals(surface, spline(t), np.inf)  # along the spline
     kappa_g = np.einsum("ij,ij->i", normals, np.cross(r1, r2)) / np.linalg.norm(r1, axis=1) ** 3
     path = planar_path_from_pieces(np.diff(s), kappa_g[:-1], kappa_g[1:])
     return path, {"length_mm": total, "max_abs_kappa_g": float(np.max(np.abs(kappa_g))),
@@ -159,10 +154,6 @@ def develop_points(mesh: SurfaceMesh, points, tolerance_mm: float = DEFAULT_TOLE
     path's unit tangents at the first and last sample, 3D) the report also gives their
     developed headings (rad): ``start_heading_rad`` and ``end_heading_rad``.
     """
-    from tapeplan.geometry.flat import trace_flat
-    from tapeplan.geometry.mapping import find_start
-    from tapeplan.geometry.trace_types import OK, SurfaceStart
-
     pts = np.asarray(points, dtype=float)
     chords, d_out, t_in, n_out, n_in = [], [], [], [], []
     worst = 0.0
@@ -217,10 +208,8 @@ def unroll_points_flat(mesh: SurfaceMesh, points, tolerance_mm: float = DEFAULT_
     """Planar tape path of samples on the polyhedron, by development (``--surface flat``).
 
     ``ends`` (the path's tangents and geodesic curvatures at its first and last sample, as
-    ``map`` writes them) clamp the fit there; see :func:`tapeplan.planar.arc_length_resample`.
+    ``map`` writes them) clamp the fit there; see :func:`tapeplan.geometry.planar.arc_length_resample`.
     """
-    from tapeplan.geometry.planar import planar_path_from_points
-
     pts = np.asarray(points, dtype=float)
     keep = np.concatenate(([True], np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-9))
     pts = pts[keep]

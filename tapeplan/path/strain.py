@@ -20,18 +20,19 @@ import warnings
 
 import numpy as np
 
-from tapeplan.geometry.mapping import find_start, trace
-from tapeplan.geometry.mesh import SurfaceMesh
+from tapeplan.geometry.mapping import find_start
 from tapeplan.geometry.planar import planar_path_from_pieces
+from tapeplan.geometry.surface import SurfaceModel
 from tapeplan.geometry.trace_types import OK
 
 #: Centre-line intervals shorter than this (mm) are too short to difference the edge points over.
 NOISE_INTERVAL_MM = 1e-6
 
 
-def edge_points(mesh: SurfaceMesh, surface: str, points: np.ndarray, e2: np.ndarray,
+def edge_points(surface: SurfaceModel, points: np.ndarray, e2: np.ndarray,
                 half_width_mm: float, hint_faces=None) -> tuple[np.ndarray, np.ndarray]:
-    """Left (+e2) and right (−e2) tape edge points (n, 3) for centre points and roll axes.
+    """Left (+e2) and right (−e2) tape edge points (n, 3) for centre points and roll axes,
+    traced on the surface model the centre line was mapped on.
 
     ``hint_faces`` (n,), faces near each centre point, make the start search local.
     """
@@ -46,8 +47,8 @@ def edge_points(mesh: SurfaceMesh, surface: str, points: np.ndarray, e2: np.ndar
             # tolerance (1.049 mm next to the apex of a 4-sided pyramid with 20 mm edges); a
             # limit here turned a successful map into "exit 2: tape edge.start is … mm from
             # the surface" (tests/robustness/test_awkward_geometry.py).
-            start = find_start(mesh, x, sign * d, math.inf, where="tape edge", hint_face=hint)
-            res = trace(mesh, line, start, np.array([half_width_mm]), surface)
+            start = find_start(surface.mesh, x, sign * d, math.inf, where="tape edge", hint_face=hint)
+            res = surface.trace(line, start, np.array([half_width_mm]))
             edge[k] = res.points[-1] if res.status == OK else np.nan
         out.append(edge)
     return out[0], out[1]

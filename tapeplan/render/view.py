@@ -32,6 +32,8 @@ import numpy as np
 from tapeplan import FORMAT_VERSION, __version__
 from tapeplan.errors import InputError
 from tapeplan.formats.mesh_file import load_mesh
+from tapeplan.geometry.surface import SurfaceModel
+from tapeplan.geometry.surface_models import DEFAULT_SURFACE, surface_model
 
 #: How far the tape ribbon and its edge lines float above the part (mm): enough for a
 #: viewer's depth buffer, well below anything that matters on the part.
@@ -104,7 +106,7 @@ def frames_of_path(cpath) -> tuple[np.ndarray, np.ndarray]:
     return cpath.position(s), parallel_contact_frame(cpath, s)
 
 
-def cross_sections(mesh, surface: str, x: np.ndarray, e2: np.ndarray, width_mm: float,
+def cross_sections(surface: SurfaceModel, x: np.ndarray, e2: np.ndarray, width_mm: float,
                    half_columns: int = RIBBON_HALF_COLUMNS) -> np.ndarray:
     """Tape cross-sections on the part (n, 2·half_columns + 1, 3), mm.
 
@@ -117,12 +119,12 @@ def cross_sections(mesh, surface: str, x: np.ndarray, e2: np.ndarray, width_mm: 
     from tapeplan.path.strain import edge_points
 
     # Faces near each centre point keep the traces' start searches local.
-    hints = cKDTree(mesh.vertices[mesh.faces].mean(axis=1)).query(x)[1]
+    hints = cKDTree(surface.mesh.vertices[surface.mesh.faces].mean(axis=1)).query(x)[1]
     n = half_columns
     grid = np.empty((len(x), 2 * n + 1, 3))
     grid[:, n] = x
     for k in range(1, n + 1):
-        left, right = edge_points(mesh, surface, x, e2, 0.5 * width_mm * k / n, hints)
+        left, right = edge_points(surface, x, e2, 0.5 * width_mm * k / n, hints)
         grid[:, n - k], grid[:, n + k] = left, right
     return grid
 
@@ -171,7 +173,7 @@ def edge_lines(rows: np.ndarray, columns: int) -> list[np.ndarray]:
     return lines
 
 
-def tape_nodes(mesh, surface: str, rows: list[tuple[str, np.ndarray, np.ndarray]], width_mm: float,
+def tape_nodes(surface: SurfaceModel, rows: list[tuple[str, np.ndarray, np.ndarray]], width_mm: float,
                transform: np.ndarray) -> list[Node]:
     """Ribbon and edge-line nodes of each tape part (``rows``: name suffix, x, frame)."""
     import trimesh
@@ -186,7 +188,7 @@ def tape_nodes(mesh, surface: str, rows: list[tuple[str, np.ndarray, np.ndarray]
         tangent = np.gradient(x, axis=0)
         across = np.cross(frame[:, 2], tangent)
         across /= np.linalg.norm(across, axis=1)[:, None]
-        grid = cross_sections(mesh, surface, x, across, width_mm)
+        grid = cross_sections(surface, x, across, width_mm)
         normals = grid_normals(grid, frame[:, 2])
         vertices, faces, keep = ribbon_mesh(grid, normals)
         if len(faces) == 0:
@@ -316,8 +318,6 @@ def manifest_nodes(path_json: Path) -> tuple[list[Node], dict]:
     """Part and tape nodes of a map manifest, in the part's frame O (mm)."""
     from tapeplan.formats.documents import read_path_manifest
 
-    from tapeplan.geometry.mapping import DEFAULT_SURFACE
-
     manifest = read_path_manifest(path_json)
     mesh = _load_part(_resolved(manifest, path_json), manifest["object"])
     parts = manifest["splitting"]["parts"]
@@ -331,8 +331,8 @@ def manifest_nodes(path_json: Path) -> tuple[list[Node], dict]:
         x, frame = read_frames(Path(path_json).parent / name)
         rows.append((f".part{k}" if len(csvs) > 1 else "", x, frame))
     eye = np.eye(4)
-    nodes = [part_node(mesh, eye)] + tape_nodes(mesh, manifest.get("surface", DEFAULT_SURFACE), rows,
-                                                float(manifest["tape"]["width_mm"]), eye)
+    surface = surface_model(mesh, manifest.get("surface", DEFAULT_SURFACE))
+    nodes = [part_node(mesh, eye)] + tape_nodes(surface, rows, float(manifest["tape"]["width_mm"]), eye)
     return nodes, {"frame": "part (object frame O)", "tape": manifest["tape"]["name"], "parts": len(rows),
                    "stem": manifest["tape"]["name"] + ".view"}
 
@@ -345,7 +345,6 @@ def plan_nodes(plan_dir: Path, plan: dict | None = None) -> tuple[list[Node], di
     from tapeplan.robot.collision import collision_world
     from tapeplan.path.controller_path import controller_path_from_document
     from tapeplan.robot.kinematics import make_setup, object_pose
-    from tapeplan.geometry.mapping import DEFAULT_SURFACE
     from tapeplan.robot.model import load_robot
     from tapeplan.formats.documents import read_plan
 
@@ -370,8 +369,8 @@ def plan_nodes(plan_dir: Path, plan: dict | None = None) -> tuple[list[Node], di
     world.place(data)
     x, frame = frames_of_path(cpath)
     # plan.json does not say which surface model the tape was mapped with (yet): the default
-    surface = plan.get("surface", DEFAULT_SURFACE)
-    nodes = ([part_node(mesh, T_bo)] + tape_nodes(mesh, surface, [("", x, frame)], width, T_bo)
+    surface = surface_model(mesh, plan.get("surface", DEFAULT_SURFACE))
+    nodes = ([part_node(mesh, T_bo)] + tape_nodes(surface, [("", x, frame)], width, T_bo)
              + fixed_nodes(world) + robot_nodes(world, data))
     return nodes, {"frame": "robot base B", "tape": plan["tape"].get("part", plan["tape"].get("name")),
                    "q_start_rad": q.tolist(), "stem": "view"}

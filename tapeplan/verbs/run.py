@@ -13,8 +13,10 @@ import yaml
 
 from tapeplan import FORMAT_VERSION, __version__
 from tapeplan.errors import GeometryError, InputError
-from tapeplan.geometry.mapping import DEFAULT_SURFACE, MappedPath, find_start, map_path, sample_positions
+from tapeplan.geometry.mapping import MappedPath, find_start, map_path, sample_positions
 from tapeplan.geometry.mesh import SurfaceMesh
+from tapeplan.geometry.surface import SurfaceModel
+from tapeplan.geometry.surface_models import DEFAULT_SURFACE, surface_model
 from tapeplan.formats.mesh_file import load_mesh
 from tapeplan.formats.documents import (APPROACH_CSV_COMMENT, FRAMES_CSV_COMMENT, JOINTS_CSV_COMMENT,
                                         PATH_CSV_COMMENT, SIM_CSV_COMMENT, TRAJECTORY_CSV_COMMENT,
@@ -36,7 +38,7 @@ def _rel(path: Path | None) -> str | None:
 
 
 
-def tape_edges(mesh: SurfaceMesh, surface: str, s: np.ndarray, x: np.ndarray, frame: np.ndarray,
+def tape_edges(surface: SurfaceModel, s: np.ndarray, x: np.ndarray, frame: np.ndarray,
                phi: np.ndarray, half_width_mm: float, hints=None):
     """The tape's edge points (left, right: n×3, mm) and their strain along a controller path
     sampled at arc lengths ``s`` (mm), points ``x``, with its parallel contact frame and φ.
@@ -50,7 +52,7 @@ def tape_edges(mesh: SurfaceMesh, surface: str, s: np.ndarray, x: np.ndarray, fr
 
     ph = np.asarray(phi)[:, None]
     across = np.cos(ph) * frame[:, 1] - np.sin(ph) * frame[:, 0]  # b = e3 × π′, π′ = cos φ e1 + sin φ e2
-    left, right = edge_points(mesh, surface, x, across, half_width_mm, hints)
+    left, right = edge_points(surface, x, across, half_width_mm, hints)
     # The cut edges' own arc length: ∫ (1 ∓ κg w/2) ds = s ∓ (w/2) Δφ, as φ = ∫ κg ds (the
     # path turns by φ against the parallel frame).  The controller path's own κg, not the
     # design's: the C³ spline rounds a curvature jump over a few mm, and the design's edges
@@ -61,7 +63,7 @@ def tape_edges(mesh: SurfaceMesh, surface: str, s: np.ndarray, x: np.ndarray, fr
     return left, right, eps_left, eps_right
 
 
-def frames_table(mesh: SurfaceMesh, surface: str, tape: Tape, cpath, mp: MappedPath) -> tuple[list, dict, dict]:
+def frames_table(surface: SurfaceModel, tape: Tape, cpath, mp: MappedPath) -> tuple[list, dict, dict]:
     """frames.csv columns (1 mm rows), path quantities and the strain summary of a controller path.
 
     The mapped path ``mp`` gives each row a nearby face, so surface look-ups stay local.
@@ -82,8 +84,8 @@ def frames_table(mesh: SurfaceMesh, surface: str, tape: Tape, cpath, mp: MappedP
     cols += [("kappa_g", q["kappa_g"], "%.12e"), ("phi", q["phi"], f12), ("lateral", q["lateral"], f9),
              ("geodesic", q["geodesic"], f9)]
     hints = mp.faces[cKDTree(mp.points).query(x)[1]]
-    left, right, eps_left, eps_right = tape_edges(mesh, surface, s, x, frame, q["phi"], 0.5 * tape.width_mm,
-                                                      hints)
+    left, right, eps_left, eps_right = tape_edges(surface, s, x, frame, q["phi"], 0.5 * tape.width_mm,
+                                                  hints)
     cols += [("strain_left", eps_left, "%.9e"), ("strain_right", eps_right, "%.9e")]
     q["s"], q["points"], q["frame"] = s, x, frame
     q["edges"] = (left, right, eps_left, eps_right)
@@ -102,8 +104,8 @@ def controller_stage(mesh: SurfaceMesh, tape: Tape, start, mp: MappedPath, cell,
     from tapeplan.path.splitting import split_path
 
     cpath = controller_path(mp.p, mp.points, mp.normals)
-    cols, q, strain = frames_table(mesh, mp.surface, tape, cpath, mp)
-    fine = map_path(mesh, tape.path, start, step_mm=mp.step_mm / 4, surface=mp.surface)
+    cols, q, strain = frames_table(mp.surface, tape, cpath, mp)
+    fine = map_path(mp.surface, tape.path, start, step_mm=mp.step_mm / 4)
     quality = interpolation_quality(cpath, fine.p, fine.points, fine.normals)
     from tapeplan.robot.cell import NORMAL_FORCE_TOLERANCE
     from tapeplan.path.roll_reach import bridging_limit_mm, core_collisions, reach_summary
@@ -125,7 +127,7 @@ def controller_stage(mesh: SurfaceMesh, tape: Tape, start, mp: MappedPath, cell,
             # coarse mapped samples) and at least 2·degree samples for a short part.
             ps = np.linspace(a, b, max(int(np.ceil((b - a) / min(mp.step_mm, 1.0))) + 1, 11))
             sub = controller_path(ps - a, cpath.position(ps), cpath.normal.normal(ps))
-            pcols, pq, pstrain = frames_table(mesh, mp.surface, tape, sub, mp)
+            pcols, pq, pstrain = frames_table(mp.surface, tape, sub, mp)
             part.update({"length_mm": sub.length_mm,
                          "lateral_range_mm": [float(pq["lateral"].min()), float(pq["lateral"].max())],
                          "max_abs_phi_rad": float(np.abs(pq["phi"]).max()), "strain": pstrain,
@@ -177,7 +179,7 @@ def map_manifest(tape: Tape, mesh: SurfaceMesh, mp: MappedPath, files: dict) -> 
         # look next to the manifest when the mesh has moved with it)
         "object": {"source": Path(mesh.source).resolve().as_posix(), "sha256": mesh.sha256, "units": mesh.units,
                    "vertices": int(len(mesh.vertices)), "faces": mesh.n_faces, "repairs": mesh.repairs},
-        "surface": mp.surface,
+        "surface": mp.surface.name,
         # the smooth model's offset from the triangles (limit SMOOTH_LIFT_LIMIT_MM)
         "max_surface_lift_mm": mp.max_surface_lift_mm,
         "step_mm": mp.step_mm,
@@ -247,7 +249,7 @@ def run_map(tape_file: Path, object_file: Path | None = None, surface: str = DEF
     start = find_start(mesh, tape.placement.start_mm, tape.placement.direction,
                        tape.placement.tolerance_mm, where=f"{tape_file}: placement")
     t3 = time.perf_counter()
-    mp = map_path(mesh, tape.path, start, step_mm=step_mm, surface=surface)
+    mp = map_path(surface_model(mesh, surface), tape.path, start, step_mm=step_mm)
     t4 = time.perf_counter()
     cpath, frames_cols, part_tables, extra, q = controller_stage(mesh, tape, start, mp, cell,
                                                                   np.radians(max_phi_deg))
@@ -291,7 +293,7 @@ def run_unroll(path_csv: Path, object_file: Path, out_yaml: Path, dxf: Path | No
                tolerance_mm: float = UNROLL_TOLERANCE_MM, svg: Path | None = None) -> dict:
     """``tapeplan unroll``: 3D path CSV (x, y, z) on a mesh → planar tape YAML (+ DXF / SVG
     cut outline for the plotter)."""
-    from tapeplan.geometry.unroll import outline_polygon, path_ends, unroll_points, unroll_points_flat
+    from tapeplan.geometry.unroll import outline_polygon, path_ends
 
     path_csv = Path(path_csv)
     cols = read_csv_columns(path_csv)
@@ -306,11 +308,11 @@ def run_unroll(path_csv: Path, object_file: Path, out_yaml: Path, dxf: Path | No
         if given is not None and width_mm is None:
             raise InputError(f"{option} needs --width (the tape width in mm) for the cut outline")
     mesh = load_mesh(object_file, units=units, flip_normals=flip_normals)
+    model = surface_model(mesh, surface)
     pts = np.column_stack((cols["x"], cols["y"], cols["z"]))
     try:
         ends = path_ends(mesh, cols)  # map's path.csv: exact end tangents and curvatures
-        planar, report = (unroll_points_flat if surface == "flat" else unroll_points)(
-            mesh, pts, tolerance_mm=tolerance_mm, ends=ends)
+        planar, report = model.unroll(pts, tolerance_mm=tolerance_mm, ends=ends)
     except (InputError, GeometryError) as exc:
         raise type(exc)(f"{path_csv}: {exc}")
     L = planar.total_length

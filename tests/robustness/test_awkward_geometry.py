@@ -30,9 +30,8 @@ from tapeplan.formats.mesh_file import load_mesh
 from tapeplan.geometry.mesh import prepare_mesh
 from tapeplan.geometry.planar import planar_path_from_pieces
 from tapeplan.geometry.smooth_surface import PHONG_ALPHA, fitted_vertex_normals
-from tapeplan.geometry.smooth_trace import trace_smooth
-from tapeplan.geometry.flat import trace_flat
 from tapeplan.geometry.mapping import find_start
+from tapeplan.geometry.surface_models import surface_model
 from tapeplan.geometry.trace_types import ITERATION_CAP
 
 SURFACES = ["flat", "smooth"]
@@ -938,8 +937,8 @@ def test_no_strain_warning_at_the_end_of_a_straight_tape(tmp_path, capsys):
     assert err == "" and summary["strain"]["max_abs_strain"] < 1e-9
 
 
-@pytest.mark.parametrize("tracer", [trace_flat, trace_smooth])
-def test_iteration_cap_stops_the_trace(tracer):
+@pytest.mark.parametrize("surface", ["flat", "smooth"])
+def test_iteration_cap_stops_the_trace(surface):
     """The tracers' transition cap ends a walk with ITERATION_CAP where it stopped (map: exit 3).
 
     A 1000 mm line round a 2 mm cube (0.25 … 0.5 mm edges) would make ~3000 transitions;
@@ -950,12 +949,11 @@ def test_iteration_cap_stops_the_trace(tracer):
     mesh = prepare_mesh(V, F)
     start = find_start(mesh, [1.0, 0.7, 2.0], [1.0, 0.31, 0.0], 1e-6)
     path = planar_path_from_pieces([1000.0], [0.0], [0.0])
-    patches = () if tracer is trace_flat else (mesh.smooth_geometry,)
-    result = tracer(mesh, *patches, path, start, np.array([0.0, 1000.0]), max_transitions=20)
+    result = surface_model(mesh, surface).trace(path, start, np.array([0.0, 1000.0]), max_transitions=20)
     assert result.status == ITERATION_CAP and 0 < result.end_p < 1000.0
     # flat counts 20 (the refused transition is not made), smooth 21 (its docstring says
     # "as in the flat model, the transition that exceeds the cap is counted").
-    assert result.faces_crossed == (20 if tracer is trace_flat else 21)
+    assert result.faces_crossed == (20 if surface == "flat" else 21)
 
 
 # ----------------------------------------------------------------------------- 9. creases next to long faces
