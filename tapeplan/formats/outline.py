@@ -14,6 +14,7 @@ import numpy as np
 def write_outline_dxf(path_out, outline: np.ndarray, centre: np.ndarray, name: str) -> None:
     """DXF (R2010, mm) with the closed cut outline and the centre line on their own layers."""
     import ezdxf  # heavy, and only `unroll --dxf` writes DXF
+    from ezdxf.sections.classes import REQ_R2004, REQUIRED_CLASSES
 
     # ezdxf stamps the time (when the document is made and saved) and fresh GUIDs unless
     # told to write fixed metadata; the file must be the same for the same inputs, so the
@@ -29,6 +30,11 @@ def write_outline_dxf(path_out, outline: np.ndarray, centre: np.ndarray, name: s
         msp = doc.modelspace()
         msp.add_lwpolyline([tuple(map(float, q)) for q in outline], close=True, dxfattribs={"layer": "CUT"})
         msp.add_lwpolyline([tuple(map(float, q)) for q in centre], dxfattribs={"layer": "CENTRE"})
+        # ezdxf registers the CLASS of each entity type in use in the order of a set, which
+        # follows PYTHONHASHSEED (ACDBPLACEHOLDER and LAYOUT swapped places between runs):
+        # register them first, the required ones in ezdxf's order and then the rest sorted.
+        for dxftype in REQUIRED_CLASSES.get(doc.dxfversion, REQ_R2004) + sorted(doc.entitydb.dxf_types_in_use()):
+            doc.classes.add_class(dxftype)
         doc.saveas(path_out)
     finally:
         ezdxf.options.write_fixed_meta_data_for_testing = fixed
