@@ -249,7 +249,8 @@ def run_map(tape_file: Path, object_file: Path | None = None, surface: str = DEF
     start = find_start(mesh, tape.placement.start_mm, tape.placement.direction,
                        tape.placement.tolerance_mm, where=f"{tape_file}: placement")
     t3 = time.perf_counter()
-    mp = map_path(surface_model(mesh, surface), tape.path, start, step_mm=step_mm)
+    model = surface_model(mesh, surface)  # once: the fine map and the tape edges use it too (mp.surface)
+    mp = map_path(model, tape.path, start, step_mm=step_mm)
     t4 = time.perf_counter()
     cpath, frames_cols, part_tables, extra, q = controller_stage(mesh, tape, start, mp, cell,
                                                                   np.radians(max_phi_deg))

@@ -109,7 +109,7 @@ def manifest(out: Path, name="t") -> dict:
 def phong_bound(mesh) -> np.ndarray:
     """Per face: how far its smooth patch can lie from the face, mm.
 
-    σ_f(b) − p(b) = α Σ b_i ((P_i − p)·n_i) n_i (the Phong patch, tapeplan/smooth.py), and
+    σ_f(b) − p(b) = α Σ b_i ((P_i − p)·n_i) n_i (the Phong patch, tapeplan/geometry/smooth_surface.py), and
     P_i − p lies in the face plane, so |(P_i − p)·n_i| ≤ |P_i − p| sin∠(n_i, n_f): the
     offset is at most α · longest edge · max_i sin∠(n_i, n_f), n_i the fitted vertex
     normals.  Zero where the normals are the face's (a plane: the patch is the triangle).
