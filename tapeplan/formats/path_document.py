@@ -17,8 +17,9 @@ from tapeplan.errors import InputError
 from tapeplan.formats.files import read_csv_columns, read_input_bytes
 from tapeplan.formats.stamp import file_sha256
 from tapeplan.formats.tape import Tape
-from tapeplan.geometry.mapping import DEFAULT_SURFACE, MappedPath
+from tapeplan.geometry.mapping import MappedPath
 from tapeplan.geometry.mesh import SurfaceMesh
+from tapeplan.geometry.surface_models import DEFAULT_SURFACE
 from tapeplan.path.controller_path import spline_document
 from tapeplan.path.stage import ControllerStage, PathRows
 
@@ -113,7 +114,7 @@ def path_document(tape: Tape, mesh: SurfaceMesh, mp: MappedPath, stage: Controll
         "object": {"source": Path(mesh.source).resolve().as_posix(), "sha256": mesh.sha256, "units": mesh.units,
                    "vertices": int(len(mesh.vertices)), "faces": mesh.n_faces, "repairs": mesh.repairs,
                    "flip_normals": flip_normals, "step_tolerance_mm": step_tolerance_mm},
-        "surface": mp.surface,
+        "surface": mp.surface.name,
         # the smooth model's offset from the triangles (limit SMOOTH_LIFT_LIMIT_MM)
         "max_surface_lift_mm": mp.max_surface_lift_mm,
         "step_mm": mp.step_mm,

@@ -19,7 +19,7 @@ from tapeplan.errors import InputError
 from tapeplan.formats.cell_file import parse_cell
 from tapeplan.formats.files import read_csv_columns, read_input_bytes
 from tapeplan.formats.path_document import MeshReference, PathDocument, mesh_reference
-from tapeplan.geometry.mapping import DEFAULT_SURFACE
+from tapeplan.geometry.surface_models import DEFAULT_SURFACE
 from tapeplan.path.controller_path import ControllerPath, controller_path_from_document
 from tapeplan.robot.cell import Cell
 from tapeplan.robot.trajectory import PHASE_NAMES, DesiredTrajectory

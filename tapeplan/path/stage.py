@@ -19,6 +19,7 @@ from tapeplan.errors import GeometryError
 from tapeplan.geometry.mapping import MappedPath, map_path, sample_positions
 from tapeplan.geometry.mesh import SurfaceMesh
 from tapeplan.geometry.planar import PlanarPath
+from tapeplan.geometry.surface import SurfaceModel
 from tapeplan.geometry.trace_types import SurfaceStart
 from tapeplan.path.controller_path import (ControllerPath, PathQuantities, controller_path, interpolation_quality,
                                            parallel_contact_frame, path_quantities)
@@ -81,7 +82,7 @@ class ControllerStage:
     parts: tuple[StagePart, ...]
 
 
-def tape_edges(mesh: SurfaceMesh, surface, s: np.ndarray, x: np.ndarray, frame: np.ndarray,
+def tape_edges(surface: SurfaceModel, s: np.ndarray, x: np.ndarray, frame: np.ndarray,
                phi: np.ndarray, half_width_mm: float, hints=None) -> TapeEdges:
     """The tape's edge points and their strain along a controller path sampled at arc lengths
     ``s`` (mm), points ``x``, with its parallel contact frame and φ.
@@ -91,7 +92,7 @@ def tape_edges(mesh: SurfaceMesh, surface, s: np.ndarray, x: np.ndarray, frame: 
     and their strain is against the planar cut edges: an edge of the cut tape is (1 ∓ κg w/2)
     times as long as its centre line (Remark 3: κg is the planar curvature).
     """
-    left, right = edge_points(mesh, surface, x, edge_direction(frame, phi), half_width_mm, hints)
+    left, right = edge_points(surface, x, edge_direction(frame, phi), half_width_mm, hints)
     # The cut edges' own arc length: ∫ (1 ∓ κg w/2) ds = s ∓ (w/2) Δφ, as φ = ∫ κg ds (the
     # path turns by φ against the parallel frame).  The controller path's own κg, not the
     # design's: the C³ spline rounds a curvature jump over a few mm, and the design's edges
@@ -102,7 +103,7 @@ def tape_edges(mesh: SurfaceMesh, surface, s: np.ndarray, x: np.ndarray, frame: 
     return TapeEdges(left=left, right=right, strain_left=eps_left, strain_right=eps_right)
 
 
-def path_rows(mesh: SurfaceMesh, surface, width_mm: float, strain_limit: float, cpath: ControllerPath,
+def path_rows(surface: SurfaceModel, width_mm: float, strain_limit: float, cpath: ControllerPath,
               mp: MappedPath) -> PathRows:
     """The controller path every ROW_SPACING_MM with its frame, quantities, edges and strain.
 
@@ -113,7 +114,7 @@ def path_rows(mesh: SurfaceMesh, surface, width_mm: float, strain_limit: float, 
     q = path_quantities(cpath, s, frame)
     x = cpath.position(s)
     hints = mp.faces[cKDTree(mp.points).query(x)[1]]
-    edges = tape_edges(mesh, surface, s, x, frame, q.phi, 0.5 * width_mm, hints)
+    edges = tape_edges(surface, s, x, frame, q.phi, 0.5 * width_mm, hints)
     strain = strain_summary(edges.strain_left, edges.strain_right, s, strain_limit)
     return PathRows(s=s, points=x, frame=frame, quantities=q, edges=edges, strain=strain)
 
@@ -128,7 +129,7 @@ def part_bridging(mesh: SurfaceMesh, roll, rows: PathRows, limit_mm: float) -> d
     return bridging_summary(rows.s, depth, where, limit_mm)
 
 
-def controller_stage(mesh: SurfaceMesh, surface, planar: PlanarPath, start: SurfaceStart, mp: MappedPath,
+def controller_stage(surface: SurfaceModel, planar: PlanarPath, start: SurfaceStart, mp: MappedPath,
                      width_mm: float, strain_limit: float, roll, bridging_limit_mm: float,
                      max_phi_rad: float) -> ControllerStage:
     """Controller path of a mapped tape (Sec. V-B), its rows, strain, roll reach and parts.
@@ -139,9 +140,10 @@ def controller_stage(mesh: SurfaceMesh, surface, planar: PlanarPath, start: Surf
     own, re-fitted to the whole path's spline sampled every millimetre.  ``roll`` is the
     cell's roll (radius_mm, length_mm, layer_thickness_mm).
     """
+    mesh = surface.mesh
     cpath = controller_path(mp.p, mp.points, mp.normals)
-    rows = path_rows(mesh, surface, width_mm, strain_limit, cpath, mp)
-    fine = map_path(mesh, planar, start, step_mm=mp.step_mm / 4, surface=surface)
+    rows = path_rows(surface, width_mm, strain_limit, cpath, mp)
+    fine = map_path(surface, planar, start, step_mm=mp.step_mm / 4)
     quality = interpolation_quality(cpath, fine.p, fine.points, fine.normals)
     hits = core_collisions(mesh, roll.radius_mm, roll.length_mm, roll.layer_thickness_mm, rows.points,
                            rows.frame[:, 1], rows.frame[:, 2])
@@ -158,7 +160,7 @@ def controller_stage(mesh: SurfaceMesh, surface, planar: PlanarPath, start: Surf
             # coarse mapped samples) and at least 2·degree samples for a short part.
             ps = np.linspace(a, b, max(int(np.ceil((b - a) / min(mp.step_mm, ROW_SPACING_MM))) + 1, 11))
             sub = controller_path(ps - a, cpath.position(ps), cpath.normal.normal(ps))
-            sub_rows = path_rows(mesh, surface, width_mm, strain_limit, sub, mp)
+            sub_rows = path_rows(surface, width_mm, strain_limit, sub, mp)
             parts.append(StagePart(part=part, path=sub, rows=sub_rows,
                                    bridging=part_bridging(mesh, roll, sub_rows, bridging_limit_mm)))
     else:

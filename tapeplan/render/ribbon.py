@@ -15,6 +15,7 @@ from scipy.spatial import cKDTree
 from tapeplan.errors import InputError
 from tapeplan.path.controller_path import parallel_contact_frame
 from tapeplan.path.strain import edge_direction_of_points, edge_points
+from tapeplan.geometry.surface import SurfaceModel
 from tapeplan.render.scene import COLOURS, Node
 
 #: How far the tape ribbon and its edge lines float above the part (mm): enough for a
@@ -33,7 +34,7 @@ def frames_of_path(cpath) -> tuple[np.ndarray, np.ndarray]:
     return cpath.position(s), parallel_contact_frame(cpath, s)
 
 
-def cross_sections(mesh, surface: str, x: np.ndarray, e2: np.ndarray, width_mm: float,
+def cross_sections(surface: SurfaceModel, x: np.ndarray, e2: np.ndarray, width_mm: float,
                    half_columns: int = RIBBON_HALF_COLUMNS) -> np.ndarray:
     """Tape cross-sections on the part (n, 2·half_columns + 1, 3), mm.
 
@@ -42,12 +43,12 @@ def cross_sections(mesh, surface: str, x: np.ndarray, e2: np.ndarray, width_mm: 
     line, the last the right edge (−e2).  NaN where a trace left the part.
     """
     # Faces near each centre point keep the traces' start searches local.
-    hints = cKDTree(mesh.vertices[mesh.faces].mean(axis=1)).query(x)[1]
+    hints = cKDTree(surface.mesh.vertices[surface.mesh.faces].mean(axis=1)).query(x)[1]
     n = half_columns
     grid = np.empty((len(x), 2 * n + 1, 3))
     grid[:, n] = x
     for k in range(1, n + 1):
-        left, right = edge_points(mesh, surface, x, e2, 0.5 * width_mm * k / n, hints)
+        left, right = edge_points(surface, x, e2, 0.5 * width_mm * k / n, hints)
         grid[:, n - k], grid[:, n + k] = left, right
     return grid
 
@@ -96,7 +97,7 @@ def edge_lines(rows: np.ndarray, columns: int) -> list[np.ndarray]:
     return lines
 
 
-def tape_nodes(mesh, surface: str, rows: list[tuple[str, np.ndarray, np.ndarray]], width_mm: float,
+def tape_nodes(surface: SurfaceModel, rows: list[tuple[str, np.ndarray, np.ndarray]], width_mm: float,
                transform: np.ndarray) -> list[Node]:
     """Ribbon and edge-line nodes of each tape part (``rows``: name suffix, x, frame)."""
     nodes = []
@@ -108,7 +109,7 @@ def tape_nodes(mesh, surface: str, rows: list[tuple[str, np.ndarray, np.ndarray]
         # (tapeplan.path.strain.edge_direction); along e2 the split parts' ends would not meet
         # (e2 turns by φ)
         across = edge_direction_of_points(x, frame[:, 2])
-        grid = cross_sections(mesh, surface, x, across, width_mm)
+        grid = cross_sections(surface, x, across, width_mm)
         normals = grid_normals(grid, frame[:, 2])
         vertices, faces, keep = ribbon_mesh(grid, normals)
         if len(faces) == 0:

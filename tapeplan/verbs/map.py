@@ -22,8 +22,9 @@ from tapeplan.formats.path_document import (
 )
 from tapeplan.formats.stamp import file_sha256, inputs_digest, up_to_date
 from tapeplan.formats.tape import load_tape
-from tapeplan.geometry.mapping import DEFAULT_SURFACE, find_start, map_path
-from tapeplan.geometry.mesh import load_mesh
+from tapeplan.formats.mesh_file import load_mesh
+from tapeplan.geometry.mapping import find_start, map_path
+from tapeplan.geometry.surface_models import DEFAULT_SURFACE, surface_model
 from tapeplan.path.roll_reach import bridging_limit_mm
 from tapeplan.path.stage import controller_stage
 from tapeplan.robot.cell import NORMAL_FORCE_TOLERANCE
@@ -64,10 +65,11 @@ def run_map(tape_file: Path, object_file: Path | None = None, surface: str = DEF
     start = find_start(mesh, tape.placement.start_mm, tape.placement.direction,
                        tape.placement.tolerance_mm, where=f"{tape_file}: placement")
     t3 = time.perf_counter()
-    mp = map_path(mesh, tape.path, start, step_mm=step_mm, surface=surface)
+    model = surface_model(mesh, surface)  # once: the fine map and the tape edges use it too
+    mp = map_path(model, tape.path, start, step_mm=step_mm)
     t4 = time.perf_counter()
     max_phi_rad = np.radians(max_phi_deg)
-    stage = controller_stage(mesh, surface, tape.path, start, mp, tape.width_mm, tape.strain_limit, cell.roll,
+    stage = controller_stage(model, tape.path, start, mp, tape.width_mm, tape.strain_limit, cell.roll,
                              bridging_limit_mm(cell, NORMAL_FORCE_TOLERANCE), max_phi_rad)
     t5 = time.perf_counter()
     files = {"path_csv": f"{tape.name}.path.csv", "frames_csv": f"{tape.name}.frames.csv",

@@ -15,7 +15,7 @@ from tapeplan.formats.path_document import resolve_mesh
 from tapeplan.formats.plan_document import SIM_CSV_COMMENT, read_plan, read_trajectory, sim_columns, sim_document
 from tapeplan.formats.files import AtomicOutputs, write_csv, write_json
 from tapeplan.formats.stamp import file_sha256, inputs_digest, up_to_date
-from tapeplan.geometry.mesh import load_mesh
+from tapeplan.formats.mesh_file import load_mesh
 from tapeplan.robot.model import load_robot
 from tapeplan.robot.path_coordinates import path_table
 from tapeplan.robot.trials import THRESHOLDS, check_plan, trial_bench

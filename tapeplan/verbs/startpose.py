@@ -27,7 +27,7 @@ from tapeplan.formats.plan_document import (
     trajectory_csv_columns,
 )
 from tapeplan.formats.stamp import file_sha256, inputs_digest, up_to_date
-from tapeplan.geometry.mesh import load_mesh
+from tapeplan.formats.mesh_file import load_mesh
 from tapeplan.path.controller_path import controller_path_from_document
 from tapeplan.robot.cell import Cell, with_mount
 from tapeplan.robot.model import load_robot

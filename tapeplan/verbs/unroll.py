@@ -12,10 +12,10 @@ from tapeplan import FORMAT_VERSION
 from tapeplan.errors import GeometryError, InputError
 from tapeplan.formats.files import AtomicOutputs, read_csv_columns
 from tapeplan.formats.tape import tape_document
-from tapeplan.geometry.mapping import DEFAULT_SURFACE
-from tapeplan.geometry.mesh import load_mesh
-from tapeplan.geometry.unroll import (DEFAULT_TOLERANCE_MM, outline_polygon, path_ends, unroll_points,
-                                      unroll_points_flat, write_outline_dxf, write_outline_svg)
+from tapeplan.formats.mesh_file import load_mesh
+from tapeplan.formats.outline import write_outline_dxf, write_outline_svg
+from tapeplan.geometry.surface_models import DEFAULT_SURFACE, surface_model
+from tapeplan.geometry.unroll import DEFAULT_TOLERANCE_MM, outline_polygon, path_ends
 
 #: Width written to an unrolled tape file when --width is not given (the file needs one), mm.
 DEFAULT_UNROLL_WIDTH_MM = 20.0
@@ -40,11 +40,11 @@ def run_unroll(path_csv: Path, object_file: Path, out_yaml: Path, dxf: Path | No
         if given is not None and width_mm is None:
             raise InputError(f"{option} needs --width (the tape width in mm) for the cut outline")
     mesh = load_mesh(object_file, units=units, flip_normals=flip_normals)
+    model = surface_model(mesh, surface)
     pts = np.column_stack((cols["x"], cols["y"], cols["z"]))
     try:
         ends = path_ends(mesh, cols)  # map's path.csv: exact end tangents and curvatures
-        planar, report = (unroll_points_flat if surface == "flat" else unroll_points)(
-            mesh, pts, tolerance_mm=tolerance_mm, ends=ends)
+        planar, report = model.unroll(pts, tolerance_mm=tolerance_mm, ends=ends)
     except (InputError, GeometryError) as exc:
         raise type(exc)(f"{path_csv}: {exc}")
     L = planar.total_length

@@ -30,7 +30,8 @@ from tapeplan.formats.path_document import (
 )
 from tapeplan.formats.plan_document import PlanDocument, read_plan
 from tapeplan.formats.stamp import file_sha256, inputs_digest, up_to_date
-from tapeplan.geometry.mesh import load_mesh
+from tapeplan.formats.mesh_file import load_mesh
+from tapeplan.geometry.surface_models import surface_model
 from tapeplan.render.raster import PNG_SIZE_PX, render_png
 from tapeplan.render.ribbon import frames_of_path, tape_nodes
 from tapeplan.render.scene import (
@@ -57,7 +58,7 @@ def manifest_nodes(path_json: Path) -> tuple[list[Node], dict]:
         x, frame = read_frames(Path(path_json).parent / name)
         rows.append((f".part{k}" if len(csvs) > 1 else "", x, frame))
     eye = np.eye(4)
-    nodes = [part_node(mesh, eye)] + tape_nodes(mesh, doc.surface, rows, doc.tape_width_mm, eye)
+    nodes = [part_node(mesh, eye)] + tape_nodes(surface_model(mesh, doc.surface), rows, doc.tape_width_mm, eye)
     return nodes, {"frame": "part (object frame O)", "tape": doc.tape_name, "parts": len(rows),
                    "stem": doc.tape_name + ".view"}
 
@@ -83,7 +84,8 @@ def plan_nodes(plan_dir: Path, plan: PlanDocument | None = None) -> tuple[list[N
     world = collision_world(cell, mesh, setup)
     world.place(data)
     x, frame = frames_of_path(plan.controller_path)
-    nodes = ([part_node(mesh, T_bo)] + tape_nodes(mesh, plan.surface, [("", x, frame)], plan.tape_width_mm, T_bo)
+    nodes = ([part_node(mesh, T_bo)]
+             + tape_nodes(surface_model(mesh, plan.surface), [("", x, frame)], plan.tape_width_mm, T_bo)
              + fixed_nodes(world) + robot_nodes(world, data))
     return nodes, {"frame": "robot base B", "tape": plan.tape_part, "q_start_rad": q.tolist(), "stem": "view"}
 
