@@ -1,4 +1,7 @@
-"""Command-line interface: parses options, calls :mod:`tapeplan.run`, prints.
+"""Command-line interface: parses options, calls the verb (:mod:`tapeplan.verbs`), prints.
+
+Each command imports its own verb when it runs, so a call pays only for the stages it uses
+(the fixed cost that a batch script feels, bench/bench_startup.py).
 
 Exit codes: 0 ok, 2 bad input, 3 geometrically or kinematically infeasible,
 4 a check that ran and failed (1: an internal error; rerun with --debug).
@@ -15,7 +18,8 @@ from typing import Optional
 
 import typer
 
-from tapeplan.errors import EXIT_BAD_INPUT, TapeplanError
+from tapeplan.errors import EXIT_BAD_INPUT, CheckFailed, InputError, TapeplanError
+from tapeplan.formats.files import to_jsonable
 
 app = typer.Typer(
     add_completion=False,
@@ -50,8 +54,6 @@ def _print(summary: dict, as_json: bool, lines: list[str]) -> None:
         if line.startswith("warning: "):
             print(line, file=sys.stderr)
     if as_json:
-        from tapeplan.formats.files import to_jsonable
-
         print(json.dumps(to_jsonable(summary), sort_keys=False, allow_nan=False))
     else:
         print("\n".join(line for line in lines if not line.startswith("warning: ")))
@@ -153,12 +155,8 @@ def startpose_cmd(
 
     for opt, v in (("--arm-angle-step", arm_angle_step), ("--roll-angle-step", roll_angle_step)):
         if not (0 < v <= 360):
-            from tapeplan.errors import InputError
-
             raise InputError(f"{opt} must be between 0 and 360 degrees (got {v:g})")
     if not (0 <= roll_angle_max <= 90) or not (0 <= mount_angle_step <= 360):
-        from tapeplan.errors import InputError
-
         raise InputError("--roll-angle-max must be within 0 … 90 and --mount-angle-step within 0 … 360 degrees")
     grid = SearchGrid(arm_angle_step, roll_angle_max, roll_angle_step, mount_angle_step)
     with _progress() as progress:
@@ -185,8 +183,6 @@ def startpose_cmd(
 
 
 def _three(text: str, option: str) -> list[float]:
-    from tapeplan.errors import InputError
-
     try:
         vals = [float(x) for x in text.split(",")]
     except ValueError:
@@ -214,7 +210,6 @@ def simulate_cmd(
     force: bool = typer.Option(False, "--force", help="Redo the work even if its inputs (by sha256) are unchanged."),
 ):
     """Check a plan in closed loop: robot dynamics, the path following controller and the compliant roll."""
-    from tapeplan.errors import CheckFailed
     from tapeplan.verbs.simulate import run_simulate
 
     s = run_simulate(plan_dir, out, _three(object_offset, "--object-offset"), _three(object_tilt, "--object-tilt"),
@@ -272,7 +267,6 @@ def view_cmd(
     force: bool = typer.Option(False, "--force", help="Redo the work even if its inputs (by sha256) are unchanged."),
 ):
     """Write a 3D scene (GLB) and a picture (PNG) of a mapped tape, or of a plan at its start pose."""
-    from tapeplan.errors import InputError
     from tapeplan.verbs.view import run_view
 
     try:
@@ -295,7 +289,6 @@ def demo_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
 ):
     """Run the whole pipeline on the bundled example (tapes/dome-mixed.yaml): map, startpose, simulate."""
-    from tapeplan.errors import CheckFailed
     from tapeplan.verbs.demo import run_demo
 
     with _progress() as progress:

@@ -10,12 +10,11 @@ from pathlib import Path
 import numpy as np
 
 from tapeplan import FORMAT_VERSION
+from tapeplan.errors import InputError
 
 
 def read_input_bytes(path: Path) -> bytes:
     """The bytes of an input file; InputError naming the file if it cannot be read."""
-    from tapeplan.errors import InputError
-
     path = Path(path)
     try:
         return path.read_bytes()
@@ -117,8 +116,6 @@ def write_csv(path: Path, columns: list[tuple[str, np.ndarray, str]], comment: s
 
 def read_csv_columns(path: Path) -> dict[str, np.ndarray]:
     """Read a CSV written by :func:`write_csv` (or any CSV with a header line)."""
-    from tapeplan.errors import InputError
-
     path = Path(path)
     try:
         lines = [ln for ln in path.read_text().splitlines() if ln.strip() and not ln.startswith("#")]

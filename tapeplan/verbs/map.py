@@ -27,6 +27,7 @@ from tapeplan.geometry.mapping import find_start, map_path
 from tapeplan.geometry.surface_models import DEFAULT_SURFACE, surface_model
 from tapeplan.path.roll_reach import bridging_limit_mm
 from tapeplan.path.stage import controller_stage
+from tapeplan.render.plots import plot_tape
 from tapeplan.robot.cell import NORMAL_FORCE_TOLERANCE
 
 
@@ -84,8 +85,6 @@ def run_map(tape_file: Path, object_file: Path | None = None, surface: str = DEF
                 write_csv(out.path(part_frames_csv(tape.name, k)), frames_csv_columns(part.rows),
                           FRAMES_CSV_COMMENT)
         if plot:
-            from tapeplan.render.plots import plot_tape  # matplotlib: only for --plot
-
             files["plot_png"] = f"{tape.name}.png"
             plot_tape(out.path(files["plot_png"]), mesh, tape.name, tape.width_mm, stage.rows,
                       [p.part.from_mm for p in stage.parts[1:]], tape.strain_limit)

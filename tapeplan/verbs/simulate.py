@@ -19,6 +19,7 @@ from tapeplan.formats.mesh_file import load_mesh
 from tapeplan.robot.model import load_robot
 from tapeplan.robot.path_coordinates import path_table
 from tapeplan.robot.trials import THRESHOLDS, check_plan, trial_bench
+from tapeplan.render.plots import plot_simulation
 
 
 def run_simulate(plan_dir: Path, out_dir: Path | None = None, object_offset_mm=(0.0, 0.0, 0.0),
@@ -67,8 +68,6 @@ def run_simulate(plan_dir: Path, out_dir: Path | None = None, object_offset_mm=(
     with AtomicOutputs(out_dir) as out:
         write_csv(out.path(files["csv"]), sim_columns(check.log), SIM_CSV_COMMENT)
         if plot:
-            from tapeplan.render.plots import plot_simulation  # (matplotlib: only with --plot)
-
             files["plot"] = "sim.png"
             plot_simulation(out.path(files["plot"]), check.log, float(cell.process.normal_force_n))
         doc["files"] = files
