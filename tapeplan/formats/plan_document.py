@@ -1,6 +1,7 @@
-"""The files tapeplan writes and reads back: CSV layouts (columns, formats, header comments)
-and the JSON documents (path.json, plan.json, sim.json), each with one reader that checks what
-the next verb needs (plan.json's: ``read_plan`` → ``PlanDocument``) and one builder.
+"""The files ``startpose`` and ``simulate`` write: a plan directory's plan.json, trajectory.csv,
+joints.csv and approach.csv, and sim.json and sim.csv — each layout written here and read back
+here (plan.json: ``plan_document`` builds it, ``read_plan`` → ``PlanDocument``; trajectory.csv:
+``trajectory_csv_columns`` and ``read_trajectory``).
 
 Units as the headers say: mm, rad, N, N·m, s.
 """
