@@ -56,10 +56,10 @@ def frames_csv_columns(rows: PathRows) -> list:
     return cols
 
 
-def read_frames(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """Centre points (n, 3) mm and parallel contact frames (n, 3, 3) of a frames.csv."""
+def read_frames(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Centre points (n, 3) mm, parallel contact frames (n, 3, 3) and φ (n,) rad of a frames.csv."""
     cols = read_csv_columns(path)
-    need = ["x", "y", "z"] + [c for names in FRAME_COLUMNS for c in names]
+    need = ["x", "y", "z"] + [c for names in FRAME_COLUMNS for c in names] + ["phi"]
     missing = [c for c in need if c not in cols]
     if missing:
         raise InputError(f"{path}: columns {', '.join(missing)} are missing (not a frames.csv of tapeplan map)")
@@ -67,7 +67,7 @@ def read_frames(path: Path) -> tuple[np.ndarray, np.ndarray]:
     frame = np.stack([np.column_stack([cols[c] for c in names]) for names in FRAME_COLUMNS], axis=1)
     if len(x) < 2:
         raise InputError(f"{path}: needs at least two rows")
-    return x, frame
+    return x, frame, cols["phi"]
 
 
 def part_frames_csv(tape_name: str, k: int) -> str:

@@ -120,15 +120,3 @@ def edge_direction(frame: np.ndarray, phi: np.ndarray) -> np.ndarray:
     """
     ph = np.asarray(phi)[:, None]
     return np.cos(ph) * frame[:, 1] - np.sin(ph) * frame[:, 0]
-
-
-def edge_direction_of_points(points: np.ndarray, e3: np.ndarray) -> np.ndarray:
-    """b = e3 × π′ (n, 3, unit) where φ is not at hand: π′ from the centre points (n, 3, mm)
-    by central differences (np.gradient), e3 (n, 3) the surface normals there.
-
-    The same direction as :func:`edge_direction` to the differences' error (O(h²) for rows
-    h mm apart); each stays as its outputs were made (frames.csv's strain, the view's ribbon).
-    """
-    across = np.cross(e3, np.gradient(points, axis=0))
-    across /= np.linalg.norm(across, axis=1)[:, None]
-    return across

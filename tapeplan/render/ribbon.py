@@ -13,9 +13,11 @@ import trimesh
 from scipy.spatial import cKDTree
 
 from tapeplan.errors import InputError
-from tapeplan.path.controller_path import parallel_contact_frame
-from tapeplan.path.strain import edge_direction_of_points, edge_points
+from tapeplan.geometry.mapping import sample_positions
 from tapeplan.geometry.surface import SurfaceModel
+from tapeplan.path.controller_path import ControllerPath, parallel_contact_frame, path_quantities
+from tapeplan.path.stage import ROW_SPACING_MM
+from tapeplan.path.strain import edge_direction, edge_points
 from tapeplan.render.scene import COLOURS, Node
 
 #: How far the tape ribbon and its edge lines float above the part (mm): enough for a
@@ -28,10 +30,12 @@ RIBBON_HALF_COLUMNS = 4
 MIN_ROW_SPACING_MM = 1e-3
 
 
-def frames_of_path(cpath) -> tuple[np.ndarray, np.ndarray]:
-    """x (mm) and the parallel contact frame every 1 mm of a controller path, as frames.csv has them."""
-    s = np.append(np.arange(0.0, cpath.length_mm, 1.0), cpath.length_mm)
-    return cpath.position(s), parallel_contact_frame(cpath, s)
+def frames_of_path(cpath: ControllerPath) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """x (mm), the parallel contact frame and φ (rad) every 1 mm of a controller path, as
+    frames.csv has them."""
+    s = sample_positions(cpath.length_mm, ROW_SPACING_MM)
+    frame = parallel_contact_frame(cpath, s)
+    return cpath.position(s), frame, path_quantities(cpath, s, frame).phi
 
 
 def cross_sections(surface: SurfaceModel, x: np.ndarray, e2: np.ndarray, width_mm: float,
@@ -97,18 +101,17 @@ def edge_lines(rows: np.ndarray, columns: int) -> list[np.ndarray]:
     return lines
 
 
-def tape_nodes(surface: SurfaceModel, rows: list[tuple[str, np.ndarray, np.ndarray]], width_mm: float,
-               transform: np.ndarray) -> list[Node]:
-    """Ribbon and edge-line nodes of each tape part (``rows``: name suffix, x, frame)."""
+def tape_nodes(surface: SurfaceModel, rows: list[tuple[str, np.ndarray, np.ndarray, np.ndarray]],
+               width_mm: float, transform: np.ndarray) -> list[Node]:
+    """Ribbon and edge-line nodes of each tape part (``rows``: name suffix, x, frame, φ)."""
     nodes = []
-    for k, (suffix, x, frame) in enumerate(rows):
+    for k, (suffix, x, frame, phi) in enumerate(rows):
         # frames.csv ends with p = L after ⌊L⌋, which may be a hair apart: one cross-section there
         distinct = np.concatenate(([True], np.linalg.norm(np.diff(x, axis=0), axis=1) > MIN_ROW_SPACING_MM))
-        x, frame = x[distinct], frame[distinct]
-        # cross-sections perpendicular to the path, b = e3 × π′, as the tape's edges are
-        # (tapeplan.path.strain.edge_direction); along e2 the split parts' ends would not meet
-        # (e2 turns by φ)
-        across = edge_direction_of_points(x, frame[:, 2])
+        x, frame, phi = x[distinct], frame[distinct], phi[distinct]
+        # cross-sections perpendicular to the path, b = e3 × π′, where the strain's tape edges
+        # are; along e2 the split parts' ends would not meet (e2 turns by φ)
+        across = edge_direction(frame, phi)
         grid = cross_sections(surface, x, across, width_mm)
         normals = grid_normals(grid, frame[:, 2])
         vertices, faces, keep = ribbon_mesh(grid, normals)

@@ -55,8 +55,8 @@ def manifest_nodes(path_json: Path) -> tuple[list[Node], dict]:
                          "splitting.parts[].frames_csv)")
     rows = []
     for k, name in enumerate(csvs, start=1):
-        x, frame = read_frames(Path(path_json).parent / name)
-        rows.append((f".part{k}" if len(csvs) > 1 else "", x, frame))
+        x, frame, phi = read_frames(Path(path_json).parent / name)
+        rows.append((f".part{k}" if len(csvs) > 1 else "", x, frame, phi))
     eye = np.eye(4)
     nodes = [part_node(mesh, eye)] + tape_nodes(surface_model(mesh, doc.surface), rows, doc.tape_width_mm, eye)
     return nodes, {"frame": "part (object frame O)", "tape": doc.tape_name, "parts": len(rows),
@@ -83,9 +83,9 @@ def plan_nodes(plan_dir: Path, plan: PlanDocument | None = None) -> tuple[list[N
     T_bo = mm_pose(object_pose(setup, data, q))  # also leaves the FK of q in data
     world = collision_world(cell, mesh, setup)
     world.place(data)
-    x, frame = frames_of_path(plan.controller_path)
+    x, frame, phi = frames_of_path(plan.controller_path)
     nodes = ([part_node(mesh, T_bo)]
-             + tape_nodes(surface_model(mesh, plan.surface), [("", x, frame)], plan.tape_width_mm, T_bo)
+             + tape_nodes(surface_model(mesh, plan.surface), [("", x, frame, phi)], plan.tape_width_mm, T_bo)
              + fixed_nodes(world) + robot_nodes(world, data))
     return nodes, {"frame": "robot base B", "tape": plan.tape_part, "q_start_rad": q.tolist(), "stem": "view"}
 
