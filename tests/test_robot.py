@@ -43,3 +43,12 @@ def test_numeric_ik_round_trip():
         assert np.linalg.norm(flange_pose(robot, res.q)[:3, 3] - target[:3, 3]) < 1e-9
         assert np.abs(flange_pose(robot, res.q)[:3, :3] - target[:3, :3]).max() < 1e-9
         assert np.all(res.q >= robot.q_lower) and np.all(res.q <= robot.q_upper)
+
+
+def test_joint_limits_without_pinocchio_are_the_models():
+    """map checks a cell's home pose against the URDF's limits read without pinocchio: the same numbers."""
+    from tapeplan.robot.model import joint_limits
+
+    lower, upper = joint_limits()
+    robot = load_robot()
+    assert np.array_equal(lower, robot.q_lower) and np.array_equal(upper, robot.q_upper)

@@ -13,7 +13,7 @@ from tapeplan.errors import InputError
 from tapeplan.formats.fields import Fields
 from tapeplan.formats.files import read_input_bytes
 from tapeplan.robot.cell import Box, Cell, Impedance, Process, Roll, Sensor, pose_from_mm_deg
-from tapeplan.robot.model import load_robot
+from tapeplan.robot.model import joint_limits
 
 #: The package's cell file, read when no --cell is given.
 DEFAULT_CELL = Path(__file__).resolve().parents[1] / "data" / "default_cell.yaml"
@@ -42,8 +42,8 @@ def parse_cell(data, source: str) -> Cell:
     robot = f.mapping(data["robot"], "robot", {"base", "home", "joint_limit_margin"}, {"base"})
     margin = f.number(robot.get("joint_limit_margin", 5.0), "robot.joint_limit_margin", nonnegative=True)
     home = np.radians(f.vector(robot.get("home", DEFAULT_HOME_DEG), "robot.home", 7))
-    rb = load_robot()
-    if np.any(home < rb.q_lower + np.radians(margin)) or np.any(home > rb.q_upper - np.radians(margin)):
+    q_lower, q_upper = joint_limits()
+    if np.any(home < q_lower + np.radians(margin)) or np.any(home > q_upper - np.radians(margin)):
         f.fail("robot.home", "must lie inside the joint limits minus robot.joint_limit_margin")
     r = f.mapping(data["roll"], "roll", {"radius", "length", "layer_thickness", "layer_stiffness",
                                          "layer_damping", "rolling_resistance"},

@@ -11,6 +11,7 @@ kg·m² on the large axes, less on the wrist) and are a modelling choice, not da
 
 from __future__ import annotations
 
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -38,6 +39,14 @@ class Robot:
     q_upper: np.ndarray
     velocity_limit: np.ndarray
     torque_limit: np.ndarray
+
+
+@lru_cache(maxsize=1)
+def joint_limits() -> tuple[np.ndarray, np.ndarray]:
+    """Lower and upper joint limits (rad) of A1–A7 as the URDF states them — what pinocchio reads
+    into the model, without loading pinocchio (checking a cell file's home pose in ``map``)."""
+    joints = [j for j in ET.parse(URDF).getroot().iter("joint") if j.get("type") == "revolute"]
+    return tuple(np.array([float(j.find("limit").get(side)) for j in joints]) for side in ("lower", "upper"))
 
 
 @lru_cache(maxsize=1)
