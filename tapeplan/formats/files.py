@@ -96,6 +96,23 @@ def to_jsonable(obj):
     return obj
 
 
+def read_json_document(path: Path, kind: str, required: tuple[str, ...], not_json: str, wrong_kind: str) -> dict:
+    """A JSON document tapeplan wrote, checked for its ``kind``, ``format_version`` and the top-level
+    ``required`` keys; ``not_json`` and ``wrong_kind`` say what the file should have been."""
+    try:
+        doc = json.loads(read_input_bytes(path).decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError):
+        raise InputError(f"{path}: {not_json}")
+    if not isinstance(doc, dict) or doc.get("kind") != kind:
+        raise InputError(f"{path}: {wrong_kind}")
+    if doc.get("format_version") != FORMAT_VERSION:
+        raise InputError(f"{path}: format_version {doc.get('format_version')!r} is not {FORMAT_VERSION}")
+    for key in required:
+        if key not in doc:
+            raise InputError(f"{path}: the field {key!r} is missing")
+    return doc
+
+
 def write_json(path: Path, doc: dict) -> None:
     doc = {"format_version": FORMAT_VERSION, **doc}
     Path(path).write_text(json.dumps(to_jsonable(doc), indent=2, sort_keys=False, allow_nan=False) + "\n")

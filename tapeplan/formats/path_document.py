@@ -6,7 +6,6 @@ Units: mm, rad, 1/mm (as the CSV header comments and the manifest's ``units`` sa
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -14,7 +13,7 @@ import numpy as np
 
 from tapeplan import FORMAT_VERSION, __version__
 from tapeplan.errors import InputError
-from tapeplan.formats.files import read_csv_columns, read_input_bytes
+from tapeplan.formats.files import read_csv_columns, read_json_document
 from tapeplan.formats.stamp import file_sha256
 from tapeplan.formats.tape import Tape
 from tapeplan.geometry.mapping import MappedPath
@@ -233,17 +232,9 @@ def resolve_mesh(ref: MeshReference, near: Path) -> Path:
 def read_path_document(path_json: Path) -> PathDocument:
     """A NAME.path.json written by ``tapeplan map``, checked for what startpose and view need."""
     path_json = Path(path_json)
-    try:
-        doc = json.loads(read_input_bytes(path_json).decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError):
-        raise InputError(f"{path_json}: not a JSON file written by tapeplan map")
-    if not isinstance(doc, dict) or doc.get("kind") != "tapeplan.path":
-        raise InputError(f"{path_json}: not a path manifest (kind must be 'tapeplan.path'); run tapeplan map first")
-    if doc.get("format_version") != FORMAT_VERSION:
-        raise InputError(f"{path_json}: format_version {doc.get('format_version')!r} is not {FORMAT_VERSION}")
-    for key in ("tape", "object", "controller_path", "splitting"):
-        if key not in doc:
-            raise InputError(f"{path_json}: the field {key!r} is missing")
+    doc = read_json_document(path_json, "tapeplan.path", ("tape", "object", "controller_path", "splitting"),
+                             "not a JSON file written by tapeplan map",
+                             "not a path manifest (kind must be 'tapeplan.path'); run tapeplan map first")
     try:
         tape, entries = doc["tape"], doc["splitting"]["parts"]
         name = tape["name"]

@@ -8,7 +8,6 @@ Units as the headers say: mm, rad, N, N·m, s.
 
 from __future__ import annotations
 
-import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -18,7 +17,7 @@ import numpy as np
 from tapeplan import FORMAT_VERSION, __version__
 from tapeplan.errors import InputError
 from tapeplan.formats.cell_file import parse_cell
-from tapeplan.formats.files import read_csv_columns, read_input_bytes
+from tapeplan.formats.files import read_csv_columns, read_json_document
 from tapeplan.formats.path_document import MeshReference, PathDocument, mesh_reference
 from tapeplan.geometry.surface_models import DEFAULT_SURFACE
 from tapeplan.path.controller_path import ControllerPath, controller_path_from_document
@@ -107,18 +106,9 @@ def read_plan(plan_dir: Path) -> PlanDocument:
         if not (plan_dir / name).is_file():
             raise InputError(f"{plan_dir}: {name} is missing")
     where = plan_dir / "plan.json"
-    try:
-        plan = json.loads(read_input_bytes(where).decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError):
-        raise InputError(f"{where}: not valid JSON")
-    if not isinstance(plan, dict) or plan.get("kind") != "tapeplan.plan":
-        raise InputError(f"{where}: not a plan (kind must be 'tapeplan.plan')")
-    if plan.get("format_version") != FORMAT_VERSION:
-        raise InputError(f"{where}: format_version {plan.get('format_version')!r} is not {FORMAT_VERSION}")
-    for key in ("object", "cell", "q_start_rad", "q0_nullspace_rad", "setup", "impedance", "nullspace",
-                "controller_path", "Ts_s", "phases"):
-        if key not in plan:
-            raise InputError(f"{where}: the field {key!r} is missing")
+    plan = read_json_document(where, "tapeplan.plan", ("object", "cell", "q_start_rad", "q0_nullspace_rad", "setup",
+                                                       "impedance", "nullspace", "controller_path", "Ts_s", "phases"),
+                              "not valid JSON", "not a plan (kind must be 'tapeplan.plan')")
     for key in ("q_start_rad", "q0_nullspace_rad"):
         v = plan[key]
         if not (isinstance(v, list) and len(v) == 7 and all(isinstance(x, (int, float)) for x in v)):
