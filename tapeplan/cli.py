@@ -99,7 +99,7 @@ def map_cmd(
          f"to {w['to_mm']:.0f} mm" for w in s["strain"]["warnings"]] + [
         f"warning: the roll's core hits the part (valley deeper than the roll reaches, Remark 2) from "
         f"p = {r['from_mm']:.0f} to {r['to_mm']:.0f} mm" for r in s["roll_reach"]["unreachable"]] + [
-        _bridging_warning(s["roll_reach"]["bridging"], r) for r in s["roll_reach"]["bridging"]["bridged"]] + [
+        f"warning: {w}" for w in s.get("warnings", [])] + [
         _wrote(s),
     ])
 
@@ -352,12 +352,6 @@ def _reach_word(reach: dict) -> str:
         return "ok"
     return "; ".join(w for w, bad in (("valleys deeper than the roll", reach["unreachable"]),
                                       ("the roll rests beside the tape", reach["bridging"]["bridged"])) if bad)
-
-
-def _bridging_warning(bridging: dict, r: dict) -> str:
-    return (f"warning: the roll rests on the part beside the tape deeper than {bridging['limit_mm']:.2f} mm "
-            f"(part {r['part']}, p = {r['from_mm']:.0f} to {r['to_mm']:.0f} mm of it): the normal force will stray "
-            f"beyond its tolerance; move the tape or use a shorter roll")
 
 
 def _repair_lines(repairs: dict) -> list[str]:

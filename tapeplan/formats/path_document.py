@@ -20,6 +20,7 @@ from tapeplan.geometry.mapping import MappedPath
 from tapeplan.geometry.mesh import SurfaceMesh
 from tapeplan.geometry.surface_models import DEFAULT_SURFACE
 from tapeplan.path.controller_path import spline_document
+from tapeplan.path.roll_reach import bridging_warning
 from tapeplan.path.stage import ControllerStage, PathRows
 
 FRAMES_CSV_COMMENT = (f"tapeplan frames.csv format_version={FORMAT_VERSION}; units: p,x,y,z,lateral,geodesic "
@@ -158,6 +159,9 @@ def path_summary(doc: dict) -> dict:
             out[key] = doc[key]
     out["end_mm"] = doc["end"]["point_mm"]
     out["repairs"] = doc["object"]["repairs"]
+    parts = doc.get("splitting", {}).get("parts", [])
+    out["warnings"] = [(f"part {k}: " if len(parts) > 1 else "") + w
+                       for k, p in enumerate(parts, start=1) for w in bridging_warning(p.get("roll_bridging"))]
     return out
 
 

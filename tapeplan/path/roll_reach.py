@@ -130,3 +130,13 @@ def reach_summary(s: np.ndarray, hits: np.ndarray, roll) -> dict:
     ranges = _ranges(s, hits)
     return {"ok": not ranges, "unreachable": ranges, "checked_rows": int(len(s)),
             "roll_radius_mm": roll.radius_mm, "layer_thickness_mm": roll.layer_thickness_mm}
+
+
+def bridging_warning(bridging: dict | None) -> list[str]:
+    """The warning where the roll rests on the part beside the tape along a part (its bridging
+    report): said by ``map`` for each part and kept in that part's plan.json."""
+    if not bridging or bridging["ok"]:
+        return []
+    return [f"the roll rests on the part beside the tape, {bridging['max_depth_mm']:.2f} mm deep at p = "
+            f"{bridging['at_p_mm']:.0f} mm (limit {bridging['limit_mm']:.2f} mm): the normal force will stray "
+            f"beyond its tolerance (check with tapeplan simulate)"]

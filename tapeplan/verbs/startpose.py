@@ -29,6 +29,7 @@ from tapeplan.formats.plan_document import (
 from tapeplan.formats.stamp import file_sha256, inputs_digest, up_to_date
 from tapeplan.formats.mesh_file import load_mesh
 from tapeplan.path.controller_path import controller_path_from_document
+from tapeplan.path.roll_reach import bridging_warning
 from tapeplan.robot.cell import Cell, with_mount
 from tapeplan.robot.model import load_robot
 from tapeplan.robot.part_plan import PartPlan, choose_start, plan_part
@@ -45,15 +46,6 @@ def search_context(path_doc: dict, mesh_source: str, mesh_units: str, flip_norma
     table = path_table(controller_path_from_document(path_doc))
     mesh = load_mesh(mesh_source, units=mesh_units, flip_normals=flip_normals)
     return make_context(load_robot(), cell, table, mesh)
-
-
-def bridging_warning(bridging: dict | None) -> list[str]:
-    """The plan's warning where ``map`` found the roll resting on the part beside the tape."""
-    if not bridging or bridging["ok"]:
-        return []
-    return [f"the roll rests on the part beside the tape, {bridging['max_depth_mm']:.2f} mm deep at p = "
-            f"{bridging['at_p_mm']:.0f} mm (limit {bridging['limit_mm']:.2f} mm): the normal force will stray "
-            f"beyond its tolerance (check with tapeplan simulate)"]
 
 
 def run_startpose(path_json: Path, cell_file: Path | None = None, out_dir: Path | None = None,
