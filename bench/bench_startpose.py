@@ -24,6 +24,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def main() -> None:
     from tapeplan.formats.cell_file import load_cell
+    from tapeplan.formats.mesh_file import load_mesh
     from tapeplan.formats.path_document import read_path_document
     from tapeplan.robot.search import SearchGrid, search
     from tapeplan.verbs.map import run_map
@@ -38,8 +39,8 @@ def main() -> None:
         run_map(Path(tmp) / "t.yaml", out_dir=Path(tmp))
         manifest = read_path_document(Path(tmp) / "helix300.path.json")
         assert len(manifest.parts) == 1
-        factory = functools.partial(search_context, manifest.parts[0].controller_path, manifest.object.source, "mm",
-                                    False, load_cell())
+        mesh = load_mesh(manifest.object.source)
+        factory = functools.partial(search_context, manifest.parts[0].controller_path, mesh, load_cell())
         ctx = factory()
         grid = SearchGrid()
         rates = {}

@@ -42,6 +42,13 @@ class GeometryError(TapeplanError):
         self.p = p
 
 
+class WorkerFailed(TapeplanError):
+    """A worker process of a parallel search died or stalled (exit 1, an internal failure,
+    said in one line with what to do)."""
+
+    exit_code = 1
+
+
 class CheckFailed(TapeplanError):
     """A check ran and failed (exit 4)."""
 

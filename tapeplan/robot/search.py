@@ -14,10 +14,13 @@ from __future__ import annotations
 
 import multiprocessing as mp
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import TimeoutError as FutureTimeout
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 
 import numpy as np
 
+from tapeplan.errors import WorkerFailed
 from tapeplan.robot.cell import Cell
 from tapeplan.robot.collision import collision_world
 from tapeplan.robot.follow import (CORRECTION_TOL_M, CORRECTION_TOL_RAD, FollowState, coordinate_error, measure,
@@ -45,6 +48,10 @@ REFINE_SEEDS = 4
 IMPROVE_MOVES = 6
 #: Reference values that turn each score into a utility in [0, 1) (see ``overall``).
 SCORE_REFERENCES = {"clearance_mm": 50.0, "joint_reserve_rad": 0.5, "manipulability": 0.05}
+
+#: A worker chunk (16 candidates, well under a second each) that gives no result for this long
+#: has stalled, s.
+WORKER_STALL_S = 300.0
 
 
 @dataclass(frozen=True)
@@ -422,10 +429,46 @@ def search(ctx: SearchContext, grid: SearchGrid, workers: int = 1, context_facto
 
     if workers <= 1 or context_factory is None:
         return stages(lambda chunks: ([evaluate(ctx, x) for x in c] for c in chunks))
-    method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
-    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(method), initializer=_init_worker,
-                             initargs=(context_factory,)) as pool:
-        return stages(lambda chunks: pool.map(_evaluate_chunk, chunks))
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=worker_context(), initializer=_init_worker,
+                               initargs=(context_factory,))
+    try:
+        return stages(lambda chunks: _in_order(pool, chunks))
+    except BrokenProcessPool as exc:
+        raise WorkerFailed(f"a search worker process died ({exc}); rerun with --workers 1") from None
+    except FutureTimeout:
+        raise WorkerFailed(f"a search worker gave no result for {WORKER_STALL_S:g} s; rerun with --workers 1") from None
+    finally:
+        _stop(pool)
+
+
+def worker_context():
+    """The start method of the search's worker processes: a fork server (each worker forks from
+    a clean process that has imported this module, not from the verb's process, whose libraries
+    may hold threads — OpenCASCADE's tessellator keeps a thread pool after reading a STEP file,
+    and a worker forked from it blocked forever), else spawn."""
+    if "forkserver" in mp.get_all_start_methods():
+        context = mp.get_context("forkserver")
+        context.set_forkserver_preload([__name__])
+        return context
+    return mp.get_context("spawn")
+
+
+def _in_order(pool: ProcessPoolExecutor, chunks: list[list[Candidate]]):
+    """The chunks' results in order; a chunk that gives none for WORKER_STALL_S raises."""
+    futures = [pool.submit(_evaluate_chunk, c) for c in chunks]
+    for f in futures:
+        yield f.result(timeout=WORKER_STALL_S)
+
+
+def _stop(pool: ProcessPoolExecutor) -> None:
+    """Shut the pool down without waiting for a stalled worker: its processes are ended."""
+    processes = list((pool._processes or {}).values())  # (the executor has no public terminate)
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in processes:
+        if p.is_alive():
+            p.terminate()
+    for p in processes:
+        p.join(timeout=5)
 
 
 def _run_all(mapper, cands: list[Candidate], progress, done_before: int, chunk: int = 16) -> list[CandidateResult]:

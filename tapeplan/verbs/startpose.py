@@ -28,6 +28,7 @@ from tapeplan.formats.plan_document import (
 )
 from tapeplan.formats.stamp import file_sha256, inputs_digest, up_to_date
 from tapeplan.formats.mesh_file import load_mesh
+from tapeplan.geometry.mesh import SurfaceMesh
 from tapeplan.path.controller_path import controller_path_from_document
 from tapeplan.path.roll_reach import bridging_warning
 from tapeplan.robot.cell import Cell, with_mount
@@ -37,14 +38,12 @@ from tapeplan.robot.path_coordinates import path_table
 from tapeplan.robot.search import SearchContext, SearchGrid, make_context, search
 
 
-def search_context(path_doc: dict, mesh_source: str, mesh_units: str, flip_normals: bool,
-                   cell: Cell) -> SearchContext:
+def search_context(path_doc: dict, mesh: SurfaceMesh, cell: Cell) -> SearchContext:
     """A part's search context from what can be sent to a worker process: the part's
-    controller-path spline document, the mesh file and how to read it, the cell.  Called in
-    each worker's initializer (``search``'s context factory) and once here, so the search
-    itself reads no files."""
+    controller-path spline document, the part's mesh (read once, by the verb: a worker does not
+    read or tessellate the file again) and the cell.  Called in each worker's initializer
+    (``search``'s context factory) and once here."""
     table = path_table(controller_path_from_document(path_doc))
-    mesh = load_mesh(mesh_source, units=mesh_units, flip_normals=flip_normals)
     return make_context(load_robot(), cell, table, mesh)
 
 
@@ -80,10 +79,13 @@ def run_startpose(path_json: Path, cell_file: Path | None = None, out_dir: Path 
     if all(d is not None for d in done):
         return _startpose_summary(name, [_plan_summary(label, out_dir / f"{label}.plan", d, len(d["candidates"]), {})
                                          for (label, _, _), d in zip(parts, done)], out_dir, skipped=True)
+    # Read once, with the options the tape was mapped with (a STEP file at its tolerance);
+    # the search's workers get the mesh itself.
+    mesh = load_mesh(mesh_file, units=manifest.object.units, flip_normals=manifest.object.flip_normals,
+                     step_tolerance_mm=manifest.object.step_tolerance_mm)
     summaries, writes = [], []
     for label, doc, bridging in parts:
-        factory = functools.partial(search_context, doc, mesh_file.as_posix(), manifest.object.units,
-                                    manifest.object.flip_normals, cell)
+        factory = functools.partial(search_context, doc, mesh, cell)
         ctx = factory()
         t1 = time.perf_counter()
         told = (lambda d, n, lb=label: progress(f"searching {lb}", d, n)) if progress else None
