@@ -77,6 +77,11 @@ def map_cmd(
                                         "default: the cell shipped with tapeplan."),
     max_phi: float = typer.Option(60.0, "--max-phi", help="Split a part before the path turns more than this "
                                   "from the part's start direction (Remark 5), degrees."),
+    max_crease: Optional[float] = typer.Option(None, "--max-crease", help="Stop (exit 3) where the surface "
+                                               "normal turns by more than this, degrees, within the roll's "
+                                               "contact half-length (a sharp edge, a bore's rim, a plate's rim); "
+                                               "default: what the cell's roll follows (23.3° for the shipped "
+                                               "cell, docs/method.md)."),
     plot: bool = typer.Option(False, "--plot", help="Also write NAME.png: the tape on the part, coloured by "
                               "edge strain, and kappa_g, phi, lateral position and strain over p."),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
@@ -86,7 +91,7 @@ def map_cmd(
     from tapeplan.verbs.map import run_map
 
     s = run_map(tape, object, surface.value, step, out, units.value, flip_normals, step_tolerance,
-                cell_file=cell, max_phi_deg=max_phi, plot=plot, force=force)
+                cell_file=cell, max_phi_deg=max_phi, plot=plot, force=force, max_crease_deg=max_crease)
     _print(s, as_json, _repair_lines(s["repairs"]) + [
         f"mapped {s['tape']}: {s['length_mm']:.3f} mm on the {s['surface']} surface, "
         f"{s['faces_crossed']} triangle transitions",

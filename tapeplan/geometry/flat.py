@@ -424,8 +424,11 @@ def trace_flat(mesh: SurfaceMesh, path: PlanarPath, start: SurfaceStart, sample_
     node_face = np.append(vis_face, vis_face[-1])
     node_U = np.concatenate((vis_U, vis_U[-1:]))
     node_points, _ = _map_to_3d(mesh, node_face, node_U, path.position(node_p), None)
+    # Normals before and after each node: the face left and the face entered.
+    after = mesh.face_normals[node_face]
+    before = mesh.face_normals[np.concatenate((node_face[:1], node_face[:-1]))]
     return TraceResult(
         p=ps, points=points, tangents=tangents, normals=mesh.face_normals[vis_face[k]],
         faces=vis_face[k].astype(np.int64), node_p=node_p, node_points=node_points,
         faces_crossed=int(n - 1), vertex_hits=int(vertex_hits), status=_STATUS[int(code)],
-        end_p=float(end_p))
+        end_p=float(end_p), node_normals=np.stack((before, after), axis=1))

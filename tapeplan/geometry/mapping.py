@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from tapeplan.errors import GeometryError, InputError
+from tapeplan.geometry.creases import CreaseRule, crease_message, first_crease
 from tapeplan.geometry.mesh import SurfaceMesh, barycentric
 from tapeplan.geometry.planar import PlanarPath
 from tapeplan.geometry.surface import SurfaceModel
@@ -138,13 +139,16 @@ def find_start(mesh: SurfaceMesh, point, direction, tolerance_mm: float, where: 
                         requested_direction=unit)
 
 
-def map_path(surface: SurfaceModel, path: PlanarPath, start: SurfaceStart, step_mm: float = 4.0) -> MappedPath:
+def map_path(surface: SurfaceModel, path: PlanarPath, start: SurfaceStart, step_mm: float = 4.0,
+             crease: CreaseRule | None = None) -> MappedPath:
     """Map a planar path onto the surface model and sample it every ``step_mm`` (Algorithm 1).
 
     A path shorter than (MIN_SAMPLES − 1) steps is sampled every (MIN_SAMPLES − 1)th of
     its length instead (``MappedPath.step_mm`` says which).  Raises GeometryError when
-    the path leaves the surface (boundary, non-manifold edge), the trace does not finish, or
-    the smooth model lifts it more than SMOOTH_LIFT_LIMIT_MM off the mesh.
+    the path crosses a crease beyond ``crease`` (:mod:`tapeplan.geometry.creases`; not
+    checked when None), leaves the surface (boundary, non-manifold edge), the trace does
+    not finish, or the smooth model lifts it more than SMOOTH_LIFT_LIMIT_MM off the mesh
+    (a crease is named when it lies at or before where the others stop).
     """
     if not step_mm > 0:
         raise InputError(f"--step must be positive (got {step_mm})")
@@ -155,18 +159,26 @@ def map_path(surface: SurfaceModel, path: PlanarPath, start: SurfaceStart, step_
     step_mm = min(float(step_mm), L / (MIN_SAMPLES - 1))
     p = sample_positions(L, step_mm)
     result = surface.trace(path, start, p)
+    found = first_crease(result, crease) if crease is not None else None
+    # The trace's own stop (boundary, cap) and then the lift, as before; a crease at or before
+    # the p of either is reported instead: past it the path is not applied whatever the surface does.
+    other = None
     if result.status != OK:
         why = {BOUNDARY: "reaches a mesh boundary (hole or open edge)",
                NON_MANIFOLD: "reaches a non-manifold edge",
                ITERATION_CAP: "did not finish within the iteration cap"}[result.status]
-        raise GeometryError(f"the path {why} at p = {result.end_p:.3f} mm of {L:.3f} mm", p=result.end_p)
+        other = GeometryError(f"the path {why} at p = {result.end_p:.3f} mm of {L:.3f} mm", p=result.end_p)
     lift = surface.lift(result.points, result.faces)
-    if lift.size and lift.max() > SMOOTH_LIFT_LIMIT_MM:
+    if other is None and lift.size and lift.max() > SMOOTH_LIFT_LIMIT_MM:
         k = int(np.argmax(lift > SMOOTH_LIFT_LIMIT_MM))  # where it starts
-        raise GeometryError(f"the smooth surface model lies up to {lift.max():.2f} mm off the mesh, beyond "
-                            f"{SMOOTH_LIFT_LIMIT_MM:g} mm from p = {result.p[k]:.3f} mm on (long faces beside a crease, or a "
-                            f"mesh too coarse for its curvature); map with --surface flat or a finer mesh",
-                            p=float(result.p[k]))
+        other = GeometryError(f"the smooth surface model lies up to {lift.max():.2f} mm off the mesh, beyond "
+                              f"{SMOOTH_LIFT_LIMIT_MM:g} mm from p = {result.p[k]:.3f} mm on (long faces beside a "
+                              f"crease, or a mesh too coarse for its curvature); map with --surface flat or a finer "
+                              f"mesh", p=float(result.p[k]))
+    if found is not None and (other is None or found.p_mm <= other.p):
+        raise GeometryError(crease_message(found, crease, L), p=found.p_mm)
+    if other is not None:
+        raise other
     return MappedPath(surface=surface, step_mm=float(step_mm), length_mm=L, p=result.p,
                       points=result.points, normals=result.normals, tangents=result.tangents,
                       faces=result.faces, kappa_g=path.curvature(result.p),

@@ -578,8 +578,9 @@ def trace_smooth(mesh: SurfaceMesh, geo: SmoothGeometry, path: PlanarPath, start
     rk_a, rk_b, rk_c = _dop853_tableau()
     f = int(start.face)
     y = _start_state(mesh, coef, start)
-    x0 = patch_frame(coef[f], y[0], y[1])[0]
+    x0, _, _, n0 = patch_frame(coef[f], y[0], y[1])
     node_p, node_pts = [0.0], [x0]
+    node_nrm = [[n0, n0]]  # per node: the normal before and after it (TraceResult.node_normals)
     p, k, j = 0.0, 0, 0
     transitions = vertex_hits = 0
     last_vertex, p_last_vertex = -1, -1.0
@@ -614,10 +615,12 @@ def trace_smooth(mesh: SurfaceMesh, geo: SmoothGeometry, path: PlanarPath, start
                 if not out_f:
                     slide_i = -1  # f takes the curve: integrate on freely
                 elif not out_g:  # g takes it: cross, along the edge
+                    x_f, _, _, n_f = patch_frame(coef[f], y[0], y[1])
                     node_p.append(p)
-                    node_pts.append(patch_frame(coef[f], y[0], y[1])[0])
-                    transitions += 1
+                    node_pts.append(x_f)
                     f, y, slide_i = g, y_g, -1
+                    node_nrm.append([n_f, patch_frame(coef[f], y[0], y[1])[3]])
+                    transitions += 1
                     if transitions > max_transitions:
                         status = ITERATION_CAP
                         break
@@ -643,6 +646,7 @@ def trace_smooth(mesh: SurfaceMesh, geo: SmoothGeometry, path: PlanarPath, start
                     continue
         node_p.append(p)
         node_pts.append(x)
+        node_nrm.append([nrm, nrm])  # the normal after it once the next face is known
         transitions += 1
         if transitions > max_transitions:
             status = ITERATION_CAP
@@ -658,6 +662,7 @@ def trace_smooth(mesh: SurfaceMesh, geo: SmoothGeometry, path: PlanarPath, start
             status = NON_MANIFOLD if g == MESH_NON_MANIFOLD else BOUNDARY
             break
         f, y = g, y_g
+        node_nrm[-1][1] = patch_frame(coef[f], y[0], y[1])[3]
     else:
         status = ITERATION_CAP
 
@@ -673,10 +678,12 @@ def trace_smooth(mesh: SurfaceMesh, geo: SmoothGeometry, path: PlanarPath, start
             _emit(coef[f], y, f, k, out_pts, out_tan, out_nrm, out_face)
             k += 1
     if node_p[-1] != end_p or len(node_p) == 1:  # a stop at an edge is already a node
+        x_end, _, _, n_end = patch_frame(coef[f], y[0], y[1])
         node_p.append(end_p)
-        node_pts.append(patch_frame(coef[f], y[0], y[1])[0])
+        node_pts.append(x_end)
+        node_nrm.append([n_end, n_end])
     return TraceResult(p=out_p[:k].copy(), points=out_pts[:k].copy(), tangents=out_tan[:k].copy(),
                        normals=out_nrm[:k].copy(), faces=out_face[:k].copy(),
                        node_p=np.array(node_p), node_points=np.array(node_pts),
                        faces_crossed=transitions, vertex_hits=vertex_hits, status=status,
-                       end_p=float(end_p))
+                       end_p=float(end_p), node_normals=np.array(node_nrm, dtype=float).reshape(-1, 2, 3))

@@ -49,6 +49,9 @@ class TraceResult:
         faces: (n,) face index containing the point.
     Nodes (the polyline through every edge and vertex crossing, for diagnostics):
         node_p: (m,) arc length, mm; node_points: (m, 3), mm.
+        node_normals: (m, 2, 3) unit surface normal just before and just after each node
+            (the two differ by the turn of the surface across the edge or vertex; the
+            crease check, :mod:`tapeplan.geometry.creases`, sums these turns).
     Other:
         faces_crossed: number of triangle transitions.
         vertex_hits: transitions through a vertex.
@@ -67,6 +70,7 @@ class TraceResult:
     vertex_hits: int
     status: str
     end_p: float
+    node_normals: np.ndarray | None = None
 
 
 @dataclass(frozen=True)

@@ -22,7 +22,37 @@ from __future__ import annotations
 import numpy as np
 
 from tapeplan.geometry.bvh import bvh_model
+from tapeplan.geometry.creases import CreaseRule
 from tapeplan.geometry.mesh import SurfaceMesh
+
+
+def contact_half_length_mm(roll, normal_force_n: float) -> float:
+    """Half-length a (mm) of the roll's pressed patch on a flat part as wide as the roll.
+
+    Winkler layer (pressure k·d) under a roll of radius R and length L pressed δ deep: the depth
+    at x from the contact line is δ − x²/2R, so a = √(2Rδ) and F = 2kL∫₀ᵃ(δ − x²/2R)dx = 2kLa³/3R,
+    a = (3RF / 2kL)^(1/3).  The default cell: (3·19·3 / (2·0.3·60))^(1/3) = 1.68 mm (δ = 0.074 mm).
+    A narrower part is pressed deeper and over a longer patch: the roll's length is the shortest.
+    """
+    return (3.0 * roll.radius_mm * normal_force_n / (2.0 * roll.layer_stiffness_n_per_mm3 * roll.length_mm)) ** (1 / 3)
+
+
+def crease_rule(roll, normal_force_n: float, max_crease_deg: float | None = None) -> CreaseRule:
+    """The creases the roll follows (:mod:`tapeplan.geometry.creases`, docs/method.md "Creases").
+
+    Window: the patch's half-length a (:func:`contact_half_length_mm`), the stretch the roll presses
+    on either side of its contact line.  Limit (unless ``max_crease_deg`` is given): the dihedral θ
+    at which the roll, centred on a convex crease, still presses each face over half the length a
+    it presses on a flat.  With the faces falling away by x·tan(θ/2) the depth is δ′ − x tan(θ/2)
+    − x²/2R; pressed to x₀ = a/2 with the same force 2kLa³/3R this gives tan(θ/2) = 7a / 3R.
+    The default cell: 2·atan(7·1.68 / 57) = 23.3°.
+    """
+    a = contact_half_length_mm(roll, normal_force_n)
+    if max_crease_deg is None:
+        limit = 2.0 * float(np.arctan(7.0 * a / (3.0 * roll.radius_mm)))
+    else:
+        limit = float(np.radians(max_crease_deg))
+    return CreaseRule(max_turn_rad=limit, window_mm=a)
 
 
 def part_bvh(mesh: SurfaceMesh, near: np.ndarray | None = None, reach_mm: float = np.inf):

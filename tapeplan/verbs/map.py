@@ -25,7 +25,7 @@ from tapeplan.formats.tape import load_tape
 from tapeplan.formats.mesh_file import load_mesh
 from tapeplan.geometry.mapping import find_start, map_path
 from tapeplan.geometry.surface_models import DEFAULT_SURFACE, surface_model
-from tapeplan.path.roll_reach import bridging_limit_mm
+from tapeplan.path.roll_reach import bridging_limit_mm, crease_rule
 from tapeplan.path.stage import controller_stage
 from tapeplan.render.plots import plot_tape
 from tapeplan.robot.cell import NORMAL_FORCE_TOLERANCE
@@ -34,16 +34,20 @@ from tapeplan.robot.cell import NORMAL_FORCE_TOLERANCE
 def run_map(tape_file: Path, object_file: Path | None = None, surface: str = DEFAULT_SURFACE,
             step_mm: float = 4.0, out_dir: Path | None = None, units: str = "mm",
             flip_normals: bool = False, step_tolerance_mm: float = 0.01, cell_file: Path | None = None,
-            max_phi_deg: float = 60.0, plot: bool = False, force: bool = False) -> dict:
+            max_phi_deg: float = 60.0, plot: bool = False, force: bool = False,
+            max_crease_deg: float | None = None) -> dict:
     """``tapeplan map``: tape + mesh → NAME.path.csv and NAME.path.json in out_dir.
 
-    Nothing is redone when NAME.path.json records the same inputs (tape, mesh and cell by
+    ``max_crease_deg``: the largest crease the path may cross (default: what the cell's roll
+    follows, :func:`tapeplan.path.roll_reach.crease_rule`).  Nothing is redone when NAME.path.json records the same inputs (tape, mesh and cell by
     content, the options) and its files are there, unless ``force``."""
     t0 = time.perf_counter()
     tape = load_tape(Path(tape_file))
     cell = load_cell(cell_file)
     if not (0 < max_phi_deg < 90):
         raise InputError(f"--max-phi must be between 0 and 90 degrees (got {max_phi_deg})")
+    if max_crease_deg is not None and not (0 < max_crease_deg <= 180):
+        raise InputError(f"--max-crease must be more than 0 and at most 180 degrees (got {max_crease_deg})")
     mesh_file = Path(object_file) if object_file is not None else tape.placement.object_path
     if mesh_file is None:
         raise InputError(f"{tape_file}: placement.object is missing and no --object was given")
@@ -56,7 +60,9 @@ def run_map(tape_file: Path, object_file: Path | None = None, surface: str = DEF
     digest = inputs_digest("tapeplan.path", tape=tape.sha256, tape_path=tape.path_report,
                            object=file_sha256(mesh_file), cell=cell.document,
                            surface=surface, step_mm=step_mm, units=units, flip_normals=flip_normals,
-                           step_tolerance_mm=step_tolerance_mm, max_phi_deg=max_phi_deg, plot=plot)
+                           step_tolerance_mm=step_tolerance_mm, max_phi_deg=max_phi_deg, plot=plot,
+                           # only when given: the default follows from the cell, already in the digest
+                           **({} if max_crease_deg is None else {"max_crease_deg": max_crease_deg}))
     done = None if force else up_to_date(out_dir / f"{tape.name}.path.json", digest, path_outputs)
     if done is not None:
         return path_summary(done) | {"out_dir": out_dir.as_posix(), "written": [], "skipped": True, "timings": {}}
@@ -67,7 +73,8 @@ def run_map(tape_file: Path, object_file: Path | None = None, surface: str = DEF
                        tape.placement.tolerance_mm, where=f"{tape_file}: placement")
     t3 = time.perf_counter()
     model = surface_model(mesh, surface)  # once: the fine map and the tape edges use it too
-    mp = map_path(model, tape.path, start, step_mm=step_mm)
+    mp = map_path(model, tape.path, start, step_mm=step_mm,
+                  crease=crease_rule(cell.roll, cell.process.normal_force_n, max_crease_deg))
     t4 = time.perf_counter()
     max_phi_rad = np.radians(max_phi_deg)
     stage = controller_stage(model, tape.path, start, mp, tape.width_mm, tape.strain_limit, cell.roll,

@@ -71,8 +71,12 @@ def write_tape(directory: Path, mesh_file: Path, segments, start, direction, wid
 
 
 def run_map(capsys, tape: Path, out: Path, surface: str, *extra):
-    """(exit code, JSON summary or None, stderr) of ``tapeplan map``."""
-    code = main(["map", str(tape), "--out", str(out), "--json", "--surface", surface, *map(str, extra)])
+    """(exit code, JSON summary or None, stderr) of ``tapeplan map``.
+
+    With ``--max-crease 180``: these cases test the tracers across box edges, apexes and
+    saddles, which the roll could not follow (tests/realparts/test_creases.py tests that rule)."""
+    code = main(["map", str(tape), "--out", str(out), "--json", "--surface", surface, "--max-crease", "180",
+                 *map(str, extra)])
     stdout, err = capsys.readouterr()
     assert "Traceback" not in err and "Warning" not in err.replace("warning: ", ""), err
     return code, (json.loads(stdout) if code == 0 else None), err
