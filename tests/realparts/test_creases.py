@@ -266,3 +266,22 @@ def test_featuretype_side_tape_default_model_stops_too(tmp_path, capsys):
     if "the path crosses a" in err:
         angle, p = crease_of(err)
         assert angle > 23.3 and abs(p - FEATURETYPE_RIM_P) <= 0.05
+
+
+def test_onto_the_back_of_a_plate_thinner_than_the_window_is_one_crease(tmp_path, capsys):
+    """A 1 mm disc: its two rim edges lie within one window (1.68 mm), so the path turns by 180°
+    there — named as running round the part, at the first edge; with --max-crease 95 (each edge
+    allowed) still at the second edge, where the turn within the window reaches 180°."""
+    disc = trimesh.creation.cylinder(radius=50.0, height=1.0, sections=128)
+    stl = tmp_path / "thin.stl"
+    disc.export(stl)
+    a = 2 * math.pi * np.arange(128) / 128
+    start = np.array([-20.0, 3.0])
+    rim = line_polygon_hit(start, np.array([1.0, 0.0]), 50.0 * np.column_stack((np.cos(a), np.sin(a))))
+    tape = write_tape(tmp_path / "thin.yaml", stl, (*start, 0.5), (1, 0, 0), 100.0)
+    for extra, p_expected in (((), rim), (("--max-crease", "95"), rim + 1.0)):
+        code, _, err = run_map(capsys, tape, tmp_path / "out", "--surface", "flat", *extra)
+        assert code == 3, err
+        angle, p = crease_of(err)
+        assert angle == pytest.approx(180.0, abs=0.05) and "round the part onto its other side" in err
+        assert abs(p - p_expected) <= 0.01
