@@ -285,3 +285,53 @@ def test_onto_the_back_of_a_plate_thinner_than_the_window_is_one_crease(tmp_path
         angle, p = crease_of(err)
         assert angle == pytest.approx(180.0, abs=0.05) and "round the part onto its other side" in err
         assert abs(p - p_expected) <= 0.01
+
+
+def filleted_bar(r=1.0, segments=4, length=100.0, height=20.0, depth=60.0):
+    """A bar [−l/2, l/2] × [−d/2, d/2] × [0, h] whose top edge x = l/2 is a fillet of radius r
+    tessellated as ``segments`` chords (vertices on the arc), as a CAD export has it."""
+    a = np.linspace(0.0, math.pi / 2, segments + 1)
+    cx, cz = length / 2 - r, height - r
+    arc = np.column_stack((cx + r * np.sin(a), cz + r * np.cos(a)))  # from the top face to the side
+    profile = np.vstack(([[-length / 2, 0.0], [length / 2, 0.0]], arc[::-1], [[-length / 2, height]]))
+    n = len(profile)
+    V = np.concatenate([np.column_stack((profile[:, 0], np.full(n, y), profile[:, 1])) for y in (-depth / 2, depth / 2)])
+    F = [(0, k, k + 1) for k in range(1, n - 1)] + [(n, n + k + 1, n + k) for k in range(1, n - 1)]
+    F += [f for k in range(n) for f in ((k, (k + 1) % n, n + (k + 1) % n), (k, n + (k + 1) % n, n + k))]
+    mesh = trimesh.Trimesh(V, np.array(F), process=True)
+    mesh.fix_normals()
+    assert mesh.is_watertight and mesh.volume > 0
+    return mesh
+
+
+def test_a_tessellated_fillet_is_one_crease_though_no_edge_exceeds_the_limit(tmp_path, capsys):
+    """A 90° edge rounded with r = 1 mm in 4 chords: its edges turn by 11.25°, 22.5°, 22.5°,
+    22.5°, 11.25° — each below 23.3° — but by 90° within 1.56 mm of path, less than the window:
+    the path stops at the second edge, where the turn first exceeds the limit (33.75°), and the
+    message names the whole 90°.  Closed form: the fillet starts at x = 49 (p = 79), its chords
+    are 2r sin(11.25°) = 0.390 mm long."""
+    bar = filleted_bar()
+    stl = tmp_path / "bar.stl"
+    bar.export(stl)
+    tape = write_tape(tmp_path / "fillet.yaml", stl, (-30.0, 5.0, 20.0), (1, 0, 0), 100.0)
+    code, _, err = run_map(capsys, tape, tmp_path / "out", "--surface", "flat")
+    assert code == 3, err
+    angle, p = crease_of(err)
+    assert angle == pytest.approx(90.0, abs=0.05)
+    assert abs(p - (79.0 + 2 * math.sin(math.radians(11.25)))) <= 0.01
+
+
+def test_a_concave_crease_stops_the_path_too(tmp_path, capsys):
+    """A floor z = 0 meeting a wall x = 0 (an open L of 4 triangles, the wall facing the floor):
+    a line on the floor from x = −30 towards the wall stops at the corner, p = 30, 90°."""
+    V = np.array([[-50, -30, 0], [0, -30, 0], [0, 30, 0], [-50, 30, 0], [0, -30, 40], [0, 30, 40]], dtype=float)
+    F = np.array([[0, 1, 2], [0, 2, 3], [1, 4, 5], [1, 5, 2]])
+    mesh = trimesh.Trimesh(V, F, process=False)
+    assert np.allclose(mesh.face_normals[:2], [0, 0, 1]) and np.allclose(mesh.face_normals[2:], [-1, 0, 0])
+    stl = tmp_path / "corner.stl"
+    mesh.export(stl)
+    tape = write_tape(tmp_path / "corner.yaml", stl, (-30.0, 4.0, 0.0), (1, 0, 0), 50.0)
+    code, _, err = run_map(capsys, tape, tmp_path / "out", "--surface", "flat")
+    assert code == 3, err
+    angle, p = crease_of(err)
+    assert angle == pytest.approx(90.0, abs=0.05) and abs(p - 30.0) <= 0.01
