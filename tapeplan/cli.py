@@ -100,6 +100,7 @@ def map_cmd(
         f"warning: the roll's core hits the part (valley deeper than the roll reaches, Remark 2) from "
         f"p = {r['from_mm']:.0f} to {r['to_mm']:.0f} mm" for r in s["roll_reach"]["unreachable"]] + [
         _bridging_warning(s["roll_reach"]["bridging"], r) for r in s["roll_reach"]["bridging"]["bridged"]] + [
+        f"warning: {w}" for w in s.get("warnings", [])] + [
         _wrote(s),
     ])
 

@@ -97,8 +97,9 @@ def _part_entries(stage: ControllerStage, tape_name: str) -> list[dict]:
 
 def path_document(tape: Tape, mesh: SurfaceMesh, mp: MappedPath, stage: ControllerStage, files: dict,
                   roll, cell_source: str, max_phi_rad: float, flip_normals: bool, step_tolerance_mm: float,
-                  inputs_sha256: str) -> dict:
-    """The ``NAME.path.json`` manifest of a mapped tape (JSON-ready; ``roll`` is the cell's)."""
+                  inputs_sha256: str, mounting: dict | None = None) -> dict:
+    """The ``NAME.path.json`` manifest of a mapped tape (JSON-ready; ``roll`` is the cell's;
+    ``mounting``: :func:`mounting_entry` of the mount check)."""
     st = mp.start
     q = stage.rows.quantities
     return {
@@ -135,8 +136,18 @@ def path_document(tape: Tape, mesh: SurfaceMesh, mp: MappedPath, stage: Controll
         "splitting": {"roll": {"length_mm": roll.length_mm, "radius_mm": roll.radius_mm},
                       "cell": cell_source, "usable_lateral_mm": stage.usable_lateral_mm,
                       "max_phi_rad": max_phi_rad, "parts": _part_entries(stage, tape.name)},
+        **({"mounting": mounting} if mounting is not None else {}),
         "inputs_sha256": inputs_sha256,
     }
+
+
+def mounting_entry(check) -> dict:
+    """The manifest's ``mounting``: the mount used (xyz mm, rpy deg, from the tape or the cell),
+    the mount point and frame in O, and the checks' numbers and warnings (robot.mounting)."""
+    return {"xyz_mm": list(check.xyz_mm), "rpy_deg": list(check.rpy_deg), "from": check.source,
+            "point_mm": check.point_mm.tolist(), "axes_in_object": check.axes.T.tolist(),
+            "outside_part_mm": check.outside_mm, "start_normal_angle_deg": check.start_normal_angle_deg,
+            "warnings": list(check.warnings)}
 
 
 def path_outputs(doc: dict) -> list[str]:
@@ -158,6 +169,9 @@ def path_summary(doc: dict) -> dict:
             out[key] = doc[key]
     out["end_mm"] = doc["end"]["point_mm"]
     out["repairs"] = doc["object"]["repairs"]
+    if "mounting" in doc:
+        out["mounting"] = doc["mounting"]
+    out["warnings"] = list(doc.get("mounting", {}).get("warnings", []))
     return out
 
 
@@ -203,6 +217,8 @@ class PathDocument:
     parts: tuple[DocumentPart, ...]
     #: the files the manifest names, relative to its directory
     outputs: tuple[str, ...]
+    #: the mount map used and checked (xyz_mm, rpy_deg, point_mm, …; None in older manifests)
+    mounting: dict | None = None
 
 
 def mesh_reference(doc: dict, where: Path) -> MeshReference:
@@ -251,6 +267,7 @@ def read_path_document(path_json: Path) -> PathDocument:
         return PathDocument(file=path_json, tape_name=name, tape_sha256=tape["sha256"],
                             tape_width_mm=tape["width_mm"], mount=tape.get("mount"),
                             object=mesh_reference(doc, path_json), surface=doc.get("surface", DEFAULT_SURFACE),
-                            length_mm=float(doc["length_mm"]), parts=parts, outputs=tuple(path_outputs(doc)))
+                            length_mm=float(doc["length_mm"]), parts=parts, outputs=tuple(path_outputs(doc)),
+                            mounting=doc.get("mounting"))
     except (KeyError, TypeError, AttributeError, ValueError):
         raise InputError(f"{path_json}: the tape, splitting or length fields are malformed")

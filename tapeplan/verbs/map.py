@@ -18,6 +18,7 @@ from tapeplan.formats.path_document import (
     path_csv_columns,
     path_document,
     path_outputs,
+    mounting_entry,
     path_summary,
 )
 from tapeplan.formats.stamp import file_sha256, inputs_digest, up_to_date
@@ -29,6 +30,7 @@ from tapeplan.path.roll_reach import bridging_limit_mm
 from tapeplan.path.stage import controller_stage
 from tapeplan.render.plots import plot_tape
 from tapeplan.robot.cell import NORMAL_FORCE_TOLERANCE
+from tapeplan.robot.mounting import mount_check
 
 
 def run_map(tape_file: Path, object_file: Path | None = None, surface: str = DEFAULT_SURFACE,
@@ -72,6 +74,10 @@ def run_map(tape_file: Path, object_file: Path | None = None, surface: str = DEF
     max_phi_rad = np.radians(max_phi_deg)
     stage = controller_stage(model, tape.path, start, mp, tape.width_mm, tape.strain_limit, cell.roll,
                              bridging_limit_mm(cell, NORMAL_FORCE_TOLERANCE), max_phi_rad)
+    # how the part sits on the sensor: the tape's placement.mount, else the cell's mount
+    mount = tape.placement.mount or cell.document["mount"]
+    check = mount_check(mesh.vertices, mp.normals[0], mount["xyz"], mount["rpy"],
+                        "tape" if tape.placement.mount else "cell")
     t5 = time.perf_counter()
     files = {"path_csv": f"{tape.name}.path.csv", "frames_csv": f"{tape.name}.frames.csv",
              "manifest": f"{tape.name}.path.json"}
@@ -87,9 +93,9 @@ def run_map(tape_file: Path, object_file: Path | None = None, surface: str = DEF
         if plot:
             files["plot_png"] = f"{tape.name}.png"
             plot_tape(out.path(files["plot_png"]), mesh, tape.name, tape.width_mm, stage.rows,
-                      [p.part.from_mm for p in stage.parts[1:]], tape.strain_limit)
+                      [p.part.from_mm for p in stage.parts[1:]], tape.strain_limit, mount=check)
         manifest = path_document(tape, mesh, mp, stage, files, cell.roll, cell.source, max_phi_rad, flip_normals,
-                                 step_tolerance_mm, digest)
+                                 step_tolerance_mm, digest, mounting=mounting_entry(check))
         write_json(out.path(files["manifest"]), manifest)
     timings["write_s"] = time.perf_counter() - t5
     # Timings go to the summary only: the files are the same for the same inputs.
