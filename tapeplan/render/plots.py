@@ -1,7 +1,8 @@
 """``map --plot``: a picture of the mapped tape and its controller-path quantities.
 
 Left, the part near the tape (faces within 1.5 tape widths of the centre line), the
-tape edges coloured by edge strain and the split points; right, κg, φ, the lateral
+tape edges coloured by edge strain, the split points and the mount frame (where the part
+sits on the F/T sensor: x red, y green, z blue); right, κg, φ, the lateral
 position and the edge strains over p.  matplotlib with the Agg backend (no screen).
 """
 
@@ -15,10 +16,19 @@ from tapeplan.geometry.mesh import SurfaceMesh
 from tapeplan.path.stage import PathRows
 
 
+#: The mount frame's axes in the 3D panel: this fraction of the panel's size long.
+PLOT_MOUNT_AXIS_FRACTION = 0.2
+
+
 def plot_tape(path_png: Path, mesh: SurfaceMesh, name: str, width_mm: float, rows: PathRows,
-              split_mm: list[float], strain_limit: float) -> None:
+              split_mm: list[float], strain_limit: float, mount=None) -> None:
     """NAME.png of ``map --plot``: the tape's edges on the part coloured by strain, and κg, φ,
-    the lateral position and the edge strains over p (mm), split points marked."""
+    the lateral position and the edge strains over p (mm), split points marked.
+
+    The tape is drawn over the part (fixed draw order, not mplot3d's depth sort of whole
+    collections, which puts a thin part's far side over the tape), and the panel is framed
+    on the tape and 1.5 widths round it (the near faces may be a CAD part's big triangles).
+    ``mount``: the ``robot.mounting.MountCheck``, whose frame is drawn when it is in the panel."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -29,31 +39,42 @@ def plot_tape(path_png: Path, mesh: SurfaceMesh, name: str, width_mm: float, row
     left, right, eps_left, eps_right = (rows.edges.left, rows.edges.right, rows.edges.strain_left,
                                         rows.edges.strain_right)
     fig = plt.figure(figsize=(14, 7), dpi=110)
-    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    ax = fig.add_subplot(1, 2, 1, projection="3d", computed_zorder=False)
     centres = mesh.vertices[mesh.faces].mean(axis=1)
     from scipy.spatial import cKDTree
 
     near = cKDTree(x).query(centres, distance_upper_bound=1.5 * width_mm)[0] < np.inf
     tri = mesh.vertices[mesh.faces[near]]
-    shade = 0.35 + 0.5 * np.abs(mesh.face_normals[near] @ np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8]))
+    # mid grey at most: the strain colours' middle (coolwarm's light grey) shows on it
+    shade = 0.3 + 0.35 * np.abs(mesh.face_normals[near] @ np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8]))
     ax.add_collection3d(Poly3DCollection(tri, facecolors=np.column_stack((shade, shade, shade, np.ones_like(shade))),
-                                         edgecolor="none"))
+                                         edgecolor="none", zorder=1))
     norm = plt.Normalize(-max(strain_limit, np.nanmax(np.abs(eps_left)), np.nanmax(np.abs(eps_right))),
                          max(strain_limit, np.nanmax(np.abs(eps_left)), np.nanmax(np.abs(eps_right))))
     for edge, eps in ((left, eps_left), (right, eps_right)):
         seg = np.stack((edge[:-1], edge[1:]), axis=1)
-        lc = Line3DCollection(seg, cmap="coolwarm", norm=norm, linewidths=2.5)
+        lc = Line3DCollection(seg, cmap="coolwarm", norm=norm, linewidths=2.5, zorder=3)
         lc.set_array(0.5 * (eps[:-1] + eps[1:]))
         ax.add_collection3d(lc)
-    ax.plot(*x.T, color="k", lw=0.8)
+    ax.plot(*x.T, color="k", lw=0.8, zorder=4)
     for p in split_mm:
         k = int(np.argmin(np.abs(s - p)))
-        ax.scatter(*x[k], color="k", s=40, marker="o")
-    pts = np.vstack((tri.reshape(-1, 3), left, right))
-    mid, half = pts.mean(axis=0), np.ptp(pts, axis=0).max() / 2
+        ax.scatter(*x[k], color="k", s=40, marker="o", zorder=5)
+    pts = np.vstack([a[np.all(np.isfinite(a), axis=1)] for a in (x, left, right)])
+    lo, hi = pts.min(axis=0) - 1.5 * width_mm, pts.max(axis=0) + 1.5 * width_mm
+    mid, half = 0.5 * (lo + hi), 0.5 * np.max(hi - lo)
+    title = f"{name}: tape edges coloured by strain, split points ●"
+    if mount is not None:
+        if np.all(np.abs(mount.point_mm - mid) <= half):
+            for k, colour in enumerate(("r", "g", "b")):
+                ax.quiver(*mount.point_mm, *(PLOT_MOUNT_AXIS_FRACTION * 2 * half * mount.axes[:, k]),
+                          color=colour, lw=2, zorder=6)
+            title += "\nmount frame (part on the sensor): x red, y green, z blue"
+        else:
+            title += f"\nmount point ({', '.join(f'{a:.0f}' for a in mount.point_mm)}) mm: off this panel"
     ax.set(xlim=(mid[0] - half, mid[0] + half), ylim=(mid[1] - half, mid[1] + half),
            zlim=(mid[2] - half, mid[2] + half), xlabel="x (mm)", ylabel="y (mm)", zlabel="z (mm)")
-    ax.set_title(f"{name}: tape edges coloured by strain, split points ●")
+    ax.set_title(title)
     fig.colorbar(lc, ax=ax, shrink=0.6, label="edge strain (–)")
     panels = [("κg (1/mm)", [q.kappa_g]), ("φ (rad)", [q.phi]), ("lateral π_l (mm)", [q.lateral]),
               ("edge strain (%)", [100 * eps_left, 100 * eps_right])]

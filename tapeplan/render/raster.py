@@ -4,14 +4,20 @@ A painter's algorithm: every triangle of the scene's nodes (:mod:`tapeplan.rende
 projected orthographically here, back faces culled, Lambert shading, sorted far to near and
 drawn as one 2D PolyCollection.  (mplot3d's Poly3DCollection sorts the same way but cannot be
 told that the tape lies *on* the part: the part's coarse triangles then cover the fine ribbon
-in speckles.  Here the tape counts ``PNG_TAPE_BIAS_MM`` nearer in the sort, which only
-decides against what lies within that depth, i.e. the part under it.)  Lengths in mm.
+in speckles.)  Two rules put the tape on top of the faces it lies on:
+- the part's faces under the tape (:func:`faces_under`) sort by their far corner, not their
+  centre: the tape on such a face is nearer than that corner whatever the face's size (a
+  CAD part's flat top of two 300 mm triangles has its centre up to 150 mm nearer than the
+  tape on it, which hid the tape in shreds);
+- the tape counts ``PNG_TAPE_BIAS_MM`` nearer in the sort, for the small faces beside its
+  triangles; it only decides against what lies within that depth, i.e. the part under it.
+Lengths in mm.
 """
 
 from __future__ import annotations
 
 import io
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -85,6 +91,8 @@ CLOSE_UP_TILT = np.radians(50.0)
 #: whole triangles are sorted (painter's algorithm), and the part's coarse triangles
 #: under the fine ribbon would otherwise cover it in places; the edges a bit more.
 PNG_TAPE_BIAS_MM = 3.0
+#: The mount frame's axes count this much nearer (mm): over everything in the picture.
+PNG_MOUNT_BIAS_MM = 1e9
 #: Width of the tape's edge lines in the picture, points.
 PNG_EDGE_PT = 1.2
 
@@ -108,11 +116,39 @@ class Soup:
     bias_mm: float = 0.0  # counts this much nearer in the depth sort
     grid: np.ndarray | None = None  # a ribbon's vertices (rows, columns, 3), for its edge lines
     edge_rows: np.ndarray | None = None  # rows i whose quad to row i + 1 exists
+    under_tape: np.ndarray | None = None  # (n,) bool: a part's faces the tape lies on (sorted by their far corner)
+
+
+#: A part's face counts as under the tape when a ribbon vertex or triangle centre lies
+#: within this of its plane (mm) and of the face itself: the ribbon's lift
+#: (``ribbon.RIBBON_MAX_LIFT_MM`` at most) and the decimated picture mesh's deviation.
+PNG_UNDER_TAPE_MM = 1.0
+
+
+def faces_under(tris: np.ndarray, normals: np.ndarray, points: np.ndarray,
+                tolerance_mm: float = PNG_UNDER_TAPE_MM) -> np.ndarray:
+    """(n,) bool: the triangles ``tris`` (n, 3, 3) that one of ``points`` (the tape's, mm)
+    lies on — within ``tolerance_mm`` of the triangle's plane and of its bounding sphere
+    about the centroid (unit ``normals``)."""
+    from scipy.spatial import cKDTree
+
+    out = np.zeros(len(tris), dtype=bool)
+    if len(tris) == 0 or len(points) == 0:
+        return out
+    centre = tris.mean(axis=1)
+    radius = np.linalg.norm(tris - centre[:, None], axis=2).max(axis=1) + tolerance_mm
+    tree = cKDTree(points)
+    near = tree.query_ball_point(centre, radius, return_length=True) > 0
+    for k in np.flatnonzero(near):
+        idx = tree.query_ball_point(centre[k], radius[k])
+        out[k] = np.abs((points[idx] - tris[k, 0]) @ normals[k]).min() <= tolerance_mm
+    return out
 
 
 def png_soups(nodes: list[Node], part_faces: int | None = PNG_PART_FACES) -> list[Soup]:
     """The mesh nodes as triangle soups in the scene frame: the part decimated to about
-    ``part_faces`` (None: as it is), the ribbons with their grids (for ``edge_segments``)."""
+    ``part_faces`` (None: as it is), its faces under the tape marked (:func:`faces_under`),
+    the ribbons with their grids (for ``edge_segments``)."""
     soups = []
     for n in nodes:
         g = n.geometry
@@ -122,7 +158,7 @@ def png_soups(nodes: list[Node], part_faces: int | None = PNG_PART_FACES) -> lis
         if n.kind == "part":
             if part_faces is not None:
                 v, f = decimate(v, f, part_faces)
-        elif n.kind != "tape":
+        elif n.kind not in ("tape", "mount"):
             # long thin triangles (a cylinder's sides) sort badly where bodies overlap
             v, f = trimesh.remesh.subdivide_to_size(v, f, max_edge=PNG_MAX_EDGE_MM)
         v = trimesh.transform_points(v, n.transform)
@@ -135,14 +171,23 @@ def png_soups(nodes: list[Node], part_faces: int | None = PNG_PART_FACES) -> lis
             fat = 2 * np.sqrt(3) * np.linalg.norm(nrm, axis=1) > PNG_MIN_QUALITY * edges2
             t, nrm = t[fat], nrm[fat]
         nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
-        rgba = np.asarray(g.visual.face_colors, dtype=float)[0] / 255.0
-        colours = np.tile(rgba, (len(t), 1))
+        rgba = np.asarray(g.visual.face_colors, dtype=float)
+        # a node has one colour, but the mount frame's axes: red, green, blue (not subdivided)
+        colours = rgba / 255.0 if n.kind == "mount" else np.tile(rgba[0] / 255.0, (len(t), 1))
         if n.kind == "tape":
             c = int(g.metadata["columns"])
             edge_rows = np.unique(f[f[:, 0] % c == 0, 0] // c)  # the (a, b, d) faces at column 0
             soups.append(Soup(n.kind, t, nrm, colours, PNG_TAPE_BIAS_MM, v.reshape(-1, c, 3), edge_rows))
+        elif n.kind == "mount":
+            # the mount frame is a marker: drawn over everything, as if seen through the part
+            soups.append(Soup(n.kind, t, nrm, colours, PNG_MOUNT_BIAS_MM))
         else:
             soups.append(Soup(n.kind, t, nrm, colours))
+    tape = [s.tris for s in soups if s.kind == "tape"]
+    if tape:
+        points = np.concatenate([np.concatenate((t.reshape(-1, 3), t.mean(axis=1))) for t in tape])
+        soups = [replace(s, under_tape=faces_under(s.tris, s.normals, points)) if s.kind == "part" else s
+                 for s in soups]
     return soups
 
 
@@ -196,7 +241,10 @@ def draw_panel(ax, soups: list[Soup], direction: np.ndarray, title: str, panel_p
         keep = ((s.normals @ view > 0) & np.all(proj[:, :, :2].max(axis=1) >= mid[:2] - half, axis=1)
                 & np.all(proj[:, :, :2].min(axis=1) <= mid[:2] + half, axis=1))
         polys += list(proj[keep, :, :2])
-        depth.append(proj[keep, :, 2].mean(axis=1) + s.bias_mm)
+        d = proj[keep, :, 2].mean(axis=1)
+        if s.under_tape is not None:  # the tape on these faces is nearer than their far corner
+            d = np.where(s.under_tape[keep], proj[keep, :, 2].min(axis=1), d)
+        depth.append(d + s.bias_mm)
         lit = s.colours[keep] if s.kind == "tape_edges" else lambert(s.normals[keep], s.colours[keep], light)
         colours.append(lit)
         # a triangle's edge in its own colour closes the hairline seams between neighbours;
@@ -240,7 +288,7 @@ def render_png(path: Path, nodes: list[Node], title: str, size_px=PNG_SIZE_PX, p
     soups = png_soups(nodes)
     overview = view_direction(*OVERVIEW_VIEW)
     close = close_up_direction(soups, overview)
-    near = [s for s in soups if s.kind in ("part", "tape", "roll", "sensor")]
+    near = [s for s in soups if s.kind in ("part", "tape", "roll", "sensor", "mount")]
     dpi = 100
     fig = plt.figure(figsize=(size_px[0] / dpi, size_px[1] / dpi), dpi=dpi)
     if plan:
@@ -250,7 +298,8 @@ def render_png(path: Path, nodes: list[Node], title: str, size_px=PNG_SIZE_PX, p
         half = (0.5 * size_px[0], 0.93 * size_px[1])
         draw_panel(fig.add_axes((0.0, 0.0, 0.5, 0.93)), cell, overview, f"{title}: the cell at q_start", half)
         # the close-up shows a part of the part only: its full mesh (cut at the frame) looks smoother
-        fine = png_soups([n for n in nodes if n.kind == "part"], None) + [s for s in near if s.kind != "part"]
+        fine = (png_soups([n for n in nodes if n.kind in ("part", "tape")], None)
+                + [s for s in near if s.kind not in ("part", "tape")])
         draw_panel(fig.add_axes((0.5, 0.0, 0.5, 0.93)), fine, close, "the tape side: part, tape and roll", half,
                    frame_kinds={"tape", "roll"}, margin=0.12)
     else:

@@ -3,14 +3,13 @@
 Cross-sections every 1 mm along the path (the rows of frames.csv), each the geodesic of the
 tape's width across the path, perpendicular to it on the surface (b = e3 × π′, as the tape's
 edges are), traced on the part like the tape edges of :mod:`tapeplan.path.strain` and
-lifted ``RIBBON_OFFSET_MM`` off the surface so that a viewer draws it in front of the part.
+lifted off the surface by :func:`ribbon_lift_mm` so that a viewer draws it in front of the part.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import trimesh
-from scipy.spatial import cKDTree
 
 from tapeplan.errors import InputError
 from tapeplan.geometry.mapping import sample_positions
@@ -20,9 +19,15 @@ from tapeplan.path.stage import ROW_SPACING_MM
 from tapeplan.path.strain import edge_direction, edge_points
 from tapeplan.render.scene import COLOURS, Node
 
-#: How far the tape ribbon and its edge lines float above the part (mm): enough for a
-#: viewer's depth buffer, well below anything that matters on the part.
+#: How far the tape ribbon and its edge lines float above the part (mm), the least of it:
+#: enough for a viewer's depth buffer on parts up to 500 mm, well below anything that matters.
 RIBBON_OFFSET_MM = 0.05
+#: The lift grows with the part: this fraction of its bounding-box diagonal.  A viewer's
+#: 24-bit depth buffer with the near plane at ~1/100 of the scene and the camera ~2 sizes
+#: away resolves about 2.4e-5 of the size at the part: 1e-4 is four times that.
+RIBBON_LIFT_FRACTION = 1e-4
+#: ... and stays below this (mm): a ribbon visibly off the part would misdraw the tape.
+RIBBON_MAX_LIFT_MM = 0.5
 #: Cross-section points on each side of the centre line: 4 give 2.5 mm chords on a
 #: 20 mm tape, which sag 2.5²/(8R) ≈ 0.01 mm below a part of radius R = 70 mm.
 RIBBON_HALF_COLUMNS = 4
@@ -38,6 +43,28 @@ def frames_of_path(cpath: ControllerPath) -> tuple[np.ndarray, np.ndarray, np.nd
     return cpath.position(s), frame, path_quantities(cpath, s, frame).phi
 
 
+def ribbon_lift_mm(vertices: np.ndarray) -> float:
+    """The ribbon's lift off the part (mm): ``RIBBON_LIFT_FRACTION`` of the part's bounding-box
+    diagonal, at least ``RIBBON_OFFSET_MM`` and at most ``RIBBON_MAX_LIFT_MM``."""
+    diagonal = float(np.linalg.norm(np.ptp(np.asarray(vertices, dtype=float), axis=0)))
+    return float(np.clip(RIBBON_LIFT_FRACTION * diagonal, RIBBON_OFFSET_MM, RIBBON_MAX_LIFT_MM))
+
+
+def path_faces(mesh, x: np.ndarray) -> np.ndarray:
+    """The face under each centre point (n,): exact for the first, then each searched from the
+    one before (the points are 1 mm apart), which keeps the traces' start searches local.
+
+    (The face with the nearest centre is no hint on a CAD part: under a point of a flat top
+    made of two big triangles it may be the bottom face's, and the local search from there
+    stays on the bottom — the ribbon was drawn on the underside.)"""
+    faces = np.empty(len(x), dtype=np.int64)
+    hint = None
+    for k, p in enumerate(x):
+        hint = mesh.closest_point(p, hint)[0]
+        faces[k] = hint
+    return faces
+
+
 def cross_sections(surface: SurfaceModel, x: np.ndarray, e2: np.ndarray, width_mm: float,
                    half_columns: int = RIBBON_HALF_COLUMNS) -> np.ndarray:
     """Tape cross-sections on the part (n, 2·half_columns + 1, 3), mm.
@@ -46,8 +73,7 @@ def cross_sections(surface: SurfaceModel, x: np.ndarray, e2: np.ndarray, width_m
     line in the +e2 direction: column 0 is the left edge (+e2), the middle one the centre
     line, the last the right edge (−e2).  NaN where a trace left the part.
     """
-    # Faces near each centre point keep the traces' start searches local.
-    hints = cKDTree(surface.mesh.vertices[surface.mesh.faces].mean(axis=1)).query(x)[1]
+    hints = path_faces(surface.mesh, x)
     n = half_columns
     grid = np.empty((len(x), 2 * n + 1, 3))
     grid[:, n] = x
@@ -105,6 +131,7 @@ def tape_nodes(surface: SurfaceModel, rows: list[tuple[str, np.ndarray, np.ndarr
                width_mm: float, transform: np.ndarray) -> list[Node]:
     """Ribbon and edge-line nodes of each tape part (``rows``: name suffix, x, frame, φ)."""
     nodes = []
+    lift = ribbon_lift_mm(surface.mesh.vertices)
     for k, (suffix, x, frame, phi) in enumerate(rows):
         # frames.csv ends with p = L after ⌊L⌋, which may be a hair apart: one cross-section there
         distinct = np.concatenate(([True], np.linalg.norm(np.diff(x, axis=0), axis=1) > MIN_ROW_SPACING_MM))
@@ -114,14 +141,14 @@ def tape_nodes(surface: SurfaceModel, rows: list[tuple[str, np.ndarray, np.ndarr
         across = edge_direction(frame, phi)
         grid = cross_sections(surface, x, across, width_mm)
         normals = grid_normals(grid, frame[:, 2])
-        vertices, faces, keep = ribbon_mesh(grid, normals)
+        vertices, faces, keep = ribbon_mesh(grid, normals, lift)
         if len(faces) == 0:
             raise InputError(f"the tape{suffix} leaves the part across its whole length; is it the right mesh?")
         ribbon = trimesh.Trimesh(vertices, faces, process=False)
         ribbon.visual.face_colors = COLOURS["tape_alt" if k % 2 else "tape"]
         columns = grid.shape[1]
         ribbon.metadata.update(kind="tape ribbon", width_mm=float(width_mm), columns=int(columns),
-                               offset_mm=RIBBON_OFFSET_MM, rows_dropped=int(len(grid) - len(keep)))
+                               offset_mm=lift, rows_dropped=int(len(grid) - len(keep)))
         lines = edge_lines(keep, columns)
         edges = trimesh.path.Path3D(entities=[trimesh.path.entities.Line(ix) for ix in lines],
                                     vertices=vertices, colors=np.tile(COLOURS["tape_edges"], (len(lines), 1)))

@@ -30,7 +30,12 @@ COLOURS = {
     "robot_accent": (255, 102, 0, 255),  # KUKA orange
     "sensor": (90, 90, 90, 255),
     "obstacle": (205, 195, 175, 255),
+    "mount_x": (220, 30, 30, 255),
+    "mount_y": (30, 170, 30, 255),
+    "mount_z": (30, 60, 230, 255),
 }
+#: The mount frame's axes are this fraction of the part's bounding-box diagonal long.
+MOUNT_AXIS_FRACTION = 0.15
 #: Links drawn orange (the rest light grey), so that neighbouring links stand apart.
 ACCENT_LINKS = {"link_1", "link_3", "link_5"}
 
@@ -52,6 +57,24 @@ def part_node(mesh, transform: np.ndarray) -> Node:
     geom.visual.face_colors = COLOURS["part"]
     geom.metadata.update(kind="part", source=Path(mesh.source).name if mesh.source else None)
     return Node("part", "part", geom, transform)
+
+
+def mount_node(transform: np.ndarray, length_mm: float) -> Node:
+    """The mount frame (``mount``): the point where the part sits on the F/T sensor and its
+    axes, x red, y green, z blue (the flange axis, towards the roll), ``length_mm`` long;
+    ``transform`` is the mount pose in the scene (mm)."""
+    radius = length_mm / 40
+    parts = []
+    for axis, turn in ((0, [0, np.pi / 2, 0]), (1, [-np.pi / 2, 0, 0]), (2, [0, 0, 0])):
+        T = trimesh.transformations.euler_matrix(*turn)
+        T[:3, 3] = 0.5 * length_mm * np.eye(3)[axis]
+        rod = trimesh.creation.cylinder(radius=radius, height=length_mm, sections=12, transform=T)
+        rod.visual.face_colors = COLOURS["mount_" + "xyz"[axis]]
+        parts.append(rod)
+    geom = trimesh.util.concatenate(parts)
+    geom.metadata.update(kind="mount frame", axes="x red, y green, z blue (towards the roll)",
+                         axis_length_mm=float(length_mm))
+    return Node("mount", "mount", geom, np.asarray(transform, dtype=float))
 
 
 def primitive_mesh(geom):

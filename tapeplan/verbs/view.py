@@ -35,14 +35,18 @@ from tapeplan.geometry.surface_models import surface_model
 from tapeplan.render.raster import PNG_SIZE_PX, render_png
 from tapeplan.render.ribbon import frames_of_path, tape_nodes
 from tapeplan.render.scene import (
+    MOUNT_AXIS_FRACTION,
     Node,
     fixed_nodes,
     mm_pose,
+    mount_node,
     part_node,
     robot_nodes,
     scene_of,
 )
+from tapeplan.formats.cell_file import load_cell
 from tapeplan.robot.model import load_robot
+from tapeplan.robot.mounting import mount_frame_in_object
 
 
 def manifest_nodes(path_json: Path) -> tuple[list[Node], dict]:
@@ -58,7 +62,11 @@ def manifest_nodes(path_json: Path) -> tuple[list[Node], dict]:
         x, frame, phi = read_frames(Path(path_json).parent / name)
         rows.append((f".part{k}" if len(csvs) > 1 else "", x, frame, phi))
     eye = np.eye(4)
-    nodes = [part_node(mesh, eye)] + tape_nodes(surface_model(mesh, doc.surface), rows, doc.tape_width_mm, eye)
+    # the mount map checked (path.json's mounting), else the tape's or the default cell's mount
+    mount = doc.mounting or doc.mount or load_cell(None).document["mount"]
+    xyz, rpy = mount.get("xyz_mm", mount.get("xyz")), mount.get("rpy_deg", mount.get("rpy"))
+    nodes = ([part_node(mesh, eye)] + tape_nodes(surface_model(mesh, doc.surface), rows, doc.tape_width_mm, eye)
+             + [mount_node(mount_frame_in_object(xyz, rpy), mount_axis_mm(mesh))])
     return nodes, {"frame": "part (object frame O)", "tape": doc.tape_name, "parts": len(rows),
                    "stem": doc.tape_name + ".view"}
 
@@ -86,8 +94,15 @@ def plan_nodes(plan_dir: Path, plan: PlanDocument | None = None) -> tuple[list[N
     x, frame, phi = frames_of_path(plan.controller_path)
     nodes = ([part_node(mesh, T_bo)]
              + tape_nodes(surface_model(mesh, plan.surface), [("", x, frame, phi)], plan.tape_width_mm, T_bo)
-             + fixed_nodes(world) + robot_nodes(world, data))
+             + fixed_nodes(world) + robot_nodes(world, data)
+             # the mount frame, at the sensor's face: O's pose times M⁻¹
+             + [mount_node(T_bo @ mm_pose(np.linalg.inv(cell.mount_pose)), mount_axis_mm(mesh))])
     return nodes, {"frame": "robot base B", "tape": plan.tape_part, "q_start_rad": q.tolist(), "stem": "view"}
+
+
+def mount_axis_mm(mesh) -> float:
+    """The mount frame's axis length: ``MOUNT_AXIS_FRACTION`` of the part's diagonal (mm)."""
+    return MOUNT_AXIS_FRACTION * float(np.linalg.norm(np.ptp(mesh.vertices, axis=0)))
 
 
 def load_part(ref: MeshReference, mesh_file: Path):
