@@ -54,9 +54,9 @@ def test_the_files_and_the_summary(made):
     out, m, p = made
     assert m["kind"] == "tapeplan.view" and m["written"] == ["short.view.glb", "short.view.png", "short.view.json"]
     assert m["glb"] == (out / "short.view.glb").as_posix() and m["png"] == (out / "short.view.png").as_posix()
-    assert m["nodes"] == ["part", "tape", "tape_edges"]
+    assert m["nodes"] == ["part", "tape", "tape_edges", "mount"]
     assert p["written"] == ["view.glb", "view.png", "view.json"] and p["out_dir"] == (out / "short.plan").as_posix()
-    assert {"part", "tape", "tape_edges", "roll", "sensor", *LINKS} <= set(p["nodes"])
+    assert {"part", "tape", "tape_edges", "roll", "sensor", "mount", *LINKS} <= set(p["nodes"])
     assert not list(out.rglob("*.part"))  # no temporary file left behind
 
 
@@ -92,7 +92,10 @@ def test_the_ribbon_lies_on_the_part_and_is_as_wide_as_the_tape(made):
     v = np.asarray(ribbon.vertices)
     closest, dist, _ = trimesh.proximity.closest_point(part, v)
     print(f"ribbon above the part: {dist.min():.4f} … {dist.max():.4f} mm")
-    assert dist.max() < 0.1 and dist.min() > 0.02  # on it, and floating just above it
+    # the documented lift (docs/view.md): 1e-4 of the part's diagonal, 0.05 … 0.5 mm (the dome: 0.05)
+    lift = float(np.clip(1e-4 * np.linalg.norm(np.ptp(part.vertices, axis=0)), 0.05, 0.5))
+    assert ribbon.metadata["offset_mm"] == pytest.approx(lift)
+    assert dist.max() < lift + 0.05 and dist.min() > lift - 0.03  # on it, and floating just above it
     c = ribbon.metadata["columns"]
     on_part = closest.reshape(-1, c, 3)
     width = np.linalg.norm(np.diff(on_part, axis=1), axis=2).sum(axis=1)
@@ -112,6 +115,18 @@ def test_the_ribbon_lies_on_the_part_and_is_as_wide_as_the_tape(made):
     # the plan draws the same ribbon (its own controller path, in the part's frame)
     plan_ribbon = np.asarray(_scene(p["glb"]).geometry["tape"].vertices)
     assert plan_ribbon.shape == v.shape and np.abs(plan_ribbon - v).max() < 1e-4
+
+
+def test_the_mount_frame_is_at_the_mount_pose(made):
+    """The dome's tape has no placement.mount: the default cell's mount (identity) puts the
+    mount frame at O in the manifest's scene, and at the part's pose in the plan's."""
+    out, m, p = made
+    T, _ = _scene(m["glb"]).graph["mount"]
+    assert np.abs(T - np.eye(4)).max() < 1e-9
+    plan_scene = _scene(p["glb"])
+    T_mount, _ = plan_scene.graph["mount"]
+    T_part, _ = plan_scene.graph["part"]
+    assert np.abs(T_mount - T_part).max() < 1e-6
 
 
 def test_the_robot_links_and_the_sensor_are_at_the_forward_kinematics_of_q_start(made):
