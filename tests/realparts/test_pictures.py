@@ -92,3 +92,43 @@ def test_the_picture_draws_the_tape_over_the_large_face_it_lies_on(plate):
     assert orange.mean() > 0.95
     tape = np.asarray(COLOURS["tape"][:3])
     assert tape[0] > tape[1] > tape[2]
+
+
+def test_map_plot_draws_the_tape_over_a_thin_disc(tmp_path, monkeypatch):
+    """A 2 mm disc: mplot3d's depth sort of whole collections put the disc's faces over the tape
+    (and the panel was framed on the near faces); the tape is now drawn over the part, framed on it."""
+    import matplotlib.pyplot as plt
+    from mpl_toolkits.mplot3d import proj3d
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
+
+    from tapeplan.formats.files import read_csv_columns
+
+    figures = []
+    monkeypatch.setattr(plt, "close", lambda fig=None: figures.append(fig))  # keep the figure to look at
+    trimesh.creation.cylinder(radius=100, height=2, sections=64).export(tmp_path / "disc.stl")
+    doc = {"name": "d", "width": 20, "path": {"segments": [{"line": 80}, {"arc": {"radius": 60, "angle": 90}}]},
+           "placement": {"object": "disc.stl", "start": [-60, -30, 1], "direction": [1, 0, 0]}}
+    (tmp_path / "d.yaml").write_text(yaml.safe_dump(doc))
+    assert main(["map", str(tmp_path / "d.yaml"), "--surface", "flat", "--plot", "--out", str(tmp_path)]) == 0
+    fig = figures[-1]
+    ax = fig.axes[0]
+    assert ax.computed_zorder is False
+    part = [c for c in ax.collections if isinstance(c, Poly3DCollection)]
+    edges = [c for c in ax.collections if isinstance(c, Line3DCollection) and c.get_array() is not None]
+    assert part and len(edges) == 2 and max(c.zorder for c in part) < min(c.zorder for c in edges)
+    rows = read_csv_columns(tmp_path / "d.frames.csv")
+    centre = np.column_stack([rows[k] for k in "xyz"])
+    for lim, v in zip((ax.get_xlim3d(), ax.get_ylim3d(), ax.get_zlim3d()), centre.T):
+        assert lim[0] < v.min() and v.max() < lim[1]
+    # the black centre line is there, over the disc, at its projected pixels (±1 px)
+    fig.canvas.draw()
+    rgb = np.asarray(fig.canvas.buffer_rgba())[:, :, :3].astype(int)
+    x2, y2, _ = proj3d.proj_transform(*centre.T, ax.get_proj())
+    px = ax.transData.transform(np.column_stack((x2, y2)))
+    h = rgb.shape[0]
+    dark = [rgb[max(0, i - 1):i + 2, max(0, j - 1):j + 2].sum(axis=2).min() < 200
+            for i, j in zip(np.round(h - px[:, 1]).astype(int), np.round(px[:, 0]).astype(int))]
+    print(f"centre line drawn at {np.mean(dark):.3f} of {len(dark)} points")
+    assert np.mean(dark) > 0.9
+    monkeypatch.undo()
+    plt.close("all")
