@@ -296,6 +296,8 @@ def demo_cmd(
         s = run_demo(out, workers, force, progress)
     for w in s["map"]["strain"]["warnings"]:
         print(f"warning: edge strain {100 * w['max_abs_strain']:.2f} % ({w['kind']})", file=sys.stderr)
+    for w in s["map"].get("warnings", []):  # the mount checks
+        print(f"warning: {w}", file=sys.stderr)
     for w in s["startpose"]["warnings"]:
         print(f"warning: {w}", file=sys.stderr)
     _print(s, as_json, _demo_lines(s))
