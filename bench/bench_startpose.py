@@ -28,7 +28,7 @@ def main() -> None:
     from tapeplan.formats.path_document import read_path_document
     from tapeplan.robot.search import SearchGrid, search
     from tapeplan.verbs.map import run_map
-    from tapeplan.verbs.startpose import search_context
+    from tapeplan.verbs.startpose import SEARCH_WORKER, search_context
 
     with tempfile.TemporaryDirectory() as tmp:
         tape = yaml.safe_load((ROOT / "tapes" / "cylinder-helix.yaml").read_text())
@@ -46,7 +46,7 @@ def main() -> None:
         rates = {}
         for workers in (1, 2):
             t = time.perf_counter()
-            results = search(ctx, grid, workers, factory)
+            results = search(ctx, grid, workers, factory, preload=(SEARCH_WORKER,))
             dt = time.perf_counter() - t
             n, feasible = len(results), sum(r.feasible for r in results)
             started = sum(r.q_start is not None for r in results)

@@ -409,7 +409,7 @@ def improve_on_naive(results: list[CandidateResult], evaluate_many, first_index:
 
 
 def search(ctx: SearchContext, grid: SearchGrid, workers: int = 1, context_factory=None,
-           progress=None) -> list[CandidateResult]:
+           progress=None, preload: tuple[str, ...] = ()) -> list[CandidateResult]:
     """Evaluate every candidate of the grid, then a refinement around the best ones
     (``refinement``) and a pattern search from the naive start (``improve_on_naive``).
 
@@ -417,7 +417,8 @@ def search(ctx: SearchContext, grid: SearchGrid, workers: int = 1, context_facto
     builds its own context by calling ``context_factory()`` (a picklable callable returning a
     SearchContext equal to ``ctx``: the search reads no files).  The result list is in
     candidate order (result i is candidate i) whatever ``workers`` is, and each evaluation
-    is deterministic, so the outcome does not depend on it.
+    is deterministic, so the outcome does not depend on it.  ``preload``: modules the workers'
+    fork server imports first (``worker_context``).
     ``progress(done, total)`` is called as chunks finish."""
     cands = candidates(grid)
 
@@ -429,7 +430,7 @@ def search(ctx: SearchContext, grid: SearchGrid, workers: int = 1, context_facto
 
     if workers <= 1 or context_factory is None:
         return stages(lambda chunks: ([evaluate(ctx, x) for x in c] for c in chunks))
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=worker_context(), initializer=_init_worker,
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=worker_context(preload), initializer=_init_worker,
                                initargs=(context_factory,))
     try:
         return stages(lambda chunks: _in_order(pool, chunks))
@@ -441,14 +442,16 @@ def search(ctx: SearchContext, grid: SearchGrid, workers: int = 1, context_facto
         _stop(pool)
 
 
-def worker_context():
+def worker_context(preload: tuple[str, ...] = ()):
     """The start method of the search's worker processes: a fork server (each worker forks from
-    a clean process that has imported this module, not from the verb's process, whose libraries
-    may hold threads — OpenCASCADE's tessellator keeps a thread pool after reading a STEP file,
-    and a worker forked from it blocked forever), else spawn."""
+    a clean process that has imported this module and ``preload``, not from the verb's process,
+    whose libraries may hold threads — OpenCASCADE's tessellator keeps a thread pool after
+    reading a STEP file, and a worker forked from it blocked forever), else spawn.  ``preload``
+    names modules that warm the server up (verbs.search_worker: numba's kernels), which takes
+    effect when the process starts its fork server, i.e. on its first parallel search."""
     if "forkserver" in mp.get_all_start_methods():
         context = mp.get_context("forkserver")
-        context.set_forkserver_preload([__name__])
+        context.set_forkserver_preload([__name__, *preload])
         return context
     return mp.get_context("spawn")
 

@@ -38,6 +38,10 @@ from tapeplan.robot.path_coordinates import path_table
 from tapeplan.robot.search import SearchContext, SearchGrid, make_context, search
 
 
+#: Imported by the search's fork server: its workers start with numba's kernels loaded.
+SEARCH_WORKER = "tapeplan.verbs.search_worker"
+
+
 def search_context(path_doc: dict, mesh: SurfaceMesh, cell: Cell) -> SearchContext:
     """A part's search context from what can be sent to a worker process: the part's
     controller-path spline document, the part's mesh (read once, by the verb: a worker does not
@@ -89,7 +93,7 @@ def run_startpose(path_json: Path, cell_file: Path | None = None, out_dir: Path 
         ctx = factory()
         t1 = time.perf_counter()
         told = (lambda d, n, lb=label: progress(f"searching {lb}", d, n)) if progress else None
-        results = search(ctx, grid, workers, factory, progress=told)
+        results = search(ctx, grid, workers, factory, progress=told, preload=(SEARCH_WORKER,))
         t2 = time.perf_counter()
         try:
             start = choose_start(ctx, results, joints_rate_s)
