@@ -26,6 +26,8 @@ import numpy as np
 from scipy.interpolate import BSpline, make_interp_spline
 from scipy.spatial.transform import Rotation
 
+from tapeplan.errors import GeometryError
+
 
 #: Degree of the position and quaternion splines (≥ 5 gives C⁴ ⊃ C³).
 DEGREE = 5
@@ -33,6 +35,10 @@ DEGREE = 5
 ARC_LENGTH_REFIT_MM = 0.25
 #: Step (mm) of the discrete parallel contact frame, eq. (38), when tabulated.
 FRAME_STEP_MM = 0.05
+#: Consecutive sample normals turning by more than this (degrees) are the two sides of a rim
+#: or an edge thinner than the step, not a surface the roll can follow.  Above it the
+#: smallest rotation between them is ill-defined (at 180° its axis is undefined).
+MAX_NORMAL_TURN_DEG = 120.0
 
 
 @dataclass(frozen=True)
@@ -199,8 +205,30 @@ class ControllerPath:
         return np.stack((e1, np.cross(e3, e1), e3), axis=1)
 
 
+def check_normal_turns(p: np.ndarray, normals: np.ndarray, limit_deg: float = MAX_NORMAL_TURN_DEG) -> None:
+    """GeometryError (exit 3, with p) where consecutive sample normals turn by more than
+    ``limit_deg``: the path ran over a rim or a thin edge onto the other side of the part.
+
+    A safety net under the tracers' crease stops: without it, two opposite normals made the
+    quaternion fit divide by a zero rotation axis ("zero norm quaternions", exit 1)."""
+    n = normals / np.linalg.norm(normals, axis=1)[:, None]
+    turn = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", n[1:], n[:-1]), -1.0, 1.0)))
+    bad = np.flatnonzero(turn > limit_deg)
+    if bad.size:
+        k = int(bad[0])
+        raise GeometryError(
+            f"the path runs over a rim or an edge onto the other side of the part between p = {p[k]:.3f} "
+            f"and {p[k + 1]:.3f} mm (the surface normal turns by {turn[k]:.1f}° from one sample to the next, "
+            f"more than {limit_deg:g}°): no roll can follow it; shorten the tape so that it ends before "
+            f"p = {p[k]:.3f} mm or move its start", p=float(p[k]))
+
+
 def controller_path(p: np.ndarray, points: np.ndarray, normals: np.ndarray) -> ControllerPath:
-    """Interpolate mapped samples (p equidistant, mm) into the controller path (Sec. V-B)."""
+    """Interpolate mapped samples (p equidistant, mm) into the controller path (Sec. V-B).
+
+    Normals turning by more than :data:`MAX_NORMAL_TURN_DEG` between samples are a
+    GeometryError (:func:`check_normal_turns`)."""
+    check_normal_turns(p, normals)
     first = make_interp_spline(p, points, k=DEGREE)
     arc = _arc_at(first, p)
     # Points equidistant in the first spline's own arc length, re-fitted against it.

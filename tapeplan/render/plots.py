@@ -15,6 +15,23 @@ from tapeplan.geometry.mesh import SurfaceMesh
 from tapeplan.path.stage import PathRows
 
 
+def strain_span(strain_limit: float, *strains) -> float:
+    """Half range of the strain colour scale: the limit or the largest known |strain| (NaN,
+    an edge off the part, is ignored; all unknown gives the limit)."""
+    known = np.concatenate([np.abs(np.asarray(e, float)).ravel() for e in strains])
+    known = known[np.isfinite(known)]
+    return float(max(strain_limit, known.max())) if known.size else float(strain_limit)
+
+
+def cube_limits(points: np.ndarray) -> tuple[np.ndarray, float]:
+    """Centre and half side (mm) of a cube around the finite points (rows with NaN, edge points
+    off the part, are left out); a half side of at least 1 mm."""
+    pts = points[np.all(np.isfinite(points), axis=1)]
+    if not len(pts):
+        return np.zeros(3), 1.0
+    return pts.mean(axis=0), max(float(np.ptp(pts, axis=0).max()) / 2, 1.0)
+
+
 def plot_tape(path_png: Path, mesh: SurfaceMesh, name: str, width_mm: float, rows: PathRows,
               split_mm: list[float], strain_limit: float) -> None:
     """NAME.png of ``map --plot``: the tape's edges on the part coloured by strain, and κg, φ,
@@ -38,8 +55,9 @@ def plot_tape(path_png: Path, mesh: SurfaceMesh, name: str, width_mm: float, row
     shade = 0.35 + 0.5 * np.abs(mesh.face_normals[near] @ np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8]))
     ax.add_collection3d(Poly3DCollection(tri, facecolors=np.column_stack((shade, shade, shade, np.ones_like(shade))),
                                          edgecolor="none"))
-    norm = plt.Normalize(-max(strain_limit, np.nanmax(np.abs(eps_left)), np.nanmax(np.abs(eps_right))),
-                         max(strain_limit, np.nanmax(np.abs(eps_left)), np.nanmax(np.abs(eps_right))))
+    # An edge off the part has unknown (NaN) points and strain there: draw what is known.
+    span = strain_span(strain_limit, eps_left, eps_right)
+    norm = plt.Normalize(-span, span)
     for edge, eps in ((left, eps_left), (right, eps_right)):
         seg = np.stack((edge[:-1], edge[1:]), axis=1)
         lc = Line3DCollection(seg, cmap="coolwarm", norm=norm, linewidths=2.5)
@@ -49,8 +67,7 @@ def plot_tape(path_png: Path, mesh: SurfaceMesh, name: str, width_mm: float, row
     for p in split_mm:
         k = int(np.argmin(np.abs(s - p)))
         ax.scatter(*x[k], color="k", s=40, marker="o")
-    pts = np.vstack((tri.reshape(-1, 3), left, right))
-    mid, half = pts.mean(axis=0), np.ptp(pts, axis=0).max() / 2
+    mid, half = cube_limits(np.vstack((tri.reshape(-1, 3), x, left, right)))
     ax.set(xlim=(mid[0] - half, mid[0] + half), ylim=(mid[1] - half, mid[1] + half),
            zlim=(mid[2] - half, mid[2] + half), xlabel="x (mm)", ylabel="y (mm)", zlabel="z (mm)")
     ax.set_title(f"{name}: tape edges coloured by strain, split points ●")
@@ -67,6 +84,9 @@ def plot_tape(path_png: Path, mesh: SurfaceMesh, name: str, width_mm: float, row
             a.axhline(100 * strain_limit, color="r", lw=0.6)
             a.axhline(-100 * strain_limit, color="r", lw=0.6)
             a.legend(["left (+e2)", "right (−e2)"], fontsize=7)
+        if not any(np.isfinite(y).any() for y in ys):
+            a.text(0.5, 0.5, "unknown (the tape edges leave the part)", transform=a.transAxes,
+                   ha="center", va="center", fontsize=8)
         a.set_ylabel(label, fontsize=8)
         a.tick_params(labelsize=7)
     a.set_xlabel("p (mm)")
