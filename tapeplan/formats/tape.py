@@ -38,11 +38,12 @@ from tapeplan.formats import cutfile
 from tapeplan.formats.cutfile import unit_scale
 from tapeplan.formats.fields import Fields
 from tapeplan.formats.files import read_input_bytes
-from tapeplan.geometry.drawing import to_frame
+from tapeplan.geometry.drawing import format_point, from_frame, to_frame
 from tapeplan.geometry.planar import (
     PlanarPath,
     planar_path_from_pieces,
     planar_path_from_points,
+    tightest_turn,
 )
 from tapeplan.geometry.strip import centre_vs_path
 
@@ -108,6 +109,28 @@ def _segments(f: Fields, segs) -> tuple[list, list, list]:
         if max(abs(k0s[-1]), abs(k1s[-1])) > 1.0:
             f.fail(name, "has a curvature above 1/mm (radius below 1 mm); curvatures are in 1/mm")
     return lengths, k0s, k1s
+
+
+def _check_turns(f: Fields, path: PlanarPath, width: float, field_name: str, kinds=None, frame=None) -> None:
+    """Bad input where the path's radius of curvature is below half the tape width: the inner
+    edge would have a negative radius, i.e. fold over itself (no strain limit makes that a tape).
+
+    ``kinds`` (one per piece: a segments path) names the segment; a fitted or drawn path is
+    named by its arc length p and, with ``frame`` (origin, heading in the drawing), its point in
+    the drawing (mm)."""
+    turn = tightest_turn(path)
+    half = 0.5 * width
+    if not turn.radius_mm < half:
+        return
+    if kinds is not None:
+        where = f"{field_name}[{turn.piece}] ({kinds[turn.piece]})"
+    else:
+        where = f"{field_name} at p = {turn.p_mm:.3f} mm"
+        if frame is not None:
+            where += f" (at {format_point(from_frame(path.position(turn.p_mm)[None], *frame)[0])} in the drawing)"
+    f.fail(where, f"turns with a radius of curvature of {turn.radius_mm:.3f} mm, below half the tape width "
+                  f"({half:g} mm): the tape's inner edge would fold; use a radius of at least {half:g} mm "
+                  "or a narrower tape")
 
 
 def _point_ends(f: Fields, spec) -> tuple[tuple[float, float], tuple[float, float]]:
@@ -237,6 +260,14 @@ def parse_tape(data, where: str, base_dir: Path | None = None, stem: str = "tape
         outline_mm = to_frame(polygon, *(frame if frame is not None else centre_frame))
     if path.total_length < 1e-6:
         f.fail("path", "has zero length")
+    if path_spec is None:
+        _check_turns(f, path, width, f"outline.{outline_cut[0]} (its centre line)", frame=frame)
+    elif path_cut is not None:
+        _check_turns(f, path, width, f"path.{path_cut[0]}", frame=frame)
+    elif "segments" in path_spec:
+        _check_turns(f, path, width, "path.segments", kinds=[next(iter(seg)) for seg in path_spec["segments"]])
+    else:
+        _check_turns(f, path, width, "path.points")
 
     pl = f.mapping(data["placement"], "placement", {"object", "start", "tolerance", "direction", "mount"},
                    {"start", "direction"})

@@ -132,6 +132,26 @@ def piece_position(x0, y0, theta0, k0, c, s) -> np.ndarray:
                             y0 + np.sum(w * np.sin(th), axis=(1, 2))))
 
 
+@dataclass(frozen=True)
+class TightestTurn:
+    """Where a planar path turns most sharply: piece index, arc length p (mm) and the radius of
+    curvature 1/|κ| there (mm; inf on a straight path)."""
+
+    piece: int
+    p_mm: float
+    radius_mm: float
+
+
+def tightest_turn(path: PlanarPath) -> TightestTurn:
+    """The largest |κ| of a path.  κ is linear within a piece, eq. (9), so its extremes are at
+    the pieces' ends: the exact maximum over the path, not a sampled one."""
+    ends = np.abs(np.column_stack((path.k0, path.k1)))
+    i, j = np.unravel_index(int(np.argmax(ends)), ends.shape)
+    k = float(ends[i, j])
+    p = float(path.p_start[i] + (path.length[i] if j else 0.0))
+    return TightestTurn(int(i), p, 1.0 / k if k > 0 else float("inf"))
+
+
 def planar_path_from_pieces(lengths, k0s, k1s) -> PlanarPath:
     """Chain pieces (length mm, start and end curvature 1/mm) from the origin heading +x."""
     lengths = np.asarray(lengths, dtype=float)
