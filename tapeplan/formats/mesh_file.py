@@ -16,10 +16,13 @@ import numpy as np
 from tapeplan.errors import InputError
 from tapeplan.formats.files import read_input_bytes
 from tapeplan.geometry.mesh import SurfaceMesh, prepare_mesh, repair_arrays
+from tapeplan.geometry.sizes import fitting_unit, part_size, size_mismatch
 
 #: Length of one mesh unit in mm.
 UNIT_SCALE_MM = {"mm": 1.0, "m": 1000.0, "in": 25.4}
 MESH_SUFFIXES = (".stl", ".obj", ".ply", ".glb", ".gltf", ".off", ".step", ".stp")
+STEP_SUFFIXES = (".step", ".stp")
+UNIT_WORDS = {"mm": "millimetres", "m": "metres", "in": "inches"}
 
 
 def _read_binary_stl(data: bytes):
@@ -49,13 +52,18 @@ def load_mesh(path, units: str = "mm", flip_normals: bool = False,
     if suffix not in MESH_SUFFIXES:
         raise InputError(f"{path}: unsupported mesh format {suffix or '(none)'} "
                          f"(use {', '.join(MESH_SUFFIXES)})")
+    if suffix in STEP_SUFFIXES and units != "mm":
+        # OpenCASCADE converts a STEP file from the unit it declares to mm: a second scale
+        # on top would be wrong for every STEP file.
+        raise InputError(f"{path}: --units {units} does not apply to a STEP file: it declares its own length "
+                         "unit, which is converted to mm on reading; leave --units out")
     sha = hashlib.sha256(data).hexdigest()
     try:
         stl = _read_binary_stl(data) if suffix == ".stl" else None
         if stl is not None:
             vertices, faces = stl
             vertices = vertices * UNIT_SCALE_MM[units]
-        elif suffix in (".step", ".stp"):
+        elif suffix in STEP_SUFFIXES:
             import trimesh
 
             # OpenCASCADE (cascadio) reads the B-rep, converts it from the length unit
@@ -115,3 +123,25 @@ def load_mesh(path, units: str = "mm", flip_normals: bool = False,
     report["shared_vertices_in_file"] = suffix not in (".stl", ".step", ".stp")
     return prepare_mesh(vertices, faces, repairs=report, source=path.as_posix(), sha256=sha, units=units,
                         adjacency=adjacency)
+
+
+def check_tape_fits(mesh: SurfaceMesh, length_mm: float, width_mm: float) -> None:
+    """InputError (exit 2) when the tape cannot lie on the part at all (geometry.sizes: wider
+    than the part, or more tape area than the part has surface): most likely the mesh's unit.
+    The message says which ``--units`` would make the sizes agree, where one does."""
+    size = part_size(mesh.vertices, mesh.faces)
+    why = size_mismatch(size, length_mm, width_mm)
+    if why is None:
+        return
+    msg = f"{mesh.source}: the mesh (read in {mesh.units}) {why}, most likely a unit mix-up"
+    if Path(str(mesh.source)).suffix.lower() in STEP_SUFFIXES:
+        raise InputError(msg + "; check the length unit the STEP file declares")
+    here = UNIT_SCALE_MM[mesh.units]
+    unit = fitting_unit(size, length_mm, width_mm,
+                        {u: f / here for u, f in UNIT_SCALE_MM.items() if u != mesh.units})
+    if unit is None:
+        raise InputError(msg + "; is it the right part, in the unit --units says?")
+    factor = UNIT_SCALE_MM[unit] / here
+    # across_mm is in the mesh as read (mm after the --units given); in the other unit it is factor × that.
+    raise InputError(f"{msg}; in {UNIT_WORDS[unit]} it would be {size.across_mm * factor:.4g} mm across: "
+                     f"--units {unit}")

@@ -22,7 +22,7 @@ from tapeplan.formats.path_document import (
 )
 from tapeplan.formats.stamp import file_sha256, inputs_digest, up_to_date
 from tapeplan.formats.tape import load_tape
-from tapeplan.formats.mesh_file import load_mesh
+from tapeplan.formats.mesh_file import check_tape_fits, load_mesh
 from tapeplan.geometry.mapping import find_start, map_path
 from tapeplan.geometry.surface_models import DEFAULT_SURFACE, surface_model
 from tapeplan.path.roll_reach import bridging_limit_mm
@@ -62,6 +62,8 @@ def run_map(tape_file: Path, object_file: Path | None = None, surface: str = DEF
         return path_summary(done) | {"out_dir": out_dir.as_posix(), "written": [], "skipped": True, "timings": {}}
     t1 = time.perf_counter()
     mesh = load_mesh(mesh_file, units=units, flip_normals=flip_normals, step_tolerance_mm=step_tolerance_mm)
+    # Before any mapping: a tape that cannot lie on the part is most likely a unit mix-up.
+    check_tape_fits(mesh, tape.path.total_length, tape.width_mm)
     t2 = time.perf_counter()
     start = find_start(mesh, tape.placement.start_mm, tape.placement.direction,
                        tape.placement.tolerance_mm, where=f"{tape_file}: placement")
