@@ -25,8 +25,8 @@ from scipy.interpolate import BSpline
 
 from tapeplan.errors import InputError
 from tapeplan.formats.files import read_input_bytes
-from tapeplan.geometry.drawing import (JOIN_TOLERANCE_MM, Arc, Chain, Curve, Line, bezier_curve, chain_elements,
-                                       left_normal, path_from_chain)
+from tapeplan.geometry.drawing import (JOIN_TOLERANCE_MM, Arc, Chain, Curve, DrawingUnits, Line, bezier_curve,
+                                       chain_elements, left_normal, path_from_chain)
 from tapeplan.geometry.strip import strip_centre_line
 
 #: mm per drawing unit for the DXF $INSUNITS codes we accept (0, unitless, is read as mm).
@@ -354,28 +354,42 @@ def read_cut_file(kind: str, file: Path, where: str, layer=None, units=None):
 
 
 def _hint(info: dict) -> str:
-    """How to pick one chain of a file that has several."""
+    """How else to pick one chain of a file that has several: by layer (DXF) or id (SVG)."""
     if info.get("layer") is not None:
         return ""
     if info["kind"] == "dxf" and len(info.get("layers", [])) > 1:
-        return f"; pick one with layer: (layers: {', '.join(info['layers'])})"
-    return "; pick one with layer:" + (" (an element or group id)" if info["kind"] == "svg" else "")
+        return f", or layer: (layers: {', '.join(info['layers'])})"
+    return ", or layer: (an element or group id)" if info["kind"] == "svg" else ""
 
 
-def path_from_file(kind: str, file: Path, where: str, layer=None, units=None, start: str = "first"):
+def drawing_units(info: dict, units) -> DrawingUnits:
+    """The drawing's own coordinates (for messages and ``near:``): its unit and, for SVG, y down."""
+    scale = info["mm_per_unit"]
+    if isinstance(units, str):
+        name = units
+    else:
+        name = next((u for u, f in UNIT_NAMES_MM.items() if abs(f - scale) <= 1e-12 * scale), f"× {scale:g} mm")
+    return DrawingUnits(scale, name, info["kind"] == "svg", units is not None)
+
+
+def path_from_file(kind: str, file: Path, where: str, layer=None, units=None, start: str = "first",
+                   chain: int | None = None, near=None):
     """The planar path drawn in a DXF/SVG file: (PlanarPath, frame, report).
 
-    frame = (origin mm, heading rad) of the path's start in the drawing; the report says what
-    was read (kind, sha256, entity counts, units) and how closely the path follows the drawing.
+    ``chain`` (1-based) or ``near`` (a point in the drawing's coordinates) picks one of several
+    separate chains.  frame = (origin mm, heading rad) of the path's start in the drawing; the
+    report says what was read (kind, sha256, entity counts, units) and how closely the path
+    follows the drawing.
     """
     elements, info = read_cut_file(kind, file, where, layer, units)
-    chain = chain_elements(elements, where, start, _hint(info))
-    path, frame, report = path_from_chain(chain, where)
+    du = drawing_units(info, units)
+    picked = chain_elements(elements, where, start, _hint(info), chain, near, du)
+    path, frame, report = path_from_chain(picked, where, units=du)
     return path, frame, {**info, **report}
 
 
 def outline_from_file(kind: str, file: Path, where: str, layer=None, units=None, start: str = "first",
-                      width: float | None = None):
+                      width: float | None = None, chain: int | None = None, near=None):
     """The strip outline drawn in a DXF/SVG file, with its centre line.
 
     Returns (centre PlanarPath, frame of the centre line's start, width mm, outline polygon
@@ -383,9 +397,10 @@ def outline_from_file(kind: str, file: Path, where: str, layer=None, units=None,
     :data:`STRIP_WIDTH_TOLERANCE_MM`.
     """
     elements, info = read_cut_file(kind, file, where, layer, units)
-    chain = chain_elements(elements, where, "first", _hint(info))
-    centre, width_mm, polygon, report = strip_centre_line(chain, where, width, start)
-    path, frame, centre_report = path_from_chain(Chain(centre, False), where)
+    du = drawing_units(info, units)
+    picked = chain_elements(elements, where, "first", _hint(info), chain, near, du)
+    centre, width_mm, polygon, report = strip_centre_line(picked, where, width, start)
+    path, frame, centre_report = path_from_chain(Chain(centre, False), where, units=du)
     report = {**info, **report, "centre_length_mm": path.total_length,
               "centre_max_deviation_mm": centre_report["max_deviation_mm"]}
     return path, frame, width_mm, polygon, report

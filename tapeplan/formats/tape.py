@@ -10,7 +10,8 @@ path:
     - arc: {radius: 150, angle: 40}               # degrees, positive turns left
     - clothoid: {length: 50, k0: 0.0, k1: -0.01}  # curvature 1/mm, linear in arc length
   # or: points: [[x, y], ...]                      # mm, fitted smoothly
-  # or: dxf: tape.dxf  (or svg: tape.svg), with optional layer:, units:, start: first|last
+  # or: dxf: tape.dxf  (or svg: tape.svg), with optional layer:, units:, start: first|last,
+  #     chain: N or near: [x, y] (which of several separate chains; drawing coordinates)
 # outline: {dxf: cut.dxf, layer: CUT}   # optional closed cut outline; without path, its centre line
 placement:
   object: ../objects/dome.stl   # relative to the tape file
@@ -153,11 +154,14 @@ def _point_ends(f: Fields, spec) -> tuple[tuple[float, float], tuple[float, floa
 
 
 _CUT_KINDS = ("dxf", "svg")
-_CUT_OPTIONS = {"layer", "units", "start"}
+_CUT_OPTIONS = {"layer", "units", "start", "chain", "near"}
 
 
 def _cut_spec(f: Fields, spec: dict, name: str, base_dir: Path | None):
-    """(kind, file, layer, units, start) of a ``{dxf: FILE}`` / ``{svg: FILE}`` mapping."""
+    """(kind, file, layer, units, start, chain, near) of a ``{dxf: FILE}`` / ``{svg: FILE}`` mapping.
+
+    ``chain`` (1-based) or ``near`` ([x, y] in the drawing's coordinates) picks one of several
+    separate chains in the file."""
     kind = next(k for k in _CUT_KINDS if k in spec)
     file = spec[kind]
     if not isinstance(file, str) or not file:
@@ -177,8 +181,17 @@ def _cut_spec(f: Fields, spec: dict, name: str, base_dir: Path | None):
     start = spec.get("start", "first")
     if start not in ("first", "last"):
         f.fail(f"{name}.start", f"must be first or last (got {start!r})")
+    chain = near = None
+    if "chain" in spec and "near" in spec:
+        f.fail(f"{name}.near", "and chain both pick a chain; give one of them")
+    if "chain" in spec:
+        chain = spec["chain"]
+        if isinstance(chain, bool) or not isinstance(chain, int) or chain < 1:
+            f.fail(f"{name}.chain", f"must be a chain number 1, 2, … (got {chain!r})")
+    if "near" in spec:
+        near = f.vector(spec["near"], f"{name}.near", 2).tolist()
     path = Path(file) if base_dir is None else base_dir / file
-    return kind, path, layer, units, start
+    return kind, path, layer, units, start, chain, near
 
 
 def parse_tape(data, where: str, base_dir: Path | None = None, stem: str = "tape") -> Tape:
@@ -222,9 +235,9 @@ def parse_tape(data, where: str, base_dir: Path | None = None, stem: str = "tape
     if path_spec is None:
         pass
     elif path_cut is not None:
-        kind, file, layer, units, start = path_cut
+        kind, file, layer, units, start, chain, near = path_cut
         path, frame, cut_report = cutfile.path_from_file(kind, file, f"{file} (path.{kind} of {where})",
-                                                         layer, units, start)
+                                                         layer, units, start, chain, near)
         report = {"file": path_spec[kind], **cut_report}
     elif "segments" in path_spec:
         path = planar_path_from_pieces(*_segments(f, path_spec["segments"]))
@@ -243,9 +256,9 @@ def parse_tape(data, where: str, base_dir: Path | None = None, stem: str = "tape
 
     outline_mm = None
     if outline_cut is not None:
-        kind, file, layer, units, start = outline_cut
+        kind, file, layer, units, start, chain, near = outline_cut
         centre, centre_frame, outline_width, polygon, outline_report = cutfile.outline_from_file(
-            kind, file, f"{file} (outline.{kind} of {where})", layer, units, start, width)
+            kind, file, f"{file} (outline.{kind} of {where})", layer, units, start, width, chain, near)
         outline_report = {"file": outline_spec[kind], **outline_report}
         width = outline_width if width is None else width
         if path_spec is None:

@@ -67,6 +67,38 @@ def format_point(p) -> str:
     return f"({p[0]:.3f}, {p[1]:.3f}) mm"
 
 
+#: Nearest loose ends of separate chains at most this far apart (mm) are called a gap.
+GAP_HINT_MM = 1.0
+
+
+@dataclass(frozen=True)
+class DrawingUnits:
+    """The drawing's own coordinates, for messages and for points the user gives (``near:``).
+
+    Elements are in mm with y up; a drawing point is (x, ±y) / mm_per_unit, y down for SVG
+    (as in the file), in the unit ``name`` (``units:``, the file's unit, or mm)."""
+
+    mm_per_unit: float = 1.0
+    name: str = "mm"
+    y_down: bool = False
+    #: ``units:`` was given in the tape file (then no message asks whether the drawing is in mm).
+    given: bool = False
+
+    def to_mm(self, xy) -> np.ndarray:
+        x, y = (float(v) for v in xy)
+        return np.array([x, -y if self.y_down else y]) * self.mm_per_unit
+
+    def to_drawing(self, p_mm) -> np.ndarray:
+        x, y = np.asarray(p_mm, float) / self.mm_per_unit
+        return np.array([x, -y if self.y_down else y])
+
+    def format(self, p_mm) -> str:
+        """"(x, y) UNIT" of a point (mm) in the drawing's coordinates, 4 significant digits after the point."""
+        x, y = self.to_drawing(p_mm)
+        unit = self.name + (", y down" if self.y_down else "")
+        return f"({x:.4g}, {y:.4g}) {unit}"
+
+
 # --------------------------------------------------------------------------- elements
 
 
@@ -281,14 +313,90 @@ class Chain:
     report: dict = field(default_factory=dict)
 
 
-def chain_elements(elements: list, where: str, start: str = "first", hint: str = "") -> Chain:
+def chain_groups(elements: list) -> list[list[int]]:
+    """Indices of the elements of each separate chain (ends within :data:`JOIN_TOLERANCE_MM`
+    join), in the order of each chain's first element in the file."""
+    from scipy.spatial import cKDTree
+
+    n = len(elements)
+    ends = np.array([[e.start, e.end] for e in elements]).reshape(2 * n, 2)
+    uf = _UnionFind(n)
+    for i, j in cKDTree(ends).query_pairs(JOIN_TOLERANCE_MM):
+        uf.union(i // 2, j // 2)
+    groups: dict[int, list[int]] = {}
+    for i in range(n):
+        groups.setdefault(uf.find(i), []).append(i)
+    return sorted(groups.values(), key=lambda g: g[0])
+
+
+def _nearest_group(elements: list, groups: list[list[int]], point: np.ndarray) -> tuple[int, float]:
+    """Index of the chain nearest to a point (mm) and its distance (mm; sampled every 0.5 mm)."""
+    dist = []
+    for g in groups:
+        pts = np.vstack([elements[i].sample(0.5)[1] for i in g])
+        dist.append(float(np.linalg.norm(pts - point, axis=1).min()))
+    k = int(np.argmin(dist))
+    return k, dist[k]
+
+
+def pick_chain(elements: list, where: str, hint: str = "", chain: int | None = None, near=None,
+               units: DrawingUnits = DrawingUnits()) -> list:
+    """The elements of the one chain to read: all of them when they form one chain; else the
+    ``chain``-th (1-based, in the order of the chains' first elements in the file) or the one
+    nearest to ``near`` (drawing coordinates, :class:`DrawingUnits`).  Several chains and no
+    pick, or a pick that does not exist, are InputErrors saying how to pick (``hint``: how
+    else, e.g. by layer)."""
+    groups = chain_groups(elements)
+    if chain is not None and not 1 <= chain <= len(groups):
+        raise InputError(f"{where}: has no chain {chain}: it has {len(groups)} "
+                         f"(chain: 1{' … ' + str(len(groups)) if len(groups) > 1 else ''})")
+    if len(groups) == 1:
+        return elements
+    if chain is not None:
+        return [elements[i] for i in groups[chain - 1]]
+    if near is not None:
+        k, _ = _nearest_group(elements, groups, units.to_mm(near))
+        return [elements[i] for i in groups[k]]
+    listing = "; ".join(
+        f"{k}: {len(g)} element{'s' if len(g) > 1 else ''} from {units.format(elements[g[0]].start)}, "
+        f"{sum(elements[i].length for i in g):.4g} mm" for k, g in enumerate(groups[:8], start=1))
+    more = " …" if len(groups) > 8 else ""
+    gap = _nearest_loose_ends(elements, groups)
+    if gap is not None and gap[0] <= GAP_HINT_MM:
+        head = (f"has a gap: its entities form {len(groups)} separate chains; the nearest loose ends are "
+                f"{gap[0]:.3f} mm apart, at {units.format(gap[1])} and {units.format(gap[2])} (joining "
+                f"tolerance {JOIN_TOLERANCE_MM:g} mm); join them, or")
+    else:
+        head = f"has {len(groups)} separate chains:"
+    raise InputError(f"{where}: {head} pick one with chain: N (1 … {len(groups)}) or near: [x, y] (a point "
+                     f"in the drawing's coordinates near it){hint} "
+                     f"(chains: {listing}{more})")
+
+
+def _nearest_loose_ends(elements: list, groups: list[list[int]]):
+    """(distance mm, a, b) of the nearest free ends of two different chains, or None."""
+    ends = [(k, p) for k, g in enumerate(groups) for i in g for p in (elements[i].start, elements[i].end)]
+    best = None
+    for ka, a in ends:
+        for kb, b in ends:
+            if ka < kb:
+                d = float(np.linalg.norm(a - b))
+                if best is None or d < best[0]:
+                    best = (d, a, b)
+    return best
+
+
+def chain_elements(elements: list, where: str, start: str = "first", hint: str = "", chain: int | None = None,
+                   near=None, units: DrawingUnits = DrawingUnits()) -> Chain:
     """Join elements end to end into one chain (ends within :data:`JOIN_TOLERANCE_MM`).
 
-    Elements are reversed as needed.  An open chain runs from the end on the side of the
-    first element in the file (``start: first``, default; a single element keeps its drawn
-    direction) or from the other end (``start: last``).  A closed chain starts where the
-    first element starts, along it (``last``: the other way round).  Zero-length elements,
-    gaps, branches and several chains are InputErrors; ``hint`` is appended to the latter.
+    Of several separate chains, ``chain`` (1-based) or ``near`` (a drawing point) picks one
+    (:func:`pick_chain`).  Elements are reversed as needed.  An open chain runs from the end
+    on the side of the first element in the file (``start: first``, default; a single element
+    keeps its drawn direction) or from the other end (``start: last``).  A closed chain starts
+    where the first element starts, along it (``last``: the other way round).  Zero-length
+    elements, gaps, branches and several chains without a pick are InputErrors; ``hint`` says
+    how else to pick a chain.
     """
     from scipy.spatial import cKDTree
 
@@ -299,6 +407,7 @@ def chain_elements(elements: list, where: str, start: str = "first", hint: str =
         if not e.length >= tol:
             raise InputError(f"{where}: {e.source} has zero length ({e.length:.3g} mm, below the "
                              f"{tol:g} mm joining tolerance)")
+    elements = pick_chain(elements, where, hint, chain, near, units)
     n = len(elements)
     ends = np.array([[e.start, e.end] for e in elements]).reshape(2 * n, 2)
     uf = _UnionFind(2 * n)
@@ -314,25 +423,6 @@ def chain_elements(elements: list, where: str, start: str = "first", hint: str =
         if d > 2:
             at = ends[np.flatnonzero(node == v)[0]]
             raise InputError(f"{where}: branches at {format_point(at)}: {d} ends meet there; a tape path is one chain")
-    comp = _UnionFind(2 * n)
-    for i in range(n):
-        comp.union(node[2 * i], node[2 * i + 1])
-    components = {comp.find(v) for v in node}
-    if len(components) > 1:
-        loose = [i for i in range(2 * n) if degree[node[i]] == 1]
-        best = None
-        for a in loose:
-            for b in loose:
-                if comp.find(node[a]) != comp.find(node[b]):
-                    d = float(np.linalg.norm(ends[a] - ends[b]))
-                    if best is None or d < best[0]:
-                        best = (d, ends[a], ends[b])
-        if best is None:
-            msg = f"consists of {len(components)} separate closed contours"
-        else:
-            msg = (f"has a gap: its entities form {len(components)} separate chains; the nearest loose ends are "
-                   f"{best[0]:.3f} mm apart, at {format_point(best[1])} and {format_point(best[2])} (joining tolerance {tol:g} mm)")
-        raise InputError(f"{where}: {msg}{hint}")
     incident = {}
     for i in range(2 * n):
         incident.setdefault(node[i], []).append(i)
@@ -431,22 +521,67 @@ def _smooth_facets(els: list):
     return out, runs
 
 
-def path_from_chain(chain: Chain, where: str, spacing: float = CURVE_SPACING_MM):
+#: A curvature above the limit over less than this fraction of a curve is a (near-)cusp, not a
+#: curve drawn too small.
+CUSP_FRACTION = 0.25
+
+
+def _curvature_problem(e, spacing: float, units: DrawingUnits) -> str | None:
+    """Why an element turns too tightly for a tape path (above :data:`MAX_CURVATURE`), naming the
+    place in the drawing's coordinates; None when it does not.
+
+    A curve whose speed vanishes (non-finite curvature), or whose curvature exceeds the limit
+    over a short stretch only (< :data:`CUSP_FRACTION` of it), has a cusp there: a drawing
+    problem at a point, whatever the unit.  A whole element that tight is drawn in a unit
+    other than mm, unless ``units:`` was given."""
+    if e.kind == "curve":
+        n = max(8, math.ceil(e.length / spacing))
+        s = np.linspace(0.0, e.length, n + 1)
+        with np.errstate(divide="ignore", invalid="ignore"):  # a zero speed: the cusp reported here
+            p, tangent, kappa = e.at(s)
+        finite = np.isfinite(kappa) & np.all(np.isfinite(tangent), axis=1)
+        if not finite.all():
+            return (f"has a cusp at {units.format(p[int(np.argmin(finite))])} in the drawing (its speed vanishes "
+                    "there): a tape path must turn smoothly; smooth the curve there")
+        # The turn between samples, too: a near-cusp turns by up to 180° between two of them.
+        turn = np.abs(np.arctan2(cross_2d(tangent[:-1], tangent[1:]), np.einsum("ij,ij->i", tangent[:-1], tangent[1:])))
+        rate = np.maximum(np.maximum(np.abs(kappa[:-1]), np.abs(kappa[1:])), turn / np.diff(s))
+        bad = rate > MAX_CURVATURE * (1 + 1e-9)
+        if not bad.any():
+            return None
+        k = int(np.argmax(rate))
+        at, radius = units.format(e.at(np.array([0.5 * (s[k] + s[k + 1])]))[0][0]), 1.0 / rate[k]
+        if bad.mean() < CUSP_FRACTION:
+            return (f"has a cusp at {at} in the drawing (it turns with a radius of {radius:.2g} mm or less "
+                    "there, below 1 mm): a tape path must turn smoothly; smooth the curve there")
+    elif e.kind == "arc":
+        if 1.0 / e.radius <= MAX_CURVATURE:
+            return None
+        radius, at = e.radius, units.format(e.start)
+    else:
+        return None
+    if units.given:
+        return (f"turns with a radius of {radius:.3g} mm at {at} in the drawing (units: {units.name}), "
+                "below 1 mm: too tight for a tape path")
+    return (f"has a curvature above 1/mm (radius {radius:.3g} mm, at {at}); is the drawing in mm? "
+            "(give units:)")
+
+
+def path_from_chain(chain: Chain, where: str, spacing: float = CURVE_SPACING_MM,
+                    units: DrawingUnits = DrawingUnits()):
     """The planar path of a chain (from its start, moved to the origin heading +x).
 
     Lines and arcs are exact pieces, curves clothoid chains.  Returns (path, frame, report)
-    with frame = (origin (2,) mm, heading rad) of the start in the drawing.
+    with frame = (origin (2,) mm, heading rad) of the start in the drawing.  ``units`` names
+    places in the drawing's own coordinates in messages.
     """
     els, flattened = _smooth_facets(chain.elements)
     lengths, k0s, k1s = [], [], []
     for e in els:
-        try:
-            ln, a, b = e.pieces(spacing)
-        except ValueError as exc:
-            raise InputError(f"{where}: {e.source} {exc}")
-        if max(np.abs(a).max(), np.abs(b).max()) > MAX_CURVATURE:
-            raise InputError(f"{where}: {e.source} has a curvature above 1/mm (radius below 1 mm); "
-                             "is the drawing in mm? (give units:)")
+        problem = _curvature_problem(e, spacing, units)
+        if problem is not None:
+            raise InputError(f"{where}: {e.source} {problem}")
+        ln, a, b = e.pieces(spacing)
         lengths += list(ln)
         k0s += list(a)
         k1s += list(b)

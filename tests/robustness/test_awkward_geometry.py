@@ -790,12 +790,12 @@ def test_mesh_in_metres(tmp_path, capsys, surface, ext):
         paths[unit] = check_mapped(load_mesh(mesh_file, units=unit), d / "out", surface, BOX_TAPE_MM, summary)
     tol = CLOSED_FORM_MM if ext == "obj" else 1e-5
     assert np.abs(paths["mm"]["P"] - paths["m"]["P"]).max() <= tol
-    if ext == "obj":  # without --units the start is 53.7 mm from the box's corner (0.06, 0.04, 0.03)
+    if ext == "obj":  # without --units the box is 0.06 mm across: refused before the start is looked for
         out = tmp_path / "m" / "out-no-units"
         code, _, err = run_map(capsys, tmp_path / "m" / "t.yaml", out, surface)
-        far = np.linalg.norm(start - [0.06, 0.04, 0.03])
-        assert_clean_failure(code, err, 2, f"placement.start is {far:.3f} mm from the surface (tolerance 2 mm); "
-                                           "is it in the mesh's units and frame?", out)
+        assert_clean_failure(code, err, 2, "the mesh (read in mm) is 0.06 mm across, less than the tape's width "
+                                           "(10 mm), most likely a unit mix-up; in metres it would be 60 mm across: "
+                                           "--units m", out)
 
 
 # ----------------------------------------------------------------------------- boundary starts, bad paths
