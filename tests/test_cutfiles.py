@@ -454,3 +454,121 @@ def test_tape_file_fields(tmp_path):
         assert fragment in str(exc.value) and "t.yaml" in str(exc.value)
     with pytest.raises(Exception, match="width is missing"):
         load_tape(write_tape(tmp_path, "t", {"segments": SEGMENTS}, width=None))
+
+
+# --------------------------------------------------------------------------- several chains, cusps (issue 13.7)
+
+FOUR = ('<svg xmlns="http://www.w3.org/2000/svg" width="300mm" height="200mm" viewBox="0 0 300 200">'
+        '<path d="M 10 10 L 110 10"/><path d="M 10 50 L 150 50"/>'
+        '<path d="M 10 90 A 60 60 0 0 0 70 150"/><path d="M 200 20 L 200 180"/></svg>')
+
+
+def _cut_tape(tmp_path, spec):
+    return write_tape(tmp_path, "t", spec, width=10)
+
+
+def test_several_unnamed_chains_say_how_to_pick(tmp_path):
+    """4 chains without ids: the message lists them (where they start, in the drawing's coordinates,
+    y down as in the SVG) and says chain: / near:, not only layer:."""
+    (tmp_path / "four.svg").write_text(FOUR)
+    with pytest.raises(Exception) as exc:
+        load_tape(_cut_tape(tmp_path, {"svg": "four.svg"}))
+    msg = str(exc.value)
+    assert "has 4 separate chains: pick one with chain: N (1 … 4) or near: [x, y]" in msg, msg
+    assert "1: 1 element from (10, 10) mm, y down, 100 mm" in msg
+    assert "3: 1 element from (10, 90) mm, y down, 94.25 mm" in msg
+    assert "or layer: (an element or group id)" in msg
+
+
+@pytest.mark.parametrize("pick, length", [({"chain": 3}, 60 * math.pi / 2), ({"chain": 2}, 140.0),
+                                          ({"near": [199, 100]}, 160.0), ({"near": [60, 12]}, 100.0)])
+def test_chain_picked_by_number_or_point(tmp_path, pick, length):
+    """The picked chain's length is the closed form (a quarter circle R 60, lines)."""
+    (tmp_path / "four.svg").write_text(FOUR)
+    tape = load_tape(_cut_tape(tmp_path, {"svg": "four.svg", **pick}))
+    assert tape.path.total_length == pytest.approx(length, abs=1e-9)
+
+
+def test_near_is_in_the_drawing_units(tmp_path):
+    """A DXF in inches ($INSUNITS 1): near: is read in inches, like the drawing."""
+    doc = ezdxf.new("R2010")
+    doc.header["$INSUNITS"] = 1
+    doc.modelspace().add_line((0, 0), (4, 0))
+    doc.modelspace().add_line((0, 2), (6, 2))
+    doc.saveas(tmp_path / "two.dxf")
+    assert load_tape(_cut_tape(tmp_path, {"dxf": "two.dxf", "near": [3, 1.9]})).path.total_length == \
+        pytest.approx(6 * 25.4)
+    assert load_tape(_cut_tape(tmp_path, {"dxf": "two.dxf", "chain": 1})).path.total_length == \
+        pytest.approx(4 * 25.4)
+    with pytest.raises(Exception, match=r"has 2 separate chains: .*1: 1 element from \(0, 0\) in, 101.6 mm"):
+        load_tape(_cut_tape(tmp_path, {"dxf": "two.dxf"}))
+
+
+@pytest.mark.parametrize("spec, fragment", [
+    ({"chain": 7}, "has no chain 7: it has 4 (chain: 1 … 4)"),
+    ({"chain": 0}, "path.chain must be a chain number 1, 2, … (got 0)"),
+    ({"chain": "2"}, "path.chain must be a chain number"),
+    ({"near": [1]}, "path.near must be a list of 2 numbers"),
+    ({"chain": 1, "near": [0, 0]}, "path.near and chain both pick a chain; give one of them"),
+])
+def test_chain_fields_validated(tmp_path, spec, fragment):
+    (tmp_path / "four.svg").write_text(FOUR)
+    with pytest.raises(Exception) as exc:
+        load_tape(_cut_tape(tmp_path, {"svg": "four.svg", **spec}))
+    assert fragment in str(exc.value) and "t.yaml" in str(exc.value)
+
+
+def test_chain_fields_only_with_a_cut_file(tmp_path):
+    with pytest.raises(Exception, match="path.chain is only read with dxf or svg"):
+        load_tape(_cut_tape(tmp_path, {"segments": SEGMENTS, "chain": 1}))
+
+
+# The classic cubic cusp: P(½) = (50, 75) in SVG coordinates, speed 0 there; moving P2 by 1 makes
+# it a near-cusp (a radius of about 0.2 mm next to (50.4, 75)).
+CUSP, NEAR_CUSP = "M 0 0 C 100 100 0 100 100 0", "M 0 0 C 100 100 1 100 100 0"
+
+
+def _sharpest_point(d):
+    """Where a cubic Bézier "M x0 y0 C x1 y1 x2 y2 x3 y3" is curved most (SVG coordinates), by
+    dense sampling of its closed-form derivatives (10⁶ parameters)."""
+    P = np.array(d.replace("M", "").replace("C", "").split(), float).reshape(4, 2)
+    t = np.linspace(0, 1, 1_000_001)[:, None]
+    d1 = 3 * ((1 - t) ** 2 * (P[1] - P[0]) + 2 * (1 - t) * t * (P[2] - P[1]) + t**2 * (P[3] - P[2]))
+    d2 = 6 * ((1 - t) * (P[2] - 2 * P[1] + P[0]) + t * (P[3] - 2 * P[2] + P[1]))
+    speed = np.linalg.norm(d1, axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):  # the exact cusp: speed 0, curvature inf
+        kappa = np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / speed**3
+    k = int(np.argmax(np.where(np.isnan(kappa), np.inf, kappa)))
+    tt = t[k, 0]
+    return ((1 - tt) ** 3 * P[0] + 3 * (1 - tt) ** 2 * tt * P[1] + 3 * (1 - tt) * tt**2 * P[2] + tt**3 * P[3])
+
+
+@pytest.mark.parametrize("d, units", [(CUSP, None), (NEAR_CUSP, None), (NEAR_CUSP, "mm"), (NEAR_CUSP, "cm")])
+def test_cusp_named_at_its_place_in_the_drawing(tmp_path, d, units):
+    """Named as a cusp, at its place in the drawing's own coordinates and unit (SVG user units,
+    y down; within the 0.5 mm sampling of the curve), never "is the drawing in mm?"."""
+    import re
+
+    (tmp_path / "c.svg").write_text(f'<svg xmlns="http://www.w3.org/2000/svg"><path d="{d}"/></svg>')
+    with pytest.raises(Exception) as exc:
+        load_tape(_cut_tape(tmp_path, {"svg": "c.svg", **({"units": units} if units else {})}))
+    msg = str(exc.value)
+    unit = units or "mm"
+    m = re.search(rf"has a cusp at \(([-\d.]+), ([-\d.]+)\) {unit}, y down in the drawing", msg)
+    assert m, msg
+    scale = cutfile.UNIT_NAMES_MM[unit]
+    assert np.linalg.norm(np.array([float(m[1]), float(m[2])]) - _sharpest_point(d)) <= 0.5 / scale + 1e-3
+    assert "is the drawing in mm" not in msg
+    if d == CUSP and units is None:
+        assert "(50, 75) mm, y down" in msg and "its speed vanishes there" in msg
+
+
+def test_tight_arc_with_units_given_does_not_ask_for_units(tmp_path):
+    """A whole arc of radius 0.5 (a too-small drawing): without units: the question; with it, not."""
+    (tmp_path / "a.svg").write_text('<svg xmlns="http://www.w3.org/2000/svg"><path d="M 0 0 A 0.5 0.5 0 0 0 1 0"/></svg>')
+    with pytest.raises(Exception, match=r"is the drawing in mm\? \(give units:\)"):
+        load_tape(_cut_tape(tmp_path, {"svg": "a.svg"}))
+    with pytest.raises(Exception) as exc:
+        load_tape(_cut_tape(tmp_path, {"svg": "a.svg", "units": "mm"}))
+    assert "turns with a radius of 0.5 mm at (0, 0) mm, y down in the drawing (units: mm), below 1 mm" in \
+        str(exc.value) and "give units" not in str(exc.value)

@@ -93,10 +93,13 @@ class DrawingUnits:
         return np.array([x, -y if self.y_down else y])
 
     def format(self, p_mm) -> str:
-        """"(x, y) UNIT" of a point (mm) in the drawing's coordinates, 4 significant digits after the point."""
+        """"(x, y) UNIT" of a point (mm) in the drawing's coordinates, to 0.001 of its unit."""
+        def num(v):
+            text = f"{v:.3f}".rstrip("0").rstrip(".")
+            return "0" if text == "-0" else text
+
         x, y = self.to_drawing(p_mm)
-        unit = self.name + (", y down" if self.y_down else "")
-        return f"({x:.4g}, {y:.4g}) {unit}"
+        return f"({num(x)}, {num(y)}) {self.name}" + (", y down" if self.y_down else "")
 
 
 # --------------------------------------------------------------------------- elements
