@@ -131,8 +131,11 @@ def write_csv(path: Path, columns: list[tuple[str, np.ndarray, str]], comment: s
         np.savetxt(fh, data, fmt=fmt, delimiter=",")
 
 
-def read_csv_columns(path: Path) -> dict[str, np.ndarray]:
-    """Read a CSV written by :func:`write_csv` (or any CSV with a header line)."""
+def read_csv_columns(path: Path, unknown_allowed=frozenset()) -> dict[str, np.ndarray]:
+    """Read a CSV written by :func:`write_csv` (or any CSV with a header line).
+
+    Every value must be finite, except NaN (unknown) in the columns named in ``unknown_allowed``
+    (frames.csv's edge strains where a tape edge left the part)."""
     path = Path(path)
     try:
         lines = [ln for ln in path.read_text().splitlines() if ln.strip() and not ln.startswith("#")]
@@ -149,6 +152,7 @@ def read_csv_columns(path: Path) -> dict[str, np.ndarray]:
         raise InputError(f"{path}: a row holds a value that is not a number")
     if rows.ndim != 2 or rows.shape[1] != len(names):
         raise InputError(f"{path}: rows do not have {len(names)} columns like the header")
-    if not np.all(np.isfinite(rows)):
+    unknown = np.array([n in unknown_allowed for n in names])
+    if not np.all(np.isfinite(rows) | (np.isnan(rows) & unknown[None, :])):
         raise InputError(f"{path}: a value is not finite")
     return {n: rows[:, i] for i, n in enumerate(names)}

@@ -56,8 +56,9 @@ def frames_csv_columns(rows: PathRows) -> list:
 
 
 def read_frames(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Centre points (n, 3) mm, parallel contact frames (n, 3, 3) and φ (n,) rad of a frames.csv."""
-    cols = read_csv_columns(path)
+    """Centre points (n, 3) mm, parallel contact frames (n, 3, 3) and φ (n,) rad of a frames.csv
+    (whose edge strains are NaN where a tape edge left the part: map writes them so)."""
+    cols = read_csv_columns(path, unknown_allowed={"strain_left", "strain_right"})
     need = ["x", "y", "z"] + [c for names in FRAME_COLUMNS for c in names] + ["phi"]
     missing = [c for c in need if c not in cols]
     if missing:

@@ -101,6 +101,19 @@ def edge_lines(rows: np.ndarray, columns: int) -> list[np.ndarray]:
     return lines
 
 
+def known_columns(grid: np.ndarray) -> np.ndarray:
+    """The contiguous columns of a ribbon grid (n, c, 3) round the middle one (the centre line)
+    that are finite in every row; the middle one alone if a neighbour is unknown somewhere."""
+    ok = np.all(np.isfinite(grid), axis=(0, 2))
+    mid = grid.shape[1] // 2
+    lo, hi = mid, mid
+    while lo > 0 and ok[lo - 1]:
+        lo -= 1
+    while hi < grid.shape[1] - 1 and ok[hi + 1]:
+        hi += 1
+    return grid[:, lo:hi + 1]
+
+
 def tape_nodes(surface: SurfaceModel, rows: list[tuple[str, np.ndarray, np.ndarray, np.ndarray]],
                width_mm: float, transform: np.ndarray) -> list[Node]:
     """Ribbon and edge-line nodes of each tape part (``rows``: name suffix, x, frame, φ)."""
@@ -115,6 +128,12 @@ def tape_nodes(surface: SurfaceModel, rows: list[tuple[str, np.ndarray, np.ndarr
         grid = cross_sections(surface, x, across, width_mm)
         normals = grid_normals(grid, frame[:, 2])
         vertices, faces, keep = ribbon_mesh(grid, normals)
+        if len(faces) == 0:
+            # One edge off the part all along (a tape beside a plate's rim): draw the part of the
+            # tape that lies on it, the columns known in every row round the centre line.
+            grid = known_columns(grid)
+            if grid.shape[1] >= 2:
+                vertices, faces, keep = ribbon_mesh(grid, grid_normals(grid, frame[:, 2]))
         if len(faces) == 0:
             raise InputError(f"the tape{suffix} leaves the part across its whole length; is it the right mesh?")
         ribbon = trimesh.Trimesh(vertices, faces, process=False)

@@ -250,6 +250,13 @@ def test_plot_with_an_edge_off_the_part(tmp_path, capsys, surface):
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
     frames = (out / "t.frames.csv").read_text()
     assert "nan" in frames.lower()  # the left edge is unknown: the case this test is about
+    # view read map's own frames.csv as "a value is not finite" (exit 2), and then had no row
+    # with both edges on the part ("leaves the part across its whole length"): now it draws the
+    # columns on the part (the left edge is 5 mm beyond the rim: 4 of the 9 columns).
+    code, _, err = run(capsys, "view", out / "t.path.json", "--out", tmp_path / "view")
+    assert code == 0, err
+    doc = json.loads((tmp_path / "view" / "t.view.json").read_text())
+    assert "tape" in json.dumps(doc)
 
 
 def test_plot_limits_ignore_unknown():
