@@ -70,7 +70,7 @@ def map_cmd(
                                     "on the polyhedron (the paper's method)."),
     step: float = typer.Option(4.0, "--step", help="Sample spacing along the path, mm (the paper uses 4)."),
     out: Path = typer.Option(Path("."), "--out", help="Output directory."),
-    units: Units = typer.Option("mm", "--units", help="Length unit of the mesh file's coordinates."),
+    units: Units = typer.Option("mm", "--units", help="Length unit of the mesh file's coordinates (not for STEP, which declares its own)."),
     flip_normals: bool = typer.Option(False, "--flip-normals", help="Put the tape on the other side of the faces."),
     step_tolerance: float = typer.Option(0.01, "--step-tolerance", help="Tessellation tolerance for STEP files, mm."),
     cell: Optional[Path] = typer.Option(None, "--cell", help="Work cell file (YAML, mm): the draping roll; "
@@ -118,7 +118,7 @@ def unroll_cmd(
                                     "map --surface smooth); 'flat' develops the polyhedron (exact inverse "
                                     "of map --surface flat)."),
     tolerance: float = typer.Option(1.0, "--tolerance", help="How far a path point may lie from the mesh, mm."),
-    units: Units = typer.Option("mm", "--units", help="Length unit of the mesh file's coordinates."),
+    units: Units = typer.Option("mm", "--units", help="Length unit of the mesh file's coordinates (not for STEP, which declares its own)."),
     flip_normals: bool = typer.Option(False, "--flip-normals", help="The path lies on the other side of the faces."),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary on stdout."),
 ):

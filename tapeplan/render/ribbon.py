@@ -66,7 +66,8 @@ def grid_normals(grid: np.ndarray, e3: np.ndarray) -> np.ndarray:
     along = np.gradient(grid, axis=0)
     across = np.gradient(grid, axis=1)
     nrm = np.cross(along, across)
-    nrm /= np.linalg.norm(nrm, axis=2, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):  # NaN next to a trace off the part: dropped later
+        nrm /= np.linalg.norm(nrm, axis=2, keepdims=True)
     flip = np.einsum("ijk,ik->ij", nrm, e3) < 0
     nrm[flip] *= -1
     return nrm
