@@ -377,15 +377,25 @@ def pick_chain(elements: list, where: str, hint: str = "", chain: int | None = N
 
 
 def _nearest_loose_ends(elements: list, groups: list[list[int]]):
-    """(distance mm, a, b) of the nearest free ends of two different chains, or None."""
-    ends = [(k, p) for k, g in enumerate(groups) for i in g for p in (elements[i].start, elements[i].end)]
+    """(distance mm, a, b) of the nearest loose ends (joined to nothing) of two different
+    chains, or None (closed contours have none).  A k-d tree per chain: O(n log n) a chain."""
+    from scipy.spatial import cKDTree
+
+    ends = np.array([[e.start, e.end] for e in elements]).reshape(-1, 2)
+    loose = np.array([len(ix) == 1 for ix in cKDTree(ends).query_ball_point(ends, JOIN_TOLERANCE_MM)])
+    label = np.repeat(np.arange(len(elements)), 2)
+    chain_of = np.empty(len(elements), int)
+    for k, g in enumerate(groups):
+        chain_of[g] = k
+    label = chain_of[label]
     best = None
-    for ka, a in ends:
-        for kb, b in ends:
-            if ka < kb:
-                d = float(np.linalg.norm(a - b))
-                if best is None or d < best[0]:
-                    best = (d, a, b)
+    for k in range(len(groups)):
+        mine, others = ends[loose & (label == k)], ends[loose & (label != k)]
+        if len(mine) and len(others):
+            d, j = cKDTree(others).query(mine)
+            i = int(np.argmin(d))
+            if best is None or d[i] < best[0]:
+                best = (float(d[i]), mine[i], others[j[i]])
     return best
 
 
