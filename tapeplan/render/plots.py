@@ -67,7 +67,7 @@ def plot_tape(path_png: Path, mesh: SurfaceMesh, name: str, width_mm: float, row
     for p in split_mm:
         k = int(np.argmin(np.abs(s - p)))
         ax.scatter(*x[k], color="k", s=40, marker="o")
-    mid, half = cube_limits(np.vstack((tri.reshape(-1, 3), x, left, right)))
+    mid, half = cube_limits(np.vstack((tri.reshape(-1, 3), left, right)))
     ax.set(xlim=(mid[0] - half, mid[0] + half), ylim=(mid[1] - half, mid[1] + half),
            zlim=(mid[2] - half, mid[2] + half), xlabel="x (mm)", ylabel="y (mm)", zlabel="z (mm)")
     ax.set_title(f"{name}: tape edges coloured by strain, split points ●")
