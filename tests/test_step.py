@@ -91,12 +91,16 @@ def test_box_true_size_in_mm(cascadio, tmp_path, unit):
 
 
 def test_units_argument_does_not_apply_to_step(cascadio, tmp_path):
-    """A STEP file declares its own unit; ``units`` (for unit-less formats) is ignored."""
+    """A STEP file declares its own unit (here m), read in mm; ``units`` other than mm (for
+    unit-less formats) is refused rather than ignored (issue 13: it used to be silently ignored)."""
     path = write(tmp_path, "box_m.stp", make_step.box_step(BOX, BOX_ORIGIN, unit="m"))
-    for units in ("mm", "m", "in"):
-        mesh = load_mesh(path, units=units)
-        np.testing.assert_allclose(np.ptp(mesh.vertices, axis=0), BOX, rtol=0, atol=1e-6)
-        assert mesh.units == "mm"
+    mesh = load_mesh(path, units="mm")
+    np.testing.assert_allclose(np.ptp(mesh.vertices, axis=0), BOX, rtol=0, atol=1e-6)
+    assert mesh.units == "mm"
+    for units in ("m", "in"):
+        with pytest.raises(InputError, match=f"--units {units} does not apply to a STEP file: it declares its own "
+                                             "length unit"):
+            load_mesh(path, units=units)
 
 
 # ---------------------------------------------------------------------- cylinder
