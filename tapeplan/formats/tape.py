@@ -10,7 +10,8 @@ path:
     - arc: {radius: 150, angle: 40}               # degrees, positive turns left
     - clothoid: {length: 50, k0: 0.0, k1: -0.01}  # curvature 1/mm, linear in arc length
   # or: points: [[x, y], ...]                      # mm, fitted smoothly
-  # or: dxf: tape.dxf  (or svg: tape.svg), with optional layer:, units:, start: first|last
+  # or: dxf: tape.dxf  (or svg: tape.svg), with optional layer:, units:, start: first|last,
+  #     chain: N or near: [x, y] (which of several separate chains; drawing coordinates)
 # outline: {dxf: cut.dxf, layer: CUT}   # optional closed cut outline; without path, its centre line
 placement:
   object: ../objects/dome.stl   # relative to the tape file
@@ -38,11 +39,12 @@ from tapeplan.formats import cutfile
 from tapeplan.formats.cutfile import unit_scale
 from tapeplan.formats.fields import Fields
 from tapeplan.formats.files import read_input_bytes
-from tapeplan.geometry.drawing import to_frame
+from tapeplan.geometry.drawing import format_point, from_frame, to_frame
 from tapeplan.geometry.planar import (
     PlanarPath,
     planar_path_from_pieces,
     planar_path_from_points,
+    tightest_turn,
 )
 from tapeplan.geometry.strip import centre_vs_path
 
@@ -110,6 +112,28 @@ def _segments(f: Fields, segs) -> tuple[list, list, list]:
     return lengths, k0s, k1s
 
 
+def _check_turns(f: Fields, path: PlanarPath, width: float, field_name: str, kinds=None, frame=None) -> None:
+    """Bad input where the path's radius of curvature is below half the tape width: the inner
+    edge would have a negative radius, i.e. fold over itself (no strain limit makes that a tape).
+
+    ``kinds`` (one per piece: a segments path) names the segment; a fitted or drawn path is
+    named by its arc length p and, with ``frame`` (origin, heading in the drawing), its point in
+    the drawing (mm)."""
+    turn = tightest_turn(path)
+    half = 0.5 * width
+    if not turn.radius_mm < half:
+        return
+    if kinds is not None:
+        where = f"{field_name}[{turn.piece}] ({kinds[turn.piece]})"
+    else:
+        where = f"{field_name} at p = {turn.p_mm:.3f} mm"
+        if frame is not None:
+            where += f" (at {format_point(from_frame(path.position(turn.p_mm)[None], *frame)[0])} in the drawing)"
+    f.fail(where, f"turns with a radius of curvature of {turn.radius_mm:.3f} mm, below half the tape width "
+                  f"({half:g} mm): the tape's inner edge would fold; use a radius of at least {half:g} mm "
+                  "or a narrower tape")
+
+
 def _point_ends(f: Fields, spec) -> tuple[tuple[float, float], tuple[float, float]]:
     """``path.ends`` of a points path: ((heading rad, curvature 1/mm) at the first point, at the last).
 
@@ -130,11 +154,14 @@ def _point_ends(f: Fields, spec) -> tuple[tuple[float, float], tuple[float, floa
 
 
 _CUT_KINDS = ("dxf", "svg")
-_CUT_OPTIONS = {"layer", "units", "start"}
+_CUT_OPTIONS = {"layer", "units", "start", "chain", "near"}
 
 
 def _cut_spec(f: Fields, spec: dict, name: str, base_dir: Path | None):
-    """(kind, file, layer, units, start) of a ``{dxf: FILE}`` / ``{svg: FILE}`` mapping."""
+    """(kind, file, layer, units, start, chain, near) of a ``{dxf: FILE}`` / ``{svg: FILE}`` mapping.
+
+    ``chain`` (1-based) or ``near`` ([x, y] in the drawing's coordinates) picks one of several
+    separate chains in the file."""
     kind = next(k for k in _CUT_KINDS if k in spec)
     file = spec[kind]
     if not isinstance(file, str) or not file:
@@ -154,8 +181,17 @@ def _cut_spec(f: Fields, spec: dict, name: str, base_dir: Path | None):
     start = spec.get("start", "first")
     if start not in ("first", "last"):
         f.fail(f"{name}.start", f"must be first or last (got {start!r})")
+    chain = near = None
+    if "chain" in spec and "near" in spec:
+        f.fail(f"{name}.near", "and chain both pick a chain; give one of them")
+    if "chain" in spec:
+        chain = spec["chain"]
+        if isinstance(chain, bool) or not isinstance(chain, int) or chain < 1:
+            f.fail(f"{name}.chain", f"must be a chain number 1, 2, … (got {chain!r})")
+    if "near" in spec:
+        near = f.vector(spec["near"], f"{name}.near", 2).tolist()
     path = Path(file) if base_dir is None else base_dir / file
-    return kind, path, layer, units, start
+    return kind, path, layer, units, start, chain, near
 
 
 def parse_tape(data, where: str, base_dir: Path | None = None, stem: str = "tape") -> Tape:
@@ -199,9 +235,9 @@ def parse_tape(data, where: str, base_dir: Path | None = None, stem: str = "tape
     if path_spec is None:
         pass
     elif path_cut is not None:
-        kind, file, layer, units, start = path_cut
+        kind, file, layer, units, start, chain, near = path_cut
         path, frame, cut_report = cutfile.path_from_file(kind, file, f"{file} (path.{kind} of {where})",
-                                                         layer, units, start)
+                                                         layer, units, start, chain, near)
         report = {"file": path_spec[kind], **cut_report}
     elif "segments" in path_spec:
         path = planar_path_from_pieces(*_segments(f, path_spec["segments"]))
@@ -220,9 +256,9 @@ def parse_tape(data, where: str, base_dir: Path | None = None, stem: str = "tape
 
     outline_mm = None
     if outline_cut is not None:
-        kind, file, layer, units, start = outline_cut
+        kind, file, layer, units, start, chain, near = outline_cut
         centre, centre_frame, outline_width, polygon, outline_report = cutfile.outline_from_file(
-            kind, file, f"{file} (outline.{kind} of {where})", layer, units, start, width)
+            kind, file, f"{file} (outline.{kind} of {where})", layer, units, start, width, chain, near)
         outline_report = {"file": outline_spec[kind], **outline_report}
         width = outline_width if width is None else width
         if path_spec is None:
@@ -237,6 +273,14 @@ def parse_tape(data, where: str, base_dir: Path | None = None, stem: str = "tape
         outline_mm = to_frame(polygon, *(frame if frame is not None else centre_frame))
     if path.total_length < 1e-6:
         f.fail("path", "has zero length")
+    if path_spec is None:
+        _check_turns(f, path, width, f"outline.{outline_cut[0]} (its centre line)", frame=frame)
+    elif path_cut is not None:
+        _check_turns(f, path, width, f"path.{path_cut[0]}", frame=frame)
+    elif "segments" in path_spec:
+        _check_turns(f, path, width, "path.segments", kinds=[next(iter(seg)) for seg in path_spec["segments"]])
+    else:
+        _check_turns(f, path, width, "path.points")
 
     pl = f.mapping(data["placement"], "placement", {"object", "start", "tolerance", "direction", "mount"},
                    {"start", "direction"})

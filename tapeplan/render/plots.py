@@ -20,6 +20,14 @@ from tapeplan.path.stage import PathRows
 PLOT_MOUNT_AXIS_FRACTION = 0.2
 
 
+def strain_span(strain_limit: float, *strains) -> float:
+    """Half range of the strain colour scale: the limit or the largest known |strain| (NaN,
+    an edge off the part, is ignored; all unknown gives the limit)."""
+    known = np.concatenate([np.abs(np.asarray(e, float)).ravel() for e in strains])
+    known = known[np.isfinite(known)]
+    return float(max(strain_limit, known.max())) if known.size else float(strain_limit)
+
+
 def plot_tape(path_png: Path, mesh: SurfaceMesh, name: str, width_mm: float, rows: PathRows,
               split_mm: list[float], strain_limit: float, mount=None) -> None:
     """NAME.png of ``map --plot``: the tape's edges on the part coloured by strain, and κg, φ,
@@ -49,8 +57,9 @@ def plot_tape(path_png: Path, mesh: SurfaceMesh, name: str, width_mm: float, row
     shade = 0.3 + 0.35 * np.abs(mesh.face_normals[near] @ np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8]))
     ax.add_collection3d(Poly3DCollection(tri, facecolors=np.column_stack((shade, shade, shade, np.ones_like(shade))),
                                          edgecolor="none", zorder=1))
-    norm = plt.Normalize(-max(strain_limit, np.nanmax(np.abs(eps_left)), np.nanmax(np.abs(eps_right))),
-                         max(strain_limit, np.nanmax(np.abs(eps_left)), np.nanmax(np.abs(eps_right))))
+    # An edge off the part has unknown (NaN) points and strain there: draw what is known.
+    span = strain_span(strain_limit, eps_left, eps_right)
+    norm = plt.Normalize(-span, span)
     for edge, eps in ((left, eps_left), (right, eps_right)):
         seg = np.stack((edge[:-1], edge[1:]), axis=1)
         lc = Line3DCollection(seg, cmap="coolwarm", norm=norm, linewidths=2.5, zorder=3)
@@ -88,6 +97,9 @@ def plot_tape(path_png: Path, mesh: SurfaceMesh, name: str, width_mm: float, row
             a.axhline(100 * strain_limit, color="r", lw=0.6)
             a.axhline(-100 * strain_limit, color="r", lw=0.6)
             a.legend(["left (+e2)", "right (−e2)"], fontsize=7)
+        if not any(np.isfinite(y).any() for y in ys):
+            a.text(0.5, 0.5, "unknown (the tape edges leave the part)", transform=a.transAxes,
+                   ha="center", va="center", fontsize=8)
         a.set_ylabel(label, fontsize=8)
         a.tick_params(labelsize=7)
     a.set_xlabel("p (mm)")
