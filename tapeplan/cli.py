@@ -18,7 +18,7 @@ from typing import Optional
 
 import typer
 
-from tapeplan.errors import EXIT_BAD_INPUT, CheckFailed, InputError, TapeplanError
+from tapeplan.errors import EXIT_BAD_INPUT, CheckFailed, GeometryError, InputError, TapeplanError
 from tapeplan.formats.files import to_jsonable
 
 app = typer.Typer(
@@ -164,8 +164,18 @@ def startpose_cmd(
     if not (0 <= roll_angle_max <= 90) or not (0 <= mount_angle_step <= 360):
         raise InputError("--roll-angle-max must be within 0 … 90 and --mount-angle-step within 0 … 360 degrees")
     grid = SearchGrid(arm_angle_step, roll_angle_max, roll_angle_step, mount_angle_step)
-    with _progress() as progress:
-        s = run_startpose(path_json, cell, out, grid, workers, rate / 1000.0, progress=progress, force=force)
+    try:
+        with _progress() as progress:
+            s = run_startpose(path_json, cell, out, grid, workers, rate / 1000.0, progress=progress, force=force)
+    except GeometryError as exc:
+        # No start pose (exit 3): with --json the failure's summary (its ranked `rejections`)
+        # is still the one JSON object on stdout; the error line follows on stderr.
+        if exc.details is not None:
+            for w in exc.details.get("warnings", []):
+                print(f"warning: {w}", file=sys.stderr)
+            if as_json:
+                _print(exc.details, True, [])
+        raise
     lines = []
     for p in s["parts"]:
         c, n = p["chosen"], p["naive"]

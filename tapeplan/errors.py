@@ -32,14 +32,17 @@ class InputError(TapeplanError):
 class GeometryError(TapeplanError):
     """The task is geometrically or kinematically infeasible (exit 3).
 
-    ``p`` is the arc length (mm) along the path where it failed, if known.
+    ``p`` is the arc length (mm) along the path where it failed, if known; ``details`` a
+    JSON-ready summary of the failure a verb prints with ``--json`` (startpose: its
+    ``rejections``), if it has one.
     """
 
     exit_code = EXIT_INFEASIBLE
 
-    def __init__(self, message: str, p: float | None = None):
+    def __init__(self, message: str, p: float | None = None, details: dict | None = None):
         super().__init__(message)
         self.p = p
+        self.details = details
 
 
 class WorkerFailed(TapeplanError):

@@ -223,6 +223,8 @@ class PathDocument:
     outputs: tuple[str, ...]
     #: the mount map used and checked (xyz_mm, rpy_deg, point_mm, …; None in older manifests)
     mounting: dict | None = None
+    #: the tape's start normal on the part (unit, in O; None in older manifests)
+    start_normal: tuple | None = None
 
 
 def mesh_reference(doc: dict, where: Path) -> MeshReference:
@@ -249,6 +251,15 @@ def resolve_mesh(ref: MeshReference, near: Path) -> Path:
     raise InputError(f"{near}: the part's mesh {src} is not found")
 
 
+def _start_normal(doc: dict):
+    n = (doc.get("start") or {}).get("normal")
+    try:
+        v = tuple(float(a) for a in n)
+    except (TypeError, ValueError):
+        return None
+    return v if len(v) == 3 and all(np.isfinite(v)) and any(v) else None
+
+
 def read_path_document(path_json: Path) -> PathDocument:
     """A NAME.path.json written by ``tapeplan map``, checked for what startpose and view need."""
     path_json = Path(path_json)
@@ -272,6 +283,7 @@ def read_path_document(path_json: Path) -> PathDocument:
                             tape_width_mm=tape["width_mm"], mount=tape.get("mount"),
                             object=mesh_reference(doc, path_json), surface=doc.get("surface", DEFAULT_SURFACE),
                             length_mm=float(doc["length_mm"]), parts=parts, outputs=tuple(path_outputs(doc)),
-                            mounting=doc.get("mounting"))
+                            mounting=doc.get("mounting"),
+                            start_normal=_start_normal(doc))
     except (KeyError, TypeError, AttributeError, ValueError):
         raise InputError(f"{path_json}: the tape, splitting or length fields are malformed")

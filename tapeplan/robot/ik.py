@@ -115,6 +115,17 @@ def arm_angle(q: np.ndarray) -> tuple[float, tuple]:
     return psi, (sign(q[1]), sign(q[3]), sign(q[5]))
 
 
+def reach_excess_m(robot: Robot, target: np.ndarray) -> float:
+    """How far (m) the wrist centre of a flange pose ``target`` (4×4, m, base) lies outside
+    the shoulder's reach annulus |d_se − d_ew| < |S→W| < d_se + d_ew that ``srs_ik`` needs
+    (0 inside it): how far a start pose out of reach is from reachable."""
+    d_bs, d_se, d_ew, d_wf = DH_D[0], DH_D[2], DH_D[4], DH_D[6]
+    R = np.asarray(target, dtype=float)[:3, :3] @ _dh_flange_offset(robot).T
+    p_w = np.asarray(target, dtype=float)[:3, 3] - d_wf * R[:, 2]
+    dist = float(np.linalg.norm(p_w - np.array([0.0, 0.0, d_bs])))
+    return max(dist - (d_se + d_ew), abs(d_se - d_ew) - dist, 0.0)
+
+
 def srs_ik(robot: Robot, target: np.ndarray, arm_angle: float, branch=(1, 1, 1),
            flange_offset: np.ndarray | None = None) -> np.ndarray | None:
     """Closed-form IK of the iiwa's SRS chain at a given arm angle (after Shimizu et al. 2008).

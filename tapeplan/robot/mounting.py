@@ -112,3 +112,15 @@ def mount_check(vertices_mm: np.ndarray, start_normal, xyz_mm, rpy_deg, source: 
     return MountCheck(xyz_mm=tuple(float(a) for a in xyz_mm), rpy_deg=tuple(float(a) for a in rpy_deg),
                       source=source, point_mm=point, axes=axes, outside_mm=outside,
                       start_normal_angle_deg=angle, warnings=tuple(warnings))
+
+
+def turned_mount(xyz_mm, rpy_deg, angle_deg: float) -> tuple[list[float], list[float]]:
+    """The ``placement.mount`` (xyz mm, rpy deg) of the part turned by ``angle_deg`` about the
+    flange axis on its mount: M' = R_z(δ)·M — what the search's mount angle δ does
+    (``robot.kinematics.make_setup``: sensor · R_z(δ) · M)."""
+    from scipy.spatial.transform import Rotation
+
+    Rz = rotation_rpy([0.0, 0.0, angle_deg])
+    R = Rz @ rotation_rpy(rpy_deg)
+    rpy = Rotation.from_matrix(R).as_euler("xyz", degrees=True)
+    return [float(a) for a in Rz @ np.asarray(xyz_mm, dtype=float)], [float(a) for a in rpy]

@@ -22,7 +22,7 @@ from tapeplan.robot.kinematics import Setup, make_setup
 from tapeplan.robot.model import Robot
 from tapeplan.robot.plan import (ApproachMotion, JointTrajectory, SpeedLimits, approach_motion, follow_in_time,
                                  payload_model, speed_limits)
-from tapeplan.robot.search import CandidateResult, SearchContext, choose
+from tapeplan.robot.search import CandidateResult, SearchContext, Shortfall, choose, limit_excess_rad
 from tapeplan.robot.trajectory import (DesiredTrajectory, PhasePlan, desired, kinematic_contact_distance,
                                        lateral_spline, phase_plan)
 
@@ -80,33 +80,51 @@ def rejection_summary(results) -> str:
     return "; ".join(f"{n}× {k}" for k, n in kinds.most_common())
 
 
-def joint_trajectory_problem(jt: JointTrajectory, robot: Robot, world, margin: float) -> str | None:
-    """Why the time-sampled joint trajectory is not acceptable, or None."""
+class NoFeasibleStart(GeometryError):
+    """No candidate passed (exit 3): ``results`` every candidate in index order, those
+    rejected when planned in time with their reasons."""
+
+    def __init__(self, message: str, results):
+        super().__init__(message)
+        self.results = tuple(results)
+
+
+def joint_trajectory_problem(jt: JointTrajectory, robot: Robot, world, margin: float):
+    """Why the time-sampled joint trajectory is not acceptable and how far it is from it
+    (text, Shortfall; the Shortfall's progress is t over the whole motion), or None."""
     err = np.linalg.norm(jt.xi[:, :3] - jt.xi_desired[:, :3], axis=1)
+    end = float(jt.t[-1]) or 1.0
     if err.max() > PLAN_TRACKING_TOL_M:
         k = int(np.argmax(err))
-        return f"the contact frame leaves the plan by {err[k] * 1000:.3f} mm at t = {jt.t[k]:.3f} s"
+        first = int(np.argmax(err > PLAN_TRACKING_TOL_M))
+        return (f"the contact frame leaves the plan by {err[k] * 1000:.3f} mm at t = {jt.t[k]:.3f} s",
+                Shortfall("the largest tracking error", float(err[k]) * 1000, "mm", float(jt.t[first]) / end))
     low = jt.q < robot.q_lower + margin
     high = jt.q > robot.q_upper - margin
     if np.any(low | high):
         k, j = np.argwhere(low | high)[0]
-        return f"A{j + 1} reaches its limit minus the margin at t = {jt.t[k]:.3f} s"
+        return (f"A{j + 1} reaches its limit minus the margin at t = {jt.t[k]:.3f} s",
+                Shortfall("past limit − margin", max(limit_excess_rad(robot, q, margin) for q in jt.q), "rad",
+                          float(jt.t[k]) / end))
     over = np.abs(jt.dq) > robot.velocity_limit
     if np.any(over):
         k, j = np.argwhere(over)[0]
-        return f"A{j + 1} exceeds its velocity limit at t = {jt.t[k]:.3f} s"
+        return (f"A{j + 1} exceeds its velocity limit at t = {jt.t[k]:.3f} s",
+                Shortfall("the peak speed over the limit", float(np.max(np.abs(jt.dq) / robot.velocity_limit)),
+                          "× the limit", float(jt.t[k]) / end))
     idx = list(range(0, len(jt.t), PLAN_COLLISION_EVERY)) + [len(jt.t) - 1]
     hit = first_collision(world, robot, (jt.q[k] for k in idx))
     if hit is not None:
         i, data = hit
-        return f"collision {world.collisions(data)[0]} at t = {jt.t[idx[i]]:.3f} s"
+        return (f"collision {world.collisions(data)[0]} at t = {jt.t[idx[i]]:.3f} s",
+                Shortfall("collision", None, "mm", float(jt.t[idx[i]]) / end))
     return None
 
 
 def choose_start(ctx: SearchContext, results: list[CandidateResult], joints_rate_s: float) -> StartChoice:
     """The best candidate (``search.choose``) whose joint trajectory at ``joints_rate_s`` (s)
     and approach motion pass; each that fails is rejected and the next best tried.  Raises
-    GeometryError (with the reasons) when none passes.  ``results``: the search's, result i
+    NoFeasibleStart (with the reasons and the results) when none passes.  ``results``: the search's, result i
     being candidate i."""
     robot, cell, table = ctx.robot, ctx.cell, ctx.table
     margin = cell.joint_limit_margin_rad
@@ -119,8 +137,8 @@ def choose_start(ctx: SearchContext, results: list[CandidateResult], joints_rate
     while True:
         pick = choose(results)  # those rejected below drop out
         if pick is None:
-            raise GeometryError(f"no feasible start pose among {len(results)} candidates — "
-                                f"{rejection_summary(results)}")
+            raise NoFeasibleStart(f"no feasible start pose among {len(results)} candidates — "
+                                  f"{rejection_summary(results)}", results)
         c = pick.candidate
         setup = make_setup(robot, cell, c.roll_angle, c.mount_angle)
         world = ctx.world(setup)
@@ -130,12 +148,13 @@ def choose_start(ctx: SearchContext, results: list[CandidateResult], joints_rate
         if problem is None:
             motion = approach_motion(world, setup, table, cell.home_q, pick.q_start, plan.approach_xi3, margin,
                                      joints_rate_s)
-            problem = None if motion is not None else "no collision-free motion from the home pose"
+            problem = None if motion is not None else ("no collision-free motion from the home pose",
+                                                       Shortfall("collision", None, "mm", 0.0))
         if problem is None:
             return StartChoice(results=tuple(results), chosen=pick, setup=setup, phases=plan, lateral=lateral,
                                joints=jt, approach=motion)
         assert results[c.index] is pick
-        results[c.index] = replace(pick, reason=f"rejected when planned in time: {problem}")
+        results[c.index] = replace(pick, reason=f"rejected when planned in time: {problem[0]}", shortfall=problem[1])
 
 
 def plan_part(ctx: SearchContext, start: StartChoice) -> PartPlan:

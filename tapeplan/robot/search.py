@@ -25,7 +25,7 @@ from tapeplan.robot.cell import Cell
 from tapeplan.robot.collision import collision_world
 from tapeplan.robot.follow import (CORRECTION_TOL_M, CORRECTION_TOL_RAD, FollowState, coordinate_error, measure,
                                    newton_step, task_jacobian, track)
-from tapeplan.robot.ik import BRANCHES, arm_angle, solve_ik, srs_ik
+from tapeplan.robot.ik import BRANCHES, arm_angle, reach_excess_m, solve_ik, srs_ik
 from tapeplan.robot.kinematics import Setup, make_setup
 from tapeplan.robot.path_coordinates import PathTable, desired_pose
 from tapeplan.robot.model import ACCELERATION_LIMIT, Robot
@@ -134,6 +134,26 @@ def _limit_violation(robot: Robot, q: np.ndarray, margin: float):
     return int(bad[0]) if len(bad) else None
 
 
+def limit_excess_rad(robot: Robot, q: np.ndarray, margin: float) -> float:
+    """How far (rad) the joint furthest into the margin band (or beyond the limit) lies past
+    limit − margin; 0 when every joint is inside."""
+    return float(max(np.max(robot.q_lower + margin - q), np.max(q - (robot.q_upper - margin)), 0.0))
+
+
+@dataclass(frozen=True)
+class Shortfall:
+    """How far a rejected candidate came from feasible (for ranking the causes and advice):
+    ``amount`` in ``unit`` by its cause's ``measure`` — out of reach: the wrist centre beyond
+    the arm's reach (mm); a joint limit: how far past limit − margin (rad); cannot follow: the
+    tracking residual (mm); a collision: none (None) — and ``progress``, the fraction of the
+    application followed before the rejection (0: at the start, 1: all of it)."""
+
+    measure: str
+    amount: float | None
+    unit: str
+    progress: float
+
+
 @dataclass(frozen=True)
 class Scores:
     """How well a candidate follows the application: the smallest clearance (mm) and the pair
@@ -160,6 +180,7 @@ class CandidateResult:
     q_start: np.ndarray | None = None
     scores: Scores | None = None
     reason: str | None = None
+    shortfall: Shortfall | None = None  # rejected: how far from feasible (None when feasible)
 
     @property
     def feasible(self) -> bool:
@@ -200,7 +221,7 @@ def make_context(robot, cell, table, mesh) -> SearchContext:
 
 
 def start_configuration(ctx: SearchContext, cand: Candidate):
-    """q_start of a candidate (rad) or the reason there is none."""
+    """(setup, q_start (rad), None, None), or (setup, None, the reason there is none, its Shortfall)."""
     setup = make_setup(ctx.robot, ctx.cell, cand.roll_angle, cand.mount_angle)
     target = start_flange_target(setup, ctx.table, ctx.phases.approach_xi3)
     if cand.naive:
@@ -209,11 +230,17 @@ def start_configuration(ctx: SearchContext, cand: Candidate):
     else:
         q = srs_ik(ctx.robot, target, cand.arm_angle, cand.branch)
     if q is None:
-        return setup, None, "start pose out of reach"
-    bad = _limit_violation(ctx.robot, q, ctx.cell.joint_limit_margin_rad)
+        if cand.naive:  # the numeric IK did not converge: its final q measures the miss
+            return setup, None, "start pose out of reach", Shortfall(
+                "the numeric IK's position error", res.position_error_m * 1000, "mm", 0.0)
+        return setup, None, "start pose out of reach", Shortfall(
+            "the wrist centre beyond the arm's reach", reach_excess_m(ctx.robot, target) * 1000, "mm", 0.0)
+    margin = ctx.cell.joint_limit_margin_rad
+    bad = _limit_violation(ctx.robot, q, margin)
     if bad is not None:
-        return setup, None, f"A{bad + 1} outside its limits minus the margin at the start"
-    return setup, q, None
+        return setup, None, f"A{bad + 1} outside its limits minus the margin at the start", Shortfall(
+            "past limit − margin", limit_excess_rad(ctx.robot, q, margin), "rad", 0.0)
+    return setup, q, None, None
 
 
 def evaluate(ctx: SearchContext, cand: Candidate) -> CandidateResult:
@@ -223,9 +250,9 @@ def evaluate(ctx: SearchContext, cand: Candidate) -> CandidateResult:
     joint speed and peak joint acceleration at the process speed (fractions of the
     limits; the latter measures smoothness), minimum manipulability √det(ĴĴᵀ).
     """
-    setup, q, reason = start_configuration(ctx, cand)
+    setup, q, reason, short = start_configuration(ctx, cand)
     if q is None:
-        return CandidateResult(cand, reason=reason)
+        return CandidateResult(cand, reason=reason, shortfall=short)
     robot, cell, table = ctx.robot, ctx.cell, ctx.table
     world = ctx.world(setup)
     data = robot.model.createData()
@@ -247,13 +274,19 @@ def evaluate(ctx: SearchContext, cand: Candidate) -> CandidateResult:
                 T, xi = measure(setup, table, state)
                 res = coordinate_error(targets[k - 1], xi)
                 if np.linalg.norm(res[:3]) > MAX_TRACKING_RESIDUAL_M:
-                    return CandidateResult(cand, q, reason=f"cannot follow the path {where} (singular)")
+                    return CandidateResult(cand, q, reason=f"cannot follow the path {where} (singular)",
+                                           shortfall=Shortfall("the tracking residual",
+                                                               float(np.linalg.norm(res[:3])) * 1000, "mm",
+                                                               k / len(targets)))
         bad = _limit_violation(robot, state.q, margin)
         if bad is not None:
-            return CandidateResult(cand, q, reason=f"A{bad + 1} reaches its limit minus the margin {where}")
+            return CandidateResult(cand, q, reason=f"A{bad + 1} reaches its limit minus the margin {where}",
+                                   shortfall=Shortfall("past limit − margin", limit_excess_rad(robot, state.q, margin),
+                                                       "rad", k / len(targets)))
         last = k == len(targets) - 1
         if (k % COLLISION_EVERY == 0 or last) and world.collides(data, with_roll_core=False):
-            return CandidateResult(cand, q, reason=f"collision {world.collisions(data)[0]} {where}")
+            return CandidateResult(cand, q, reason=f"collision {world.collisions(data)[0]} {where}",
+                                   shortfall=Shortfall("collision", None, "mm", k / len(targets)))
         if k % CLEARANCE_EVERY == 0 or last:
             c, pair = world.clearance(data)
             if c < clearance:

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import functools
 import time
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +24,7 @@ from tapeplan.formats.plan_document import (
     approach_csv_columns,
     joints_csv_columns,
     plan_document,
+    rejections_document,
     trajectory_csv_columns,
 )
 from tapeplan.formats.stamp import file_sha256, inputs_digest, up_to_date
@@ -33,9 +34,15 @@ from tapeplan.path.controller_path import controller_path_from_document
 from tapeplan.path.roll_reach import bridging_warning
 from tapeplan.robot.cell import Cell, with_mount
 from tapeplan.robot.model import load_robot
-from tapeplan.robot.part_plan import PartPlan, choose_start, plan_part
+from tapeplan.robot.mounting import mount_check, mount_text, turned_mount
+from tapeplan.robot.part_plan import NoFeasibleStart, PartPlan, choose_start, plan_part
 from tapeplan.robot.path_coordinates import path_table
+from tapeplan.robot.rejections import MountRotation, rank_rejections, rejection_message
 from tapeplan.robot.search import SearchContext, SearchGrid, make_context, search
+
+#: When the grid as given (the part as mounted) finds no plan, the search is run again with
+#: the part turned on its mount about the flange axis every this many degrees.
+AUTO_MOUNT_STEP_DEG = 30.0
 
 
 def search_context(path_doc: dict, mesh: SurfaceMesh, cell: Cell) -> SearchContext:
@@ -83,6 +90,7 @@ def run_startpose(path_json: Path, cell_file: Path | None = None, out_dir: Path 
     # the search's workers get the mesh itself.
     mesh = load_mesh(mesh_file, units=manifest.object.units, flip_normals=manifest.object.flip_normals,
                      step_tolerance_mm=manifest.object.step_tolerance_mm)
+    mount_warnings = startpose_mount_warnings(manifest, mesh, cell)
     summaries, writes = [], []
     for label, doc, bridging in parts:
         factory = functools.partial(search_context, doc, mesh, cell)
@@ -93,15 +101,16 @@ def run_startpose(path_json: Path, cell_file: Path | None = None, out_dir: Path 
         t2 = time.perf_counter()
         try:
             start = choose_start(ctx, results, joints_rate_s)
-        except GeometryError as exc:
-            raise GeometryError(f"{path_json}: {label}: {exc}") from None
+        except NoFeasibleStart as exc:
+            raise no_start_error(path_json, name, label, out_dir, exc.results, ctx, grid, workers, factory,
+                                 joints_rate_s, cell, progress, mount_warnings) from None
         t3 = time.perf_counter()
         part = plan_part(ctx, start)
         t4 = time.perf_counter()
         plan_dir = out_dir / f"{label}.plan"
         files = {"plan": "plan.json", "trajectory": "trajectory.csv", "joints": "joints.csv",
                  "approach": "approach.csv"}
-        warnings = bridging_warning(bridging)
+        warnings = mount_warnings + bridging_warning(bridging)
         speed = part.speed_limits
         if not speed.admissible:
             warnings.append(f"the process speed {part.phases.speed * 1000:g} mm/s is not admissible on this path: "
@@ -118,6 +127,57 @@ def run_startpose(path_json: Path, cell_file: Path | None = None, out_dir: Path 
         with AtomicOutputs(plan_dir) as out:
             _write_plan_files(out, files, doc_out, part)
     return _startpose_summary(name, summaries, out_dir, skipped=False)
+
+
+def startpose_mount_warnings(manifest, mesh: SurfaceMesh, cell: Cell) -> list[str]:
+    """The mount checks of ``map`` (robot.mounting.mount_check) again, with the mount this
+    run uses (placement.mount, else this cell's): a mount point far from the part or a tape
+    side facing away from the roll, each with its fix.  From the manifest's ``mounting`` when
+    it has no start normal (older manifests)."""
+    if manifest.start_normal is None:
+        return list((manifest.mounting or {}).get("warnings", []))
+    mount = cell.document["mount"]
+    check = mount_check(mesh.vertices, manifest.start_normal, mount["xyz"], mount["rpy"],
+                        "tape" if manifest.mount else "cell")
+    return list(check.warnings)
+
+
+def no_start_error(path_json, name, label, out_dir, results, ctx, grid, workers, factory, joints_rate_s,
+                   cell, progress, warnings) -> GeometryError:
+    """The exit-3 error when no candidate passed: the causes ranked (robot/rejections), and —
+    when the grid did not turn the part on its mount — what the search found with the part
+    turned every AUTO_MOUNT_STEP_DEG about the flange axis.  A turn that gives a plan is named
+    (the option and the placement.mount that plan it), not planned: how the part sits on the
+    sensor is the operator's set-up, recorded in the tape file, and a plan must match it.
+    ``details`` is the ``--json`` summary of the failure."""
+    causes = rank_rejections(results)
+    rotation = None
+    if grid.mount_angle_step_deg == 0:
+        turned_grid = replace(grid, mount_angle_step_deg=AUTO_MOUNT_STEP_DEG)
+        told = (lambda d, n: progress(f"searching {label} with the part turned on its mount", d, n)) \
+            if progress else None
+        turned = search(ctx, turned_grid, workers, factory, progress=told)
+        by_angle: dict = {}
+        for r in turned:
+            if r.feasible:
+                d = round(float(np.degrees(r.candidate.mount_angle)), 6)
+                by_angle[d] = by_angle.get(d, 0) + 1
+        planned, text, turned_causes = None, None, ()
+        try:
+            start = choose_start(ctx, turned, joints_rate_s)
+            planned = round(float(np.degrees(start.chosen.candidate.mount_angle)), 6)
+            mount = cell.document["mount"]
+            text = mount_text(*turned_mount(mount["xyz"], mount["rpy"], planned))
+        except NoFeasibleStart as exc:
+            turned_causes = rank_rejections(exc.results)
+        rotation = MountRotation(step_deg=AUTO_MOUNT_STEP_DEG, feasible_by_angle=by_angle, planned_angle_deg=planned,
+                                 mount_text=text, causes=turned_causes)
+    message = f"{path_json}: {label}: {rejection_message(len(results), causes, rotation)}"
+    details = {"format_version": FORMAT_VERSION, "kind": "tapeplan.startpose", "tape": name, "failed": True,
+               "exit_code": GeometryError.exit_code, "error": message, "part": label, "parts": [],
+               "rejections": rejections_document(len(results), causes, rotation), "warnings": list(warnings),
+               "out_dir": Path(out_dir).as_posix(), "skipped": False}
+    return GeometryError(message, details=details)
 
 
 def _write_plan_files(out: AtomicOutputs, files: dict, doc: dict, part: PartPlan) -> None:
@@ -139,6 +199,7 @@ def _plan_summary(label, plan_dir, doc, n, timings) -> dict:
 
 
 def _startpose_summary(name: str, summaries: list[dict], out_dir: Path, skipped: bool) -> dict:
-    return {"format_version": FORMAT_VERSION, "kind": "tapeplan.startpose", "tape": name, "parts": summaries,
+    return {"format_version": FORMAT_VERSION, "kind": "tapeplan.startpose", "tape": name, "failed": False,
+            "parts": summaries,
             "warnings": [w for s in summaries for w in s["warnings"]], "out_dir": Path(out_dir).as_posix(),
             "skipped": skipped}
