@@ -143,8 +143,13 @@ def test_infeasible_cell_exits_3_with_the_reasons(planned, tmp_path, capsys):
     code, stdout, err = _cli(capsys, "startpose", out / f"{name}.path.json", "--cell", tmp_path / "cell.yaml",
                              "--out", tmp_path / "o", *GRID)
     assert code == 3
-    assert err.startswith("error: ") and err.count("\n") == 1
-    assert "no feasible start pose among" in err and "×" in err
+    errors = [ln for ln in err.splitlines() if ln.startswith("error: ")]
+    assert len(errors) == 1 and "no feasible start pose among" in errors[0] and "×" in errors[0]
+    # the mount check said why first (issue 14, point 4), and the advice names the mount that fixes it
+    warnings = [ln for ln in err.splitlines() if ln.startswith("warning: ")]
+    assert len(warnings) == 1 and "start normal points 180° away" in warnings[0]
+    assert len(err.splitlines()) == 2
+    assert "it faces along the axis and gives" in errors[0]
     assert not (tmp_path / "o").exists() or not any((tmp_path / "o").rglob("*"))
 
 

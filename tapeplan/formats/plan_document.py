@@ -288,7 +288,7 @@ def sim_columns(log: SimLog) -> list:
     return cols
 
 
-def rejections_document(n_candidates: int, causes, rotation) -> dict:
+def rejections_document(n_candidates: int, causes, rotation, upright: str | None = None) -> dict:
     """startpose's ``rejections`` (``--json`` on exit 3): the ranked causes
     (robot/rejections.RejectionCause: count, the closest candidate's amount in its unit, the
     furthest fraction of the application followed, the hint), the advice, and what the search
@@ -308,5 +308,5 @@ def rejections_document(n_candidates: int, causes, rotation) -> dict:
                   "causes": [cause(c) for c in rotation.causes]}
     return {"candidates": n_candidates, "causes": [cause(c) for c in causes],
             "advice": advice(tuple(causes) + (tuple(rotation.causes) if rotation else ()),
-                             tried_turn=rotation is not None),
+                             tried_turn=rotation is not None, upright=upright),
             "mount_rotation": turned}

@@ -108,24 +108,25 @@ def cause_text(c: RejectionCause) -> str:
     return f"{c.count}× {c.kind}" + (f" ({'; '.join(parts)})" if parts else "")
 
 
-def advice(causes, tried_turn: bool = False) -> list[str]:
+def advice(causes, tried_turn: bool = False, upright: str | None = None) -> list[str]:
     """The distinct changes that act on the causes, in the causes' order (the turn on the
-    mount left out when ``tried_turn``)."""
+    mount left out when ``tried_turn``; the tilt with the ``upright`` mount when given)."""
     keys = []
     for c in causes:
         keys += [k for k in c.hint if k not in keys and not (tried_turn and k == "turn")]
-    return [ACTIONS[k] for k in keys]
+    return [f"{ACTIONS[k][:-1]}: {upright})" if k == "tilt" and upright else ACTIONS[k] for k in keys]
 
 
-def rejection_message(n: int, causes, rotation: MountRotation | None) -> str:
+def rejection_message(n: int, causes, rotation: MountRotation | None, upright: str | None = None) -> str:
     """The one-line reason of exit 3: the ranked causes (the first MESSAGE_CAUSES), what the
-    turned mount found, and what would change them."""
+    turned mount found, and what would change them (``upright``: the mount that faces the
+    tape's start normal along the flange axis, for the tilt)."""
     shown = "; ".join(cause_text(c) for c in causes[:MESSAGE_CAUSES])
     if len(causes) > MESSAGE_CAUSES:
         shown += f"; {len(causes) - MESSAGE_CAUSES} more causes (--json lists all)"
     head = f"no feasible start pose among {n} candidates as mounted — {shown}"
     if rotation is None:
-        return f"{head} — what would change them: {'; '.join(advice(causes))}"
+        return f"{head} — what would change them: {'; '.join(advice(causes, upright=upright))}"
     if rotation.planned_angle_deg is not None:
         a = rotation.planned_angle_deg
         total = sum(rotation.feasible_by_angle.values())
@@ -136,7 +137,7 @@ def rejection_message(n: int, causes, rotation: MountRotation | None) -> str:
     found = (f"{sum(rotation.feasible_by_angle.values())} feasible poses, none of which passed when planned in time"
              if rotation.feasible_by_angle else "none")
     return (f"{head}; turning the part on its mount every {rotation.step_deg:g}° found {found} — what would "
-            f"change them: {'; '.join(advice(causes + tuple(rotation.causes), tried_turn=True))}")
+            f"change them: {'; '.join(advice(causes + tuple(rotation.causes), True, upright))}")
 
 
 def _step_for(angle_deg: float) -> float:

@@ -34,7 +34,7 @@ from tapeplan.path.controller_path import controller_path_from_document
 from tapeplan.path.roll_reach import bridging_warning
 from tapeplan.robot.cell import Cell, with_mount
 from tapeplan.robot.model import load_robot
-from tapeplan.robot.mounting import mount_check, mount_text, turned_mount
+from tapeplan.robot.mounting import mount_check, mount_text, turned_mount, underside_mount, upright_rpy
 from tapeplan.robot.part_plan import NoFeasibleStart, PartPlan, choose_start, plan_part
 from tapeplan.robot.path_coordinates import path_table
 from tapeplan.robot.rejections import MountRotation, rank_rejections, rejection_message
@@ -43,6 +43,9 @@ from tapeplan.robot.search import SearchContext, SearchGrid, make_context, searc
 #: When the grid as given (the part as mounted) finds no plan, the search is run again with
 #: the part turned on its mount about the flange axis every this many degrees.
 AUTO_MOUNT_STEP_DEG = 30.0
+#: A start normal further than this from the flange axis (deg) gets the upright mount in the
+#: advice of exit 3 (the arm presses along the flange axis best; at 90° the wrist meets the roll).
+TILTED_NORMAL_DEG = 30.0
 
 
 def search_context(path_doc: dict, mesh: SurfaceMesh, cell: Cell) -> SearchContext:
@@ -90,7 +93,8 @@ def run_startpose(path_json: Path, cell_file: Path | None = None, out_dir: Path 
     # the search's workers get the mesh itself.
     mesh = load_mesh(mesh_file, units=manifest.object.units, flip_normals=manifest.object.flip_normals,
                      step_tolerance_mm=manifest.object.step_tolerance_mm)
-    mount_warnings = startpose_mount_warnings(manifest, mesh, cell)
+    mounted = startpose_mount_check(manifest, mesh, cell)
+    mount_warnings = list(mounted.warnings) if mounted else list((manifest.mounting or {}).get("warnings", []))
     summaries, writes = [], []
     for label, doc, bridging in parts:
         factory = functools.partial(search_context, doc, mesh, cell)
@@ -102,8 +106,10 @@ def run_startpose(path_json: Path, cell_file: Path | None = None, out_dir: Path 
         try:
             start = choose_start(ctx, results, joints_rate_s)
         except NoFeasibleStart as exc:
+            tilt = upright_text(doc, mesh, cell, upright_mount(mesh, manifest.start_normal, mounted), mounted,
+                                grid, workers, joints_rate_s, progress)
             raise no_start_error(path_json, name, label, out_dir, exc.results, ctx, grid, workers, factory,
-                                 joints_rate_s, cell, progress, mount_warnings) from None
+                                 joints_rate_s, cell, progress, mount_warnings, tilt) from None
         t3 = time.perf_counter()
         part = plan_part(ctx, start)
         t4 = time.perf_counter()
@@ -129,27 +135,63 @@ def run_startpose(path_json: Path, cell_file: Path | None = None, out_dir: Path 
     return _startpose_summary(name, summaries, out_dir, skipped=False)
 
 
-def startpose_mount_warnings(manifest, mesh: SurfaceMesh, cell: Cell) -> list[str]:
+def startpose_mount_check(manifest, mesh: SurfaceMesh, cell: Cell):
     """The mount checks of ``map`` (robot.mounting.mount_check) again, with the mount this
     run uses (placement.mount, else this cell's): a mount point far from the part or a tape
-    side facing away from the roll, each with its fix.  From the manifest's ``mounting`` when
-    it has no start normal (older manifests)."""
+    side facing away from the roll, each with its fix.  None when the manifest has no start
+    normal (older manifests: their ``mounting`` warnings are used)."""
     if manifest.start_normal is None:
-        return list((manifest.mounting or {}).get("warnings", []))
+        return None
     mount = cell.document["mount"]
-    check = mount_check(mesh.vertices, manifest.start_normal, mount["xyz"], mount["rpy"],
-                        "tape" if manifest.mount else "cell")
-    return list(check.warnings)
+    return mount_check(mesh.vertices, manifest.start_normal, mount["xyz"], mount["rpy"],
+                       "tape" if manifest.mount else "cell")
+
+
+def upright_mount(mesh: SurfaceMesh, start_normal, check) -> dict | None:
+    """When the tape's start normal, mounted, is more than TILTED_NORMAL_DEG from the flange
+    axis: the mount (xyz mm, rpy deg, to 0.1 as printed) that turns it to +z with the part's
+    underside centred on the sensor (robot.mounting); else None."""
+    if check is None or check.start_normal_angle_deg <= TILTED_NORMAL_DEG:
+        return None
+    rpy = upright_rpy(start_normal)
+    xyz = underside_mount(mesh.vertices, rpy)
+    return {"xyz": [round(float(a), 1) for a in xyz], "rpy": [round(float(a), 1) for a in rpy]}
+
+
+def upright_text(doc: dict, mesh: SurfaceMesh, cell: Cell, upright: dict | None, check, grid, workers,
+                 joints_rate_s, progress):
+    """The tilt of the advice, tried on the grid as given: the text
+    '…° from the flange axis; with placement's mount: … it faces along the axis and gives a
+    plan (N feasible poses)' (or '… gives no plan either') and its record for --json; or
+    (None, None) when the start normal is near the axis."""
+    if upright is None:
+        return None, None
+    turned_cell = with_mount(cell, upright)
+    factory = functools.partial(search_context, doc, mesh, turned_cell)
+    ctx = factory()
+    told = (lambda d, n: progress("searching with the mount tilted", d, n)) if progress else None
+    results = search(ctx, grid, workers, factory, progress=told)
+    n = sum(r.feasible for r in results)
+    try:
+        choose_start(ctx, results, joints_rate_s)
+        outcome = f"gives a plan ({n} feasible poses)"
+    except NoFeasibleStart:
+        outcome = f"gives no plan either ({n} feasible poses before planning in time)"
+    text = (f"the tape's start normal is {check.start_normal_angle_deg:.0f}° from the flange axis; with "
+            f"placement's {mount_text(upright['xyz'], upright['rpy'])} it faces along the axis and {outcome}")
+    return text, {"placement_mount": upright, "start_normal_angle_deg": check.start_normal_angle_deg,
+                  "feasible": int(n), "plans": outcome.startswith("gives a plan")}
 
 
 def no_start_error(path_json, name, label, out_dir, results, ctx, grid, workers, factory, joints_rate_s,
-                   cell, progress, warnings) -> GeometryError:
+                   cell, progress, warnings, tilt=(None, None)) -> GeometryError:
     """The exit-3 error when no candidate passed: the causes ranked (robot/rejections), and —
     when the grid did not turn the part on its mount — what the search found with the part
     turned every AUTO_MOUNT_STEP_DEG about the flange axis.  A turn that gives a plan is named
     (the option and the placement.mount that plan it), not planned: how the part sits on the
     sensor is the operator's set-up, recorded in the tape file, and a plan must match it.
-    ``details`` is the ``--json`` summary of the failure."""
+    ``tilt``: (text, record) of ``upright_text``.  ``details`` is the ``--json`` summary of the failure."""
+    upright, tilted = tilt
     causes = rank_rejections(results)
     rotation = None
     if grid.mount_angle_step_deg == 0:
@@ -172,10 +214,11 @@ def no_start_error(path_json, name, label, out_dir, results, ctx, grid, workers,
             turned_causes = rank_rejections(exc.results)
         rotation = MountRotation(step_deg=AUTO_MOUNT_STEP_DEG, feasible_by_angle=by_angle, planned_angle_deg=planned,
                                  mount_text=text, causes=turned_causes)
-    message = f"{path_json}: {label}: {rejection_message(len(results), causes, rotation)}"
+    message = f"{path_json}: {label}: {rejection_message(len(results), causes, rotation, upright)}"
     details = {"format_version": FORMAT_VERSION, "kind": "tapeplan.startpose", "tape": name, "failed": True,
                "exit_code": GeometryError.exit_code, "error": message, "part": label, "parts": [],
-               "rejections": rejections_document(len(results), causes, rotation), "warnings": list(warnings),
+               "rejections": rejections_document(len(results), causes, rotation, upright) | {"tilted_mount": tilted},
+               "warnings": list(warnings),
                "out_dir": Path(out_dir).as_posix(), "skipped": False}
     return GeometryError(message, details=details)
 

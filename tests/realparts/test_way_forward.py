@@ -5,7 +5,8 @@ A fan-like part — a long thin blade, a CAD-style box of 12 triangles, 300 × 4
 the tape side faces the sensor's −y, 90° from +z): no candidate is feasible as mounted, and the
 part turned on its mount about the flange axis (every 30°) does not help either, since that turn
 is one of A7 and A7 is not what stops it.  Exit 3, one error line with the causes ranked by count
-and the closest of each, what would change them, and the same in the ``rejections`` of --json.
+and the closest of each, what would change them — the tilt tried: the mount that faces the tape
+along the flange axis plans — and the same in the ``rejections`` of --json.
 
 References: the ranking is checked against the plan-free count of the reasons in the JSON; the
 turned mount against the setup's own composition sensor · R_z(δ) · M; the far mount's distance
@@ -89,16 +90,30 @@ def test_the_blade_mounted_sideways_gets_exit_3_with_the_ranked_causes(blade_sid
     # and what would change them, without the turn already tried
     assert "what would change them: " in line and ACTIONS["turn"] not in rej["advice"]
     assert rej["advice"] and all(a in line for a in rej["advice"])
+    # the tilt, tried: the mount that faces the start normal (+z of the part) along the flange
+    # axis, the underside centred on the sensor — rpy 0 and xyz (0, 0, 2) for the box centred at
+    # the origin, 4 mm thick — plans
+    tilted = rej["tilted_mount"]
+    assert tilted["placement_mount"] == {"xyz": [0.0, 0.0, 2.0], "rpy": [0.0, 0.0, 0.0]}
+    assert tilted["start_normal_angle_deg"] == pytest.approx(90.0, abs=1e-6)
+    assert tilted["plans"] is True and tilted["feasible"] > 0
+    assert (f"with placement's mount: {{xyz: [0.0, 0.0, 2.0], rpy: [0.0, 0.0, 0.0]}} it faces along the axis and "
+            f"gives a plan ({tilted['feasible']} feasible poses)") in line
     assert not (blade_sideways.parent / "t.plan").exists()  # nothing written
 
 
-def test_the_exit_3_line_without_json_is_the_same_line(blade_sideways, capsys):
-    code, out, err = run(capsys, "startpose", blade_sideways, "--workers", "2", *GRID,
-                         "--mount-angle-step", "90")  # the turn given: no second search
-    assert code == 3 and out == ""
-    line = [ln for ln in err.splitlines() if ln.startswith("error: ")][0]
-    assert "turning the part on its mount" not in line and "what would change them: " in line
-    assert ACTIONS["turn"] in line or "A7" not in line
+def test_with_the_turn_given_the_same_line_and_rejections_for_one_and_two_workers(blade_sideways, capsys):
+    outs = []
+    for workers in ("1", "2"):  # --mount-angle-step given: no second search with the part turned
+        code, out, err = run(capsys, "startpose", blade_sideways, "--workers", workers, "--json", *GRID,
+                             "--mount-angle-step", "180")
+        assert code == 3
+        lines = [ln for ln in err.splitlines() if ln.startswith("error: ")]
+        outs.append((json.loads(out)["rejections"], lines))
+    assert outs[0] == outs[1]
+    rej, (line,) = outs[0]
+    assert rej["mount_rotation"] is None and "turning the part on its mount" not in line
+    assert "what would change them: " in line and rej["tilted_mount"]["plans"] is True
 
 
 def test_a_turn_that_plans_is_named_with_its_option_and_mount():
