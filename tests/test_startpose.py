@@ -147,7 +147,10 @@ def test_infeasible_cell_exits_3_with_the_reasons(planned, tmp_path, capsys):
     assert len(errors) == 1 and "no feasible start pose among" in errors[0] and "×" in errors[0]
     # the mount check said why first (issue 14, point 4), and the advice names the mount that fixes it
     warnings = [ln for ln in err.splitlines() if ln.startswith("warning: ")]
-    assert len(warnings) == 1 and "start normal points 180° away" in warnings[0]
+    # turned half a turn about x, the start normal n points arccos(−n_z) from +z
+    n = json.loads((out / f"{name}.path.json").read_text())["start"]["normal"]
+    angle = np.degrees(np.arccos(-n[2] / np.linalg.norm(n)))
+    assert len(warnings) == 1 and f"start normal points {angle:.0f}° away" in warnings[0]
     assert len(err.splitlines()) == 2
     assert "it faces along the axis and gives" in errors[0]
     assert not (tmp_path / "o").exists() or not any((tmp_path / "o").rglob("*"))
