@@ -6,9 +6,12 @@ exact collision test).  Fixed bodies: the obstacle boxes (table, wall, the roll'
 stand), the roll itself for the robot and sensor, and the roll's rigid core for the part
 — the compliant layer is where the part is meant to be.
 
-A boolean collision test against the mesh costs ~1.5 µs but a distance query ~4 ms
-(measured), so clearance is measured against the part's convex hull: a conservative
-number, never larger than the true one.
+Collision is tested against the part's mesh.  Clearance is the distance to the mesh too,
+but a distance query against the mesh costs ~1000× a collision test, so it is asked
+only where it can decide: the part's convex hull contains the part, so the distance to
+the hull is a lower bound of the distance to the mesh (cheap: the hull has few faces);
+where the hull is at least as far as the smallest distance found so far, the mesh cannot
+be closer and is not asked.  A convex part is its own hull and is measured on the hull.
 """
 
 from __future__ import annotations
@@ -96,6 +99,7 @@ class CollisionWorld:
     sensor: Body
     part: Body
     part_hull: Body
+    convex: bool  # is the part its own hull (the hull's distances are the part's)
     fixed_for_robot: list
     fixed_for_part: list
     setup: Setup
@@ -180,42 +184,60 @@ class CollisionWorld:
                 hits.append(f"{a.name} / {b.name}")
         return hits
 
-    def clearance(self, data) -> tuple[float, str]:
+    def clearance(self, data, bound: float = np.inf) -> tuple[float, str]:
         """Smallest distance (m) between bodies that must not touch, and the pair.
 
-        The part counts with its convex hull (conservative); the part against the roll
-        is not counted — touching it is the process.  One broad-phase distance query per
-        group (python-fcl managers); the pair is named by the bodies' geometry ids.
+        The part counts with its mesh; the part against the roll is not counted — touching
+        it is the process.  One broad-phase distance query per group (python-fcl managers);
+        the pair is named by the bodies' geometry ids.  The part's groups are measured on
+        its convex hull first (a lower bound); the mesh is asked only where the hull is
+        closer than the smallest distance so far and than ``bound`` (m).  So the result is
+        exact when it is below ``bound``, else some number ≥ ``bound`` (the caller keeping
+        a running minimum passes it as ``bound``).
         """
-        import fcl  # (python-fcl: heavy to import, not needed by map)
-
         self.place(data)
         if self._distance is None:
             self._distance = self._build_distance_managers()
-        best, pair = np.inf, ""
-        for m in self._distance["moving"]:
+        dist = self._distance
+        for m in dist["moving"]:
             m.update()
-        for a, b in self._distance["pairs"]:
-            ddata = fcl.DistanceData(request=fcl.DistanceRequest())
-            a.distance(b, ddata, fcl.defaultDistanceCallback)
-            d = ddata.result.min_distance
+        best, pair = _group_distance(*dist["robot"], dist["names"])
+        for hull_group, mesh_group in dist["part"]:
+            d, p = _group_distance(*hull_group, dist["names"])
+            if d < min(best, bound) and mesh_group is not None:
+                d, p = _group_distance(*mesh_group, dist["names"])  # ≥ the hull's
             if d < best:
-                names = self._distance["names"]
-                pair = f"{names.get(id(ddata.result.o1), '?')} / {names.get(id(ddata.result.o2), '?')}"
-                best = d
+                best, pair = d, p
         return float(max(best, 0.0)), pair
 
     def _build_distance_managers(self) -> dict:
         manager = _manager
         movers = self._movers
         arm = [b for b in self.robot_bodies if b.name not in PART_NEIGHBOURS]
-        m_movers, m_hull = manager(movers), manager([self.part_hull])
+        m_movers, m_hull, m_arm = manager(movers), manager([self.part_hull]), manager(arm)
         boxes = [f for f in self.fixed_for_part if not f.name.startswith("roll")]
-        bodies = movers + [self.part_hull] + self.fixed_for_robot + boxes + arm
+        m_boxes = manager(boxes)
+        bodies = movers + [self.part_hull, self.part] + self.fixed_for_robot + boxes + arm
         names = {id(b.geom): b.name for b in bodies}
-        return {"moving": [m_movers, m_hull, manager(arm)],
-                "pairs": [(m_movers, manager(self.fixed_for_robot)), (m_hull, manager(boxes)),
-                          (m_hull, manager(arm))], "names": names}
+        moving = [m_movers, m_hull, m_arm]
+        if self.convex:
+            part = [((m_hull, m_boxes), None), ((m_hull, m_arm), None)]
+        else:
+            m_mesh = manager([self.part])
+            moving.append(m_mesh)
+            part = [((m_hull, m_boxes), (m_mesh, m_boxes)), ((m_hull, m_arm), (m_mesh, m_arm))]
+        return {"moving": moving, "robot": (m_movers, manager(self.fixed_for_robot)), "part": part,
+                "names": names}
+
+
+def _group_distance(a, b, names: dict) -> tuple[float, str]:
+    """Smallest distance (m) between two python-fcl managers' objects and the pair's names."""
+    import fcl  # (python-fcl: heavy to import, not needed by map)
+
+    ddata = fcl.DistanceData(request=fcl.DistanceRequest())
+    a.distance(b, ddata, fcl.defaultDistanceCallback)
+    r = ddata.result
+    return r.min_distance, f"{names.get(id(r.o1), '?')} / {names.get(id(r.o2), '?')}"
 
 
 def collision_world(cell: Cell, mesh: SurfaceMesh, setup: Setup) -> CollisionWorld:
@@ -235,8 +257,10 @@ def collision_world(cell: Cell, mesh: SurfaceMesh, setup: Setup) -> CollisionWor
     sensor = Body("sensor", fcl.CollisionObject(sensor_geom, fcl.Transform()), setup.robot.flange_frame,
                   sensor_offset, sensor_geom)
     vertices = mesh.vertices / 1000.0
-    part = Body("part", fcl.CollisionObject(bvh_model(vertices, mesh.faces), fcl.Transform()), None, np.eye(4))
-    hull = trimesh.Trimesh(vertices, mesh.faces, process=False).convex_hull
+    part_geom = bvh_model(vertices, mesh.faces)
+    part = Body("part", fcl.CollisionObject(part_geom, fcl.Transform()), None, np.eye(4), part_geom)
+    solid = trimesh.Trimesh(vertices, mesh.faces, process=False)
+    hull = solid.convex_hull
     hull_geom = bvh_model(hull.vertices, hull.faces)
     part_hull = Body("part", fcl.CollisionObject(hull_geom, fcl.Transform()), None, np.eye(4), hull_geom)
     base_inv = np.linalg.inv(cell.base_pose)
@@ -257,6 +281,7 @@ def collision_world(cell: Cell, mesh: SurfaceMesh, setup: Setup) -> CollisionWor
     by_name = {b.name: b for b in robot_bodies}
     pairs = [(by_name[a], by_name[b]) for a, b in LINK_PAIRS if a in by_name and b in by_name]
     return CollisionWorld(robot_bodies=robot_bodies, sensor=sensor, part=part, part_hull=part_hull,
+                          convex=bool(solid.is_convex),
                           fixed_for_robot=boxes + [roll], fixed_for_part=boxes + [roll_core], setup=setup,
                           link_pairs=pairs)
 

@@ -255,7 +255,8 @@ def evaluate(ctx: SearchContext, cand: Candidate) -> CandidateResult:
         if (k % COLLISION_EVERY == 0 or last) and world.collides(data, with_roll_core=False):
             return CandidateResult(cand, q, reason=f"collision {world.collisions(data)[0]} {where}")
         if k % CLEARANCE_EVERY == 0 or last:
-            c, pair = world.clearance(data)
+            # Exact where it can lower the minimum; the mesh is asked only there.
+            c, pair = world.clearance(data, bound=clearance)
             if c < clearance:
                 clearance, clear_pair = c, pair
         reserve = min(reserve, float(np.min(np.minimum(state.q - robot.q_lower, robot.q_upper - state.q))) - margin)
@@ -306,7 +307,7 @@ SCORE_SENSE = {"clearance_mm": 1, "joint_reserve_rad": 1, "manipulability": 1, "
 
 
 #: The resolution each score is measured at: differences below it are not differences.
-#: Clearance is sampled every 40 mm of path against a hull; the peak joint speed and
+#: Clearance is sampled every 40 mm of path (against the mesh); the peak joint speed and
 #: acceleration (fractions of the limits) come from finite differences at 2 mm steps.
 SCORE_RESOLUTION = {"clearance_mm": 0.5, "joint_reserve_rad": 1e-3, "manipulability": 1e-4,
                     "peak_joint_speed": 1e-3, "peak_joint_acceleration": 1e-3}

@@ -101,7 +101,7 @@ def log_clearance(world: CollisionWorld, robot: Robot, true_setup: Setup, log: S
     for data in placed_along(robot, list(log.q[::every]) + [log.q[-1]]):
         if world.collides(data):
             return 0.0
-        best = min(best, world.clearance(data)[0] * 1000)
+        best = min(best, world.clearance(data, bound=best / 1000)[0] * 1000)
     return float(best)
 
 
