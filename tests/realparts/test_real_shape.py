@@ -1,0 +1,93 @@
+"""Issue 14, point 2: the part is judged by its real shape, not its convex hull.
+
+An L-shaped part (a CAD-style extrusion of few big triangles): a 40 mm plate with the tape
+on its top, and a wall along the plate's edge that stands 80 mm past the tape side, 25 mm
+beside the roll stand (the stand is 40 mm wide about the roll's middle, the wall's inner
+face 45 mm from the tape's centre line).  Pressed onto the roll, the part's convex hull
+swallows the top of the roll stand, the part itself stays 45 − 20 = 25 mm from it.
+References: that closed-form gap, and python-fcl distances computed here on a fresh BVH of
+the mesh (and of its hull) placed at the plan's q_start by pinocchio.
+"""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import trimesh
+import yaml
+
+from tapeplan.cli import main
+
+#: The L profile in the part's (y, z) plane (mm), extruded along x over [-110, 110].
+PROFILE = [(-100, 0), (55, 0), (55, 120), (45, 120), (45, 40), (-100, 40)]
+#: The wall's inner face (y, mm) and the roll stand's half width (default cell, 40 mm wide).
+WALL_Y, STAND_HALF_WIDTH = 45.0, 20.0
+
+
+def l_part() -> trimesh.Trimesh:
+    """The extruded L: two caps of four triangles each, six sides of two (20 faces)."""
+    prof = np.array(PROFILE, float)
+    n = len(prof)
+    vertices = np.array([(x, y, z) for x in (-110.0, 110.0) for y, z in prof])
+    faces = []
+    for a, b, c in [(0, 1, 4), (0, 4, 5), (1, 2, 3), (1, 3, 4)]:
+        faces += [(a, c, b), (n + a, n + b, n + c)]
+    for i in range(n):
+        j = (i + 1) % n
+        faces += [(i, j, n + j), (i, n + j, n + i)]
+    mesh = trimesh.Trimesh(vertices, faces, process=True)
+    mesh.fix_normals()
+    return mesh
+
+
+def part_distances(plan: dict, mesh: trimesh.Trimesh) -> dict:
+    """{(body, box name): distance mm} of the mesh and its hull to each cell box at q_start
+    (independent of tapeplan.robot.collision: own fcl objects; ≤ 0 where they collide)."""
+    import fcl
+    import pinocchio as pin
+
+    from tapeplan.formats.cell_file import load_cell
+    from tapeplan.robot.kinematics import make_setup
+    from tapeplan.robot.model import load_robot
+
+    cell, robot = load_cell(), load_robot()
+    setup = make_setup(robot, cell, plan["setup"]["roll_angle_rad"], plan["setup"]["mount_angle_rad"])
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, np.array(plan["q_start_rad"]))
+    T = data.oMf[robot.flange_frame].homogeneous @ setup.object_in_flange
+    out = {}
+    for body, tm in (("mesh", mesh), ("hull", mesh.convex_hull)):
+        bvh = fcl.BVHModel()
+        bvh.beginModel(len(tm.vertices), len(tm.faces))
+        bvh.addSubModel(np.asarray(tm.vertices) / 1000.0, np.asarray(tm.faces, dtype=np.int32))
+        bvh.endModel()
+        part = fcl.CollisionObject(bvh, fcl.Transform(T[:3, :3], T[:3, 3]))
+        for box in cell.obstacles:
+            P = np.linalg.inv(cell.base_pose) @ box.pose
+            other = fcl.CollisionObject(fcl.Box(*box.size_m), fcl.Transform(P[:3, :3], P[:3, 3]))
+            if fcl.collide(part, other, fcl.CollisionRequest(), fcl.CollisionResult()):
+                out[body, box.name] = 0.0
+            else:
+                out[body, box.name] = fcl.distance(part, other, fcl.DistanceRequest(), fcl.DistanceResult()) * 1000
+    return out
+
+
+def test_overhang_part_plans_with_its_mesh_clearance(tmp_path: Path, capsys):
+    mesh = l_part()
+    mesh.export(tmp_path / "lpart.stl")
+    doc = {"name": "lpart", "width": 20, "path": {"segments": [{"line": 100}]},
+           "placement": {"object": "lpart.stl", "start": [-50, 0, 40], "direction": [1, 0, 0]}}
+    (tmp_path / "t.yaml").write_text(yaml.safe_dump(doc))
+    assert main(["map", str(tmp_path / "t.yaml"), "--surface", "flat", "--out", str(tmp_path / "out")]) == 0
+    code = main(["startpose", str(tmp_path / "out" / "lpart.path.json"), "--workers", "1"])
+    err = capsys.readouterr().err
+    assert code == 0, err
+    plan = json.loads((tmp_path / "out" / "lpart.plan" / "plan.json").read_text())
+    scores = plan["chosen"]["scores"]
+    dist = part_distances(plan, mesh)
+    # The pair that limits the chosen start is the part against the stand, at the part's real gap.
+    assert scores["clearance_pair"] == "part / roll stand"
+    assert abs(dist["mesh", "roll stand"] - (WALL_Y - STAND_HALF_WIDTH)) < 0.5
+    assert abs(scores["clearance_mm"] - dist["mesh", "roll stand"]) < 0.5
+    # Measured on the hull, the same pose touches the stand: clearance 0 (simulate's check fails).
+    assert dist["hull", "roll stand"] <= 0.0
