@@ -187,14 +187,25 @@ class CollisionWorld:
     def clearance(self, data, bound: float = np.inf) -> tuple[float, str]:
         """Smallest distance (m) between bodies that must not touch, and the pair.
 
-        The part counts with its mesh; the part against the roll is not counted — touching
-        it is the process.  One broad-phase distance query per group (python-fcl managers);
-        the pair is named by the bodies' geometry ids.  The part's groups are measured on
-        its convex hull first (a lower bound); the mesh is asked only where the hull is
-        closer than the smallest distance so far and than ``bound`` (m).  So the result is
-        exact when it is below ``bound``, else some number ≥ ``bound`` (the caller keeping
-        a running minimum passes it as ``bound``).
+        The part counts with its mesh; the part against the roll and its core is not
+        counted — touching it is the process.  One broad-phase distance query per group
+        (python-fcl managers); the pair is named by the bodies' geometry ids.  The mesh is
+        asked only where its hull (a lower bound) is nearer than the rest and than
+        ``bound`` (m): the result is exact when below ``bound``, else some number ≥ it.
         """
+        best, pair, pending = self.clearance_bounds(data)
+        for hull_d, group in pending:
+            if hull_d < min(best, bound):
+                d, p = self.mesh_distance(data, group, placed=True)
+                if d < best:
+                    best, pair = d, p
+        return float(max(best, 0.0)), pair
+
+    def clearance_bounds(self, data) -> tuple[float, str, list]:
+        """At the placed configuration: the smallest exact distance (m) and its pair — the
+        arm and sensor against the cell, and the part where it is convex (its own hull) —
+        and, for a part that is not, [(hull distance m, group)] of the part's groups whose
+        hull is nearer than that (the mesh, ``mesh_distance``, is at least as far)."""
         self.place(data)
         if self._distance is None:
             self._distance = self._build_distance_managers()
@@ -202,13 +213,24 @@ class CollisionWorld:
         for m in dist["moving"]:
             m.update()
         best, pair = _group_distance(*dist["robot"], dist["names"])
-        for hull_group, mesh_group in dist["part"]:
+        pending = []
+        for group, (hull_group, mesh_group) in enumerate(dist["part"]):
             d, p = _group_distance(*hull_group, dist["names"])
-            if d < min(best, bound) and mesh_group is not None:
-                d, p = _group_distance(*mesh_group, dist["names"])  # ≥ the hull's
-            if d < best:
+            if mesh_group is not None:
+                if d < best:
+                    pending.append((d, group))
+            elif d < best:
                 best, pair = d, p
-        return float(max(best, 0.0)), pair
+        return best, pair, pending
+
+    def mesh_distance(self, data, group: int, placed: bool = False) -> tuple[float, str]:
+        """Distance (m) and pair of the part's mesh to one of its groups (0: the obstacle
+        boxes, 1: the arm) at the configuration of ``data``."""
+        if not placed:
+            self.place(data)
+            for m in self._distance["moving"]:
+                m.update()
+        return _group_distance(*self._distance["part"][group][1], self._distance["names"])
 
     def _build_distance_managers(self) -> dict:
         manager = _manager

@@ -234,7 +234,8 @@ def evaluate(ctx: SearchContext, cand: Candidate) -> CandidateResult:
     pull = cell.nullspace_stiffness / cell.nullspace_damping
     targets, phase = ctx.targets, ctx.phase
     qs = np.empty((len(targets), 7))
-    reserve, manip, clearance, clear_pair = np.inf, np.inf, np.inf, ""
+    reserve, manip = np.inf, np.inf
+    exact, hulls, placed = [], [], {}  # clearance samples: (m, k, group, pair); (hull m, k, group); data at k
     for k in range(len(targets)):
         T, xi = measure(setup, table, state)
         where = f"at ξ1 = {xi[0] * 1000:.1f} mm, ξ3 = {xi[2] * 1000:.1f} mm (phase {phase[k]})"
@@ -255,10 +256,12 @@ def evaluate(ctx: SearchContext, cand: Candidate) -> CandidateResult:
         if (k % COLLISION_EVERY == 0 or last) and world.collides(data, with_roll_core=False):
             return CandidateResult(cand, q, reason=f"collision {world.collisions(data)[0]} {where}")
         if k % CLEARANCE_EVERY == 0 or last:
-            # Exact where it can lower the minimum; the mesh is asked only there.
-            c, pair = world.clearance(data, bound=clearance)
-            if c < clearance:
-                clearance, clear_pair = c, pair
+            # The exact distances now; the part's mesh later, where its hull says it may be nearest.
+            c, pair, pending = world.clearance_bounds(data)
+            exact.append((c, k, -1, pair))
+            if pending:
+                hulls.extend((d, k, group) for d, group in pending)
+                placed[k] = data.copy()
         reserve = min(reserve, float(np.min(np.minimum(state.q - robot.q_lower, robot.q_upper - state.q))) - margin)
         qs[k] = state.q
         J = task_jacobian(setup, table, state, T)
@@ -271,10 +274,31 @@ def evaluate(ctx: SearchContext, cand: Candidate) -> CandidateResult:
     qt = qs[trav]
     vel = np.abs(np.diff(qt, axis=0)) / dt / robot.velocity_limit
     acc = np.abs(np.diff(qt, 2, axis=0)) / dt**2 / ACCELERATION_LIMIT
+    clearance, clear_pair = smallest_clearance(exact, hulls, lambda k, group: world.mesh_distance(placed[k], group))
     measured = dict(clearance_mm=clearance * 1000, clearance_pair=clear_pair, joint_reserve_rad=reserve,
                     peak_joint_speed=float(vel.max()) if len(vel) else 0.0,
                     peak_joint_acceleration=float(acc.max()) if len(acc) else 0.0, manipulability=manip)
     return CandidateResult(cand, q, Scores(**measured, overall=overall(measured)))
+
+
+def smallest_clearance(exact: list, hulls: list, mesh_distance) -> tuple[float, str]:
+    """The smallest clearance (m, ≥ 0) over a candidate's samples and its pair, as if the
+    part's mesh had been measured at every sample, with the fewest mesh queries.
+
+    ``exact``: (distance m, sample k, -1, pair) measured exactly; ``hulls``: (hull distance
+    m, k, group) where the part's mesh may be nearer; ``mesh_distance(k, group)`` → (m, pair).
+    The mesh is at least as far as its hull, so the hulls are visited nearest first and the
+    search stops at the first hull no nearer than the best found.  Ties go to the earlier
+    sample, then the earlier group (the order of a scan along the path).
+    """
+    best = min(exact, key=lambda e: e[:3]) if exact else (np.inf, 0, -1, "")
+    for d_hull, k, group in sorted(hulls):
+        if (d_hull, k, group) >= best[:3]:
+            break
+        d, pair = mesh_distance(k, group)
+        if (d, k, group) < best[:3]:
+            best = (d, k, group, pair)
+    return float(max(best[0], 0.0)), best[3]
 
 
 def _sample_time(ctx: SearchContext, k: int) -> float:

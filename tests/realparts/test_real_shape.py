@@ -91,3 +91,31 @@ def test_overhang_part_plans_with_its_mesh_clearance(tmp_path: Path, capsys):
     assert abs(scores["clearance_mm"] - dist["mesh", "roll stand"]) < 0.5
     # Measured on the hull, the same pose touches the stand: clearance 0 (simulate's check fails).
     assert dist["hull", "roll stand"] <= 0.0
+
+
+def test_smallest_clearance_is_the_scan_with_the_mesh_everywhere():
+    """The nearest-hull-first search gives what measuring the mesh at every sample gives
+    (value and pair, ties to the earlier sample), with fewer mesh queries."""
+    from tapeplan.robot.search import smallest_clearance
+
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        n = int(rng.integers(1, 12))
+        robot = rng.uniform(0.0, 0.1, n).round(3)
+        mesh = rng.uniform(0.0, 0.1, (n, 2)).round(3)
+        hull = mesh - rng.uniform(0.0, 0.05, (n, 2)).round(3)  # the hull is never farther
+        scan, pair = np.inf, ""
+        for k in range(n):
+            for d, p in [(robot[k], f"r{k}"), (mesh[k, 0], f"b{k}"), (mesh[k, 1], f"a{k}")]:
+                if d < scan:
+                    scan, pair = d, p
+        asked = []
+
+        def mesh_distance(k, g):
+            asked.append((k, g))
+            return mesh[k, g], f"{'ba'[g]}{k}"
+
+        exact = [(robot[k], k, -1, f"r{k}") for k in range(n)]
+        hulls = [(hull[k, g], k, g) for k in range(n) for g in (0, 1) if hull[k, g] < robot[k]]
+        assert smallest_clearance(exact, hulls, mesh_distance) == (max(scan, 0.0), pair)
+        assert len(asked) <= len(hulls)
