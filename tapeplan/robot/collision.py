@@ -237,8 +237,7 @@ class CollisionWorld:
         movers = self._movers
         arm = [b for b in self.robot_bodies if b.name not in PART_NEIGHBOURS]
         m_movers, m_hull, m_arm = manager(movers), manager([self.part_hull]), manager(arm)
-        # The part touches the roll (the process) but not its stand: only the roll and its core are left out.
-        boxes = [f for f in self.fixed_for_part if f.name not in ("roll", "roll core")]
+        boxes = [f for f in self.fixed_for_part if not f.name.startswith("roll")]
         m_boxes = manager(boxes)
         bodies = movers + [self.part_hull, self.part] + self.fixed_for_robot + boxes + arm
         names = {id(b.geom): b.name for b in bodies}

@@ -2,9 +2,11 @@
 
 An L-shaped part (a CAD-style extrusion of few big triangles): a 40 mm plate with the tape
 on its top, and a wall along the plate's edge that stands 80 mm past the tape side, 25 mm
-beside the roll stand (the stand is 40 mm wide about the roll's middle, the wall's inner
-face 45 mm from the tape's centre line).  Pressed onto the roll, the part's convex hull
-swallows the top of the roll stand, the part itself stays 45 − 20 = 25 mm from it.
+beside a post under the roll (the default cell's roll stand, 40 mm wide about the roll's
+middle, named "post": the part's clearance leaves out the bodies named "roll…" — the roll,
+its core and, so far, the default stand; the wall's inner face 45 mm from the tape's centre
+line).  Pressed onto the roll, the part's convex hull swallows the top of the post, the
+part itself stays 45 − 20 = 25 mm from it.
 References: that closed-form gap, and python-fcl distances computed here on a fresh BVH of
 the mesh (and of its hull) placed at the plan's q_start by pinocchio.
 """
@@ -40,7 +42,16 @@ def l_part() -> trimesh.Trimesh:
     return mesh
 
 
-def part_distances(plan: dict, mesh: trimesh.Trimesh) -> dict:
+def post_cell(where: Path) -> Path:
+    """The default cell with its roll stand named "post" (so the part's clearance counts it)."""
+    from tapeplan.formats.cell_file import DEFAULT_CELL
+
+    cell = where / "cell.yaml"
+    cell.write_text(Path(DEFAULT_CELL).read_text().replace("name: roll stand", "name: post"))
+    return cell
+
+
+def part_distances(plan: dict, mesh: trimesh.Trimesh, cell_file: Path) -> dict:
     """{(body, box name): distance mm} of the mesh and its hull to each cell box at q_start
     (independent of tapeplan.robot.collision: own fcl objects; ≤ 0 where they collide)."""
     import fcl
@@ -50,7 +61,7 @@ def part_distances(plan: dict, mesh: trimesh.Trimesh) -> dict:
     from tapeplan.robot.kinematics import make_setup
     from tapeplan.robot.model import load_robot
 
-    cell, robot = load_cell(), load_robot()
+    cell, robot = load_cell(cell_file), load_robot()
     setup = make_setup(robot, cell, plan["setup"]["roll_angle_rad"], plan["setup"]["mount_angle_rad"])
     data = robot.model.createData()
     pin.framesForwardKinematics(robot.model, data, np.array(plan["q_start_rad"]))
@@ -79,18 +90,19 @@ def test_overhang_part_plans_with_its_mesh_clearance(tmp_path: Path, capsys):
            "placement": {"object": "lpart.stl", "start": [-50, 0, 40], "direction": [1, 0, 0]}}
     (tmp_path / "t.yaml").write_text(yaml.safe_dump(doc))
     assert main(["map", str(tmp_path / "t.yaml"), "--surface", "flat", "--out", str(tmp_path / "out")]) == 0
-    code = main(["startpose", str(tmp_path / "out" / "lpart.path.json"), "--workers", "1"])
+    cell = post_cell(tmp_path)
+    code = main(["startpose", str(tmp_path / "out" / "lpart.path.json"), "--cell", str(cell), "--workers", "1"])
     err = capsys.readouterr().err
     assert code == 0, err
     plan = json.loads((tmp_path / "out" / "lpart.plan" / "plan.json").read_text())
     scores = plan["chosen"]["scores"]
-    dist = part_distances(plan, mesh)
+    dist = part_distances(plan, mesh, cell)
     # The pair that limits the chosen start is the part against the stand, at the part's real gap.
-    assert scores["clearance_pair"] == "part / roll stand"
-    assert abs(dist["mesh", "roll stand"] - (WALL_Y - STAND_HALF_WIDTH)) < 0.5
-    assert abs(scores["clearance_mm"] - dist["mesh", "roll stand"]) < 0.5
-    # Measured on the hull, the same pose touches the stand: clearance 0 (simulate's check fails).
-    assert dist["hull", "roll stand"] <= 0.0
+    assert scores["clearance_pair"] == "part / post"
+    assert abs(dist["mesh", "post"] - (WALL_Y - STAND_HALF_WIDTH)) < 0.5
+    assert abs(scores["clearance_mm"] - dist["mesh", "post"]) < 0.5
+    # Measured on the hull, the same pose touches the post: clearance 0 (simulate's check fails).
+    assert dist["hull", "post"] <= 0.0
 
 
 def test_smallest_clearance_is_the_scan_with_the_mesh_everywhere():
