@@ -174,7 +174,7 @@ def upright_text(doc: dict, mesh: SurfaceMesh, cell: Cell, upright: dict | None,
     factory = functools.partial(search_context, doc, mesh, turned_cell)
     ctx = factory()
     told = (lambda d, n: progress("searching with the mount tilted", d, n)) if progress else None
-    results = search(ctx, grid, workers, factory, progress=told)
+    results = search(ctx, grid, workers, factory, progress=told, preload=(SEARCH_WORKER,))
     n = sum(r.feasible for r in results)
     try:
         choose_start(ctx, results, joints_rate_s)
@@ -202,7 +202,7 @@ def no_start_error(path_json, name, label, out_dir, results, ctx, grid, workers,
         turned_grid = replace(grid, mount_angle_step_deg=AUTO_MOUNT_STEP_DEG)
         told = (lambda d, n: progress(f"searching {label} with the part turned on its mount", d, n)) \
             if progress else None
-        turned = search(ctx, turned_grid, workers, factory, progress=told)
+        turned = search(ctx, turned_grid, workers, factory, progress=told, preload=(SEARCH_WORKER,))
         by_angle: dict = {}
         for r in turned:
             if r.feasible:
