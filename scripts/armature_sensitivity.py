@@ -14,12 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from tapeplan.formats.mesh_file import load_mesh
 from tapeplan.formats.path_document import resolve_mesh
 from tapeplan.formats.plan_document import read_plan, read_trajectory
-from tapeplan.robot.model import load_robot
-from tapeplan.robot.path_coordinates import path_table
-from tapeplan.robot.trials import run_trial, trial_bench
+from tapeplan.robot.trials import run_trial
+from tapeplan.verbs.simulate import plan_trial_bench
 
 
 def main(plan_dir: Path):
@@ -27,9 +25,7 @@ def main(plan_dir: Path):
 
     plan = read_plan(plan_dir)
     traj = read_trajectory(plan_dir / "trajectory.csv", plan.Ts_s)
-    mesh = load_mesh(resolve_mesh(plan.object, plan_dir), units=plan.object.units, flip_normals=plan.object.flip_normals)
-    bench = trial_bench(load_robot(), plan.cell, plan.roll_angle_rad, plan.mount_angle_rad,
-                        path_table(plan.controller_path), mesh, traj, plan.q_start_rad, plan.q0_nullspace_rad)
+    bench = plan_trial_bench(plan, resolve_mesh(plan.object, plan_dir), traj)
     print("| armature | max \\|τ\\|/τ_max | at | max \\|e1\\| (mm) | normal force settled (N) | verdict |")
     print("|---|---:|---|---:|---|---|")
     for scale in (0.5, 1.0, 2.0):

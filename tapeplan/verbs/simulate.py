@@ -21,7 +21,7 @@ from tapeplan.formats.mesh_file import load_mesh
 from tapeplan.robot.model import load_robot
 from tapeplan.robot.path_coordinates import path_table
 from tapeplan.robot.plant_errors import IDEAL, REALISTIC, REALISTIC_OBJECT_OFFSET_MM, REALISTIC_OBJECT_TILT_DEG
-from tapeplan.robot.trials import THRESHOLDS, check_plan, trial_bench
+from tapeplan.robot.trials import THRESHOLDS, TrialBench, check_plan, trial_bench
 from tapeplan.render.plots import plot_simulation
 
 
@@ -68,10 +68,7 @@ def run_simulate(plan_dir: Path, out_dir: Path | None = None, object_offset_mm=N
     done = None if force else up_to_date(out_dir / "sim.json", digest)
     if done is not None:
         return _sim_summary(done, plan_dir, out_dir, None, [], skipped=True)
-    mesh = load_mesh(mesh_file, units=plan.object.units, flip_normals=plan.object.flip_normals,
-                     step_tolerance_mm=plan.object.step_tolerance_mm)
-    bench = trial_bench(load_robot(), cell, plan.roll_angle_rad, plan.mount_angle_rad, path_table(plan.controller_path),
-                        mesh, traj, plan.q_start_rad, plan.q0_nullspace_rad)
+    bench = plan_trial_bench(plan, mesh_file, traj)
     ideal_mount = None if ideal else (np.asarray(ideal_mount_mm[0], dtype=float) / 1000,
                                       np.radians(np.asarray(ideal_mount_mm[1], dtype=float)))
     check = check_plan(bench, offset, tilt, trials, seed, sensor_noise_n, sensor_feedback, errors, ideal_mount)
@@ -92,6 +89,16 @@ def run_simulate(plan_dir: Path, out_dir: Path | None = None, object_offset_mm=N
         write_json(out.path(files["report"]), doc)
     return _sim_summary(doc, plan_dir, out_dir, check.main.real_time_factor, [f.name for f in out.finals],
                         skipped=False)
+
+
+def plan_trial_bench(plan, mesh_file: Path, trajectory) -> TrialBench:
+    """What every trial of a plan shares (robot/trials.trial_bench), from the plan read by
+    formats/plan_document.read_plan, its part's mesh file (formats/path_document.resolve_mesh)
+    and its trajectory (read_trajectory)."""
+    mesh = load_mesh(mesh_file, units=plan.object.units,
+                     flip_normals=plan.object.flip_normals, step_tolerance_mm=plan.object.step_tolerance_mm)
+    return trial_bench(load_robot(), plan.cell, plan.roll_angle_rad, plan.mount_angle_rad,
+                       path_table(plan.controller_path), mesh, trajectory, plan.q_start_rad, plan.q0_nullspace_rad)
 
 
 def _sim_summary(doc: dict, plan_dir: Path, out_dir: Path, real_time_factor, written: list[str],
