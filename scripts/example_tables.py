@@ -20,6 +20,18 @@ from tapeplan.verbs.simulate import run_simulate  # noqa: E402
 from tapeplan.verbs.startpose import run_startpose  # noqa: E402
 
 
+def _cell(a: dict) -> str:
+    """One plant's application phase: max |e1| / max |e2| (mm) / settled normal force mean
+    (min–max) N / max tangential N / max contact torque N·m."""
+    nf = a["normal_force_settled_n"]
+    return (f"{a['max_abs_e1_mm']:.2f} / {a['max_abs_e2_mm']:.2f} / {nf['mean']:.2f} ({nf['min']:.2f}–{nf['max']:.2f}) / "
+            f"{max(a['max_tangential_force_n']):.2f} / {max(a['max_torque_nm']):.3f}")
+
+
+def _verdict(passed: bool, failed: list[str]) -> str:
+    return "pass" if passed else "FAIL: " + "; ".join(failed)
+
+
 def main(out: Path) -> None:
     plan_rows, sim_rows = [], []
     for tape in sorted((ROOT / "tapes").glob("*.yaml")):
@@ -37,22 +49,18 @@ def main(out: Path) -> None:
                 + f" | {sc['clearance_mm']:.1f} | {sc['joint_reserve_rad']:.3f} | {100 * sc['peak_joint_speed']:.1f} | "
                 f"{sl['max_constant_speed_mm_s']:.0f} ({sl['binding_limit']}) |")
             sim = run_simulate(Path(part["plan_dir"]))
-            a = sim["application"]
-            nf = a["normal_force_settled_n"]
-            sim_rows.append(
-                f"| {part['part']} | {bridging:.2f} | {a['max_abs_e1_mm']:.3f} | {a['max_abs_e2_mm']:.3f} | "
-                f"{nf['mean']:.2f} ({nf['min']:.2f} … {nf['max']:.2f}) | {max(a['max_tangential_force_n']):.3f} | "
-                f"{max(a['max_torque_nm']):.4f} | "
-                + ("passed" if sim["passed"] else "FAILED: " + "; ".join(sim["failed"])) + " |")
+            sim_rows.append(f"| {part['part']} | {bridging:.2f} | {_cell(sim['application'])} | "
+                            f"{_verdict(sim['passed'], sim['failed'])} | {_cell(sim['ideal_check']['application'])} | "
+                            f"{_verdict(sim['ideal_check']['passed'], sim['ideal_check']['failed'])} |")
             print(plan_rows[-1], file=sys.stderr)
     print("| part | feasible / candidates | joints.csv tracking (mm) | chosen overall | naive overall | "
           "chosen clearance (mm) | joint reserve (rad) | peak speed (% of limit) | max constant speed (mm/s) |")
     print("|---|---|---|---|---|---|---|---|---|")
     print("\n".join(plan_rows))
     print()
-    print("| part | roll bridging in map (mm, tape's max) | max abs e1 (mm) | max abs e2 (mm) | normal force mean (min … max), N | "
-          "max tangential (N) | max torque (N·m) | verdict |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| part | roll bridging in map (mm, tape's max) | realistic default: e1 / e2 (mm) / normal force N / "
+          "tangential N / torque N·m | verdict | ideal model: the same | verdict |")
+    print("|---|---|---|---|---|---|")
     print("\n".join(sim_rows))
 
 
