@@ -17,3 +17,18 @@ def plate_with_a_curved_tape(where: Path) -> Path:
            "placement": {"object": "plate.stl", "start": [-60, -30, 10], "direction": [1, 0, 0]}}
     (where / "plate.yaml").write_text(yaml.safe_dump(doc))
     return where / "plate.yaml"
+
+
+def faceted_cylinder_with_the_mixed_tape(where: Path, sections: int = 32) -> Path:
+    """The bundled cylinder (R 80 mm, 250 mm tall, its base at z = 0) as a CAD export writes it:
+    ``sections`` flat faces round it, each two slivers from rim to rim; with the bundled
+    cylinder-mixed tape (lines, arcs, clothoids round its side) placed on it.  Writes
+    cylinder.stl and cylinder.yaml into ``where``."""
+    part = trimesh.creation.cylinder(radius=80.0, height=250.0, sections=sections)
+    part.apply_translation((0.0, 0.0, 125.0))
+    part.export(where / "cylinder.stl")
+    doc = yaml.safe_load((Path(__file__).resolve().parents[2] / "tapes" / "cylinder-mixed.yaml").read_text())
+    doc["name"] = "cylinder"
+    doc["placement"]["object"] = "cylinder.stl"
+    (where / "cylinder.yaml").write_text(yaml.safe_dump(doc))
+    return where / "cylinder.yaml"

@@ -28,6 +28,7 @@ _spec = importlib.util.spec_from_file_location("coarse_parts", DATA.parent / "co
 _coarse = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(_coarse)
 plate_with_a_curved_tape = _coarse.plate_with_a_curved_tape
+faceted_cylinder_with_the_mixed_tape = _coarse.faceted_cylinder_with_the_mixed_tape
 
 
 def box(where: Path) -> Path:
@@ -85,3 +86,26 @@ def test_a_part_of_few_large_faces_passes_the_check_with_a_steady_press(make, tm
         assert press["mean"] == pytest.approx(expected, rel=2e-3)
         assert press["max"] - press["min"] < 0.02 * expected  # steady: no vertex lands in the patch
         assert max(applied["max_tangential_force_n"]) < 0.05
+
+
+def test_the_bundled_cylinder_tape_on_a_32_faced_cad_cylinder_passes_on_both_plants(tmp_path, capsys):
+    """The cylinder as a CAD export writes it (32 faces of rim-to-rim slivers, 11.25° creases
+    under the roll's 20 mm patch) with the bundled cylinder-mixed tape: the roll presses on one
+    face or across a crease, its depth changing along the path.  Each part passes the check on
+    the realistic plant and on the ideal model, within 3 N ± 30 %."""
+    tape = faceted_cylinder_with_the_mixed_tape(tmp_path, sections=32)
+    assert main(["map", str(tape), "--out", str(tmp_path)]) == 0
+    assert main(["startpose", str(tmp_path / "cylinder.path.json"), "--workers", "2", *GRID]) == 0
+    plans = sorted(tmp_path.glob("*.plan"))
+    assert len(plans) >= 2
+    capsys.readouterr()
+    for plan in plans:
+        code = main(["simulate", str(plan), "--json"])
+        summary = json.loads(capsys.readouterr().out)
+        assert code == 0 and summary["passed"], (plan.name, summary["failed"])
+        for applied in (summary["application"], summary["ideal_check"]["application"]):
+            press = applied["normal_force_settled_n"]
+            assert 0.7 * 3 <= press["min"] and press["max"] <= 1.3 * 3
+            assert applied["max_abs_e1_mm"] < 1.2 and applied["max_abs_e2_mm"] < 1.2
+            assert max(applied["max_tangential_force_n"]) < 1.0
+        assert summary["ideal_check"]["passed"], (plan.name, summary["ideal_check"]["failed"])
