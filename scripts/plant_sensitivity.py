@@ -4,6 +4,8 @@ and on variants of it, one assumption changed at a time, and prints per variant 
 passing, the range over the plans of the application's max |e1| (mm), of its settled normal
 force (N) and of the largest |τ|/τ_max.  The rotor-inertia variants scale the model's armature
 (robot/model.ARMATURE_KG_M2) for plant and controller alike, as scripts/armature_sensitivity.py.
+The last rows take one error out of the default, or put the payload's alone on the ideal model:
+what makes the realistic plant's |e1| and force spread (docs/accuracy.md).
 
 Run: python scripts/plant_sensitivity.py PLAN_DIR [PLAN_DIR ...] (plans of tapeplan startpose).
 """
@@ -16,7 +18,7 @@ import numpy as np
 
 from tapeplan.formats.path_document import resolve_mesh
 from tapeplan.formats.plan_document import read_plan, read_trajectory
-from tapeplan.robot.plant_errors import REALISTIC, REALISTIC_OBJECT_OFFSET_MM, REALISTIC_OBJECT_TILT_DEG
+from tapeplan.robot.plant_errors import IDEAL, REALISTIC, REALISTIC_OBJECT_OFFSET_MM, REALISTIC_OBJECT_TILT_DEG
 from tapeplan.robot.trials import run_trial
 from tapeplan.verbs.simulate import plan_trial_bench
 
@@ -34,6 +36,14 @@ VARIANTS = [
     ("no mount error", REALISTIC, False, 1.0),
     ("rotor inertias ×0.5", REALISTIC, True, 0.5),
     ("rotor inertias ×2", REALISTIC, True, 2.0),
+    # The default without one of its errors, and the largest alone on the ideal model: which
+    # error makes the realistic plant's |e1| and force spread.
+    ("no payload error", replace(REALISTIC, payload_mass_error=0.0, payload_com_error_m=np.zeros(3)), True, 1.0),
+    ("no sensor offset or noise", replace(REALISTIC, torque_offset_nm=np.zeros(7), torque_noise_nm=0.0), True, 1.0),
+    ("no rotor-inertia error", replace(REALISTIC, rotor_inertia_error=np.zeros(7)), True, 1.0),
+    ("the payload's error alone (ideal model, τ_e estimated)",
+     replace(IDEAL, payload_mass_error=REALISTIC.payload_mass_error, payload_com_error_m=REALISTIC.payload_com_error_m,
+             estimated_tau_e=True, estimate_bandwidth_hz=REALISTIC.estimate_bandwidth_hz), False, 1.0),
 ]
 
 
