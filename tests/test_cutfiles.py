@@ -329,7 +329,9 @@ def test_rounded_and_slanted_ends(tmp_path):
     assert width == pytest.approx(20.0, abs=1e-6) and path.total_length == pytest.approx(120.0, abs=1e-4)
     assert np.abs(frame[0] - place([-10, 0])).max() < 1e-4 and np.abs(path.k0).max() < 1e-6
     path, frame, width, _, _ = cutfile.outline_from_file("dxf", tmp_path / "ends.dxf", "ends.dxf", layer="SLANTED")
-    assert width == pytest.approx(20.0, abs=1e-6) and path.total_length == pytest.approx(100.0, abs=1e-6)
+    # (The least-squares midline's rounding follows the BLAS kernels: its length is 2.5e-6 mm
+    # long with OpenBLAS's AVX2 kernels, below 1e-6 with its AVX-512 ones.)
+    assert width == pytest.approx(20.0, abs=1e-6) and path.total_length == pytest.approx(100.0, abs=1e-5)
     assert np.abs(frame[0] - place([5, 0])).max() < 1e-6 and frame[1] == pytest.approx(ROT, abs=1e-6)
 
 
