@@ -25,8 +25,9 @@ def plan_dome_straight(out: Path, *extra: str) -> Path:
 
 def assert_at_least_as_good_as_naive(summary: dict) -> None:
     """Every part has a plan; where the naive single-IK start is feasible the chosen one is at
-    least as good on every score (at its resolution) and better overall."""
-    from tapeplan.robot.search import SCORE_RESOLUTION, SCORE_SENSE
+    least as good on every score (at its resolution) and better overall, or is the naive start
+    itself (nothing better found: dome-arc.part1)."""
+    from tapeplan.robot.search import OVERALL_TIE, SCORE_RESOLUTION, SCORE_SENSE
 
     for part in summary["parts"]:
         chosen, naive = part["chosen"]["scores"], part["naive"]
@@ -34,7 +35,8 @@ def assert_at_least_as_good_as_naive(summary: dict) -> None:
         if naive["rejected"] is None:
             for key, sense in SCORE_SENSE.items():
                 assert sense * (chosen[key] - naive["scores"][key]) >= -SCORE_RESOLUTION[key], (part["part"], key)
-            assert chosen["overall"] > naive["scores"]["overall"], part["part"]
+            if not part["chosen"]["candidate"]["naive"]:
+                assert chosen["overall"] > naive["scores"]["overall"] + OVERALL_TIE, part["part"]
 
 
 def plan_short_helix(out: Path, name: str = "h", length_mm: float = 60.0) -> Path:

@@ -422,9 +422,17 @@ def at_least_as_good(a: Scores, b: Scores) -> bool:
     return all(sense * (getattr(a, k) - getattr(b, k)) >= -SCORE_RESOLUTION[k] for k, sense in SCORE_SENSE.items())
 
 
-def _rank(r: CandidateResult):
-    """Best first by max(): the overall score, then the lower index."""
-    return r.scores.overall, -r.candidate.index
+#: Overall scores closer than this are a tie.  The refinement evaluates the naive start's own
+#: arm angle again as a grid candidate: the same pose, its scores apart by rounding only
+#: (~1e-14, and of either sign with other BLAS kernels), so without it the choice between the
+#: two would follow the machine's floating point.
+OVERALL_TIE = 1e-9
+
+
+def _best(results: list[CandidateResult]) -> CandidateResult:
+    """The best overall score; within OVERALL_TIE of it, the lowest index (the naive start is 0)."""
+    top = max(r.scores.overall for r in results)
+    return min((r for r in results if r.scores.overall >= top - OVERALL_TIE), key=lambda r: r.candidate.index)
 
 
 def choose(results: list[CandidateResult]) -> CandidateResult | None:
@@ -435,7 +443,7 @@ def choose(results: list[CandidateResult]) -> CandidateResult | None:
         return None
     naive = next((r for r in feasible if r.candidate.naive), None)
     pool = [r for r in feasible if naive is None or at_least_as_good(r.scores, naive.scores)]
-    return max(pool, key=_rank)
+    return _best(pool)
 
 
 # -- the search over all candidates, in one or several processes --------------------------
@@ -505,10 +513,10 @@ def improve_on_naive(results: list[CandidateResult], evaluate_many, first_index:
             found = evaluate_many(cands)
             extra.extend(found)
             better = [r for r in found if r.feasible and at_least_as_good(r.scores, scores)
-                      and r.scores.overall > scores.overall]
+                      and r.scores.overall > scores.overall + OVERALL_TIE]
             if not better:
                 break
-            best = max(better, key=_rank)
+            best = _best(better)
             current = (best.candidate.arm_angle, best.candidate.roll_angle, best.scores)
     return extra
 
