@@ -323,9 +323,12 @@ def test_the_default_is_realistic_with_its_model_and_margins_beside_the_ideal(pl
     nf = a["normal_force_settled_n"]
     assert m["normal_force_band"] == pytest.approx(max(3 - nf["min"], nf["max"] - 3) / 0.9)
     assert set(s["margins"]) == {"realistic", "ideal"} and doc["ideal_check"]["margins"] == s["margins"]["ideal"]
-    # the realistic plant moves the figures off the ideal ones, and not by orders of magnitude
+    # the realistic plant moves the figures off the ideal ones, and not by orders of magnitude.
+    # How far depends on the start: dome-straight's two mirror-image starts (q1 + π, −q2, −q4,
+    # q5 + π; every score equal) have the same ideal |e2| 0.017 mm and realistic 0.048 or 0.086
+    # mm, the joints' offsets and friction acting with other signs.
     ideal = doc["ideal_check"]["phases"]["2"]
-    assert a["max_abs_e2_mm"] > max(3 * ideal["max_abs_e2_mm"], ideal["max_abs_e2_mm"] + 0.03)
+    assert a["max_abs_e2_mm"] > max(2 * ideal["max_abs_e2_mm"], ideal["max_abs_e2_mm"] + 0.02)
     assert a["max_abs_e1_mm"] < 5.0
     # --ideal: today's exact-model check, the same as the ideal run beside the realistic one
     assert main(["simulate", str(plan_dir), "--out", str(tmp_path / "i"), "--ideal", "--json"]) == 0
