@@ -16,22 +16,27 @@ import numpy as np
 
 from tapeplan.formats.path_document import resolve_mesh
 from tapeplan.formats.plan_document import read_plan, read_trajectory
-from tapeplan.robot.trials import run_trial
+from tapeplan.robot.trials import TrialBench, run_trial
 from tapeplan.verbs.simulate import plan_trial_bench
 
 
-def main(plan_dir: Path):
+def with_armature_scaled(bench: TrialBench, scale: float) -> TrialBench:
+    """The bench with the model's rotor inertias times ``scale``, for plant and controller alike."""
     import pinocchio as pin
 
+    model = pin.Model(bench.model)
+    model.armature = bench.model.armature * scale
+    return replace(bench, model=model)
+
+
+def main(plan_dir: Path):
     plan = read_plan(plan_dir)
     traj = read_trajectory(plan_dir / "trajectory.csv", plan.Ts_s)
     bench = plan_trial_bench(plan, resolve_mesh(plan.object, plan_dir), traj)
     print("| armature | max \\|τ\\|/τ_max | at | max \\|e1\\| (mm) | normal force settled (N) | verdict |")
     print("|---|---:|---|---:|---|---|")
     for scale in (0.5, 1.0, 2.0):
-        model = pin.Model(bench.model)
-        model.armature = bench.model.armature * scale
-        _, r = run_trial(replace(bench, model=model), np.zeros(3), np.zeros(3), 0, 0.0, False)
+        _, r = run_trial(with_armature_scaled(bench, scale), np.zeros(3), np.zeros(3), 0, 0.0, False)
         a = r.phases["2"]
         nf = a["normal_force_settled_n"]
         print(f"| ×{scale:g} | {r.max_torque_fraction:.3f} | A{r.max_torque_joint}, t = {r.max_torque_time_s:.3f} s "

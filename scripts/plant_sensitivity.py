@@ -22,6 +22,8 @@ from tapeplan.robot.plant_errors import IDEAL, REALISTIC, REALISTIC_OBJECT_OFFSE
 from tapeplan.robot.trials import run_trial
 from tapeplan.verbs.simulate import plan_trial_bench
 
+from armature_sensitivity import with_armature_scaled  # noqa: E402  (scripts/, beside this one)
+
 #: (name, plant errors, whether the part is mounted off as by default, armature scale).
 VARIANTS = [
     ("the default", REALISTIC, True, 1.0),
@@ -48,8 +50,6 @@ VARIANTS = [
 
 
 def main(plan_dirs: list[Path]) -> None:
-    import pinocchio as pin
-
     benches = []
     for plan_dir in plan_dirs:
         plan = read_plan(plan_dir)
@@ -63,9 +63,7 @@ def main(plan_dirs: list[Path]) -> None:
         results = []
         for plan_dir, bench in zip(plan_dirs, benches):
             if armature != 1.0:
-                model = pin.Model(bench.model)
-                model.armature = bench.model.armature * armature
-                bench = replace(bench, model=model)
+                bench = with_armature_scaled(bench, armature)
             _, r = run_trial(bench, offset if mounted_off else np.zeros(3), tilt if mounted_off else np.zeros(3),
                              0, 0.0, False, errors)
             results.append((plan_dir.name.removesuffix(".plan"), r))
