@@ -3,6 +3,7 @@ cylinder development), and the edges a later tape's roll runs over."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -304,6 +305,9 @@ def test_footprint_from_frames_csv_and_the_json_entries(mapped_on_a_coarse_cylin
     assert roll_over_warning(runs["left"]) is None  # under c
     assert roll_over_warning(runs["right"]).startswith("the roll of c runs over the right edge of a beside the "
                                                        "tape for 60.0 mm (at p = 0–60 mm of c, 30–90 mm of a)")
+    # a roll square to the earlier tape meets its edge at one p of the later one: said as one p
+    square = dataclasses.replace(runs["right"], tape_range_mm=(25.2, 24.9))
+    assert "(at p = 25 mm of c, 30–90 mm of a)" in roll_over_warning(square)
     assert json.loads(json.dumps(to_jsonable(roll_over_entry(runs["right"]))))["bare_length_mm"] == pytest.approx(60.0)
     # with c after a by the program's after, no order avoids it: the advice says so and what else can
     assert "apply c first" in roll_over_warning(runs["right"])

@@ -38,12 +38,19 @@ def roll_over_entry(r: RollOverEdge) -> dict:
             "tape_range_mm": list(r.tape_range_mm), "over_range_mm": list(r.over_range_mm)}
 
 
+def _mm_range(lo: float, hi: float) -> str:
+    """'30–50' for a range of p in mm, '25' when it rounds to one value (a roll crossing an edge
+    at one p, square to the tape)."""
+    a, b = f"{lo:.0f}", f"{hi:.0f}"
+    return a if a == b else f"{a}–{b}"
+
+
 def overlap_text(o: Overlap) -> str:
     """A line for a summary: 'a × b: crossing at 90°, 400 mm² (a 30–50 mm, b 38–58 mm)'."""
     how = (f"crossing at {math.degrees(o.crossing_angle_rad):.0f}°" if o.kind == "crossing"
            else "side by side")
-    return (f"{o.first} × {o.second}: {how}, {o.area_mm2:.0f} mm² ({o.first} {o.first_range_mm[0]:.0f}–"
-            f"{o.first_range_mm[1]:.0f} mm, {o.second} {o.second_range_mm[0]:.0f}–{o.second_range_mm[1]:.0f} mm)")
+    return (f"{o.first} × {o.second}: {how}, {o.area_mm2:.0f} mm² ({o.first} {_mm_range(*o.first_range_mm)} mm, "
+            f"{o.second} {_mm_range(*o.second_range_mm)} mm)")
 
 
 def roll_over_warning(r: RollOverEdge, min_bare_mm: float = 0.5, order_fixed: bool = False) -> str | None:
@@ -55,8 +62,8 @@ def roll_over_warning(r: RollOverEdge, min_bare_mm: float = 0.5, order_fixed: bo
     if r.bare_length_mm < min_bare_mm:
         return None
     where = (f"the roll of {r.tape} runs over the {r.edge} edge of {r.over} beside the tape for "
-             f"{r.bare_length_mm:.1f} mm (at p = {r.tape_range_mm[0]:.0f}–{r.tape_range_mm[1]:.0f} mm of {r.tape}, "
-             f"{r.over_range_mm[0]:.0f}–{r.over_range_mm[1]:.0f} mm of {r.over}): it may lift that edge; ")
+             f"{r.bare_length_mm:.1f} mm (at p = {_mm_range(*r.tape_range_mm)} mm of {r.tape}, "
+             f"{_mm_range(*r.over_range_mm)} mm of {r.over}): it may lift that edge; ")
     if order_fixed:
         return where + (f"no order avoids it ({r.tape} goes on after {r.over} by the program's after): keep the "
                         f"roll clear of {r.over} (a shorter roll, or {r.tape} split or ended before that edge), "
