@@ -1,11 +1,12 @@
 """Re-measure the per-part tables of docs/accuracy.md: every example tape through map,
 startpose and simulate (default cell, default search grid, two workers), printed as markdown.
 
-    python scripts/example_tables.py [OUT_DIR] [--targets]
+    python scripts/example_tables.py [OUT_DIR] [--targets] [--tapes STEM,STEM...]
 
 Takes about ten minutes on two cores.  With ``--targets`` every plan is also simulated as the 1 ms
 FRI torque overlay and as the joint path on KUKA's joint impedance (simulate ``--target fri`` and
-``--target position``), and a third table gives their margins beside the default's.
+``--target position``), and a third table gives their margins beside the default's.  ``--tapes``
+measures only the named tapes (file stems, e.g. ``dome-mixed,dome-straight``) after a change to them.
 """
 
 from __future__ import annotations
@@ -45,9 +46,11 @@ def _force(a: dict) -> str:
     return f"{nf['mean']:.2f} ({nf['min']:.2f}–{nf['max']:.2f})"
 
 
-def main(out: Path, targets: bool = False) -> None:
+def main(out: Path, targets: bool = False, stems: set[str] | None = None) -> None:
     plan_rows, sim_rows, target_rows = [], [], []
     for tape in sorted((ROOT / "tapes").glob("*.yaml")):
+        if stems is not None and tape.stem not in stems:
+            continue
         work = out / tape.stem
         work.mkdir(parents=True, exist_ok=True)
         mapped = run_map(tape, out_dir=work)
@@ -96,5 +99,12 @@ def main(out: Path, targets: bool = False) -> None:
 
 
 if __name__ == "__main__":
-    args = [a for a in sys.argv[1:] if a != "--targets"]
-    main(Path(args[0]) if args else Path(tempfile.mkdtemp(prefix="tapeplan-tables-")), "--targets" in sys.argv[1:])
+    import argparse
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("out", nargs="?", type=Path)
+    parser.add_argument("--targets", action="store_true")
+    parser.add_argument("--tapes", help="comma-separated tape file stems (default: every tape)")
+    args = parser.parse_args()
+    main(args.out or Path(tempfile.mkdtemp(prefix="tapeplan-tables-")), args.targets,
+         set(args.tapes.split(",")) if args.tapes else None)

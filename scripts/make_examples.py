@@ -442,8 +442,9 @@ def exact_sphere_circle(start, direction, kg, arc_length, radius=SPHERE_R):
 SPHERE_MOUNT = ([0, 0, 100], [0, 0, 0])
 TAPE_SPECS = [
     {
-        "file": "dome-straight.yaml", "object": "dome", "width": 20,
-        "comment": "A straight tape (a geodesic) over the main bump of the dome.",
+        "file": "dome-straight.yaml", "object": "dome", "width": 12,
+        "comment": ["A straight tape (a geodesic) over the main bump of the dome, 12 mm wide: at 20 mm",
+                    "its edges would strain 0.99 % over the bump (the wrinkle limit is 0.50 %)."],
         "segments": [seg_line(200)],
         "at": (-90, -40), "direction": [1, 0.35, 0],
     },
@@ -461,9 +462,10 @@ TAPE_SPECS = [
     },
     {
         "name": "demo",
-        "file": "dome-mixed.yaml", "object": "dome", "width": 20,
+        "file": "dome-mixed.yaml", "object": "dome", "width": 12,
         "comment": ["The main example (\"demo\"): a 322 mm curved tape of lines, arcs and clothoid",
-                    "transitions (curvature-continuous) around the main bump of the dome."],
+                    "transitions (curvature-continuous) around the main bump of the dome, 12 mm wide:",
+                    "at 20 mm its edges would strain 0.90 % over the bump (the wrinkle limit is 0.50 %)."],
         "segments": [seg_line(40), seg_clothoid(30, 0, 0.016), seg_arc(62.5, 130),
                      seg_clothoid(40, 0.016, -0.005), seg_arc(200, -12), seg_clothoid(20, -0.005, 0),
                      seg_line(8.3)],
