@@ -100,7 +100,8 @@ def test_the_ribbon_lies_on_the_part_and_is_as_wide_as_the_tape(made):
     on_part = closest.reshape(-1, c, 3)
     width = np.linalg.norm(np.diff(on_part, axis=1), axis=2).sum(axis=1)
     print(f"ribbon width on the part: {width.min():.4f} … {width.max():.4f} mm")
-    assert np.abs(width - 20.0).max() < 0.01
+    tape_width = yaml.safe_load((out / "short.yaml").read_text())["width"]
+    assert np.abs(width - tape_width).max() < 0.01
     rows = read_csv_columns(out / "short.frames.csv")
     # a cross-section every 1 mm, none dropped (the last row, p = L, may be a hair after ⌊L⌋: drawn once)
     distinct = np.concatenate(([True], np.diff(rows["p"]) > 1e-3))
