@@ -119,7 +119,10 @@ def test_demo_runs_the_pipeline_and_passes(tmp_path, capsys):
     summary = json.loads(capsys.readouterr().out)
     assert summary["map"]["length_mm"] == pytest.approx(322.0, abs=0.01)
     assert summary["roll_reach_ok"] and len(summary["parts"]) == 4
-    assert code == (0 if summary["passed"] else 4)  # the verdict is the realistic plant's (docs/accuracy.md)
+    # the bundled example keeps the tool's own limits: no strain warning (the 12 mm tape's edges
+    # strain 0.30 %, limit 0.50 %), and it passes the realistic plant's check, which sets the code
+    assert summary["map"]["strain"]["warnings"] == [] and summary["max_abs_strain"] < summary["strain_limit"]
+    assert summary["passed"] and code == 0
     assert_at_least_as_good_as_naive(summary["startpose"])
     for part, sim in zip(summary["parts"], summary["simulate"]):
         # the ideal model beside it passes with the paper's figures: every bound used below 1
