@@ -1,12 +1,18 @@
-"""The fixed cost of a call, as a batch script feels it (run: python bench/bench_startup.py).
+"""The fixed cost of a call, as a batch script feels it (run: python bench/bench_startup.py [N]).
 
-Whole-process wall time of ``tapeplan map --surface flat`` on a small part (the bundled
-sphere-straight tape: a 120 mm geodesic on the 20,480-face sphere) against a reference script
-that does the least the same job needs: start Python, load the same mesh with trimesh and trace
-the same geodesic with potpourri3d (geometry-central).  Both run N times back to back in fresh
-processes; the medians and their ratio are printed, with map's own stage times and where the
-import time goes (``python -X importtime``, the ten largest of tapeplan's own modules and of
-the libraries).  Nothing here is asserted.
+1. Issue 22's target: whole-process wall time of a small ``tapeplan map --surface flat`` (the
+   bundled sphere-straight tape: a 120 mm geodesic on the 20,480-face sphere) and of
+   ``tapeplan map --help`` against the bare imports of numpy, scipy, trimesh and yaml (the least
+   any such call pays), for the working tree and for the base commit (bench/base_commit.py),
+   all in fresh processes N times round-robin in this run; medians and ratios.  Twice: with
+   Python's bytecode cache (.pyc files written and used, as an installed package has them) and
+   without it (``PYTHONDONTWRITEBYTECODE=1``: every tapeplan module compiled from source).
+2. Against a reference script that does the least the same job needs: start Python, load the
+   same mesh with trimesh and trace the same geodesic with potpourri3d (geometry-central).
+3. map's own stage times and where the import time goes (``python -X importtime``, the largest
+   of tapeplan's own modules and of the libraries).
+
+Nothing here is asserted.
 """
 
 from __future__ import annotations
@@ -43,14 +49,48 @@ np.savetxt(sys.argv[2], path, delimiter=",")
 """
 
 
-def run(cmd: list[str]) -> float:
+def run(cmd: list[str], env: dict | None = None) -> float:
     t = time.perf_counter()
-    subprocess.run(cmd, check=True, capture_output=True, cwd=ROOT)
+    # cwd: the tree run (``-m`` puts the working directory first on sys.path)
+    subprocess.run(cmd, check=True, capture_output=True, cwd=(env or {}).get("PYTHONPATH", ROOT), env=env)
     return time.perf_counter() - t
+
+
+BARE = [sys.executable, "-c", "import numpy, scipy, trimesh, yaml"]
+
+
+def against_base(n: int, tmp: str) -> None:
+    """Issue 22's startup target: map and map --help against the bare imports, head and base."""
+    from base_commit import BASE_COMMIT, base_tree, env_with
+
+    trees = {"this tree": ROOT, f"base {BASE_COMMIT}": base_tree()}
+    for bytecode in (True, False):
+        cmds = {"bare imports of numpy, scipy, trimesh, yaml": (BARE, env_with(ROOT, bytecode))}
+        for label, tree in trees.items():
+            env = env_with(tree, bytecode)
+            out = str(Path(tmp) / label.replace(" ", "_"))
+            cmds[f"map --surface flat, {label}"] = (
+                [sys.executable, "-m", "tapeplan", "map", str(TAPE), "--surface", "flat", "--out", out, "--force"], env)
+            cmds[f"map --help, {label}"] = ([sys.executable, "-m", "tapeplan", "map", "--help"], env)
+        for cmd, env in cmds.values():
+            run(cmd, env)  # warm the file cache, numba's caches and (with bytecode) the .pyc files
+        times = {k: [] for k in cmds}
+        for _ in range(n):
+            for k, (cmd, env) in cmds.items():
+                times[k].append(run(cmd, env))
+        med = {k: statistics.median(v) for k, v in times.items()}
+        bare = next(iter(med.values()))
+        print(f"startup, {'with' if bytecode else 'without'} the bytecode cache (median of {n}, round-robin):")
+        for k, v in med.items():
+            print(f"  {k:55s} {v:6.3f} s  {v / bare:5.2f}x the bare imports")
+        for verb in ("map --surface flat", "map --help"):
+            a, b = (med[f"{verb}, {label}"] for label in trees)
+            print(f"  {verb}: this tree / base = {a / b:.2f}")
 
 
 def main(n: int = 7) -> None:
     with tempfile.TemporaryDirectory() as tmp:
+        against_base(n, tmp)
         ref = Path(tmp) / "reference.py"
         ref.write_text(REFERENCE)
         ours = [sys.executable, "-m", "tapeplan", "map", str(TAPE), "--surface", "flat", "--out", tmp, "--force"]

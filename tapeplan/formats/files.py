@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import glob
+import io
 import json
+import math
 import os
 import tempfile
 from pathlib import Path
@@ -126,6 +128,13 @@ def to_jsonable(obj):
     """Plain JSON types from numpy values (floats rounded to 12 significant digits; NaN and
     ±inf, e.g. an edge strain that is unknown where the edge is off the part, become null:
     JSON has no NaN and strict parsers refuse it)."""
+    kind = type(obj)
+    # The common leaves first, by exact type (a manifest holds thousands of floats; the
+    # isinstance chain and np.isfinite below cost microseconds each).
+    if kind is float:
+        return float(f"{obj:.12g}") if math.isfinite(obj) else None
+    if kind is str or kind is int or kind is bool or obj is None:
+        return obj
     if isinstance(obj, dict):
         return {str(k): to_jsonable(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
@@ -204,7 +213,9 @@ def read_csv_columns(path: Path, unknown_allowed=frozenset()) -> dict[str, np.nd
         raise InputError(f"{path}: needs a header line and at least one row")
     names = [n.strip() for n in lines[0].split(",")]
     try:
-        rows = np.array([[float(x) for x in ln.split(",")] for ln in lines[1:]])
+        # numpy's C reader: the same numbers as float() of each field (a trajectory has
+        # ~90,000 rows: a second in a Python loop), and a ValueError on the same rows
+        rows = np.loadtxt(io.StringIO("\n".join(lines[1:])), delimiter=",", dtype=float, ndmin=2)
     except ValueError:
         raise InputError(f"{path}: a row holds a value that is not a number")
     if rows.ndim != 2 or rows.shape[1] != len(names):

@@ -35,18 +35,14 @@ import numpy as np
 import yaml
 
 from tapeplan.errors import InputError
-from tapeplan.formats import cutfile
-from tapeplan.formats.cutfile import unit_scale
 from tapeplan.formats.fields import Fields
 from tapeplan.formats.files import read_input_bytes
-from tapeplan.geometry.drawing import format_point, from_frame, to_frame
 from tapeplan.geometry.planar import (
     PlanarPath,
     planar_path_from_pieces,
     planar_path_from_points,
     tightest_turn,
 )
-from tapeplan.geometry.strip import centre_vs_path
 from tapeplan.robot.cell import Mount, mount_of
 
 DEFAULT_TOLERANCE_MM = 2.0
@@ -129,6 +125,8 @@ def _check_turns(f: Fields, path: PlanarPath, width: float, field_name: str, kin
     else:
         where = f"{field_name} at p = {turn.p_mm:.3f} mm"
         if frame is not None:
+            from tapeplan.geometry.drawing import format_point, from_frame
+
             where += f" (at {format_point(from_frame(path.position(turn.p_mm)[None], *frame)[0])} in the drawing)"
     f.fail(where, f"turns with a radius of curvature of {turn.radius_mm:.3f} mm, below half the tape width "
                   f"({half:g} mm): the tape's inner edge would fold; use a radius of at least {half:g} mm "
@@ -175,6 +173,8 @@ def _cut_spec(f: Fields, spec: dict, name: str, base_dir: Path | None):
         layer = str(layer)
     units = spec.get("units")
     if units is not None:
+        from tapeplan.formats.cutfile import unit_scale
+
         try:
             unit_scale(units)
         except ValueError as exc:
@@ -233,6 +233,12 @@ def parse_tape(data, where: str, base_dir: Path | None = None, stem: str = "tape
         outline_cut = _cut_spec(f, outline_spec, "outline", base_dir)
 
     frame = None  # where a drawn path starts in its drawing: (origin mm, heading rad)
+    if (path_spec is not None and path_cut is not None) or outline_cut is not None:
+        # Drawings only: their readers (ezdxf, svgpathtools, scipy's splines) are imported when
+        # a tape names one, not by every verb that reads a tape.
+        from tapeplan.formats import cutfile
+        from tapeplan.geometry.drawing import to_frame
+        from tapeplan.geometry.strip import centre_vs_path
     if path_spec is None:
         pass
     elif path_cut is not None:

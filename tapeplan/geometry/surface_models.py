@@ -18,22 +18,23 @@ when none is given.  Units: mm.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
 from tapeplan.errors import InputError
-from tapeplan.geometry.design_surface import (DesignGeometry, build_design_geometry, design_normals,
-                                              design_point_normal)
-from tapeplan.geometry.design_trace import trace_design
-from tapeplan.geometry.flat import trace_flat
 from tapeplan.geometry.mesh import SurfaceMesh
 from tapeplan.geometry.planar import PlanarPath
-from tapeplan.geometry.smooth_surface import SmoothGeometry, build_smooth_geometry, patch_point_normal
-from tapeplan.geometry.smooth_trace import trace_smooth
 from tapeplan.geometry.surface import SurfaceModel
 from tapeplan.geometry.trace_types import PathEnds, SurfaceStart, TraceResult
 from tapeplan.geometry.unroll import unroll_points, unroll_points_flat
+
+# Each model's modules are imported when that model is built or used: a call pays only for the
+# model it maps on (the smooth and design tracers and their numba kernels are most of the
+# import time of a flat map; bench/bench_startup.py).
+if TYPE_CHECKING:
+    from tapeplan.geometry.design_surface import DesignGeometry
+    from tapeplan.geometry.smooth_surface import SmoothGeometry
 
 SURFACE_MODELS = ("flat", "smooth", "design")
 #: The smooth model is more accurate against the true surface on every reference
@@ -52,6 +53,8 @@ class FlatSurface(SurfaceModel):
 
     def trace(self, path: PlanarPath, start: SurfaceStart, sample_p,
               max_transitions: int | None = None) -> TraceResult:
+        from tapeplan.geometry.flat import trace_flat
+
         return trace_flat(self.mesh, path, start, sample_p, max_transitions)
 
     def point_normal(self, face: int, bary) -> tuple[np.ndarray, np.ndarray]:
@@ -76,9 +79,13 @@ class SmoothSurface(SurfaceModel):
 
     def trace(self, path: PlanarPath, start: SurfaceStart, sample_p,
               max_transitions: int | None = None) -> TraceResult:
+        from tapeplan.geometry.smooth_trace import trace_smooth
+
         return trace_smooth(self.mesh, self.geometry, path, start, sample_p, max_transitions)
 
     def point_normal(self, face: int, bary) -> tuple[np.ndarray, np.ndarray]:
+        from tapeplan.geometry.smooth_surface import patch_point_normal
+
         return patch_point_normal(self.geometry, face, bary)
 
     def unroll(self, points: np.ndarray, tolerance_mm: float,
@@ -99,10 +106,14 @@ class DesignSurface(SurfaceModel):
 
     def trace(self, path: PlanarPath, start: SurfaceStart, sample_p,
               max_transitions: int | None = None) -> TraceResult:
+        from tapeplan.geometry.design_trace import trace_design
+
         return trace_design(self.mesh, self.geometry, path, start, sample_p, max_transitions)
 
     def point_normal(self, face: int, bary) -> tuple[np.ndarray, np.ndarray]:
         """The point of the face's B-rep surface over ``bary`` of the triangle (along its normal)."""
+        from tapeplan.geometry.design_surface import design_point_normal
+
         return design_point_normal(self.geometry, self.mesh, face, bary)
 
     def unroll(self, points: np.ndarray, tolerance_mm: float,
@@ -112,6 +123,8 @@ class DesignSurface(SurfaceModel):
 
     def exact_normals(self, points: np.ndarray, hint_faces=None) -> np.ndarray:
         """The B-rep surfaces' normals at the points (:func:`tapeplan.geometry.design_surface.design_normals`)."""
+        from tapeplan.geometry.design_surface import design_normals
+
         return design_normals(self.geometry, self.mesh, points, hint_faces)
 
 
@@ -129,10 +142,14 @@ def surface_model(mesh: SurfaceMesh, name: str | None = None) -> SurfaceModel:
     if name == "flat":
         return FlatSurface(mesh)
     if name == "smooth":
+        from tapeplan.geometry.smooth_surface import build_smooth_geometry
+
         return SmoothSurface(mesh, build_smooth_geometry(mesh))
     if name == "design":
         if mesh.brep is None:
             raise InputError(f"{mesh.source or 'the mesh'}: --surface design needs a STEP part (its B-rep "
                              "surfaces); use flat or smooth for a mesh")
+        from tapeplan.geometry.design_surface import build_design_geometry
+
         return DesignSurface(mesh, build_design_geometry(mesh))
     raise InputError(f"unknown surface model {name!r} (use {', '.join(SURFACE_MODELS)})")
