@@ -54,6 +54,30 @@ def edge_points(surface: SurfaceModel, points: np.ndarray, e2: np.ndarray,
     return out[0], out[1]
 
 
+def edge_columns(surface: SurfaceModel, points: np.ndarray, e2: np.ndarray, distances_mm: np.ndarray,
+                 hint_faces=None) -> tuple[np.ndarray, np.ndarray]:
+    """Points (n, m, 3) at the ascending ``distances_mm`` (m,) along the surface from each
+    centre point, on the left (+e2) and on the right (−e2): what :func:`edge_points` gives for
+    each distance as the half width, from one trace per point and side sampled at every
+    distance (the same geodesic; a trace's samples are its points there).  NaN at the distances
+    beyond where a trace left the part."""
+    distances_mm = np.asarray(distances_mm, dtype=float)
+    line = planar_path_from_pieces([float(distances_mm[-1])], [0.0], [0.0])
+    out = []
+    for sign in (1.0, -1.0):
+        cols = np.full((len(points), len(distances_mm), 3), np.nan)
+        for k, (x, d) in enumerate(zip(points, e2)):
+            hint = None if hint_faces is None else int(hint_faces[k])
+            start = find_start(surface.mesh, x, sign * d, math.inf, where="tape edge", hint_face=hint)
+            res = surface.trace(line, start, distances_mm)
+            # A trace stopped early ends with a sample at its stop: only the samples at the
+            # distances asked for (up to where it stopped) count.
+            reached = len(distances_mm) if res.status == OK else int(np.sum(distances_mm < res.end_p))
+            cols[k, :reached] = res.points[:reached]
+        out.append(cols)
+    return out[0], out[1]
+
+
 def edge_strain(s: np.ndarray, left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """ε_left(s), ε_right(s): edge length per centre-line length, minus 1 (central differences).
 

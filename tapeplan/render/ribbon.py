@@ -16,7 +16,7 @@ from tapeplan.geometry.mapping import sample_positions
 from tapeplan.geometry.surface import SurfaceModel
 from tapeplan.path.controller_path import ControllerPath, parallel_contact_frame, path_quantities
 from tapeplan.path.stage import ROW_SPACING_MM
-from tapeplan.path.strain import edge_direction, edge_points
+from tapeplan.path.strain import edge_columns, edge_direction
 from tapeplan.render.scene import COLOURS, Node
 
 #: How far the tape ribbon and its edge lines float above the part (mm), the least of it:
@@ -77,9 +77,10 @@ def cross_sections(surface: SurfaceModel, x: np.ndarray, e2: np.ndarray, width_m
     n = half_columns
     grid = np.empty((len(x), 2 * n + 1, 3))
     grid[:, n] = x
-    for k in range(1, n + 1):
-        left, right = edge_points(surface, x, e2, 0.5 * width_mm * k / n, hints)
-        grid[:, n - k], grid[:, n + k] = left, right
+    # one trace per row and side, sampled at every column (the design model's traces are most
+    # of a view's time; bench/bench_view.py)
+    left, right = edge_columns(surface, x, e2, 0.5 * width_mm * np.arange(1, n + 1) / n, hints)
+    grid[:, n - 1::-1], grid[:, n + 1:] = left, right
     return grid
 
 
