@@ -1,4 +1,9 @@
-"""Benchmark of `tapeplan simulate` (run: python bench/bench_simulate.py).
+"""Benchmark of `tapeplan simulate` (run: python bench/bench_simulate.py [PLAN_DIR]).
+
+Issue 22's target first: the whole verb and its loop against the base commit
+(bench/base_commit.py), in fresh processes round-robin in this run, with a check that both
+wrote the same bytes.  Given PLAN_DIR (a plan made before), only that and the measurements
+below on it.
 
 Maps and plans the bundled dome-straight tape (coarse search), then times the closed-loop
 simulation of the whole plan at Ts = 125 µs on one core and reports its real-time factor
@@ -146,7 +151,54 @@ def _bench_plan(plan: Path, out: Path, label: str) -> None:
           f"{bare / steps * 1e6:.1f} µs: {sim / bare:.2f}x (rounds " + ", ".join(f"{a / b:.2f}" for a, b in cpu) + ")")
 
 
+def _against_base(plan: Path, out: Path, n: int = 3) -> None:
+    """Issue 22's simulate target: the whole verb (both plants, process start to exit) and its loop's
+    real-time factor (the realistic plant's, from --json), this tree against the base commit
+    (bench/base_commit.py), n rounds round-robin in fresh processes; medians."""
+    import json
+    import statistics
+    import subprocess
+
+    from base_commit import BASE_COMMIT, base_tree, env_with
+
+    trees = {"this tree": ROOT, f"base {BASE_COMMIT}": base_tree()}
+
+    def simulate(tree: Path, where: Path) -> tuple[float, float]:
+        t = time.perf_counter()
+        done = subprocess.run([sys.executable, "-m", "tapeplan", "simulate", str(plan), "--out", str(where), "--force",
+                               "--json"], capture_output=True, text=True, cwd=tree, env=env_with(tree))
+        if done.returncode not in (0, 4):  # 4: a check failed, still a whole run
+            raise RuntimeError(done.stderr)
+        return time.perf_counter() - t, json.loads(done.stdout)["real_time_factor"]
+
+    outs = {label: out / f"against-base-{k}" for k, label in enumerate(trees)}
+    for label, tree in trees.items():
+        simulate(tree, outs[label])  # warm-up: numba's caches (the base tree compiles its kernels once)
+    runs = {label: [] for label in trees}
+    for _ in range(n):
+        for label, tree in trees.items():
+            runs[label].append(simulate(tree, outs[label]))
+    duration = json.loads((plan / "plan.json").read_text())["duration_s"]
+    med = {label: (statistics.median(w for w, _ in r), statistics.median(f for _, f in r)) for label, r in runs.items()}
+    for label, (wall, rtf) in med.items():
+        print(f"{plan.name}: simulate (whole process, both plants), {label}: {wall:.2f} s for {duration:.2f} s of "
+              f"process = {duration / wall:.2f}x real time; the realistic loop's real-time factor {rtf:.2f} "
+              f"(median of {n})")
+    (a, ra), (b, rb) = med.values()
+    same = all((outs[label] / "sim.json").read_bytes() == (outs["this tree"] / "sim.json").read_bytes()
+               and (outs[label] / "sim.csv").read_bytes() == (outs["this tree"] / "sim.csv").read_bytes()
+               for label in trees)
+    print(f"{plan.name}: whole verb this tree / base = {a / b:.2f}; loop real-time factor this tree / base = "
+          f"{ra / rb:.2f}; sim.json and sim.csv byte-identical: {same}")
+
+
 def main() -> None:
+    if len(sys.argv) > 1:  # a plan directory made before: only the comparisons on it
+        plan = Path(sys.argv[1]).resolve()
+        with tempfile.TemporaryDirectory() as tmp:
+            _against_base(plan, Path(tmp))
+            _bench_plan(plan, Path(tmp), plan.name)
+        return
     from tapeplan.robot.search import SearchGrid
     from tapeplan.verbs.map import run_map
     from tapeplan.verbs.startpose import run_startpose
@@ -155,6 +207,7 @@ def main() -> None:
         tmp = Path(tmp)
         run_map(ROOT / "tapes" / "dome-straight.yaml", out_dir=tmp)
         run_startpose(tmp / "dome-straight.path.json", out_dir=tmp, grid=SearchGrid(30, 15, 15), workers=1)
+        _against_base(tmp / "dome-straight.plan", tmp)
         _bench_plan(tmp / "dome-straight.plan", tmp, "dome-straight")
         run_map(_plate_tape(tmp), out_dir=tmp, surface="flat")
         run_startpose(tmp / "plate.path.json", out_dir=tmp, grid=SearchGrid(30, 15, 15), workers=1)

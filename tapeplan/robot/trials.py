@@ -124,12 +124,27 @@ def bound_margins(phases: dict, target_n: float, max_torque_fraction: float, thr
 
 def log_clearance(world: CollisionWorld, robot: Robot, true_setup: Setup, log: SimLog, every: int = 50) -> float:
     """Smallest clearance (mm) at every ``every``-th logged sample (0 on a collision), the part
-    where it really is (``true_setup``; the world is moved there)."""
+    where it really is (``true_setup``; the world is moved there).
+
+    The part's mesh distances (milliseconds each, most of a simulate call's time outside its
+    loop) are asked for the fewest samples: first every sample's lower bound (the exact arm and
+    cell distance and the part's hull distances, ``clearance_bounds``), then the samples in
+    the order of their bounds, each exactly (``clearance`` below the best so far), until the
+    next bound is above the best.  The smallest clearance is the same number as of
+    every sample asked in turn: a sample whose bound is above the best cannot be nearer."""
     world.setup = true_setup
-    best = np.inf
-    for data in placed_along(robot, list(log.q[::every]) + [log.q[-1]]):
+    qs = list(log.q[::every]) + [log.q[-1]]
+    lower = []
+    for data in placed_along(robot, qs):
         if world.collides(data):
             return 0.0
+        exact, _, pending = world.clearance_bounds(data)
+        lower.append(min([exact] + [d for d, _ in pending]))
+    best = np.inf
+    order = sorted(range(len(qs)), key=lambda i: lower[i])  # stable: ties in time order
+    for i, data in zip(order, placed_along(robot, [qs[i] for i in order])):
+        if max(lower[i], 0.0) * 1000 > best:
+            break
         best = min(best, world.clearance(data, bound=best / 1000)[0] * 1000)
     return float(best)
 
