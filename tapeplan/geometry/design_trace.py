@@ -54,23 +54,22 @@ from tapeplan.geometry.mesh import NON_MANIFOLD as MESH_NON_MANIFOLD, SurfaceMes
 from tapeplan.geometry.planar import PlanarPath
 from tapeplan.geometry.smooth_surface import STEP_TURN_RAD
 from tapeplan.geometry.smooth_trace import transfer_tangent
-from tapeplan.geometry.trace_types import BOUNDARY, ITERATION_CAP, NON_MANIFOLD, OK, SurfaceStart, TraceResult
+from tapeplan.geometry.trace_types import (BOUNDARY, DESIGN_TOLERANCES, ITERATION_CAP, NON_MANIFOLD, OK, SurfaceStart,
+                                           TraceResult)
 
+# The kernels read the tolerances (trace_types.DESIGN_TOLERANCES) as compile-time constants.
 #: A footprint is over a triangle while no barycentric coordinate is below −EPS_OUTSIDE.
-EPS_OUTSIDE = 1e-10
+EPS_OUTSIDE = DESIGN_TOLERANCES.outside
 #: Triangles the footprint walk visits at most from one step's start to its end.
 MAX_HOPS = 256
 #: Root finding: arc-length tolerance (mm).
-ROOT_TOL_MM = 1e-13
+ROOT_TOL_MM = DESIGN_TOLERANCES.root_mm
 #: Two pieces that meet at a tangent edge may miss each other by this much (CAD tolerances):
 #: the path moves on where the second surface's normal turns perpendicular to it, if the
 #: surfaces are this close there (mm).
 TANGENT_GAP_MM = 1e-3
 #: Pieces closer than this (mm) over a whole window are the same surface.
 SAME_SURFACE_MM = 1e-9
-#: Default transition cap: this many per shortest edge of path length, plus the base.
-CAP_PER_EDGE = 20
-CAP_BASE = 1000
 #: Shortest step the pass cap allows for (mm): a cone's apex asks for ever shorter ones.
 MIN_STEP_MM = 1e-4
 
@@ -344,8 +343,8 @@ def _start_state(tr: _Tracer, start: SurfaceStart):
 
 
 def default_transition_cap(path_length_mm: float, geo: DesignGeometry) -> int:
-    """Generous cap on triangle and piece transitions: CAP_PER_EDGE per shortest edge of path, plus CAP_BASE."""
-    return int(CAP_PER_EDGE * path_length_mm / max(geo.min_edge_mm, 1e-9)) + CAP_BASE
+    """Generous cap on triangle and piece transitions (:meth:`TraceTolerances.transition_cap` per shortest edge)."""
+    return DESIGN_TOLERANCES.transition_cap(path_length_mm, geo.min_edge_mm)
 
 
 def trace_design(mesh: SurfaceMesh, geo: DesignGeometry, path: PlanarPath, start: SurfaceStart,

@@ -31,15 +31,16 @@ from numba import njit
 
 from tapeplan.geometry.mesh import SurfaceMesh
 from tapeplan.geometry.planar import PlanarPath
-from tapeplan.geometry.trace_types import BOUNDARY, ITERATION_CAP, NON_MANIFOLD, OK, SurfaceStart, TraceResult
+from tapeplan.geometry.trace_types import (BOUNDARY, FLAT_TOLERANCES, ITERATION_CAP, NON_MANIFOLD, OK, SurfaceStart,
+                                           TraceResult)
 
-#: The curve counts as outside an edge only beyond this distance (mm): numerical noise
-#: of a path running exactly along an edge must not make it leave.
-EPS_OUTSIDE_MM = 1e-9
+# The kernels read the tolerances (trace_types.FLAT_TOLERANCES) as compile-time constants.
+#: The curve counts as outside an edge only beyond this distance (mm).
+EPS_OUTSIDE_MM = FLAT_TOLERANCES.outside
 #: An exit closer than this to a vertex (mm) is a vertex transition.
-EPS_VERTEX_MM = 1e-7
+EPS_VERTEX_MM = FLAT_TOLERANCES.vertex
 #: Root tolerance of the exit location, in arc length (mm).
-XTOL_MM = 1e-13
+ROOT_TOL_MM = FLAT_TOLERANCES.root_mm
 #: Clothoid quadrature: sub-intervals turning at most this much (rad), see planar.py.
 MAX_TURN_PER_SUBINTERVAL = 0.25
 #: Most faces around one vertex the fan walk visits before it gives up.
@@ -145,7 +146,7 @@ def _root(pc, a, b, da, db, ax, ay, ex, ey, elen):
     fa, fb = da, db
     side = 0
     for _ in range(200):
-        if b - a <= XTOL_MM:
+        if b - a <= ROOT_TOL_MM:
             break
         x = (a * fb - b * fa) / (fb - fa)
         if not (a < x < b):
@@ -401,7 +402,7 @@ def trace_flat(mesh: SurfaceMesh, path: PlanarPath, start: SurfaceStart, sample_
     sample_p = np.asarray(sample_p, dtype=float)
     L = path.total_length
     if max_transitions is None:
-        max_transitions = int(100 * L / max(mesh.mean_edge_length, 1e-9)) + 10_000
+        max_transitions = FLAT_TOLERANCES.transition_cap(L, mesh.mean_edge_length)
     cap = max_transitions + 2
     vis_face = np.empty(cap, dtype=np.int64)
     vis_U = np.empty((cap, 3, 2))

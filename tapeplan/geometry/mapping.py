@@ -18,10 +18,8 @@ from tapeplan.geometry.creases import CreaseRule, crease_message, first_crease
 from tapeplan.geometry.mesh import SurfaceMesh, barycentric
 from tapeplan.geometry.planar import PlanarPath
 from tapeplan.geometry.surface import SurfaceModel
-from tapeplan.geometry.trace_types import BOUNDARY, ITERATION_CAP, NON_MANIFOLD, OK, SurfaceStart, TraceResult
-
-#: A start within this barycentric margin of an edge or vertex counts as on it.
-ON_EDGE_BARY = 1e-9
+from tapeplan.geometry.trace_types import (BOUNDARY, ITERATION_CAP, NON_MANIFOLD, OK, ON_EDGE_BARY, SurfaceStart,
+                                           TraceResult)
 #: The start direction must lean at least this much (sine of the angle) into the tangent plane.
 MIN_TANGENTIAL = 0.01
 #: Fewest samples of a mapped path: the controller path interpolates them with a quintic

@@ -38,17 +38,18 @@ except ImportError:  # pragma: no cover - same results, pure Python speed
 from tapeplan.geometry.mesh import NON_MANIFOLD as MESH_NON_MANIFOLD, SurfaceMesh, barycentric
 from tapeplan.geometry.planar import PlanarPath
 from tapeplan.geometry.smooth_surface import STEP_TURN_RAD, SmoothGeometry, patch_frame
-from tapeplan.geometry.trace_types import BOUNDARY, ITERATION_CAP, NON_MANIFOLD, OK, SurfaceStart, TraceResult
+from tapeplan.geometry.trace_types import (BOUNDARY, ITERATION_CAP, NON_MANIFOLD, OK, ON_EDGE_BARY, SMOOTH_TOLERANCES,
+                                           SurfaceStart, TraceResult)
 
-#: The curve has left a triangle only once a barycentric coordinate is below −EPS_OUTSIDE:
-#: noise on a path running exactly along an edge must not make it leave (≈ 1e-12 × edge mm).
-EPS_OUTSIDE = 1e-12
+# The kernels read the tolerances (trace_types.SMOOTH_TOLERANCES) as compile-time constants.
+#: The curve has left a triangle only once a barycentric coordinate is below −EPS_OUTSIDE.
+EPS_OUTSIDE = SMOOTH_TOLERANCES.outside
 #: An exit whose nearer corner has barycentric coordinate > 1 − EPS_VERTEX is a vertex transition.
-EPS_VERTEX = 1e-9
-#: A start within this barycentric margin of an edge lies on it (as ``mapping.ON_EDGE_BARY``).
-EPS_START = 1e-9
+EPS_VERTEX = SMOOTH_TOLERANCES.vertex
+#: A start within this barycentric margin of an edge lies on it (as the start search's).
+EPS_START = ON_EDGE_BARY
 #: Exit location tolerance, arc length (mm).
-ROOT_TOL_MM = 1e-13
+ROOT_TOL_MM = SMOOTH_TOLERANCES.root_mm
 #: A step moves the barycentric coordinates by at most this much.
 STEP_BARY = 1.0
 #: A vertex fan face is rejected when the tangent leaves its corner by more than this
@@ -60,9 +61,6 @@ SECTOR_TOL = 1e-6
 SLIDE_HOP_FRACTION = 0.25
 SLIDE_CHUNK_FRACTION = 0.25
 MIN_SLIDE_CHUNK_MM = 1e-3
-#: Default transition cap: this many transitions per shortest edge of path length, plus the base.
-CAP_PER_EDGE = 20
-CAP_BASE = 1000
 #: Integration steps allowed in one call of the in-face integrator.
 MAX_STEPS_PER_FACE = 1_000_000
 
@@ -560,8 +558,8 @@ def _start_state(mesh: SurfaceMesh, coef: np.ndarray, start: SurfaceStart) -> np
 
 
 def default_transition_cap(path_length_mm: float, geo: SmoothGeometry) -> int:
-    """Generous cap on face transitions: CAP_PER_EDGE per shortest edge of path, plus CAP_BASE."""
-    return int(CAP_PER_EDGE * path_length_mm / max(geo.min_edge_mm, 1e-9)) + CAP_BASE
+    """Generous cap on face transitions (:meth:`TraceTolerances.transition_cap` per shortest edge)."""
+    return SMOOTH_TOLERANCES.transition_cap(path_length_mm, geo.min_edge_mm)
 
 
 # --------------------------------------------------------------------------- tracer

@@ -12,6 +12,59 @@ BOUNDARY = "boundary"          # the path reached a mesh boundary (hole, open ed
 NON_MANIFOLD = "non_manifold"  # the path reached an edge shared by more than two faces
 ITERATION_CAP = "iteration_cap"
 
+#: A start within this barycentric margin of an edge or vertex counts as on it (the start search,
+#: :func:`tapeplan.geometry.mapping.find_start`, and the smooth tracer's lift of the start).
+ON_EDGE_BARY = 1e-9
+
+
+@dataclass(frozen=True)
+class TraceTolerances:
+    """The tolerances and limits of one tracer (flat, smooth or design).
+
+    The three tracers locate the same events (the path leaving a triangle or a surface piece,
+    reaching a vertex) but measure "outside" in different coordinates, so ``outside`` and
+    ``vertex`` are in the tracer's own measure, ``unit``: "mm" for the flat tracer (the
+    distance to an edge in the unfolded tape plane), "barycentric" for the smooth and the design
+    tracer (a triangle's barycentric coordinate: of the patch parameter, of the footprint).
+
+    Attributes:
+        unit: "mm" or "barycentric", the measure of ``outside`` and ``vertex``.
+        outside: the path has left a triangle only beyond this (noise on a path running exactly
+            along an edge must not make it leave).
+        vertex: an exit this close to a corner is a vertex transition (flat: distance, mm;
+            smooth: the corner's barycentric coordinate above 1 − vertex); 0: no vertex rule.
+        root_mm: tolerance of every event root (exit, crossing, B-rep edge), arc length, mm.
+        cap_per_edge, cap_base: the default cap on transitions, ``cap_per_edge`` per edge length
+            of path plus ``cap_base`` (:meth:`transition_cap`).
+    """
+
+    unit: str
+    outside: float
+    vertex: float
+    root_mm: float = 1e-13
+    cap_per_edge: int = 20
+    cap_base: int = 1000
+
+    def transition_cap(self, path_length_mm: float, edge_mm: float) -> int:
+        """Generous default cap on transitions: cap_per_edge per ``edge_mm`` of path, plus cap_base."""
+        return int(self.cap_per_edge * path_length_mm / max(edge_mm, 1e-9)) + self.cap_base
+
+
+#: The flat tracer (:mod:`tapeplan.geometry.flat`): exit distances are closed forms in the unfolded
+#: plane, whose triangle coordinates carry the rounding of every unfolding along the path (one
+#: rotation per face crossed), so an edge counts as crossed only 1e-9 mm beyond it.  Its cap counts per *mean* edge (a
+#: transition costs well under a microsecond, so the cap only stops a spin).
+FLAT_TOLERANCES = TraceTolerances(unit="mm", outside=1e-9, vertex=1e-7, cap_per_edge=100, cap_base=10_000)
+#: The smooth tracer (:mod:`tapeplan.geometry.smooth_trace`): the patch parameters are the
+#: integrated state itself, accurate to the root tolerance, so 1e-12 (≈ 1e-12 × edge, mm) suffices.
+#: Its cap counts per *shortest* edge.
+SMOOTH_TOLERANCES = TraceTolerances(unit="barycentric", outside=1e-12, vertex=1e-9)
+#: The design tracer (:mod:`tapeplan.geometry.design_trace`): the footprint is the point on the exact
+#: surface carried onto a triangle, after each step's projection back onto the surface (a drift of
+#: ~1e-12 mm); 1e-10 keeps a margin of 100 over it.  It has no vertex rule (the B-rep decides the
+#: crossing, not the mesh's corners).  Its cap counts per *shortest* edge.
+DESIGN_TOLERANCES = TraceTolerances(unit="barycentric", outside=1e-10, vertex=0.0)
+
 
 @dataclass(frozen=True)
 class SurfaceStart:
