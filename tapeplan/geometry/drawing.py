@@ -25,6 +25,7 @@ import numpy as np
 from scipy.interpolate import BSpline
 
 from tapeplan.errors import InputError
+from tapeplan.geometry.arc_length import cumulative_arc_length, parameter_at_arc_length
 from tapeplan.geometry.planar import planar_path_from_pieces
 
 #: Ends closer than this join (mm); farther apart they are a gap.
@@ -42,7 +43,8 @@ CURVE_SPACING_MM = 0.5
 #: As for tape files: a radius below 1 mm is most likely a unit mix-up (1/mm).
 MAX_CURVATURE = 1.0
 
-_GL_X, _GL_W = np.polynomial.legendre.leggauss(8)
+#: Gauss–Legendre points per sub-interval of a curve's arc-length table.
+ARC_GAUSS_ORDER = 8
 
 
 def unit_rows(v) -> np.ndarray:
@@ -208,29 +210,20 @@ class Curve:
         knots = knots[(knots > self.t0) & (knots < self.t1)]
         spans = np.concatenate(([self.t0], knots, [self.t1]))
         grid = np.unique(np.concatenate([np.linspace(a, b, 17) for a, b in zip(spans[:-1], spans[1:])]))
-        return grid, np.concatenate(([0.0], np.cumsum(self._arc(grid[:-1], grid[1:]))))
+        return grid, cumulative_arc_length(self._speed, grid, ARC_GAUSS_ORDER)
 
-    def _arc(self, a, b):
-        """Arc length from a to b (arrays) by 8-point Gauss–Legendre."""
-        u = 0.5 * (a + b)[:, None] + 0.5 * (b - a)[:, None] * _GL_X[None, :]
-        speed = np.linalg.norm(self.derivatives(u.ravel())[1], axis=1).reshape(u.shape)
-        return 0.5 * (b - a) * (speed @ _GL_W)
+    def _speed(self, t):
+        """|dP/dt| at parameters t (mm per unit of t)."""
+        return np.linalg.norm(self.derivatives(t)[1], axis=1)
 
     @property
     def length(self) -> float:
         return float(self._table[1][-1])
 
     def t_at(self, s):
-        """Parameter at arc length s from t0 (Newton from the tabulated arc length)."""
+        """Parameter at arc length s from t0 (:func:`tapeplan.geometry.arc_length.parameter_at_arc_length`)."""
         grid, arc = self._table
-        s = np.clip(np.asarray(s, dtype=float), 0.0, arc[-1])
-        t = np.interp(s, arc, grid)
-        for _ in range(6):
-            i = np.clip(np.searchsorted(grid, t, side="right") - 1, 0, grid.size - 2)
-            speed = np.linalg.norm(self.derivatives(t)[1], axis=1)
-            t = np.clip(t - (arc[i] + self._arc(grid[i], t) - s) / np.maximum(speed, 1e-12),
-                        self.t0, self.t1)
-        return t
+        return parameter_at_arc_length(self._speed, grid, arc, s, ARC_GAUSS_ORDER)
 
     def at(self, s):
         """Points, unit tangents and curvature (1/mm) at arc length s along the traversal."""

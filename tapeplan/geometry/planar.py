@@ -21,8 +21,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from tapeplan.geometry.arc_length import cumulative_arc_length, parameter_at_arc_length
+
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(16)
 _MAX_TURN_PER_SUBINTERVAL = 0.25  # rad
+#: Gauss–Legendre points per knot interval of the fitted spline's arc length.
+ARC_GAUSS_ORDER = 8
 
 
 @dataclass(frozen=True)
@@ -176,7 +180,8 @@ def arc_length_resample(points, spacing: float, end_derivatives=None):
 
     The spline (quintic for six or more points, else the highest degree the points
     allow) runs over chord length; its arc length is integrated by Gauss–Legendre
-    quadrature per knot interval and inverted by Newton's method.  Returns
+    quadrature per knot interval and inverted by Newton's method
+    (:mod:`tapeplan.geometry.arc_length`).  Returns
     (s, t, spline, chord): s (m,) arc lengths 0 … length about ``spacing`` apart (mm),
     t (m,) the spline parameters there, and the chord-length knots of the points.
     Consecutive duplicate points are dropped first.
@@ -202,22 +207,14 @@ def arc_length_resample(points, spacing: float, end_derivatives=None):
         bc = ([(1, d1a), (2, d2a)], [(1, d1b), (2, d2b)]) if degree == 5 else ([(1, d1a)], [(1, d1b)])
     spline = make_interp_spline(chord, pts, k=degree, bc_type=bc)
     d1 = spline.derivative(1)
-    gl_x, gl_w = np.polynomial.legendre.leggauss(8)
 
-    def arc_to(t, idx):
-        a = chord[idx]
-        u = a[:, None] + 0.5 * (t - a)[:, None] * (1 + gl_x[None, :])
-        speed = np.linalg.norm(d1(u.ravel()), axis=1).reshape(u.shape)
-        return np.sum(0.5 * (t - a)[:, None] * gl_w * speed, axis=1)
+    def speed(u):
+        return np.linalg.norm(d1(u), axis=1)
 
-    knots = np.arange(len(chord) - 1)
-    arc = np.concatenate(([0.0], np.cumsum(arc_to(chord[1:], knots))))
+    arc = cumulative_arc_length(speed, chord, ARC_GAUSS_ORDER)
     total = float(arc[-1])
     s = np.linspace(0.0, total, max(2, int(np.ceil(total / spacing)) + 1))
-    t = np.interp(s, arc, chord)
-    for _ in range(4):
-        idx = np.clip(np.searchsorted(chord, t, side="right") - 1, 0, len(chord) - 2)
-        t = t - (arc[idx] + arc_to(t, idx) - s) / np.linalg.norm(d1(t), axis=1)
+    t = parameter_at_arc_length(speed, chord, arc, s, ARC_GAUSS_ORDER)
     return s, np.clip(t, 0.0, chord[-1]), spline, chord
 
 

@@ -27,6 +27,7 @@ from scipy.interpolate import BSpline, make_interp_spline
 from scipy.spatial.transform import Rotation
 
 from tapeplan.errors import GeometryError
+from tapeplan.geometry.arc_length import cumulative_arc_length, parameter_at_arc_length
 
 
 #: Degree of the position and quaternion splines (≥ 5 gives C⁴ ⊃ C³).
@@ -35,6 +36,8 @@ DEGREE = 5
 ARC_LENGTH_REFIT_MM = 0.25
 #: Step (mm) of the discrete parallel contact frame, eq. (38), when tabulated.
 FRAME_STEP_MM = 0.05
+#: Gauss–Legendre points per sample interval of a spline's arc length.
+ARC_GAUSS_ORDER = 10
 #: Consecutive sample normals turning by more than this (degrees) are the two sides of a rim
 #: or an edge thinner than the step, not a surface the roll can follow.  Above it the
 #: smallest rotation between them is ill-defined (at 180° its axis is undefined).
@@ -240,29 +243,23 @@ def controller_path(p: np.ndarray, points: np.ndarray, normals: np.ndarray) -> C
     return ControllerPath(position=position, normal=normal, length_mm=float(arc[-1]))
 
 
+def _speed(spline: BSpline):
+    """|dr/dp| of ``spline`` as a function of parameters (n,) → (n,)."""
+    d1 = spline.derivative(1)
+    return lambda u: np.linalg.norm(d1(u), axis=1)
+
+
 def _arc_at(spline: BSpline, p: np.ndarray) -> np.ndarray:
     """Arc length of ``spline`` from p[0] to each p (Gauss–Legendre per interval)."""
-    x, w = np.polynomial.legendre.leggauss(10)
-    a, b = p[:-1], p[1:]
-    u = 0.5 * (a + b)[:, None] + 0.5 * (b - a)[:, None] * x[None, :]
-    speed = np.linalg.norm(spline.derivative(1)(u.ravel()), axis=1).reshape(u.shape)
-    return np.concatenate(([0.0], np.cumsum(np.sum(0.5 * (b - a)[:, None] * w * speed, axis=1))))
+    return cumulative_arc_length(_speed(spline), p, ARC_GAUSS_ORDER)
 
 
 def arc_length_points(spline: BSpline, p: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """Points of ``spline`` (over parameter p) at its own arc lengths s (Newton)."""
-    arc = _arc_at(spline, p)
-    t = np.interp(s, arc, p)
-    d1 = spline.derivative(1)
-    x, w = np.polynomial.legendre.leggauss(10)
-    for _ in range(4):
-        idx = np.clip(np.searchsorted(p, t, side="right") - 1, 0, len(p) - 2)
-        a = p[idx]
-        u = a[:, None] + 0.5 * (t - a)[:, None] * (1 + x[None, :])
-        speed = np.linalg.norm(d1(u.ravel()), axis=1).reshape(u.shape)
-        st = arc[idx] + np.sum(0.5 * (t - a)[:, None] * w * speed, axis=1)
-        t = t - (st - s) / np.linalg.norm(d1(t), axis=1)
-    return spline(t)
+    """Points of ``spline`` (over parameter p) at its own arc lengths s
+    (:func:`tapeplan.geometry.arc_length.parameter_at_arc_length`)."""
+    speed = _speed(spline)
+    arc = cumulative_arc_length(speed, p, ARC_GAUSS_ORDER)
+    return spline(parameter_at_arc_length(speed, p, arc, s, ARC_GAUSS_ORDER))
 
 
 def parallel_contact_frame(path: ControllerPath, s: np.ndarray) -> np.ndarray:
