@@ -54,6 +54,7 @@ from tapeplan.geometry.mesh import NON_MANIFOLD as MESH_NON_MANIFOLD, SurfaceMes
 from tapeplan.geometry.planar import PlanarPath
 from tapeplan.geometry.smooth_surface import STEP_TURN_RAD
 from tapeplan.geometry.smooth_trace import transfer_tangent
+from tapeplan.geometry.trace_recorder import TraceRecorder
 from tapeplan.geometry.trace_types import (BOUNDARY, DESIGN_TOLERANCES, ITERATION_CAP, NON_MANIFOLD, OK, SurfaceStart,
                                            TraceResult)
 
@@ -232,14 +233,13 @@ def _event_root(code, lo, f_lo, hi, f_hi, row, y, p, k0, kc, pk, A, B, C, K, tmp
 class _Tracer:
     """The state of one trace (a class only to keep the event handling readable)."""
 
-    def __init__(self, mesh: SurfaceMesh, geo: DesignGeometry, path: PlanarPath):
+    def __init__(self, mesh: SurfaceMesh, geo: DesignGeometry, path: PlanarPath, sample_p: np.ndarray):
         self.mesh, self.geo, self.path = mesh, geo, path
         self.A, self.B, self.C = _tableau()
         self.K = np.empty((len(self.B), 6))
         self.tmp = np.empty(6)
         self.kappa_slope = (path.k1 - path.k0) / path.length
-        self.samples: list[tuple] = []
-        self.node_p, self.node_x, self.node_n = [], [], []
+        self.rec = TraceRecorder(sample_p)
 
     def kappa(self, p: float) -> tuple[float, float, float]:
         """(k0, slope, p_start) of the path piece holding arc length p."""
@@ -281,21 +281,10 @@ class _Tracer:
         return fan[self.geo.piece_of_face[fan] == piece]
 
     def emit(self, p: float, y: np.ndarray, piece: int, face: int, uv: np.ndarray) -> None:
-        self.samples.append((p, y[:3].copy(), y[3:].copy(), self.normal(piece, y[:3], uv), face))
+        self.rec.sample(p, y[:3], y[3:], self.normal(piece, y[:3], uv), face)
 
     def node(self, p: float, x: np.ndarray, before: np.ndarray, after: np.ndarray) -> None:
-        self.node_p.append(p)
-        self.node_x.append(x.copy())
-        self.node_n.append((before, after))
-
-    def back_to(self, p: float) -> None:
-        """Forget the samples and nodes beyond arc length p (the path left its piece before them)."""
-        while self.samples and self.samples[-1][0] > p:
-            self.samples.pop()
-        while len(self.node_p) > 1 and self.node_p[-1] > p:
-            self.node_p.pop()
-            self.node_x.pop()
-            self.node_n.pop()
+        self.rec.node(p, x, before, after)
 
     def edge_offset(self, piece: int, other: int, y: np.ndarray, p: float, window: float, uv) -> float:
         """Where, from the mesh edge's crossing y (at p), the path on ``piece`` reaches the B-rep edge
@@ -361,11 +350,11 @@ def trace_design(mesh: SurfaceMesh, geo: DesignGeometry, path: PlanarPath, start
     ``faces`` are triangles of the piece each sample lies on (the footprint's, but near a B-rep
     edge the footprint may lie a sliver across on the other piece's triangles).
     """
-    sample_p = np.ascontiguousarray(sample_p, dtype=np.float64)
+    tr = _Tracer(mesh, geo, path, sample_p)
+    rec = tr.rec
     L = path.total_length
     if max_transitions is None:
         max_transitions = default_transition_cap(L, geo)
-    tr = _Tracer(mesh, geo, path)
     # The footprint may pass over other pieces' triangles round the B-rep edge last crossed
     # without a switch: near the edge it may lie a sliver across, over the other side's
     # triangles (module docstring), and a path along the edge would switch to and fro.
@@ -375,10 +364,8 @@ def trace_design(mesh: SurfaceMesh, geo: DesignGeometry, path: PlanarPath, start
     p_end_piece = path.p_start + path.length
     p_end_piece[-1] = L
     p, transitions, status = 0.0, 0, OK
-    k = 0
-    while k < len(sample_p) and sample_p[k] <= 0.0:
-        tr.emit(float(sample_p[k]), y, piece, face, uv)
-        k += 1
+    while rec.pending(0.0):
+        tr.emit(rec.next_p, y, piece, face, uv)
     max_passes = 4 * max_transitions + 4 * path.n_pieces + int(L / MIN_STEP_MM) + 100
     for _ in range(max_passes):
         if p >= L:
@@ -388,7 +375,7 @@ def trace_design(mesh: SurfaceMesh, geo: DesignGeometry, path: PlanarPath, start
         h_max = max(float(geo.step_mm[face]), MIN_STEP_MM)
         if kappa_max > 0.0:
             h_max = min(h_max, STEP_TURN_RAD / kappa_max)
-        target = min(float(p_end_piece[j]), p + h_max, float(sample_p[k]) if k < len(sample_p) else math.inf)
+        target = min(float(p_end_piece[j]), p + h_max, rec.next_p)
         if target <= p:  # p sits on the piece's end: the next piece
             target = min(p + h_max, L)
         h = target - p
@@ -404,9 +391,8 @@ def trace_design(mesh: SurfaceMesh, geo: DesignGeometry, path: PlanarPath, start
                 face = int(own)
             n = tr.normal(piece, y[:3], uv)
             tr.node(p, y[:3], n, n)
-            while k < len(sample_p) and sample_p[k] <= p:
-                tr.emit(float(sample_p[k]), y, piece, face, uv)
-                k += 1
+            while rec.pending(p):
+                tr.emit(rec.next_p, y, piece, face, uv)
             if transitions > max_transitions:
                 status = ITERATION_CAP
                 break
@@ -432,13 +418,11 @@ def trace_design(mesh: SurfaceMesh, geo: DesignGeometry, path: PlanarPath, start
             offset = tr.edge_offset(piece, other, y_m, p_m, window, uv)
         p_sw = max(p_m + offset, 0.0)
         if p_sw < p:
-            tr.back_to(p_sw)
-            k = len(tr.samples)
+            rec.back_to(p_sw)  # the path left its piece before them
         y_sw = tr.step(piece, y_m, p_m, p_sw - p_m, uv) if p_sw != p_m else y_m
         # Samples between the step's start and an edge beyond the mesh's: still on this piece.
-        while k < len(sample_p) and sample_p[k] <= p_sw and sample_p[k] > (tr.samples[-1][0] if tr.samples else -1):
-            tr.emit(float(sample_p[k]), tr.step(piece, y_m, p_m, float(sample_p[k]) - p_m, uv), piece, face, uv)
-            k += 1
+        while rec.pending(p_sw) and rec.next_p > rec.last_p:
+            tr.emit(rec.next_p, tr.step(piece, y_m, p_m, rec.next_p - p_m, uv), piece, face, uv)
         n_from = tr.normal(piece, y_sw[:3], uv)
         uv = np.full(2, np.nan)
         row = geo.pieces[other]
@@ -465,13 +449,5 @@ def trace_design(mesh: SurfaceMesh, geo: DesignGeometry, path: PlanarPath, start
         status = ITERATION_CAP
 
     end_p = L if status == OK else p
-    if status != OK and (not tr.samples or tr.samples[-1][0] < end_p):
-        tr.emit(end_p, y, piece, face, uv)
-    if tr.node_p[-1] != end_p or len(tr.node_p) == 1:
-        n = tr.normal(piece, y[:3], uv)
-        tr.node(end_p, y[:3], n, n)
-    ps, xs, ts, ns, fs = zip(*tr.samples)
-    return TraceResult(p=np.array(ps), points=np.array(xs), tangents=np.array(ts), normals=np.array(ns),
-                       faces=np.array(fs, dtype=np.int64), node_p=np.array(tr.node_p), node_points=np.array(tr.node_x),
-                       faces_crossed=transitions, vertex_hits=0, status=status, end_p=float(end_p),
-                       node_normals=np.array(tr.node_n, dtype=float).reshape(-1, 2, 3))
+    return rec.finish(status, end_p, lambda: (y[:3], y[3:], tr.normal(piece, y[:3], uv), face),
+                      lambda: (y[:3], tr.normal(piece, y[:3], uv)), transitions, 0)

@@ -38,6 +38,7 @@ except ImportError:  # pragma: no cover - same results, pure Python speed
 from tapeplan.geometry.mesh import NON_MANIFOLD as MESH_NON_MANIFOLD, SurfaceMesh, barycentric
 from tapeplan.geometry.planar import PlanarPath
 from tapeplan.geometry.smooth_surface import STEP_TURN_RAD, SmoothGeometry, patch_frame
+from tapeplan.geometry.trace_recorder import TraceRecorder
 from tapeplan.geometry.trace_types import (BOUNDARY, ITERATION_CAP, NON_MANIFOLD, OK, ON_EDGE_BARY, SMOOTH_TOLERANCES,
                                            SurfaceStart, TraceResult)
 
@@ -588,13 +589,11 @@ def trace_smooth(mesh: SurfaceMesh, geo: SmoothGeometry, path: PlanarPath, start
         also stops with ITERATION_CAP.
     """
     coef = geo.coef
-    sample_p = np.ascontiguousarray(sample_p, dtype=np.float64)
+    rec = TraceRecorder(sample_p)
+    sample_p = rec.sample_p
     L = path.total_length
     if max_transitions is None:
         max_transitions = default_transition_cap(L, geo)
-    n_out = len(sample_p) + 1
-    out_p, out_face = np.empty(n_out), np.empty(n_out, dtype=np.int64)
-    out_pts, out_tan, out_nrm = np.empty((n_out, 3)), np.empty((n_out, 3)), np.empty((n_out, 3))
     kappa_slope = (path.k1 - path.k0) / path.length
     p_end_piece = path.p_start + path.length
     p_end_piece[-1] = L
@@ -603,9 +602,8 @@ def trace_smooth(mesh: SurfaceMesh, geo: SmoothGeometry, path: PlanarPath, start
     f = int(start.face)
     y = _start_state(mesh, coef, start)
     x0, _, _, n0 = patch_frame(coef[f], y[0], y[1])
-    node_p, node_pts = [0.0], [x0]
-    node_nrm = [[n0, n0]]  # per node: the normal before and after it (TraceResult.node_normals)
-    p, k, j = 0.0, 0, 0
+    rec.node(0.0, x0, n0, n0)
+    p, j = 0.0, 0
     transitions = vertex_hits = 0
     last_vertex, p_last_vertex = -1, -1.0
     slide_i = -1  # ≥ 0 while sliding along edge b_slide_i = 0 of face f
@@ -621,9 +619,11 @@ def trace_smooth(mesh: SurfaceMesh, geo: SmoothGeometry, path: PlanarPath, start
         p_stop = p_end_piece[j]
         if slide_i >= 0:  # revisit the sliding decision now and then
             p_stop = min(p_stop, p + max(SLIDE_CHUNK_FRACTION * _edge_length(mesh, f, slide_i), MIN_SLIDE_CHUNK_MM))
-        code, p, k, i_exit = _advance(coef[f], y, p, p_stop, h_max, path.k0[j], kappa_slope[j],
-                                      path.p_start[j], rk_a, rk_b, rk_c, sample_p, k, f,
-                                      out_p, out_pts, out_tan, out_nrm, out_face, MAX_STEPS_PER_FACE, slide_i)
+        # The kernel writes the samples it reaches into the recorder's rows itself.
+        code, p, rec.count, i_exit = _advance(coef[f], y, p, p_stop, h_max, path.k0[j], kappa_slope[j],
+                                              path.p_start[j], rk_a, rk_b, rk_c, sample_p, rec.count, f, rec.p,
+                                              rec.points, rec.tangents, rec.normals, rec.faces, MAX_STEPS_PER_FACE,
+                                              slide_i)
         if code == _REACHED:
             if p >= p_end_piece[j]:
                 if j + 1 == path.n_pieces:
@@ -640,10 +640,8 @@ def trace_smooth(mesh: SurfaceMesh, geo: SmoothGeometry, path: PlanarPath, start
                     slide_i = -1  # f takes the curve: integrate on freely
                 elif not out_g:  # g takes it: cross, along the edge
                     x_f, _, _, n_f = patch_frame(coef[f], y[0], y[1])
-                    node_p.append(p)
-                    node_pts.append(x_f)
                     f, y, slide_i = g, y_g, -1
-                    node_nrm.append([n_f, patch_frame(coef[f], y[0], y[1])[3]])
+                    rec.node(p, x_f, n_f, patch_frame(coef[f], y[0], y[1])[3])
                     transitions += 1
                     if transitions > max_transitions:
                         status = ITERATION_CAP
@@ -668,9 +666,7 @@ def trace_smooth(mesh: SurfaceMesh, geo: SmoothGeometry, path: PlanarPath, start
                 if out_f and out_g and hop < SLIDE_HOP_FRACTION * _edge_length(mesh, f, i_exit):
                     y, slide_i = _edge_state(coef[f], y, i_exit), i_exit  # slide on in f
                     continue
-        node_p.append(p)
-        node_pts.append(x)
-        node_nrm.append([nrm, nrm])  # the normal after it once the next face is known
+        rec.node(p, x, nrm, nrm)  # the normal after it once the next face is known
         transitions += 1
         if transitions > max_transitions:
             status = ITERATION_CAP
@@ -686,28 +682,20 @@ def trace_smooth(mesh: SurfaceMesh, geo: SmoothGeometry, path: PlanarPath, start
             status = NON_MANIFOLD if g == MESH_NON_MANIFOLD else BOUNDARY
             break
         f, y = g, y_g
-        node_nrm[-1][1] = patch_frame(coef[f], y[0], y[1])[3]
+        rec.set_after(patch_frame(coef[f], y[0], y[1])[3])
     else:
         status = ITERATION_CAP
 
     end_p = L if status == OK else p
-    if status != OK:
-        # Samples up to the stop, then the stop itself (TraceResult: p[-1] = end_p).
-        while k < len(sample_p) and sample_p[k] <= end_p:
-            out_p[k] = sample_p[k]
-            _emit(coef[f], y, f, k, out_pts, out_tan, out_nrm, out_face)
-            k += 1
-        if k == 0 or out_p[k - 1] < end_p:
-            out_p[k] = end_p
-            _emit(coef[f], y, f, k, out_pts, out_tan, out_nrm, out_face)
-            k += 1
-    if node_p[-1] != end_p or len(node_p) == 1:  # a stop at an edge is already a node
+
+    def stop_row():
+        row = np.empty((3, 3))
+        face = np.empty(1, dtype=np.int64)
+        _emit(coef[f], y, f, 0, row[0:1], row[1:2], row[2:3], face)
+        return row[0], row[1], row[2], face[0]
+
+    def end_node():
         x_end, _, _, n_end = patch_frame(coef[f], y[0], y[1])
-        node_p.append(end_p)
-        node_pts.append(x_end)
-        node_nrm.append([n_end, n_end])
-    return TraceResult(p=out_p[:k].copy(), points=out_pts[:k].copy(), tangents=out_tan[:k].copy(),
-                       normals=out_nrm[:k].copy(), faces=out_face[:k].copy(),
-                       node_p=np.array(node_p), node_points=np.array(node_pts),
-                       faces_crossed=transitions, vertex_hits=vertex_hits, status=status,
-                       end_p=float(end_p), node_normals=np.array(node_nrm, dtype=float).reshape(-1, 2, 3))
+        return x_end, n_end
+
+    return rec.finish(status, end_p, stop_row, end_node, transitions, vertex_hits)
