@@ -91,15 +91,16 @@ def _direction_angle_in_corner(mesh: SurfaceMesh, face: int, v: int, direction) 
 
 
 def find_start(mesh: SurfaceMesh, point, direction, tolerance_mm: float, where: str = "placement",
-               hint_face: int | None = None) -> SurfaceStart:
+               hint_face: int | None = None, closest: tuple[int, np.ndarray, float] | None = None) -> SurfaceStart:
     """The surface start closest to ``point`` and the face the start direction points into.
 
-    Raises InputError when the point is farther than ``tolerance_mm`` from the surface
-    (a wrong placement, most often m for mm: the input is wrong, not the geometry) or when
-    the direction is normal to the surface there.
+    ``closest``: ``mesh.closest_point(point, hint_face)`` when the caller has it already (the
+    two tape edges start from the same centre point).  Raises InputError when the point is
+    farther than ``tolerance_mm`` from the surface (a wrong placement, most often m for mm:
+    the input is wrong, not the geometry) or when the direction is normal to the surface there.
     """
     point = np.asarray(point, dtype=float)
-    face, q, dist = mesh.closest_point(point, hint_face)
+    face, q, dist = mesh.closest_point(point, hint_face) if closest is None else closest
     if dist > tolerance_mm:
         raise InputError(f"{where}.start is {dist:.3f} mm from the surface (tolerance "
                          f"{tolerance_mm:g} mm); is it in the mesh's units and frame?")

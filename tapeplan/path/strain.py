@@ -37,17 +37,22 @@ def edge_points(surface: SurfaceModel, points: np.ndarray, e2: np.ndarray,
     ``hint_faces`` (n,), faces near each centre point, make the start search local.
     """
     line = planar_path_from_pieces([half_width_mm], [0.0], [0.0])
+    # Both edges start from the same centre point: its closest point on the mesh, searched once.
+    closest = [surface.mesh.closest_point(np.asarray(x, dtype=float), None if hint_faces is None else int(hint_faces[k]))
+               for k, x in enumerate(points)]
     out = []
     for sign in (1.0, -1.0):
         edge = np.empty_like(points)
         for k, (x, d) in enumerate(zip(points, e2)):
             hint = None if hint_faces is None else int(hint_faces[k])
+            face, q, dist = closest[k]
             # No distance limit: the centre points lie on the surface model by construction,
             # and the smooth model lifts them off a coarse mesh by more than any fixed
             # tolerance (1.049 mm next to the apex of a 4-sided pyramid with 20 mm edges); a
             # limit here turned a successful map into "exit 2: tape edge.start is … mm from
             # the surface" (tests/robustness/test_awkward_geometry.py).
-            start = find_start(surface.mesh, x, sign * d, math.inf, where="tape edge", hint_face=hint)
+            start = find_start(surface.mesh, x, sign * d, math.inf, where="tape edge", hint_face=hint,
+                               closest=(face, q.copy(), dist))
             res = surface.trace(line, start, np.array([half_width_mm]))
             edge[k] = res.points[-1] if res.status == OK else np.nan
         out.append(edge)
