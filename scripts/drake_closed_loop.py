@@ -99,12 +99,17 @@ from tapeplan.robot.model import FLANGE, GEAR_RATIO, URDF
 from tapeplan.robot.plan import payload_mass_com
 from tapeplan.robot.plant_errors import IDEAL, REALISTIC, REALISTIC_OBJECT_OFFSET_MM, REALISTIC_OBJECT_TILT_DEG
 from tapeplan.robot.simulation import LOG_EVERY, SimOptions, SimSteps, perturbed_setup, prepare_simulation
-from tapeplan.robot.trials import FORCE_SETTLE_S, phase_report, run_trial, trial_plant
+from tapeplan.robot.trials import FORCE_SETTLE_S, bound_margins, phase_report, run_trial, trial_plant
 from tapeplan.verbs.simulate import plan_trial_bench
 
 TOL_E_MM = 0.05
 TOL_FORCE = 0.05  # of the target normal force
 SEED = 0  # simulate's default seed
+#: The plants (``--plant``): their errors and whether the part is mounted off (the realistic
+#: default's offset and tilt); ``realistic-frictionless`` is the realistic one without the joints'
+#: friction (nor the controller's model of it): the friction's share of the margins.
+PLANTS = {"ideal": (IDEAL, False), "realistic": (REALISTIC, True),
+          "realistic-frictionless": (replace(REALISTIC, link_friction=None, friction_model=None), True)}
 
 
 def truncated(trajectory, seconds: float | None):
@@ -548,18 +553,23 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("plan_dir", type=Path)
     parser.add_argument("--contact", choices=("drake", "tapeplan"), default="drake")
-    parser.add_argument("--plant", nargs="+", choices=("ideal", "realistic"), default=["ideal", "realistic"])
+    parser.add_argument("--plant", nargs="+", choices=tuple(PLANTS), default=["ideal", "realistic"])
     parser.add_argument("--integrator", nargs="+", default=["semi_explicit_euler"])
     parser.add_argument("--accuracy", type=float, default=1e-6, help="error-controlled integrators' accuracy")
     parser.add_argument("--seconds", type=float, help="only the plan's first SECONDS")
     parser.add_argument("--roll-resolution-mm", type=float, default=0.5,
                         help="edge of Drake's tetrahedral mesh of the roll (its cross-section's polygon)")
     parser.add_argument("--press-check", action="store_true", help="only the static press check")
+    parser.add_argument("--no-damping", action="store_true",
+                        help="the layer without damping in both simulators (c_w = 0, d_HC = 0): what the two "
+                             "damping laws make of the first touch")
     args = parser.parse_args()
     plan = read_plan(args.plan_dir)
     trajectory = truncated(read_trajectory(args.plan_dir / "trajectory.csv", plan.Ts_s), args.seconds)
     mesh_file = resolve_mesh(plan.object, args.plan_dir)
     bench = plan_trial_bench(plan, mesh_file, trajectory)
+    if args.no_damping:
+        bench = replace(bench, contact=replace(bench.contact, roll=replace(bench.contact.roll, damping=0.0)))
     robot, target_n, roll = bench.robot, bench.cell.process.normal_force_n, bench.contact.roll
     resolution = args.roll_resolution_mm / 1000.0
     if args.contact == "drake":
@@ -585,9 +595,9 @@ def main() -> None:
           f"target force {target_n:g} N")
     rows = []
     for plant_name in args.plant:
-        errors = IDEAL if plant_name == "ideal" else REALISTIC
-        offset = np.zeros(3) if plant_name == "ideal" else np.asarray(REALISTIC_OBJECT_OFFSET_MM) / 1000
-        tilt = np.zeros(3) if plant_name == "ideal" else np.radians(REALISTIC_OBJECT_TILT_DEG)
+        errors, mounted_off = PLANTS[plant_name]
+        offset = np.asarray(REALISTIC_OBJECT_OFFSET_MM) / 1000 if mounted_off else np.zeros(3)
+        tilt = np.radians(REALISTIC_OBJECT_TILT_DEG) if mounted_off else np.zeros(3)
         bench_t = replace(bench, trajectory=trajectory)
         wall = time.perf_counter()
         log, result = run_trial(bench_t, offset, tilt, SEED, 0.0, False, errors)
@@ -606,6 +616,16 @@ def main() -> None:
             print(f"| {plant_name} | {name} | {s['e1']:.4f} | {s['e2']:.4f} | {fn['mean']:.3f} ({fn['min']:.3f} … "
                   f"{fn['max']:.3f}) | {s['ft'][0]:.3f}, {s['ft'][1]:.3f} | "
                   f"{', '.join(f'{x:.4f}' for x in s['mc'])} | {s['tau']:.2f} | {frac:.4f} | {wall:.1f} |")
+    print()
+    print("margins, the share of each bound used (trials.bound_margins): |e1|, |e2| of 1.2 mm, the settled force's "
+          "excursion of the ±30 % band, tangential force of 1 N, contact torque of 0.15 N·m, joint torque of its limit")
+    print("| plant | run | e1 | e2 | force band | tangential | contact torque | joint torque |")
+    print("|---|---|---:|---:|---:|---:|---:|---:|")
+    for plant_name, runs in rows:
+        for name, (log, frac, _, _) in runs.items():
+            m = bound_margins(phase_report(log, robot, robot.torque_limit), target_n, frac)
+            print(f"| {plant_name} | {name} | " + " | ".join(f"{m[k]:.3f}" for k in (
+                "e1", "e2", "normal_force_band", "tangential_force", "contact_torque", "joint_torque")) + " |")
     print()
     print(f"largest differences from tapeplan's run, sample by sample (tolerances {TOL_E_MM} mm on e1, e2; "
           f"{TOL_FORCE:.0%} of {target_n:g} N on the force):")
