@@ -210,21 +210,25 @@ def drake_cell(builder, gravity: np.ndarray, payloads: list, reflected_rotor: np
         body = plant.AddRigidBody(f"payload{i}", instance, SpatialInertia(mass, np.zeros(3), UnitInertia(0, 0, 0)))
         plant.WeldFrames(flange.body_frame(), body.body_frame(), RigidTransform(np.asarray(com, dtype=float)))
     plant.mutable_gravity_field().set_gravity_vector(np.asarray(gravity, dtype=float))
-    part = None
+    part = roll_id = None
     robot_geometry = [g for b in plant.GetBodyIndices(instance) for g in plant.GetCollisionGeometriesForBody(
         plant.get_body(b))]
     if contact is not None:
         roll, force_n, resolution, X_WR, obj, X_FO = contact
         plant.set_contact_model(ContactModel.kHydroelastic)
-        plant.RegisterCollisionGeometry(plant.world_body(), RigidTransform(X_WR), Cylinder(roll.radius, roll.length),
-                                        "roll", roll_properties(roll, force_n, resolution))
+        roll_id = plant.RegisterCollisionGeometry(plant.world_body(), RigidTransform(X_WR),
+                                                  Cylinder(roll.radius, roll.length), "roll",
+                                                  roll_properties(roll, force_n, resolution))
         part = plant.RegisterCollisionGeometry(flange, RigidTransform(X_FO), Mesh(str(obj)), "part",
                                                rigid_properties())
     plant.Finalize()
     if robot_geometry:
-        everything = GeometrySet(robot_geometry + ([part] if part is not None else []))
-        scene_graph.collision_filter_manager().Apply(
-            CollisionFilterDeclaration().ExcludeWithin(everything))
+        # the URDF's links touch nothing here: only the part and the roll are in contact
+        links = GeometrySet(robot_geometry)
+        declaration = CollisionFilterDeclaration().ExcludeWithin(links)
+        if part is not None:
+            declaration.ExcludeBetween(links, GeometrySet([part, roll_id]))
+        scene_graph.collision_filter_manager().Apply(declaration)
     return plant, scene_graph, part
 
 
