@@ -73,9 +73,11 @@ differences from tapeplan's run over the whole plan, with the tolerances 0.05 mm
 5 % of the target force.
 
 Needs the ``validate`` extra (``pip install -e '.[validate]'``: drake).
-Run: python scripts/drake_closed_loop.py PLAN_DIR [--contact drake|tapeplan] [--plant ideal realistic]
-         [--integrator semi_explicit_euler runge_kutta3] [--accuracy 1e-6] [--seconds T] [--press-check]
-   (PLAN_DIR: a plan of tapeplan startpose)
+Run: python scripts/drake_closed_loop.py PLAN_DIR [--contact drake|tapeplan]
+         [--plant ideal realistic realistic-frictionless] [--integrator semi_explicit_euler runge_kutta3]
+         [--accuracy 1e-6] [--seconds T] [--roll-resolution-mm 0.5] [--no-damping] [--press-check]
+   (PLAN_DIR: a plan of tapeplan startpose; ``realistic-frictionless``: the realistic plant without the
+   joints' friction and the controller's model of it; ``--no-damping``: both layers undamped)
 """
 
 from __future__ import annotations
