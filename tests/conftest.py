@@ -13,12 +13,19 @@ number of files (and of xdist workers) using it:
   anything in it.
 - ``copied(source, tmp_path_factory, name)``: a fresh copy of a shared directory for one module.
 - ``plate_program_planned`` (session): the three-tape plate program (tests/data/coarse_parts.plate_program,
-  order auto) run once per xdist worker: (its directory, the program file, the summary); the
-  program directory is DIR/out.  test_program and test_export_program use it.
+  order auto) run once per session, each xdist worker's copy: (its directory, the program file,
+  the summary); the program directory is DIR/out.  test_program and test_export_program use it
+  (the copy's plans still name the shared build's plate.stl, of the same bytes, and are up to
+  date in the copy: the digests are by content).
 - ``dome_straight_planned``: the dome-straight tape mapped and planned with 2 workers on the
   coarse grid (planning.plan_dome_straight), a module's own copy: the directory with t.yaml,
   dome.stl, t.path.json and t.plan/.  Files that used to plan it themselves: test_startpose,
-  test_start_at_rest, test_simulate, test_plant.
+  test_start_at_rest, test_simulate, test_plant, test_export.
+- ``short_helix_planned``: a 60 mm geodesic on the bundled cylinder mapped, planned on the coarse
+  grid and simulated (planning.plan_short_helix), a module's own copy: the directory with
+  h.yaml, cyl.stl, h.path.json and h.plan/.  test_skip and robustness/test_corrupted_inputs.
+  ``short_helix_built`` is the shared build itself, for a test that compares files naming the
+  part's mesh by its absolute path (the copy's still name the shared cyl.stl).
 
 A new test file that needs a planned tape takes one of these fixtures (or adds one here built
 with ``shared_build``) instead of planning in a module fixture of its own.
@@ -28,6 +35,7 @@ from __future__ import annotations
 
 import fcntl
 import os
+import pickle
 import shutil
 import sys
 from pathlib import Path
@@ -81,15 +89,40 @@ def dome_straight_planned(tmp_path_factory) -> Path:
     return copied(shared_build(tmp_path_factory, "dome-straight", _plan_dome_straight), tmp_path_factory, "dome")
 
 
-@pytest.fixture(scope="session")
-def plate_program_planned(tmp_path_factory):
-    """The three-tape plate program (tests/data/coarse_parts.plate_program, order: auto) run
-    once: (its directory, the program file, the summary); the program directory is DIR/out."""
+def _run_plate_program(where: Path) -> None:
     from coarse_parts import plate_program
 
     from tapeplan.verbs.program import run_program
 
-    where = tmp_path_factory.mktemp("program")
     program = plate_program(where)
     summary = run_program(program, where / "out")
-    return where, program, summary
+    # pickled, not JSON: the tests compare its floats exactly with reruns' (JSON rounds them)
+    (where / "summary.pickle").write_bytes(pickle.dumps(summary))
+
+
+def _plan_short_helix(out: Path) -> None:
+    from planning import plan_short_helix
+
+    plan_short_helix(out)
+
+
+@pytest.fixture(scope="session")
+def short_helix_built(tmp_path_factory) -> Path:
+    """The 60 mm geodesic on the cylinder mapped, planned and simulated (see the module
+    docstring): the shared build itself, read-only (its files name its own cyl.stl)."""
+    return shared_build(tmp_path_factory, "short-helix", _plan_short_helix)
+
+
+@pytest.fixture(scope="module")
+def short_helix_planned(short_helix_built, tmp_path_factory) -> Path:
+    """``short_helix_built``: this module's copy."""
+    return copied(short_helix_built, tmp_path_factory, "helix")
+
+
+@pytest.fixture(scope="session")
+def plate_program_planned(tmp_path_factory):
+    """The three-tape plate program (tests/data/coarse_parts.plate_program, order: auto) run
+    once per session (``shared_build``), this worker's copy: (its directory, the program file,
+    the summary); the program directory is DIR/out."""
+    where = copied(shared_build(tmp_path_factory, "plate-program", _run_plate_program), tmp_path_factory, "program")
+    return where, where / "panel.yaml", pickle.loads((where / "summary.pickle").read_bytes())

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import yaml
 
-from planning import ROOT, plan_dome_straight
+from planning import ROOT
 from tapeplan.cli import main
 
 pytest.importorskip("mcap_ros2")
@@ -79,9 +79,8 @@ def test_thinning_keeps_the_stated_deviation(hermite):
 
 
 @pytest.fixture(scope="module")
-def exported(tmp_path_factory):
-    work = tmp_path_factory.mktemp("export")
-    plan_dome_straight(work)
+def exported(dome_straight_planned):
+    work = dome_straight_planned  # (tests/conftest.py: this module's copy)
     out = work / "ros"
     assert main(["export", str(work / "t.plan"), "--out", str(out)]) == 0
     return work, out

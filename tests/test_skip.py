@@ -7,7 +7,7 @@ import pytest
 
 from tapeplan.cli import main
 
-from planning import GRID, plan_short_helix
+from planning import GRID
 
 
 def _run(capsys, *args):
@@ -23,9 +23,10 @@ def _stamps(directory):
 
 
 @pytest.fixture(scope="module")
-def work(tmp_path_factory):
-    """A 60 mm geodesic on the bundled cylinder, mapped, planned (coarse grid) and simulated."""
-    return plan_short_helix(tmp_path_factory.mktemp("skip"))
+def work(short_helix_planned):
+    """A 60 mm geodesic on the bundled cylinder, mapped, planned (coarse grid) and simulated
+    (tests/conftest.py): this module's copy."""
+    return short_helix_planned
 
 
 def test_unchanged_inputs_are_not_redone(work, capsys):
@@ -43,9 +44,9 @@ def test_unchanged_inputs_are_not_redone(work, capsys):
 
 def test_force_redoes_the_work_and_gives_the_same_files(work, capsys):
     plan_json = (work / "h.plan" / "plan.json").read_bytes()
-    code, summary, _ = _run(capsys, "startpose", work / "h.path.json", "--workers", "1", "--force", *GRID)
+    code, summary, _ = _run(capsys, "startpose", work / "h.path.json", "--workers", "2", "--force", *GRID)
     assert code == 0 and summary["skipped"] is False
-    assert (work / "h.plan" / "plan.json").read_bytes() == plan_json  # and the workers do not matter
+    assert (work / "h.plan" / "plan.json").read_bytes() == plan_json  # and the workers (1 there) do not matter
 
 
 @pytest.mark.parametrize("change", ["tape", "option", "missing output"])
@@ -62,7 +63,7 @@ def test_a_changed_input_or_a_missing_output_is_redone(work, tmp_path, capsys, c
     code, summary, _ = _run(capsys, *args)
     assert code == 0 and summary["skipped"] is False and (d / "h.frames.csv").is_file()
     # The new manifest changes the path manifest's sha256, so the plan is redone too.
-    code, summary, _ = _run(capsys, "startpose", d / "h.path.json", "--workers", "2", *GRID)
+    code, summary, _ = _run(capsys, "startpose", d / "h.path.json", "--workers", "1", *GRID)
     assert code == 0 and summary["skipped"] is False
 
 
@@ -75,9 +76,10 @@ def test_a_changed_plan_is_simulated_again(work, tmp_path, capsys):
     assert code == 0 and summary["skipped"] is False
 
 
-def test_the_verb_functions_give_the_files_the_cli_wrote(work, tmp_path):
+def test_the_verb_functions_give_the_files_the_cli_wrote(short_helix_built, tmp_path):
     """A program calls the verbs' work as functions over records (the part read and its surface
-    model built once, the mapped tape's manifest passed on in memory): the same files as the CLI."""
+    model built once, the mapped tape's manifest passed on in memory): the same files as the CLI
+    (the shared build itself, read-only: its manifest names its own cyl.stl)."""
     from tapeplan.formats.cell_file import load_cell
     from tapeplan.formats.path_document import path_record
     from tapeplan.formats.plan_document import read_plan, read_trajectory
@@ -88,6 +90,7 @@ def test_the_verb_functions_give_the_files_the_cli_wrote(work, tmp_path):
     from tapeplan.verbs.simulate import SimulateOptions, check_plans, simulate_digest, write_simulated
     from tapeplan.verbs.startpose import StartposeOptions, plan_digest, plan_starts, write_plans
 
+    work = short_helix_built
     tape, cell, options = load_tape(work / "h.yaml"), load_cell(), MapOptions()
     mesh = load_part(tape.placement.object_path, options)
     mapped = map_tape(tape, mesh, part_model(mesh, options), cell, options)

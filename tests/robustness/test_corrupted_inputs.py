@@ -10,13 +10,14 @@ import yaml
 
 from tapeplan.cli import main
 
-from planning import GRID, plan_short_helix
+from planning import GRID
 
 
 @pytest.fixture(scope="module")
-def good(tmp_path_factory):
-    """A mapped, planned and simulated 60 mm tape on the cylinder (tests/planning.py)."""
-    return plan_short_helix(tmp_path_factory.mktemp("good"))
+def good(short_helix_planned):
+    """A mapped, planned and simulated 60 mm tape on the cylinder (tests/conftest.py): this
+    module's copy."""
+    return short_helix_planned
 
 
 def _fail(capsys, code_expected, fragment, *args):
