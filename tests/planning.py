@@ -13,13 +13,14 @@ GRID = ["--arm-angle-step", "30", "--roll-angle-max", "15", "--roll-angle-step",
 
 
 def plan_dome_straight(out: Path, *extra: str) -> Path:
-    """Copy the dome, map dome-straight as tape 't' and plan it with 2 workers; out/t.path.json."""
+    """Copy the dome, map dome-straight as tape 't' and plan it with one worker (no processes
+    inside the test's: test_startpose plans it again with two and compares); out/t.path.json."""
     shutil.copy(ROOT / "objects" / "dome.stl", out / "dome.stl")
     tape = yaml.safe_load((ROOT / "tapes" / "dome-straight.yaml").read_text())
     tape["placement"]["object"] = "dome.stl"
     (out / "t.yaml").write_text(yaml.safe_dump(tape))
     assert main(["map", str(out / "t.yaml"), "--out", str(out)]) == 0
-    assert main(["startpose", str(out / "t.path.json"), "--workers", "2", *extra, *GRID]) == 0
+    assert main(["startpose", str(out / "t.path.json"), "--workers", "1", *extra, *GRID]) == 0
     return out / "t.path.json"
 
 
@@ -41,13 +42,13 @@ def assert_at_least_as_good_as_naive(summary: dict) -> None:
 
 def plan_short_helix(out: Path, name: str = "h", length_mm: float = 60.0) -> Path:
     """A short geodesic on the bundled cylinder (copied to out/cyl.stl), mapped, planned on the
-    coarse grid and simulated (``--ideal``): out/NAME.yaml, NAME.path.json, NAME.plan/ (with sim.json)."""
+    coarse grid with one worker and simulated (``--ideal``): out/NAME.yaml, NAME.path.json, NAME.plan/ (with sim.json)."""
     shutil.copy(ROOT / "objects" / "cylinder_r80.stl", out / "cyl.stl")
     tape = yaml.safe_load((ROOT / "tapes" / "cylinder-helix.yaml").read_text())
     tape.update(name=name, path={"segments": [{"line": length_mm}]})
     tape["placement"]["object"] = "cyl.stl"
     (out / f"{name}.yaml").write_text(yaml.safe_dump(tape))
     assert main(["map", str(out / f"{name}.yaml"), "--out", str(out)]) == 0
-    assert main(["startpose", str(out / f"{name}.path.json"), "--workers", "2", *GRID]) == 0
+    assert main(["startpose", str(out / f"{name}.path.json"), "--workers", "1", *GRID]) == 0
     assert main(["simulate", str(out / f"{name}.plan"), "--ideal"]) == 0
     return out

@@ -112,10 +112,11 @@ def test_identical_inputs_give_identical_outputs(tmp_path, capsys):
 
 def test_demo_runs_the_pipeline_and_passes(tmp_path, capsys):
     """The README's first command: map, startpose and simulate of the bundled example (it is
-    the dome-mixed case of tests/test_startpose.py's every-example acceptance, asserted here)."""
+    the dome-mixed case of tests/test_startpose.py's every-example acceptance, asserted here).
+    One worker: the suite runs on every core already, and the workers change only the speed."""
     from planning import assert_at_least_as_good_as_naive
 
-    code = main(["demo", "--out", str(tmp_path), "--json"])
+    code = main(["demo", "--out", str(tmp_path), "--workers", "1", "--json"])
     summary = json.loads(capsys.readouterr().out)
     assert summary["map"]["length_mm"] == pytest.approx(322.0, abs=0.01)
     assert summary["roll_reach_ok"] and len(summary["parts"]) == 4

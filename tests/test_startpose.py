@@ -22,7 +22,7 @@ def _cli(capsys, *args):
 
 @pytest.fixture(scope="module")
 def planned(dome_straight_planned):
-    """dome-straight (200 mm, one part) mapped and planned, with 2 workers (tests/conftest.py)."""
+    """dome-straight (200 mm, one part) mapped and planned, with one worker (tests/conftest.py)."""
     return dome_straight_planned, "t"
 
 
@@ -125,9 +125,9 @@ def test_plan_is_self_contained_and_scored(planned):
     assert chosen["overall"] > naive["overall"]
 
 
-def test_same_plan_with_one_worker(planned, tmp_path):
+def test_same_plan_with_two_workers(planned, tmp_path):
     out, name = planned
-    assert main(["startpose", str(out / f"{name}.path.json"), "--out", str(tmp_path), "--workers", "1", *GRID]) == 0
+    assert main(["startpose", str(out / f"{name}.path.json"), "--out", str(tmp_path), "--workers", "2", *GRID]) == 0
     for f in ("plan.json", "trajectory.csv", "joints.csv", "approach.csv"):
         assert (tmp_path / f"{name}.plan" / f).read_bytes() == (out / f"{name}.plan" / f).read_bytes(), f
 
@@ -178,7 +178,7 @@ def test_every_example_tape_gets_a_plan_at_least_as_good_as_the_naive_start(tape
     mapped = run_map(ROOT / "tapes" / tape, out_dir=tmp_path)
     assert mapped["roll_reach"]["ok"], mapped["roll_reach"]
     name = next(tmp_path.glob("*.path.json"))
-    summary = run_startpose(name, out_dir=tmp_path, workers=2)
+    summary = run_startpose(name, out_dir=tmp_path, workers=1)
     assert_at_least_as_good_as_naive(summary)
     for part in summary["parts"]:  # (the realistic plant's verdicts per part: docs/accuracy.md)
         sim = run_simulate(Path(part["plan_dir"]), ideal=True)

@@ -63,7 +63,7 @@ def balanced_press_n() -> float:
 def test_a_part_of_few_large_faces_passes_the_check_with_a_steady_press(make, tmp_path, capsys):
     tape = make(tmp_path)
     assert main(["map", str(tape), "--surface", "flat", "--out", str(tmp_path)]) == 0
-    assert main(["startpose", str(tmp_path / f"{tape.stem}.path.json"), "--workers", "2", *GRID]) == 0
+    assert main(["startpose", str(tmp_path / f"{tape.stem}.path.json"), *GRID]) == 0
     plans = sorted(tmp_path.glob("*.plan"))
     assert plans
     expected = balanced_press_n()
@@ -100,7 +100,7 @@ def test_the_bundled_cylinder_tape_on_a_32_faced_cad_cylinder_passes_on_the_idea
     the press is held here within ± 40 % on that plant."""
     tape = faceted_cylinder_with_the_mixed_tape(tmp_path, sections=32)
     assert main(["map", str(tape), "--out", str(tmp_path)]) == 0
-    assert main(["startpose", str(tmp_path / "cylinder.path.json"), "--workers", "2", *GRID]) == 0
+    assert main(["startpose", str(tmp_path / "cylinder.path.json"), *GRID]) == 0
     plans = sorted(tmp_path.glob("*.plan"))
     assert len(plans) >= 2
     capsys.readouterr()
