@@ -70,16 +70,20 @@ def test_parallel_frame_matches_the_continuous_transport_eq15():
     cp = controller_path(mp.p, mp.points, mp.normals)
     h = 0.1
     s = np.arange(0.0, cp.length_mm - 1.0, h)
-    e3 = lambda x: cp.orthonormal_frame(np.atleast_1d(x))[:, 2]
-    de3 = lambda x: (e3(x + 1e-5) - e3(x - 1e-5)) / 2e-5
-    rhs = lambda x, e1: -(e1 @ de3(x)[0]) * e3(x)[0]
+    e3 = lambda x: cp.orthonormal_frame(x)[:, 2]
+    # ẽ3 and ẽ3′ (central differences) where RK4 asks for them — each step's start, middle and
+    # end — evaluated at once (the splines take arrays; the steps only combine them)
+    at = np.column_stack((s[:-1], s[:-1] + h / 2, s[:-1] + h)).ravel()
+    n3 = e3(at).reshape(-1, 3, 3)
+    dn3 = ((e3(at + 1e-5) - e3(at - 1e-5)) / 2e-5).reshape(-1, 3, 3)
+    rhs = lambda k, j, e1: -(e1 @ dn3[k, j]) * n3[k, j]
     e1 = cp.orthonormal_frame(s[:1])[0, 0]
     out = [e1]
-    for x in s[:-1]:
-        k1 = rhs(x, e1)
-        k2 = rhs(x + h / 2, e1 + h / 2 * k1)
-        k3 = rhs(x + h / 2, e1 + h / 2 * k2)
-        k4 = rhs(x + h, e1 + h * k3)
+    for k in range(len(s) - 1):
+        k1 = rhs(k, 0, e1)
+        k2 = rhs(k, 1, e1 + h / 2 * k1)
+        k3 = rhs(k, 1, e1 + h / 2 * k2)
+        k4 = rhs(k, 2, e1 + h * k3)
         e1 = e1 + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         out.append(e1)
     discrete = parallel_contact_frame(cp, s)[:, 0]
