@@ -207,6 +207,30 @@ def plan_dir(dome_straight_planned):
     return dome_straight_planned / "t.plan"
 
 
+@pytest.fixture(scope="module")
+def ideal_trial(plan_dir):
+    """The plan's trial on the ideal model (no mount error, no noise), run once for the tests
+    that hold the realistic plant's figures against it: (its log, its result)."""
+    from tapeplan.robot.plant_errors import IDEAL
+    from tapeplan.robot.trials import run_trial
+
+    return run_trial(_bench_of(plan_dir), np.zeros(3), np.zeros(3), 0, 0.0, False, IDEAL)
+
+
+@pytest.fixture(scope="module")
+def realistic_run(plan_dir, tmp_path_factory):
+    """``tapeplan simulate PLAN --json`` with the defaults (the realistic plant, seed 0), run
+    once for the module: (its output directory, the JSON summary it printed)."""
+    import contextlib
+    import io
+
+    out = tmp_path_factory.mktemp("realistic")
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        main(["simulate", str(plan_dir), "--out", str(out), "--json"])
+    return out, json.loads(printed.getvalue())
+
+
 def _bench_of(plan_dir):
     from tapeplan.formats.mesh_file import load_mesh
     from tapeplan.formats.path_document import resolve_mesh
@@ -237,15 +261,15 @@ def test_the_joints_get_the_command_of_the_delay_ago(plan_dir):
     assert result.passed
 
 
-def test_every_error_zero_on_the_realistic_path_is_the_ideal_check(plan_dir):
+def test_every_error_zero_on_the_realistic_path_is_the_ideal_check(plan_dir, ideal_trial):
     """The realistic code path (τ_e estimated from the joint torque sensors, one step old;
     torque feedback K_T = 4, which the controller's M and the plant's share) with every error
     zero gives the ideal check's figures within what a step's lag of τ_e explains."""
-    from tapeplan.robot.plant_errors import IDEAL, PlantErrors
+    from tapeplan.robot.plant_errors import PlantErrors
     from tapeplan.robot.trials import run_trial
 
     bench = _bench_of(plan_dir)
-    _, ideal = run_trial(bench, np.zeros(3), np.zeros(3), 0, 0.0, False, IDEAL)
+    _, ideal = ideal_trial
     _, zero = run_trial(bench, np.zeros(3), np.zeros(3), 0, 0.0, False,
                         PlantErrors(estimated_tau_e=True, torque_feedback_gain=4.0))
     a, b = ideal.phases["2"], zero.phases["2"]
@@ -255,12 +279,12 @@ def test_every_error_zero_on_the_realistic_path_is_the_ideal_check(plan_dir):
         assert abs(a["normal_force_settled_n"][key] - b["normal_force_settled_n"][key]) < 0.02
 
 
-def test_what_acts_before_the_sensors_is_not_in_the_tau_e_estimate(plan_dir):
+def test_what_acts_before_the_sensors_is_not_in_the_tau_e_estimate(plan_dir, ideal_trial):
     """In closed loop with the drives' friction ten times the law and felt in full (K_T = 0)
     and the rotor inertias 50 % off, the estimate τ̂_e still follows the true τ_e to a few
     hundredths of a N·m (its step's lag): both act on the drives' side of the sensors.  They do
     act on the motion: e1 is not the ideal check's."""
-    from tapeplan.robot.plant_errors import GAZ_2019_FRICTION, IDEAL, PlantErrors
+    from tapeplan.robot.plant_errors import GAZ_2019_FRICTION, PlantErrors
     from tapeplan.robot.trials import run_trial
 
     bench = _bench_of(plan_dir)
@@ -270,7 +294,7 @@ def test_what_acts_before_the_sensors_is_not_in_the_tau_e_estimate(plan_dir):
     in_contact = np.abs(np.asarray(log.tau_e)).max(axis=1) > 0.05
     gap = np.abs(np.asarray(log.tau_e_hat) - np.asarray(log.tau_e))[in_contact]
     assert in_contact.sum() > 1000 and gap.max() < 0.03
-    _, ideal = run_trial(bench, np.zeros(3), np.zeros(3), 0, 0.0, False, IDEAL)
+    _, ideal = ideal_trial
     assert abs(rubbing.phases["2"]["max_abs_e1_mm"] - ideal.phases["2"]["max_abs_e1_mm"]) > 0.05
 
 
@@ -304,10 +328,10 @@ def test_the_payloads_weight_error_is_in_the_estimate(plan_dir):
     assert np.abs(got - want)[cruising].max() < 0.1 * np.abs(want[cruising]).max()
 
 
-def test_the_default_is_realistic_with_its_model_and_margins_beside_the_ideal(plan_dir, tmp_path, capsys):
-    main(["simulate", str(plan_dir), "--out", str(tmp_path / "r"), "--json"])
-    s = json.loads(capsys.readouterr().out)
-    doc = json.loads((tmp_path / "r" / "sim.json").read_text())
+def test_the_default_is_realistic_with_its_model_and_margins_beside_the_ideal(plan_dir, realistic_run, tmp_path,
+                                                                             capsys):
+    out, s = realistic_run
+    doc = json.loads((out / "sim.json").read_text())
     assert doc["format_version"] == 1 and s["model"] == "realistic"
     model = doc["model"]
     loop = model["torque_loop"]
@@ -339,13 +363,15 @@ def test_the_default_is_realistic_with_its_model_and_margins_beside_the_ideal(pl
     assert doc_i["phases"] == doc["ideal_check"]["phases"] and set(s["margins"]) == {"ideal"}
 
 
-def test_the_estimates_noise_is_seeded(plan_dir, tmp_path):
-    """The same seed gives the same files byte for byte; another seed other numbers."""
-    for name, seed in (("a", "1"), ("b", "1"), ("c", "2")):
+def test_the_estimates_noise_is_seeded(plan_dir, realistic_run, tmp_path):
+    """The same seed gives the same files byte for byte; another seed other numbers (the first
+    run is the module's default one, seed 0)."""
+    a = realistic_run[0]
+    for name, seed in (("b", "0"), ("c", "2")):
         main(["simulate", str(plan_dir), "--out", str(tmp_path / name), "--seed", seed])
-    same = [(tmp_path / n / "sim.csv").read_bytes() for n in "abc"]
+    same = [(d / "sim.csv").read_bytes() for d in (a, tmp_path / "b", tmp_path / "c")]
     assert same[0] == same[1] and same[0] != same[2]
-    docs = [json.loads((tmp_path / n / "sim.json").read_text()) for n in "ac"]
+    docs = [json.loads((d / "sim.json").read_text()) for d in (a, tmp_path / "c")]
     assert docs[0]["phases"]["2"] != docs[1]["phases"]["2"]
 
 
