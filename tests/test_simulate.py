@@ -108,15 +108,15 @@ def test_an_edited_plan_is_refused(plan_dir, tmp_path, capsys):
     assert not (tmp_path / "o").exists()
 
 
-def test_seeded_trials_pass_and_repeat_byte_for_byte(plan_dir, tmp_path):
+def test_seeded_trials_pass(plan_dir, tmp_path):
+    """Two seeded trials (mount errors drawn about the given offset and tilt, F/T noise) pass.
+    That the same seed repeats them byte for byte is robustness/test_determinism.py's (seeded
+    trials with a mount offset and F/T noise on the realistic plant, run twice)."""
     args = ["--object-offset", "0.7,0.7,0.7", "--object-tilt", "0.3,0.3,0.3", "--trials", "2", "--seed", "5",
             "--sensor-noise", "0.02", "--ideal"]
     assert main(["simulate", str(plan_dir), "--out", str(tmp_path / "a"), *args]) == 0
-    assert main(["simulate", str(plan_dir), "--out", str(tmp_path / "b"), *args]) == 0
     report = json.loads((tmp_path / "a" / "sim.json").read_text())
     assert len(report["trials"]) == 2 and all(t["passed"] for t in report["trials"])
-    for f in ("sim.json", "sim.csv"):
-        assert (tmp_path / "a" / f).read_bytes() == (tmp_path / "b" / f).read_bytes()
 
 
 def test_sensor_feedback_with_noise_passes(plan_dir, tmp_path):
@@ -142,7 +142,7 @@ def test_a_roll_resting_beside_the_tape_is_flagged_by_map_and_fails_the_check(tm
     out, err = capsys.readouterr()
     bridging = json.loads(out)["roll_reach"]["bridging"]
     assert not bridging["ok"] and bridging["max_depth_mm"] > 3.0 and "rests on the part beside the tape" in err
-    assert main(["startpose", str(tmp_path / "dip.path.json"), "--workers", "2", *GRID]) == 0
+    assert main(["startpose", str(tmp_path / "dip.path.json"), *GRID]) == 0
     assert "rests on the part beside the tape" in capsys.readouterr().err
     assert main(["simulate", str(tmp_path / "dip.plan"), "--ideal"]) == 4
     err = capsys.readouterr().err
