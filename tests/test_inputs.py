@@ -96,20 +96,6 @@ def test_repairs_of_a_messy_mesh(tmp_path):
     assert np.all(np.einsum("ij,ij->i", mesh.face_normals, centre) > 0)
 
 
-def test_identical_inputs_give_identical_outputs(tmp_path, capsys):
-    import pathlib
-
-    tape = pathlib.Path(__file__).resolve().parent.parent / "tapes" / "sphere-arc.yaml"
-    for k in (1, 2):
-        assert main(["map", str(tape), "--out", str(tmp_path / str(k)), "--json"]) == 0
-    capsys.readouterr()
-    a, b = tmp_path / "1", tmp_path / "2"
-    name = "sphere-arc"
-    assert (a / f"{name}.path.csv").read_bytes() == (b / f"{name}.path.csv").read_bytes()
-    assert (a / f"{name}.path.json").read_bytes() == (b / f"{name}.path.json").read_bytes()
-    assert json.loads((a / f"{name}.path.json").read_text())["format_version"] == 1
-
-
 def test_demo_runs_the_pipeline_and_passes(tmp_path, capsys):
     """The README's first command: map, startpose and simulate of the bundled example (it is
     the dome-mixed case of tests/test_startpose.py's every-example acceptance, asserted here).

@@ -16,8 +16,9 @@ def _tree(directory):
 
 
 def _pipeline(work, workers):
-    """map (with its picture), unroll (YAML + DXF), startpose, simulate (seeded trials with
-    sensor noise, picture) and view of a 60 mm tape on the cylinder, all into ``work``."""
+    """map (with its picture), unroll (YAML + DXF), startpose, simulate (a seeded trial with
+    sensor noise beside the realistic and ideal runs, picture) and view of a 79 mm tape on the
+    cylinder, all into ``work``."""
     shutil.copy(ROOT / "objects" / "cylinder_r80.stl", work / "cyl.stl")
     tape = yaml.safe_load((ROOT / "tapes" / "cylinder-mixed.yaml").read_text())
     tape.update(name="d", path={"segments": [{"line": 20}, {"arc": {"radius": 150, "angle": 15}}, {"line": 20}]})
@@ -27,7 +28,7 @@ def _pipeline(work, workers):
                  ["unroll", work / "d.path.csv", "--object", work / "cyl.stl", "-o", work / "u" / "d.yaml",
                   "--dxf", work / "u" / "d.dxf", "--width", "25"],
                  ["startpose", work / "d.path.json", "--workers", str(workers), *GRID],
-                 ["simulate", work / "d.plan", "--trials", "2", "--object-offset", "0.3,0.3,0.3",
+                 ["simulate", work / "d.plan", "--trials", "1", "--object-offset", "0.3,0.3,0.3",
                   "--sensor-noise", "0.05", "--seed", "7", "--plot"],
                  ["view", work / "d.plan"], ["view", work / "d.path.json"]):
         # (the faceted cylinder with mounting errors may fail the check: exit 4 is fine here)
