@@ -12,8 +12,9 @@ from planning import GRID, ROOT
 
 
 def _batch(tapes: Path, out: Path) -> subprocess.CompletedProcess:
+    # one search worker: the suite runs on every core already (the script's default is two)
     env = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}",
-               TAPEPLAN_STARTPOSE_ARGS=" ".join(GRID))
+               TAPEPLAN_STARTPOSE_ARGS=" ".join(GRID), TAPEPLAN_WORKERS="1")
     return subprocess.run(["sh", str(ROOT / "examples" / "batch.sh"), str(tapes), str(out)], env=env,
                           capture_output=True, text=True, timeout=900)
 

@@ -62,7 +62,7 @@ def blade_sideways(tmp_path_factory):
 
 
 def test_the_blade_mounted_sideways_gets_exit_3_with_the_ranked_causes(blade_sideways, capsys):
-    code, out, err = run(capsys, "startpose", blade_sideways, "--workers", "2", "--json", *GRID)
+    code, out, err = run(capsys, "startpose", blade_sideways, "--json", *GRID)
     assert code == 3
     errors = [ln for ln in err.splitlines() if ln.startswith("error: ")]
     assert len(errors) == 1 and "Traceback" not in err
@@ -150,7 +150,7 @@ def test_a_part_256_mm_from_its_origin_gets_the_far_mount_warning_in_startpose(t
     # a 200 × 100 × 10 mm plate whose underside lies 256 mm above the mesh origin (the mount point)
     manifest = mapped(tmp_path, (200.0, 100.0, 10.0), (0.0, 0.0, 261.0), (-50.0, 0.0, 266.0), length=100.0)
     capsys.readouterr()  # map's own lines (and its warning)
-    code, out, err = run(capsys, "startpose", manifest, "--workers", "2", "--json", *GRID)
+    code, out, err = run(capsys, "startpose", manifest, "--json", *GRID)
     assert code == 0  # it plans (a warning, not a refusal), and says so once
     s = json.loads(out)
     lines = [ln[len("warning: "):] for ln in err.splitlines() if ln.startswith("warning: the mount point")]
@@ -161,5 +161,5 @@ def test_a_part_256_mm_from_its_origin_gets_the_far_mount_warning_in_startpose(t
     plan = json.loads((tmp_path / "t.plan" / "plan.json").read_text())
     assert plan["warnings"] == lines
     # run again: up to date, and the warning still said (from plan.json)
-    code, out, err = run(capsys, "startpose", manifest, "--workers", "2", "--json", *GRID)
+    code, out, err = run(capsys, "startpose", manifest, "--json", *GRID)
     assert code == 0 and json.loads(out)["skipped"] and f"warning: {lines[0]}" in err
