@@ -141,7 +141,6 @@ def test_joint_states_are_the_plan(exported, bag, summary):
     from t = 0, joints.csv from the approach's end (its first sample wins the shared instant)."""
     work, _ = exported
     states = bag[1]["/joint_states"]
-    t = np.array([_stamp(m) for _, m in states]) * 1e-9
     q = np.array([m.position for _, m in states])
     approach, joints = _csv(work / "t.plan" / "approach.csv"), _csv(work / "t.plan" / "joints.csv")
     t_app = approach["t"][-1]

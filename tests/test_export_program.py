@@ -4,7 +4,6 @@ for the URDF; its bad inputs (an edited file, an incomplete program)."""
 
 import json
 import shutil
-from pathlib import Path
 
 import numpy as np
 import pytest

@@ -28,7 +28,7 @@ from tapeplan.cli import main
 from tapeplan.formats.mesh_file import load_mesh
 from tapeplan.geometry.brep import BrepFaces
 from tapeplan.geometry.creases import first_crease
-from tapeplan.geometry.mapping import find_start, map_path
+from tapeplan.geometry.mapping import find_start
 from tapeplan.geometry.mesh import repair_arrays
 from tapeplan.geometry.planar import planar_path_from_pieces
 from tapeplan.geometry.surface_models import default_surface, surface_model

@@ -107,7 +107,7 @@ def plan_tapes(program: Program, out_dir: Path, workers: int, force: bool, progr
     mesh = model = None
 
     def part():
-        nonlocal mesh, model
+        nonlocal mesh
         if mesh is None:  # once for every tape that needs it; not at all when every tape is up to date
             mesh = load_mesh(program.object_path, units=program.units, flip_normals=program.flip_normals,
                              step_tolerance_mm=program.step_tolerance_mm)

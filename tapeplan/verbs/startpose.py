@@ -124,7 +124,6 @@ def plan_starts(path: PathDocument, mesh: SurfaceMesh, cell: Cell, options: Star
     for p in path.parts:
         if labels is not None and p.label not in labels:
             continue
-        t0 = time.perf_counter()
         searched = search_part(path, p.label, mesh, cell, options, progress=progress, choose_among=choose_among)
         t3 = time.perf_counter()
         planned.append(planned_part(path, p.label, mesh, cell, options, searched.ctx, searched.start,

@@ -21,7 +21,6 @@ import pytest
 import trimesh
 import yaml
 
-from tapeplan.cli import main
 from tapeplan.errors import GeometryError
 from tapeplan.formats.files import read_csv_columns
 from tapeplan.formats.mesh_file import load_mesh
