@@ -33,6 +33,14 @@ The contact (``--contact``):
   pressure pushes along the part's face normals, tapeplan's along the roll's radius.
   ``static_press_check`` measures what that makes of a flat plate's press: Drake's force against
   tapeplan's at the same depths, printed before the runs.
+  The crop (``--crop-margin-mm``, 5 by default; ``--no-crop`` the whole mesh): Drake gets only
+  the part's faces that come within the margin of the roll's solid cylinder at some logged state
+  of tapeplan's run of the same plant (a face is dropped when its centroid's distance to the
+  cylinder less its centroid-to-vertex reach exceeds the margin at every logged state, a lower
+  bound of its distance, ``crop_to_roll``); the roll moves less than the margin between logged
+  states (asserted, ``largest_move``) and after Drake's run no dropped face reaches the roll at
+  Drake's logged states either (asserted, ``check_crop``), so the crop cannot change Drake's
+  contact.  A step on the dome's 67 000-triangle mesh costs ~20 ms uncropped, a few ms cropped.
 - ``tapeplan``: tapeplan's own contact (the part where Drake's q puts it) applied in Drake as an
   external spatial force on the flange at the part's origin O, held over the step as τ_e is in
   tapeplan: only the dynamics and the integration are compared.
@@ -76,6 +84,7 @@ Needs the ``validate`` extra (``pip install -e '.[validate]'``: drake).
 Run: python scripts/drake_closed_loop.py PLAN_DIR [--contact drake|tapeplan]
          [--plant ideal realistic realistic-frictionless] [--integrator semi_explicit_euler runge_kutta3]
          [--accuracy 1e-6] [--seconds T] [--roll-resolution-mm 0.5] [--no-damping] [--press-check]
+         [--crop-margin-mm 5] [--no-crop]
    (PLAN_DIR: a plan of tapeplan startpose; ``realistic-frictionless``: the realistic plant without the
    joints' friction and the controller's model of it; ``--no-damping``: both layers undamped)
 """
@@ -157,6 +166,90 @@ def write_obj(vertices_m: np.ndarray, faces: np.ndarray, path: Path) -> Path:
         for f in np.asarray(faces, dtype=np.int64) + 1:
             out.write(f"f {f[0]} {f[1]} {f[2]}\n")
     return path
+
+
+@njit(cache=True)
+def _faces_near_roll(centroids, reach, roll_in_o, radius, half_length, margin):
+    """Per face: whether it can come within ``margin`` (m) of the roll's solid cylinder at any of
+    the poses ``roll_in_o`` (n × 4 × 4, the roll's frame T in O, its y the axis).  A face is a
+    centroid c and its reach ρ (the largest distance from c to a vertex), so its distance to the
+    cylinder is at least dist(c) − ρ, dist(c) = hypot(max(r − R, 0), max(|y| − L/2, 0)) exact
+    for the solid cylinder (r the distance to the axis, y along it).  Returns (near, the
+    smallest lower bound over the faces not near and the poses, m)."""
+    n_f, n_p = centroids.shape[0], roll_in_o.shape[0]
+    near = np.zeros(n_f, dtype=np.bool_)
+    closest_far = np.inf
+    for i in range(n_f):
+        lowest = np.inf
+        for k in range(n_p):
+            T = roll_in_o[k]
+            d0 = centroids[i, 0] - T[0, 3]
+            d1 = centroids[i, 1] - T[1, 3]
+            d2 = centroids[i, 2] - T[2, 3]
+            x = T[0, 0] * d0 + T[1, 0] * d1 + T[2, 0] * d2
+            y = T[0, 1] * d0 + T[1, 1] * d1 + T[2, 1] * d2
+            z = T[0, 2] * d0 + T[1, 2] * d1 + T[2, 2] * d2
+            dr = max(math.sqrt(x * x + z * z) - radius, 0.0)
+            da = max(abs(y) - half_length, 0.0)
+            bound = math.sqrt(dr * dr + da * da) - reach[i]
+            if bound < lowest:
+                lowest = bound
+            if bound <= margin:
+                near[i] = True
+                break
+        if not near[i] and lowest < closest_far:
+            closest_far = lowest
+    return near, closest_far
+
+
+def roll_poses_in_part(robot, q_rows: np.ndarray, object_in_flange: np.ndarray, tool_in_base: np.ndarray):
+    """The roll's frame T in the part's frame O at each row of joint angles (n × 4 × 4)."""
+    from tapeplan.robot.model import flange_pose
+
+    data = robot.model.createData()
+    T_in_B = np.asarray(tool_in_base, dtype=float)
+    X_FO = np.asarray(object_in_flange, dtype=float)
+    return np.ascontiguousarray([np.linalg.inv(flange_pose(robot, q, data) @ X_FO) @ T_in_B for q in q_rows])
+
+
+def face_centroids_reach(vertices: np.ndarray, faces: np.ndarray):
+    """Each face's centroid and the largest distance from it to the face's vertices (m)."""
+    corners = vertices[faces]
+    centroids = corners.mean(axis=1)
+    reach = np.linalg.norm(corners - centroids[:, None, :], axis=2).max(axis=1)
+    return np.ascontiguousarray(centroids), np.ascontiguousarray(reach)
+
+
+def crop_to_roll(vertices_m: np.ndarray, faces: np.ndarray, roll: RollContact, roll_in_o: np.ndarray,
+                 margin_m: float):
+    """The part's faces that can come within ``margin_m`` of the roll at the poses ``roll_in_o``
+    (the only ones Drake's contact can use there: the rest are farther than the margin at every
+    pose).  Returns the kept faces' indices and the smallest distance bound of the others (m)."""
+    centroids, reach = face_centroids_reach(vertices_m, faces)
+    near, closest = _faces_near_roll(centroids, reach, roll_in_o, roll.radius, 0.5 * roll.length, margin_m)
+    return np.flatnonzero(near), closest
+
+
+def largest_move(roll: RollContact, roll_in_o: np.ndarray) -> float:
+    """The largest distance any point of the roll's solid moves in O between consecutive poses
+    (m): a rigid motion's displacement is affine in the point, so its largest over the roll's
+    bounding box is at one of the box's corners."""
+    R, h = roll.radius, 0.5 * roll.length
+    corners = np.array([[x, y, z, 1.0] for x in (-R, R) for y in (-h, h) for z in (-R, R)]).T
+    points = roll_in_o @ corners  # n × 4 × 8
+    return float(np.linalg.norm(np.diff(points[:, :3, :], axis=0), axis=1).max()) if len(roll_in_o) > 1 else 0.0
+
+
+def check_crop(vertices_m, faces, kept, roll: RollContact, roll_in_o: np.ndarray, what: str) -> float:
+    """Assert that no cropped-away face comes within 0 of the roll at the poses (another run's
+    states): returns the smallest distance bound of the cropped-away faces there (m)."""
+    away = np.setdiff1d(np.arange(len(faces)), kept)
+    if not len(away):
+        return float("inf")
+    centroids, reach = face_centroids_reach(vertices_m, faces[away])
+    near, closest = _faces_near_roll(centroids, reach, roll_in_o, roll.radius, 0.5 * roll.length, 0.0)
+    assert not near.any(), f"{near.sum()} cropped-away faces of the part touch the roll at {what}'s states"
+    return float(closest)
 
 
 def roll_in_world(tool_in_base: np.ndarray) -> np.ndarray:
@@ -342,11 +435,13 @@ def controller_system(steps: SimSteps, plant, flange, X_FO: np.ndarray, mode: st
                                            self.force_out, prerequisites_of_calc={self.xd_ticket()})
             self.steps_done = 0
             self.root = None
+            self.step_clock = np.zeros(n + 1)  # perf_counter at each step's update (s)
 
         def update(self, context, discrete_state):
             k = int(round(context.get_time() / Ts))
             if k >= n:  # (past the plan's last step: hold)
                 return
+            self.step_clock[k] = time.perf_counter()
             x = self.x_in.Eval(context)
             steps.q[:], steps.v[:] = x[:7], x[7:]
             logged = k % LOG_EVERY == 0
@@ -456,7 +551,14 @@ def run_in_drake(bench, trajectory, errors, offset_m, tilt_rad, integrator: str,
     simulator.AdvanceTo(float(trajectory.t[-1]) + 0.5 * Ts)
     wall = time.perf_counter() - wall
     assert loop.steps_done == len(trajectory.t), (loop.steps_done, len(trajectory.t))
-    return steps.log, float(steps.state[2]), wall, loop.same_state if mode == "drake" else None
+    # a step's cost: from its update to the next one's (Drake's integration of the step and its
+    # contact, then tapeplan's controller)
+    clock = loop.step_clock[:len(trajectory.t)]
+    cost = np.diff(clock)
+    phase = np.asarray(trajectory.phase)[:-1]
+    step_cost = {"all": float(cost.mean()), "application": float(cost[phase == 2].mean()) if (phase == 2).any()
+                 else float("nan")}
+    return steps.log, float(steps.state[2]), wall, loop.same_state if mode == "drake" else None, step_cost
 
 
 # -- the static press --------------------------------------------------------------------------
@@ -566,6 +668,10 @@ def main() -> None:
     parser.add_argument("--roll-resolution-mm", type=float, default=0.5,
                         help="edge of Drake's tetrahedral mesh of the roll (its cross-section's polygon)")
     parser.add_argument("--press-check", action="store_true", help="only the static press check")
+    parser.add_argument("--crop-margin-mm", type=float, default=5.0,
+                        help="give Drake only the part's faces within this distance of the roll at some logged "
+                             "state of tapeplan's run (checked at Drake's states after the run)")
+    parser.add_argument("--no-crop", action="store_true", help="give Drake the part's whole mesh")
     parser.add_argument("--no-damping", action="store_true",
                         help="the layer without damping in both simulators (c_w = 0, d_HC = 0): what the two "
                              "damping laws make of the first touch")
@@ -596,7 +702,9 @@ def main() -> None:
     if args.contact == "drake":
         mesh = load_mesh(mesh_file, units=plan.object.units, flip_normals=plan.object.flip_normals,
                          step_tolerance_mm=plan.object.step_tolerance_mm)
-        part_obj = write_obj(np.asarray(mesh.vertices) / 1000.0, mesh.faces, Path(tmp.name) / "part.obj")
+        vertices_m, faces = np.asarray(mesh.vertices) / 1000.0, np.asarray(mesh.faces, dtype=np.int64)
+        part_obj = write_obj(vertices_m, faces, Path(tmp.name) / "part.obj")
+    margin = args.crop_margin_mm / 1000.0
     print(f"plan {args.plan_dir} ({trajectory.t[-1]:.3f} s, Ts {plan.Ts_s * 1e6:.0f} µs), contact: {args.contact}, "
           f"target force {target_n:g} N")
     rows = []
@@ -607,16 +715,40 @@ def main() -> None:
         bench_t = replace(bench, trajectory=trajectory)
         wall = time.perf_counter()
         log, result = run_trial(bench_t, offset, tilt, SEED, 0.0, False, errors)
-        runs = {"tapeplan": (log, result.max_torque_fraction, time.perf_counter() - wall, None)}
+        runs = {"tapeplan": (log, result.max_torque_fraction, time.perf_counter() - wall, None, None)}
+        plant_obj, kept = part_obj, None
+        if args.contact == "drake" and not args.no_crop:
+            # the crop: Drake's contact can use only faces near the roll, so it gets those within
+            # the margin of the roll at some logged state of tapeplan's run (the part at its true
+            # mount); the roll moves less than the margin between logged states (asserted)
+            X_FO = perturbed_setup(bench.setup, offset, tilt).object_in_flange
+            poses = roll_poses_in_part(robot, log.q, X_FO, bench_true_tool(bench))
+            move = largest_move(roll, poses)
+            assert move < margin, (move, margin)
+            kept, closest = crop_to_roll(vertices_m, faces, roll, poses, margin)
+            plant_obj = write_obj(vertices_m, faces[kept], Path(tmp.name) / f"part.{plant_name}.obj")
+            print(f"{plant_name}: Drake gets {len(kept)} of the part's {len(faces)} faces (those within "
+                  f"{args.crop_margin_mm:g} mm of the roll at some logged state of tapeplan's run; the others at "
+                  f"least {closest * 1e3:.2f} mm from it at every one; the roll moves at most {move * 1e3:.3f} mm "
+                  f"between logged states)")
         for name in args.integrator:
             runs[f"drake {name}"] = run_in_drake(bench, trajectory, errors, offset, tilt, name, args.accuracy,
-                                                 args.contact, part_obj, resolution)
+                                                 args.contact, plant_obj, resolution)
+            cost = runs[f"drake {name}"][4]
+            print(f"{plant_name}, drake {name}: a step costs {cost['all'] * 1e3:.2f} ms on average, "
+                  f"{cost['application'] * 1e3:.2f} ms in the application")
+            if kept is not None:
+                # and at Drake's own states: no cropped-away face reaches the roll there either
+                drake_poses = roll_poses_in_part(robot, runs[f"drake {name}"][0].q, X_FO, bench_true_tool(bench))
+                closest_drake = check_crop(vertices_m, faces, kept, roll, drake_poses, f"drake {name}")
+                print(f"  the cropped-away faces at least {closest_drake * 1e3:.2f} mm from the roll at Drake's "
+                      f"logged states")
         rows.append((plant_name, runs))
     print("| plant | run | max \\|e1\\| (mm) | max \\|e2\\| (mm) | normal force settled (N) | max \\|f_t\\| (N) "
           "| max \\|m\\| in C (N·m) | max \\|τ\\| (N·m) | max \\|τ\\|/τ_max | wall (s) |")
     print("|---|---|---:|---:|---|---|---|---:|---:|---:|")
     for plant_name, runs in rows:
-        for name, (log, frac, wall, _) in runs.items():
+        for name, (log, frac, wall, _, _) in runs.items():
             s = summary(log, robot)
             fn = s["fn"]
             print(f"| {plant_name} | {name} | {s['e1']:.4f} | {s['e2']:.4f} | {fn['mean']:.3f} ({fn['min']:.3f} … "
@@ -628,7 +760,7 @@ def main() -> None:
     print("| plant | run | e1 | e2 | force band | tangential | contact torque | joint torque |")
     print("|---|---|---:|---:|---:|---:|---:|---:|")
     for plant_name, runs in rows:
-        for name, (log, frac, _, _) in runs.items():
+        for name, (log, frac, _, _, _) in runs.items():
             m = bound_margins(phase_report(log, robot, robot.torque_limit), target_n, frac)
             print(f"| {plant_name} | {name} | " + " | ".join(f"{m[k]:.3f}" for k in (
                 "e1", "e2", "normal_force_band", "tangential_force", "contact_torque", "joint_torque")) + " |")
@@ -640,7 +772,7 @@ def main() -> None:
     print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---|")
     for plant_name, runs in rows:
         ours = runs["tapeplan"][0]
-        for name, (log, _, _, _) in runs.items():
+        for name, (log, _, _, _, _) in runs.items():
             if name == "tapeplan":
                 continue
             d = differences(ours, log, target_n)
@@ -658,7 +790,7 @@ def main() -> None:
               "| max \\|Δm\\| about O (N·m) |")
         print("|---|---|---:|---:|---:|---:|---:|---:|")
         for plant_name, runs in rows:
-            for name, (log, _, _, same) in runs.items():
+            for name, (log, _, _, same, _) in runs.items():
                 if same is None:
                     continue
                 c = same_state_difference(same, log, target_n)
