@@ -641,7 +641,16 @@ def differences(a, b, target_n: float) -> dict:
             "mc_nm": np.abs(a.force_c[:, 3:] - b.force_c[:, 3:]).max(),
             "tau_nm": np.abs(a.tau - b.tau).max(), "q_rad": np.abs(a.q - b.q).max(),
             "tau_at_s": float(a.t[np.abs(a.tau - b.tau).max(axis=1).argmax()]),
-            "e1_at_s": float(a.t[np.abs(a.e[:, 0] - b.e[:, 0]).argmax()])}
+            "e1_at_s": float(a.t[np.abs(a.e[:, 0] - b.e[:, 0]).argmax()]),
+            "e2_at": int(np.abs(a.e[:, 1] - b.e[:, 1]).argmax())}
+
+
+def patch_span(vertices_m, faces, roll: RollContact, roll_in_o: np.ndarray) -> tuple:
+    """The part's vertices inside the roll's cylinder at one pose, along the roll's axis: their
+    y range in T (m; NaN when none) — where along the roll the contact patch lies."""
+    v = (np.linalg.inv(roll_in_o) @ np.c_[vertices_m[np.unique(faces)], np.ones(len(np.unique(faces)))].T)[:3].T
+    inside = (np.hypot(v[:, 0], v[:, 2]) < roll.radius) & (np.abs(v[:, 1]) <= 0.5 * roll.length)
+    return (float(v[inside, 1].min()), float(v[inside, 1].max())) if inside.any() else (math.nan, math.nan)
 
 
 def same_state_difference(same: dict, log, target_n: float) -> dict:
@@ -707,11 +716,12 @@ def main() -> None:
     margin = args.crop_margin_mm / 1000.0
     print(f"plan {args.plan_dir} ({trajectory.t[-1]:.3f} s, Ts {plan.Ts_s * 1e6:.0f} µs), contact: {args.contact}, "
           f"target force {target_n:g} N")
-    rows = []
+    rows, mounts = [], {}
     for plant_name in args.plant:
         errors, mounted_off = PLANTS[plant_name]
         offset = np.asarray(REALISTIC_OBJECT_OFFSET_MM) / 1000 if mounted_off else np.zeros(3)
         tilt = np.radians(REALISTIC_OBJECT_TILT_DEG) if mounted_off else np.zeros(3)
+        mounts[plant_name] = (offset, tilt)
         bench_t = replace(bench, trajectory=trajectory)
         wall = time.perf_counter()
         log, result = run_trial(bench_t, offset, tilt, SEED, 0.0, False, errors)
@@ -767,6 +777,7 @@ def main() -> None:
     print()
     print(f"largest differences from tapeplan's run, sample by sample (tolerances {TOL_E_MM} mm on e1, e2; "
           f"{TOL_FORCE:.0%} of {target_n:g} N on the force):")
+    spans = []
     print("| plant | run | Δe1 (mm) | Δe2 (mm) | ΔF_n (N) | ΔF_n / target | at (s) | settled ΔF_n / target "
           "| Δf_t (N) | Δm (N·m) | Δτ (N·m) | Δq (rad) | Δe1, Δτ largest at (s) | within (settled) |")
     print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---|")
@@ -782,6 +793,16 @@ def main() -> None:
                   f"{d['fn_rel']:.2%} | {d['fn_at_s']:.3f} | {d['fn_settled_rel']:.2%} | {d['ft_n']:.2e} | "
                   f"{d['mc_nm']:.2e} | {d['tau_nm']:.2e} | {d['q_rad']:.2e} | {d['e1_at_s']:.3f}, {d['tau_at_s']:.3f} | "
                   f"{'yes' if ok else 'no'} ({'yes' if ok_settled else 'no'}) |")
+            if args.contact == "drake":
+                i = d["e2_at"]
+                X_FO = perturbed_setup(bench.setup, *mounts[plant_name]).object_in_flange
+                pose = roll_poses_in_part(robot, ours.q[i:i + 1], X_FO, bench_true_tool(bench))[0]
+                y0, y1 = patch_span(vertices_m, faces, roll, pose)
+                spans.append(f"  {plant_name}, {name}: Δe2 largest at {ours.t[i]:.3f} s (e2 {ours.e[i, 1] * 1e3:+.4f} / "
+                             f"{log.e[i, 1] * 1e3:+.4f} mm), the part inside the roll there at y = {y0 * 1e3:.2f} … "
+                             f"{y1 * 1e3:.2f} mm along its axis (its ends at ±{roll.length * 500:g} mm; tapeplan's state)")
+    if spans:
+        print("\n".join(spans))
     if args.contact == "drake":
         print()
         print("the contact models at the same state (Drake's, every logged step of the application): Drake's "
