@@ -40,7 +40,9 @@ The contact (``--contact``):
   bound of its distance, ``crop_to_roll``); the roll moves less than the margin between logged
   states (asserted, ``largest_move``) and after Drake's run no dropped face reaches the roll at
   Drake's logged states either (asserted, ``check_crop``), so the crop cannot change Drake's
-  contact.  A step on the dome's 67 000-triangle mesh costs ~20 ms uncropped, a few ms cropped.
+  contact.  On dome-straight's first 2.5 s (ideal plant) a step cost 4.13 ms uncropped (8.06 ms
+  in the application), 3.38 ms cropped (7.01 ms): the cost in contact is Drake's intersection of
+  the faces in contact with the roll's tetrahedra, which the crop leaves.
 - ``tapeplan``: tapeplan's own contact (the part where Drake's q puts it) applied in Drake as an
   external spatial force on the flange at the part's origin O, held over the step as τ_e is in
   tapeplan: only the dynamics and the integration are compared.
