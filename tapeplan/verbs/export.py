@@ -46,6 +46,8 @@ SPLINEJP_TOLERANCE_RAD = 1e-4
 SPLINEJP_MAX_POINTS = 2000
 #: How late the controller may finish a goal (s): control_msgs' goal_time_tolerance.
 GOAL_TIME_TOLERANCE_S = 0.5
+#: What an export's files depend on besides its inputs: in its inputs digest.
+EXPORT_TOLERANCES = [TRAJECTORY_TOLERANCE_RAD, SPLINEJP_TOLERANCE_RAD, GOAL_TIME_TOLERANCE_S]
 
 
 @dataclass(frozen=True)
@@ -84,11 +86,10 @@ def run_export(plan_dir: Path, out_dir: Path, joints: str = "lbr", force: bool =
     files = export_files(name)
     digest = inputs_digest("tapeplan.export", plan=file_sha256(plan.path), files=plan.files_sha256,
                            object=plan.object.sha256, joints=joints,
-                           tolerances=[TRAJECTORY_TOLERANCE_RAD, SPLINEJP_TOLERANCE_RAD, GOAL_TIME_TOLERANCE_S])
-    done = None if force else up_to_date(out_dir / files["manifest"], digest)
+                           tolerances=EXPORT_TOLERANCES)
+    done = _already_exported(out_dir, files, digest, force)
     if done is not None:
-        return _summary(done, out_dir, [], skipped=True)
-    check_writable(out_dir)
+        return done
     t_app, q_app, dq_app = read_joint_samples(plan_dir / "joints.csv")
     t_in, q_in, dq_in = read_joint_samples(plan_dir / "approach.csv")
     desired = read_trajectory(plan_dir / "trajectory.csv", plan.Ts_s)
@@ -207,6 +208,16 @@ def _application(start_s: float, app: ApplicationMotion) -> Application:
                        quaternion=Rotation.from_matrix(frames).as_quat(), frame_id=app.frame_id, label=app.label)
 
 
+def _already_exported(out_dir: Path, files: dict, digest: str, force: bool) -> dict | None:
+    """The skipped summary when ``out_dir`` holds this export already (its manifest's digest is
+    ``digest``) and not ``force``; else None, once ``out_dir`` is known to be writable."""
+    done = None if force else up_to_date(out_dir / files["manifest"], digest)
+    if done is not None:
+        return _summary(done, out_dir, [], skipped=True)
+    check_writable(out_dir)
+    return None
+
+
 def _summary(doc: dict, out_dir: Path, written: list[str], skipped: bool) -> dict:
     """The ``--json`` summary, from the manifest (the bag's size read from the file)."""
     bag = Path(out_dir) / doc["files"]["bag"]
@@ -272,11 +283,10 @@ def run_export_program(program_dir: Path, out_dir: Path, joints: str = "lbr", fo
                            plans={p: [file_sha256(d.path), d.files_sha256] for p, d in zip(plans, documents)},
                            transfers={k: file_sha256(v) for k, v in transfers.items()},
                            object=first.object.sha256, joints=joints,
-                           tolerances=[TRAJECTORY_TOLERANCE_RAD, SPLINEJP_TOLERANCE_RAD, GOAL_TIME_TOLERANCE_S])
-    done = None if force else up_to_date(out_dir / files["manifest"], digest)
+                           tolerances=EXPORT_TOLERANCES)
+    done = _already_exported(out_dir, files, digest, force)
     if done is not None:
-        return _summary(done, out_dir, [], skipped=True)
-    check_writable(out_dir)
+        return done
     by_label = {_plan_label(p): d for p, d in zip(plans, documents)}
     segments, applications, frames = [], [], []
     for entry in doc["timeline"]:
