@@ -125,7 +125,7 @@ def test_primitives_are_the_written_surfaces_and_every_triangle_lies_on_its_own(
             found.setdefault((name, prim.kind), []).append(prim)
         m = model(parts, name, 0.5)
         for f in range(mesh.n_faces):
-            row = m.geometry.pieces[m.geometry.piece_of_face[f]]
+            row = m.geometry.row(m.geometry.piece_of_face[f])
             for v in mesh.vertices[mesh.faces[f]]:
                 from tapeplan.geometry.design_surface import surface_point
 

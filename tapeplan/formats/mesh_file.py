@@ -115,7 +115,9 @@ def read_step(data: bytes, name: str, suffix: str, step_tolerance_mm: float):
     analytic face's surface, in float64).  Each B-rep face has its own nodes: they are merged by
     the repairs, so that the faces meet.  One tessellation serves the mesh and the design
     surface (and is faster than the OBJ export with its parsing: 0.23 s against 0.37 s on the
-    featuretype part at 0.01 mm).
+    featuretype part at 0.01 mm).  Where a face is not analytic, its surface is read once more
+    with OpenCASCADE's Python bindings, where installed, as a B-spline
+    (:mod:`tapeplan.formats.step_surfaces`): the design model then evaluates it exactly.
     """
     import os
     import tempfile
@@ -140,7 +142,14 @@ def read_step(data: bytes, name: str, suffix: str, step_tolerance_mm: float):
         if status != 0 or not os.path.exists(glb):
             raise ValueError("OpenCASCADE could not read it")
         scene = trimesh.load(glb, file_type="glb", force="scene", process=False)
-    return _scene_arrays(scene)
+        vertices, faces, brep = _scene_arrays(scene)
+        if brep is not None and any(p is None for p in brep.primitives):
+            from tapeplan.formats.step_surfaces import read_freeform_surfaces
+
+            with _c_output_silenced():
+                freeform = read_freeform_surfaces(src, [p is not None for p in brep.primitives])
+            brep = BrepFaces(brep.face_ids, brep.primitives, brep.corner_normals, freeform)
+    return vertices, faces, brep
 
 
 @contextlib.contextmanager
@@ -252,7 +261,7 @@ def _repaired_brep(brep: BrepFaces, origin: np.ndarray, original: np.ndarray, co
         mean = out.corner_normals.mean(axis=1)
         normals[~found] = np.repeat(mean[:, None], 3, axis=1)[~found]
     normals /= np.linalg.norm(normals, axis=2, keepdims=True)
-    return BrepFaces(out.face_ids, out.primitives, normals)
+    return BrepFaces(out.face_ids, out.primitives, normals, out.freeform)
 
 
 def check_tape_fits(mesh: SurfaceMesh, length_mm: float, width_mm: float) -> None:

@@ -8,16 +8,22 @@ themselves, so the path follows the design and not its tessellation, whatever
 * one per analytic surface (plane, cylinder, cone, sphere, torus; B-rep faces on the same
   surface, such as a bore's two half-cylinders, share one), exact: closest point, normal and
   normal curvature in closed form (:func:`surface_point`, :func:`normal_curvature`);
-* one per triangle of a face that is not analytic (B-spline, ...): the Phong patch of the
-  smooth model (:mod:`tapeplan.geometry.smooth_surface`) on the B-rep's exact normals at the
-  triangle's corners, the mesh-based fallback on those faces.
+* one per free-form face (B-spline, NURBS, Bezier, an extrusion or revolution of a curve)
+  whose surface was read (:class:`tapeplan.geometry.brep.FreeformSurface`), exact: its
+  rational B-spline evaluated compiled (:mod:`tapeplan.geometry.bspline`), the closest point by
+  Newton from the last parameters;
+* one per triangle of a free-form face whose surface was not read (OpenCASCADE's Python
+  bindings not installed, an offset surface) or does not hold the face's triangles: the Phong
+  patch of the smooth model (:mod:`tapeplan.geometry.smooth_surface`) on the B-rep's exact
+  normals at the triangle's corners, the mesh-based fallback on those faces.
 
 Each piece is oriented to the side the mesh's faces point to (the tape side).  A point over a
-triangle of an analytic piece is found from the triangle by its *footprint*: the point of the
-piece on the line through the triangle's point along the triangle's normal (the inverse of
-the orthogonal projection onto the triangle's plane, :func:`footprint_bary`); over a patch,
-by the patch's parameters.  Pieces are rows of a float table so that the compiled kernels of
-the tracer (:mod:`tapeplan.geometry.design_trace`) can evaluate them.
+triangle of an analytic or B-spline piece is found from the triangle by its *footprint*: the
+point of the piece on the line through the triangle's point along the triangle's normal (the
+inverse of the orthogonal projection onto the triangle's plane, :func:`footprint_bary`); over a
+patch, by the patch's parameters.  Pieces are rows of floats, one after the other in a flat
+table (a B-spline's row holds its knots and poles, so rows differ in length), so that the
+compiled kernels of the tracer (:mod:`tapeplan.geometry.design_trace`) can evaluate them.
 
 Units: mm, rad, 1/mm.  Compiled with numba when it is installed (cached on disk); without it
 the same code runs in Python, much slower.
@@ -36,20 +42,26 @@ except ImportError:  # pragma: no cover - same results, pure Python speed
     def njit(*args, **kwargs):
         return args[0] if args and callable(args[0]) else (lambda fn: fn)
 
-from tapeplan.geometry.brep import BrepFaces, Primitive
+from tapeplan.geometry.brep import BrepFaces, FreeformSurface, Primitive
+from tapeplan.geometry.bspline import (bspline_derivatives, bspline_normal_curvature, bspline_project, bspline_row,
+                                       project_points)
 from tapeplan.geometry.mesh import SurfaceMesh
 from tapeplan.geometry.smooth_surface import STEP_TURN_RAD, face_step_lengths, phong_coefficients
 
 #: Piece kinds (column 0 of a piece row).
-PLANE, CYLINDER, CONE, SPHERE, TORUS, PATCH = 0, 1, 2, 3, 4, 5
+PLANE, CYLINDER, CONE, SPHERE, TORUS, PATCH, BSPLINE = 0, 1, 2, 3, 4, 5, 6
 _KIND = {"plane": PLANE, "cylinder": CYLINDER, "cone": CONE, "sphere": SPHERE, "torus": TORUS}
-#: Floats per piece row: kind, side, origin (3), axis (3), radius, minor radius or semi-angle,
-#: cos and sin of the semi-angle; a patch: kind, side, its 6 × 3 monomial coefficients.
+#: Floats per analytic piece row: kind, side, origin (3), axis (3), radius, minor radius or
+#: semi-angle, cos and sin of the semi-angle; a patch: kind, side, its 6 × 3 monomial
+#: coefficients.  A B-spline row is longer (:func:`tapeplan.geometry.bspline.bspline_row`).
 ROW = 20
 #: Newton iterations of the patch projection and of the footprint line's intersection.
 NEWTON_STEPS = 30
 #: Two B-rep faces whose surfaces agree to this (mm, and rad in the axes) are one piece.
 SAME_SURFACE_MM = 1e-6
+#: A free-form surface holds its face's triangles when every corner lies this close to it (mm;
+#: the tessellation's nodes are points of the surface, stored in float32 metres: ~1e-5 mm).
+ON_SURFACE_MM = 1e-3
 
 
 @dataclass(frozen=True, eq=False)
@@ -57,17 +69,20 @@ class DesignGeometry:
     """The pieces of a STEP part's design surface over its mesh.
 
     Attributes:
-        pieces: (P, ROW) piece rows (module docstring).
+        table: the piece rows one after the other (module docstring).
+        piece_start: (P + 1,) where each piece's row starts in ``table`` (and the end).
         piece_of_face: (F,) the piece over each triangle.
         face_origin: (F, 3) each triangle's corner 0, mm.
         face_dual: (F, 2, 3) rows giving the plane barycentric (u, v) = dual @ (x − corner 0).
         step_mm: (F,) longest integration step over each triangle (its longest edge, and a
             turn of STEP_TURN_RAD of the surface normal), mm.
         min_edge_mm: shortest edge of the mesh, mm.
-        analytic_faces, fallback_faces: B-rep faces with an analytic surface and without one.
+        analytic_faces: B-rep faces with an analytic surface; freeform_faces: free-form ones
+            on their B-spline; fallback_faces: free-form ones on patches.
     """
 
-    pieces: np.ndarray
+    table: np.ndarray
+    piece_start: np.ndarray
     piece_of_face: np.ndarray
     face_origin: np.ndarray
     face_dual: np.ndarray
@@ -75,6 +90,23 @@ class DesignGeometry:
     min_edge_mm: float
     analytic_faces: int
     fallback_faces: int
+    freeform_faces: int = 0
+
+    @property
+    def n_pieces(self) -> int:
+        return len(self.piece_start) - 1
+
+    def row(self, piece: int) -> np.ndarray:
+        """The row of ``piece``."""
+        return self.table[self.piece_start[piece]:self.piece_start[piece + 1]]
+
+    def kind(self, piece: int) -> int:
+        """The kind of ``piece`` (PLANE, ..., PATCH, BSPLINE)."""
+        return int(self.table[self.piece_start[piece]])
+
+    def side(self, piece: int) -> float:
+        """+1 where the tape side is the piece's natural normal's, −1 where it is the other."""
+        return float(self.table[self.piece_start[piece] + 1])
 
 
 # --------------------------------------------------------------------------- kernels
@@ -176,6 +208,12 @@ def surface_point(row, x, uv):
         dist = math.sqrt(w @ w)
         n = w / dist
         return m + row[9] * n, n, dist - row[9]
+    if kind == BSPLINE:
+        u, v = bspline_project(row, x, uv)
+        dv = bspline_derivatives(row, u, v)
+        n = cross(dv[1], dv[2])
+        n /= math.sqrt(n @ n)
+        return dv[0], n, (x - dv[0]) @ n
     u, v = _patch_project(row, x, uv)
     p, su, sv = _patch_eval(row, u, v)
     n = cross(su, sv)
@@ -204,6 +242,8 @@ def normal_curvature(row, q, n, t, uv):
         h, ell, e = _radial(q - o, a)
         c = t @ cross(a, e)
         return -(tt - row[8] * c * c / ell) / row[9]
+    if kind == BSPLINE:
+        return bspline_normal_curvature(row, n, t, uv[0], uv[1])
     c = row[2:20].reshape(6, 3)
     p, su, sv = _patch_eval(row, uv[0], uv[1])
     g11, g12, g22 = su @ su, su @ sv, sv @ sv
@@ -224,10 +264,11 @@ def plane_bary(face_origin, face_dual, f, x, out):
 
 
 @njit(cache=True)
-def footprint_bary(pieces, piece_of_face, face_origin, face_dual, f, x, out):
+def footprint_bary(table, piece_start, piece_of_face, face_origin, face_dual, f, x, out):
     """Where x lies over triangle f (into out): its patch parameters over a patch triangle, else
     the barycentric coordinates of its orthogonal projection onto the triangle's plane."""
-    row = pieces[piece_of_face[f]]
+    c = piece_of_face[f]
+    row = table[piece_start[c]:piece_start[c + 1]]
     if int(row[0]) == PATCH:
         uv = np.empty(2)
         plane_bary(face_origin, face_dual, f, x, out)
@@ -327,6 +368,33 @@ def _groups(keys: np.ndarray, order: np.ndarray):
     return sorted_keys[starts].tolist(), np.split(order, starts[1:])
 
 
+def _freeform_row(surface: FreeformSurface) -> np.ndarray:
+    return bspline_row(BSPLINE, surface.degree_u, surface.degree_v, surface.knots_u, surface.knots_v, surface.poles,
+                       surface.weights, surface.period_u, surface.period_v)
+
+
+def _freeform_piece(surface: FreeformSurface, vertices: np.ndarray, faces: np.ndarray, face_normals: np.ndarray,
+                    area: np.ndarray):
+    """(row, largest principal curvature at each triangle's corners (1/mm)) of a free-form
+    face's B-spline over its triangles (``faces`` (n, 3) into ``vertices``; their unit normals
+    and areas), the row's side set by the triangles' vote; None where a corner lies more than
+    ON_SURFACE_MM off it: then the surface is not the face's (or its projection did not
+    converge) and the face keeps the fallback."""
+    row = _freeform_row(surface)
+    used, corner = np.unique(faces, return_inverse=True)
+    corner = corner.reshape(faces.shape)
+    points = np.ascontiguousarray(vertices[used])
+    n = len(points)
+    uv, dist, normal, curv = np.empty((n, 2)), np.empty(n), np.empty((n, 3)), np.empty(n)
+    project_points(row, points, uv, dist, normal, curv)
+    if not np.all(dist <= ON_SURFACE_MM):
+        return None
+    # The side: the natural normal's, or the other, as the triangles' normals vote.
+    vote = np.einsum("ij,ij->i", normal[corner].sum(axis=1), face_normals) @ area
+    row[1] = 1.0 if vote >= 0 else -1.0
+    return row, curv[corner].max(axis=1)
+
+
 def build_design_geometry(mesh: SurfaceMesh) -> DesignGeometry:
     """The pieces of the design surface of ``mesh`` (which must carry its B-rep, ``mesh.brep``)."""
     brep: BrepFaces = mesh.brep
@@ -338,23 +406,31 @@ def build_design_geometry(mesh: SurfaceMesh) -> DesignGeometry:
     rows, keys = [], {}
     piece_of_face = np.full(mesh.n_faces, -1, dtype=np.int64)
     curvature = np.zeros(mesh.n_faces)
-    analytic = fallback = 0
+    analytic = freeform = fallback = 0
     for b, tri in zip(*_groups(ids, np.argsort(ids, kind="stable"))):
         prim = brep.primitives[b]
-        if prim is None:
-            fallback += 1
-            continue
-        analytic += 1
-        row = _primitive_row(prim)
-        # The piece's side: the natural normal's, or the other, as the triangles' normals vote.
-        vote = np.einsum("ij,ij->i", _natural_normals(row, centroid[tri]), mesh.face_normals[tri]) @ area[tri]
-        row[1] = 1.0 if vote >= 0 else -1.0
-        key = _surface_key(row)
+        if prim is not None:
+            analytic += 1
+            row = _primitive_row(prim)
+            bound = None
+        else:
+            surface = brep.freeform[b] if b < len(brep.freeform) else None
+            built = None if surface is None else _freeform_piece(surface, V, F[tri], mesh.face_normals[tri], area[tri])
+            if built is None:
+                fallback += 1
+                continue
+            freeform += 1
+            row, bound = built
+        if bound is None:
+            # The piece's side: the natural normal's, or the other, as the triangles' normals vote.
+            vote = np.einsum("ij,ij->i", _natural_normals(row, centroid[tri]), mesh.face_normals[tri]) @ area[tri]
+            row[1] = 1.0 if vote >= 0 else -1.0
+        key = _surface_key(row) if bound is None else (BSPLINE, row.tobytes())
         if key not in keys:
             keys[key] = len(rows)
             rows.append(row)
         piece_of_face[tri] = keys[key]
-        curvature[tri] = _curvature_bound(row, P[tri])
+        curvature[tri] = _curvature_bound(row, P[tri]) if bound is None else bound
     patch = np.flatnonzero(piece_of_face < 0)
     step = np.full(mesh.n_faces, np.inf)
     if len(patch):
@@ -381,17 +457,19 @@ def build_design_geometry(mesh: SurfaceMesh) -> DesignGeometry:
     det = g11 * g22 - g12 * g12
     dual = np.stack(((g22[:, None] * e1 - g12[:, None] * e2) / det[:, None],
                      (g11[:, None] * e2 - g12[:, None] * e1) / det[:, None]), axis=1)
-    return DesignGeometry(pieces=np.ascontiguousarray(np.array(rows, dtype=float).reshape(-1, ROW)),
+    starts = np.concatenate(([0], np.cumsum([len(r) for r in rows], dtype=np.int64))).astype(np.int64)
+    table = np.concatenate(rows) if rows else np.zeros(0)
+    return DesignGeometry(table=np.ascontiguousarray(table, dtype=float), piece_start=starts,
                           piece_of_face=piece_of_face, face_origin=np.ascontiguousarray(P[:, 0]),
                           face_dual=np.ascontiguousarray(dual), step_mm=step, min_edge_mm=float(edge.min()),
-                          analytic_faces=analytic, fallback_faces=fallback)
+                          analytic_faces=analytic, fallback_faces=fallback, freeform_faces=freeform)
 
 
 def design_point_normal(geo: DesignGeometry, mesh: SurfaceMesh, face: int, bary) -> tuple[np.ndarray, np.ndarray]:
     """The design surface's point (mm) and unit normal (tape side) over ``face`` at ``bary``: on
     the face's piece, the point whose footprint on the triangle is ``bary`` (module docstring)."""
     b = np.asarray(bary, dtype=float)
-    row = geo.pieces[geo.piece_of_face[face]]
+    row = geo.row(geo.piece_of_face[face])
     if int(row[0]) == PATCH:
         x, su, sv = _patch_eval(row, float(b[1]), float(b[2]))
         n = np.cross(su, sv)
@@ -403,15 +481,15 @@ def design_point_normal(geo: DesignGeometry, mesh: SurfaceMesh, face: int, bary)
 
 def nearest_piece(geo: DesignGeometry, mesh: SurfaceMesh, face: int, x: np.ndarray):
     """The piece nearest to x among those over ``face`` and the triangles round its corners
-    (analytic ones; a patch only over ``face`` itself): (piece, closest point, natural normal,
+    (analytic and B-spline ones; a patch only over ``face`` itself): (piece, closest point, natural normal,
     signed distance, patch parameters).  Near a B-rep edge the triangle under a point of one
     surface may be the other's; the nearer surface is the point's (ties: ``face``'s piece)."""
     here = int(geo.piece_of_face[face])
     fan = np.unique(np.concatenate([mesh.vertex_faces(v) for v in mesh.faces[face]]))
     best = None
-    for c in [here] + [int(c) for c in np.unique(geo.piece_of_face[fan]) if c != here and int(geo.pieces[c, 0]) != PATCH]:
+    for c in [here] + [int(c) for c in np.unique(geo.piece_of_face[fan]) if c != here and geo.kind(c) != PATCH]:
         uv = np.full(2, np.nan)
-        q, n, d = surface_point(geo.pieces[c], x, uv)
+        q, n, d = surface_point(geo.row(c), x, uv)
         if best is None or abs(d) < abs(best[3]) - 1e-9:
             best = (c, q, n, d, uv)
     return best
@@ -424,5 +502,5 @@ def design_normals(geo: DesignGeometry, mesh: SurfaceMesh, points: np.ndarray, h
     for k, x in enumerate(np.asarray(points, dtype=float)):
         face = mesh.closest_point(x, None if hint_faces is None else int(hint_faces[k]))[0]
         piece, _, n, _, _ = nearest_piece(geo, mesh, face, x)
-        out[k] = geo.pieces[piece, 1] * n
+        out[k] = geo.side(piece) * n
     return out

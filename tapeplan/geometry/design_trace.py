@@ -8,8 +8,8 @@ normal curvature κn = II(π′, π′) of the surface (eq. (13)) that is eq. (1
     \\pi'' = \\kappa_g(p)\\, \\sigma_n \\times \\pi' + \\kappa_n(\\pi')\\, \\sigma_n ,
 
 an ODE in y = (π, π′) ∈ R⁶ whose solutions stay on the surface.  On each piece of the design
-surface (:mod:`tapeplan.geometry.design_surface`: an analytic B-rep surface, or a Phong patch
-on a face that is not analytic) σ_n and κn are exact, so the ODE is integrated with the
+surface (:mod:`tapeplan.geometry.design_surface`: an analytic B-rep surface, a free-form
+face's B-spline, or the Phong patch of the fallback) σ_n and κn are exact, so the ODE is integrated with the
 8th-order Dormand–Prince formula at fixed steps that turn the tangent or the surface normal
 by at most STEP_TURN_RAD, never cross a path breakpoint (κg may jump there) and land on every
 sample; after each step the point is put back on the piece by its closest point and the
@@ -18,10 +18,10 @@ tangent into the tangent plane (the drift is the step's truncation error, ~1e-12
 The mesh says where the pieces end.  After each step the tracer walks the mesh from the last
 triangle to the one under the point (its *footprint*, :func:`footprint_bary`); when that
 triangle belongs to another piece, the crossing of the mesh edge is found by root-finding
-over the step, and, between two analytic pieces, the exact B-rep edge near it: where the
+over the step, and, between two exact pieces, the exact B-rep edge near it: where the
 path on the first surface meets the second (a crease: the signed distance to it changes
 sign) or touches it (a tangent edge, a fillet: the second surface's normal turns
-perpendicular to the path).  There the path moves on to the next piece, its tangent turned
+perpendicular to the path); the same between analytic and B-spline pieces.  There the path moves on to the next piece, its tangent turned
 with the surface normal about the edge (Algorithm 1, line 10); the normals before and after
 are a node of the trace, so that the crease rule (:mod:`tapeplan.geometry.creases`) sees a
 real crease's dihedral and no jump at a tangent edge.  Near the edge the footprint may lie a
@@ -132,7 +132,7 @@ def _rk_step(row, y, p, h, k0, kc, pk, A, B, C, K, out, uv):
 
 
 @njit(cache=True)
-def _walk(f, x, piece, passable, neighbors, pieces, piece_of_face, face_origin, face_dual):
+def _walk(f, x, piece, passable, neighbors, table, piece_start, piece_of_face, face_origin, face_dual):
     """Walk the mesh from triangle f to the one whose footprint holds x.
 
     Moves across the edge of the most negative barycentric coordinate.  Returns (code, under,
@@ -149,7 +149,7 @@ def _walk(f, x, piece, passable, neighbors, pieces, piece_of_face, face_origin, 
     own = f if piece_of_face[f] == piece else -1
     hops = 0
     for _ in range(MAX_HOPS):
-        footprint_bary(pieces, piece_of_face, face_origin, face_dual, cur, x, b)
+        footprint_bary(table, piece_start, piece_of_face, face_origin, face_dual, cur, x, b)
         i = int(np.argmin(b))
         if b[i] > best_val:
             best, best_val = cur, b[i]
@@ -177,8 +177,8 @@ def _walk(f, x, piece, passable, neighbors, pieces, piece_of_face, face_origin, 
 
 
 @njit(cache=True)
-def _event_value(code, row, y, p, s, k0, kc, pk, A, B, C, K, tmp, uv, pieces, piece_of_face, face_origin,
-                 face_dual, face, index, other):
+def _event_value(code, row, y, p, s, k0, kc, pk, A, B, C, K, tmp, uv, table, piece_start, piece_of_face,
+                 face_origin, face_dual, face, index, other):
     """At the state s mm on from y along the piece ``row``: the barycentric coordinate ``index``
     of its footprint over ``face`` (_EV_BARY), its signed distance to piece ``other``
     (_EV_GAP) or the cosine between its tangent and that piece's normal (_EV_TOUCH)."""
@@ -189,18 +189,18 @@ def _event_value(code, row, y, p, s, k0, kc, pk, A, B, C, K, tmp, uv, pieces, pi
     x = tmp[:3]
     if code == _EV_BARY:
         b = np.empty(3)
-        footprint_bary(pieces, piece_of_face, face_origin, face_dual, face, x, b)
+        footprint_bary(table, piece_start, piece_of_face, face_origin, face_dual, face, x, b)
         return b[index]
     uv2 = np.full(2, np.nan)
-    q, n, d = surface_point(pieces[other], x, uv2)
+    q, n, d = surface_point(table[piece_start[other]:piece_start[other + 1]], x, uv2)
     if code == _EV_GAP:
         return d
     return n @ tmp[3:]
 
 
 @njit(cache=True)
-def _event_root(code, lo, f_lo, hi, f_hi, row, y, p, k0, kc, pk, A, B, C, K, tmp, uv, pieces, piece_of_face,
-                face_origin, face_dual, face, index, other):
+def _event_root(code, lo, f_lo, hi, f_hi, row, y, p, k0, kc, pk, A, B, C, K, tmp, uv, table, piece_start,
+                piece_of_face, face_origin, face_dual, face, index, other):
     """The root in [lo, hi] (f_lo, f_hi of opposite signs) of an event value (Illinois method)."""
     side = 0
     s = lo
@@ -208,8 +208,8 @@ def _event_root(code, lo, f_lo, hi, f_hi, row, y, p, k0, kc, pk, A, B, C, K, tmp
         s = (lo * f_hi - hi * f_lo) / (f_hi - f_lo)
         if not (min(lo, hi) < s < max(lo, hi)):
             s = 0.5 * (lo + hi)
-        f = _event_value(code, row, y, p, s, k0, kc, pk, A, B, C, K, tmp, uv, pieces, piece_of_face, face_origin,
-                         face_dual, face, index, other)
+        f = _event_value(code, row, y, p, s, k0, kc, pk, A, B, C, K, tmp, uv, table, piece_start, piece_of_face,
+                         face_origin, face_dual, face, index, other)
         if f == 0.0:
             return s
         if (f > 0.0) == (f_hi > 0.0):
@@ -250,30 +250,31 @@ class _Tracer:
         """The state h mm on from y (at p) on ``piece``, κg taken from the path piece at p."""
         out = np.empty(6)
         k0, kc, pk = self.kappa(p if h >= 0 else p + h)
-        _rk_step(self.geo.pieces[piece], y, p, h, k0, kc, pk, self.A, self.B, self.C, self.K, out, uv)
+        _rk_step(self.geo.row(piece), y, p, h, k0, kc, pk, self.A, self.B, self.C, self.K, out, uv)
         return out
 
     def event(self, code: int, piece: int, y, p, s, uv, face=-1, index=-1, other=-1) -> float:
         k0, kc, pk = self.kappa(p)
         g = self.geo
-        return _event_value(code, g.pieces[piece], y, p, s, k0, kc, pk, self.A, self.B, self.C, self.K, self.tmp, uv,
-                            g.pieces, g.piece_of_face, g.face_origin, g.face_dual, face, index, other)
+        return _event_value(code, g.row(piece), y, p, s, k0, kc, pk, self.A, self.B, self.C, self.K, self.tmp, uv,
+                            g.table, g.piece_start, g.piece_of_face, g.face_origin, g.face_dual, face, index, other)
 
     def root(self, code, lo, f_lo, hi, f_hi, piece, y, p, uv, face=-1, index=-1, other=-1) -> float:
         k0, kc, pk = self.kappa(p)
         g = self.geo
-        return _event_root(code, lo, f_lo, hi, f_hi, g.pieces[piece], y, p, k0, kc, pk, self.A, self.B, self.C,
-                           self.K, self.tmp, uv, g.pieces, g.piece_of_face, g.face_origin, g.face_dual, face, index,
-                           other)
+        return _event_root(code, lo, f_lo, hi, f_hi, g.row(piece), y, p, k0, kc, pk, self.A, self.B, self.C,
+                           self.K, self.tmp, uv, g.table, g.piece_start, g.piece_of_face, g.face_origin, g.face_dual,
+                           face, index, other)
 
     def normal(self, piece: int, x: np.ndarray, uv: np.ndarray) -> np.ndarray:
         """The tape side's unit normal of ``piece`` at (the closest point to) x."""
-        row = self.geo.pieces[piece]
+        row = self.geo.row(piece)
         return row[1] * surface_point(row, x, uv)[1]
 
     def walk(self, f: int, x: np.ndarray, piece: int, passable: np.ndarray = np.empty(0, dtype=np.int64)):
         g, m = self.geo, self.mesh
-        return _walk(f, x, piece, passable, m.neighbors, g.pieces, g.piece_of_face, g.face_origin, g.face_dual)
+        return _walk(f, x, piece, passable, m.neighbors, g.table, g.piece_start, g.piece_of_face, g.face_origin,
+                     g.face_dual)
 
     def around(self, corners, piece: int) -> np.ndarray:
         """The triangles of ``piece`` round the given vertices."""
@@ -322,7 +323,7 @@ def _start_state(tr: _Tracer, start: SurfaceStart):
     piece, q, n, _, uv = nearest_piece(geo, mesh, under, x0)
     fan = np.unique(np.concatenate([mesh.vertex_faces(v) for v in mesh.faces[under]]))
     own = under if here == piece else int(fan[np.flatnonzero(geo.piece_of_face[fan] == piece)[0]])
-    n = geo.pieces[piece, 1] * n
+    n = geo.side(piece) * n
     d = np.asarray(start.direction if start.requested_direction is None else start.requested_direction, dtype=float)
     t = d - (d @ n) * n
     if np.linalg.norm(t) < 1e-9:
@@ -414,7 +415,7 @@ def trace_design(mesh: SurfaceMesh, geo: DesignGeometry, path: PlanarPath, start
             break
         other = int(geo.piece_of_face[across])
         offset, window = 0.0, float(geo.step_mm[exit_face])
-        if int(geo.pieces[piece, 0]) != PATCH and int(geo.pieces[other, 0]) != PATCH:
+        if geo.kind(piece) != PATCH and geo.kind(other) != PATCH:
             offset = tr.edge_offset(piece, other, y_m, p_m, window, uv)
         p_sw = max(p_m + offset, 0.0)
         if p_sw < p:
@@ -425,7 +426,7 @@ def trace_design(mesh: SurfaceMesh, geo: DesignGeometry, path: PlanarPath, start
             tr.emit(rec.next_p, tr.step(piece, y_m, p_m, rec.next_p - p_m, uv), piece, face, uv)
         n_from = tr.normal(piece, y_sw[:3], uv)
         uv = np.full(2, np.nan)
-        row = geo.pieces[other]
+        row = geo.row(other)
         x_new, n_nat, _ = surface_point(row, y_sw[:3], uv)
         n_to = row[1] * n_nat
         t = y_sw[3:]
