@@ -42,7 +42,7 @@ def bspline_data(surface, source: str = "bspline") -> FreeformSurface:
     period_u = surface.UPeriod() if surface.IsUPeriodic() else 0.0
     period_v = surface.VPeriod() if surface.IsVPeriodic() else 0.0
     if period_u or period_v:
-        surface = Geom_BSplineSurface.DownCast(surface.Copy())
+        surface = Geom_BSplineSurface(surface)  # a copy: the file's surface stays as it is
         if period_u:
             surface.SetUNotPeriodic()
         if period_v:

@@ -10,8 +10,10 @@ floats (:func:`bspline_row`) that the kernels of the design model read:
   basis functions and their derivatives of Piegl & Tiller, *The NURBS Book*, A2.3, and the
   quotient rule of the rational surface, eq. (4.20) there);
 * :func:`bspline_project`: the parameters of the surface point closest to x (Newton on
-  |σ(u, v) − x|², from the last parameters or, without them, from the pole nearest to x at
-  its Greville abscissae).
+  |σ(u, v) − x|², from the last parameters or, without them, from the nearest of a grid of
+  surface points the row carries: SAMPLES_PER_POLE per pole and direction, at least
+  MIN_SAMPLES; the nearest pole is not enough, on a ruled face Newton from there can end on
+  the wrong side of a fold of the distance).
 
 Outside its knot range a surface continues as the polynomial of its end span (a trace may look
 a few steps past a B-rep edge before it moves on), up to EXTEND of the range; a periodic
@@ -33,14 +35,20 @@ except ImportError:  # pragma: no cover - same results, pure Python speed
         return args[0] if args and callable(args[0]) else (lambda fn: fn)
 
 #: Floats before the knots in a row: kind, side, degrees (2), pole counts (2), periods (2; 0 if
-#: not periodic), the Newton range of u and v (4), the knot range of u and v (4).
-HEADER = 16
+#: not periodic), the Newton range of u and v (4), the knot range of u and v (4), the sample
+#: grid's size (2).  After the knots: the homogeneous poles, then the sample grid (u, v, point).
+HEADER = 18
+#: The start grid of a projection: this many samples per pole in each direction, at least
+#: MIN_SAMPLES and at most MAX_SAMPLES.
+SAMPLES_PER_POLE, MIN_SAMPLES, MAX_SAMPLES = 2, 8, 64
 #: How far beyond its knot range (a fraction of the range) a surface is continued.
 EXTEND = 0.1
 #: Newton iterations of the projection.
 NEWTON_STEPS = 40
 #: The projection has converged when a Newton step moves the point by less than this (mm).
 CONVERGED_MM = 1e-11
+#: A Newton step that does not bring the point closer is halved unless it is shorter than this (mm).
+SMALL_STEP_MM = 1e-4
 
 
 def bspline_row(kind: int, degree_u: int, degree_v: int, knots_u, knots_v, poles, weights,
@@ -55,7 +63,9 @@ def bspline_row(kind: int, degree_u: int, degree_v: int, knots_u, knots_v, poles
     nu, nv = weights.shape
     if poles.shape != (nu, nv, 3) or len(ku) != nu + degree_u + 1 or len(kv) != nv + degree_v + 1:
         raise ValueError("inconsistent B-spline surface data")
-    row = np.zeros(HEADER + len(ku) + len(kv) + 4 * nu * nv)
+    gu = int(np.clip(SAMPLES_PER_POLE * nu, MIN_SAMPLES, MAX_SAMPLES))
+    gv = int(np.clip(SAMPLES_PER_POLE * nv, MIN_SAMPLES, MAX_SAMPLES))
+    row = np.zeros(HEADER + len(ku) + len(kv) + 4 * nu * nv + 5 * gu * gv)
     u0, u1 = ku[degree_u], ku[nu]
     v0, v1 = kv[degree_v], kv[nv]
     row[0], row[1] = kind, 1.0
@@ -64,14 +74,27 @@ def bspline_row(kind: int, degree_u: int, degree_v: int, knots_u, knots_v, poles
     du, dv = (0.0 if period_u else EXTEND * (u1 - u0)), (0.0 if period_v else EXTEND * (v1 - v0))
     row[8:12] = u0 - du, u1 + du, v0 - dv, v1 + dv
     row[12:16] = u0, u1, v0, v1
+    row[16:18] = gu, gv
     k = HEADER
     row[k:k + len(ku)] = ku
     k += len(ku)
     row[k:k + len(kv)] = kv
     k += len(kv)
     homogeneous = np.concatenate((poles * weights[..., None], weights[..., None]), axis=2)
-    row[k:] = homogeneous.ravel()
+    row[k:k + 4 * nu * nv] = homogeneous.ravel()
+    _fill_samples(row, np.linspace(u0, u1, gu), np.linspace(v0, v1, gv), k + 4 * nu * nv)
     return row
+
+
+@njit(cache=True)
+def _fill_samples(row, us, vs, start):
+    """The start grid: (u, v, σ(u, v)) at us × vs, from ``start`` on in the row."""
+    k = start
+    for u in us:
+        for v in vs:
+            row[k], row[k + 1] = u, v
+            row[k + 2:k + 5] = bspline_derivatives(row, u, v)[0]
+            k += 5
 
 
 @njit(cache=True)
@@ -160,11 +183,16 @@ def _wrap(row, u, v):
 
 @njit(cache=True)
 def bspline_derivatives(row, u, v):
-    """(6, 3): σ, σ_u, σ_v, σ_uu, σ_uv, σ_vv of the surface row at (u, v) (mm per parameter unit)."""
+    """(6, 3): σ, σ_u, σ_v, σ_uu, σ_uv, σ_vv of the surface row at (u, v) (mm per parameter unit);
+    a periodic direction wraps round, the others continue their end spans."""
+    if row[6] > 0.0:
+        u = row[12] + ((u - row[12]) % row[6])
+    if row[7] > 0.0:
+        v = row[14] + ((v - row[14]) % row[7])
     p, q, nu, nv = int(row[2]), int(row[3]), int(row[4]), int(row[5])
     ku = row[HEADER:HEADER + nu + p + 1]
     kv = row[HEADER + nu + p + 1:HEADER + nu + p + 1 + nv + q + 1]
-    pw = row[HEADER + nu + p + 1 + nv + q + 1:]
+    pw = row[HEADER + nu + p + 1 + nv + q + 1:HEADER + nu + p + 1 + nv + q + 1 + 4 * nu * nv]
     su = _span(ku, nu, p, u)
     sv = _span(kv, nv, q, v)
     bu = np.empty((3, p + 1))
@@ -199,44 +227,36 @@ def bspline_derivatives(row, u, v):
 
 
 @njit(cache=True)
-def _nearest_pole_start(row, x):
-    """Start parameters for a projection of x: the Greville abscissae of the pole nearest to x
-    (the control net lies close to the surface and its poles in parameter order)."""
+def _nearest_sample_start(row, x):
+    """Start parameters for a projection of x: those of the nearest point of the row's grid."""
     p, q, nu, nv = int(row[2]), int(row[3]), int(row[4]), int(row[5])
-    ku = row[HEADER:HEADER + nu + p + 1]
-    kv = row[HEADER + nu + p + 1:HEADER + nu + p + 1 + nv + q + 1]
-    pw = row[HEADER + nu + p + 1 + nv + q + 1:]
-    best, bi, bj = np.inf, 0, 0
-    for i in range(nu):
-        for j in range(nv):
-            b = (i * nv + j) * 4
-            w = pw[b + 3]
-            d = (pw[b] / w - x[0]) ** 2 + (pw[b + 1] / w - x[1]) ** 2 + (pw[b + 2] / w - x[2]) ** 2
-            if d < best:
-                best, bi, bj = d, i, j
-    u = 0.0
-    for k in range(1, p + 1):
-        u += ku[bi + k]
-    v = 0.0
-    for k in range(1, q + 1):
-        v += kv[bj + k]
-    return u / max(p, 1), v / max(q, 1)
+    k = HEADER + nu + p + 1 + nv + q + 1 + 4 * nu * nv
+    best, bu, bv = np.inf, row[12], row[14]
+    for _ in range(int(row[16]) * int(row[17])):
+        d = (row[k + 2] - x[0]) ** 2 + (row[k + 3] - x[1]) ** 2 + (row[k + 4] - x[2]) ** 2
+        if d < best:
+            best, bu, bv = d, row[k], row[k + 1]
+        k += 5
+    return bu, bv
 
 
 @njit(cache=True)
 def bspline_project(row, x, uv):
     """Parameters (u, v) of the surface point closest to x (mm): Newton on |σ − x|² from uv
-    (NaN: from the nearest pole); uv is updated.  Where the Hessian is not positive definite
-    (far from the surface, over a strongly curved region) the step is Gauss–Newton's."""
+    (NaN: from the nearest point of the row's grid); uv is updated.  Where the Hessian is not
+    positive definite (far from the surface, over a strongly curved region) the step is
+    Gauss–Newton's; a step that does not bring the point closer is halved (on a wavy face a
+    full step can jump into the basin of another, farther, foot point)."""
     u, v = uv[0], uv[1]
     if not (np.isfinite(u) and np.isfinite(v)):
-        u, v = _nearest_pole_start(row, x)
+        u, v = _nearest_sample_start(row, x)
     u, v = _wrap(row, u, v)
     max_du = 0.25 * (row[13] - row[12])
     max_dv = 0.25 * (row[15] - row[14])
+    d = bspline_derivatives(row, u, v)
+    r = d[0] - x
+    f = r @ r
     for _ in range(NEWTON_STEPS):
-        d = bspline_derivatives(row, u, v)
-        r = d[0] - x
         su, sv = d[1], d[2]
         f1, f2 = r @ su, r @ sv
         g11, g12, g22 = su @ su, su @ sv, sv @ sv
@@ -247,7 +267,7 @@ def bspline_project(row, x, uv):
         if not (h11 > 0.0 and det > 0.0):
             h11, h12, h22 = g11, g12, g22
             det = h11 * h22 - h12 * h12
-            if det <= 0.0:
+            if not det > 0.0:
                 break
         du = (h22 * f1 - h12 * f2) / det
         dv = (h11 * f2 - h12 * f1) / det
@@ -258,9 +278,24 @@ def bspline_project(row, x, uv):
             scale = max_dv / abs(dv)
         du *= scale
         dv *= scale
-        u_new, v_new = _wrap(row, u - du, v - dv)
-        moved = math.sqrt(max(g11 * du * du + 2.0 * g12 * du * dv + g22 * dv * dv, 0.0))
-        u, v = u_new, v_new
+        accepted = False
+        moved = 0.0
+        for _ in range(30):
+            u_new, v_new = _wrap(row, u - du, v - dv)
+            d_new = bspline_derivatives(row, u_new, v_new)
+            r_new = d_new[0] - x
+            f_new = r_new @ r_new
+            moved = math.sqrt(max(g11 * du * du + 2.0 * g12 * du * dv + g22 * dv * dv, 0.0))
+            # A step shorter than SMALL_STEP_MM cannot leave the basin, and near the foot point
+            # the change of |σ − x|² is below its rounding (|σ| ~ 100 mm): take it.
+            if f_new <= f or moved < SMALL_STEP_MM:
+                accepted = True
+                break
+            du *= 0.5
+            dv *= 0.5
+        if not accepted:
+            break
+        u, v, d, r, f = u_new, v_new, d_new, r_new, f_new
         if moved < CONVERGED_MM:
             break
     uv[0], uv[1] = u, v
@@ -297,7 +332,7 @@ def bspline_principal_max(row, u, v):
 
 @njit(cache=True)
 def project_points(row, points, uv_out, dist_out, normal_out, curv_out):
-    """Project each point (n, 3) onto the surface (from its nearest pole): parameters into
+    """Project each point (n, 3) onto the surface (from the grid's nearest point): parameters into
     uv_out (n, 2), distance into dist_out, the natural unit normal σ_u × σ_v there into
     normal_out (n, 3) and the larger principal curvature into curv_out."""
     uv = np.empty(2)

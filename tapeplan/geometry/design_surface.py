@@ -368,19 +368,19 @@ def _groups(keys: np.ndarray, order: np.ndarray):
     return sorted_keys[starts].tolist(), np.split(order, starts[1:])
 
 
-def _freeform_row(surface: FreeformSurface) -> np.ndarray:
+def freeform_row(surface: FreeformSurface) -> np.ndarray:
     return bspline_row(BSPLINE, surface.degree_u, surface.degree_v, surface.knots_u, surface.knots_v, surface.poles,
                        surface.weights, surface.period_u, surface.period_v)
 
 
-def _freeform_piece(surface: FreeformSurface, vertices: np.ndarray, faces: np.ndarray, face_normals: np.ndarray,
+def freeform_piece(surface: FreeformSurface, vertices: np.ndarray, faces: np.ndarray, face_normals: np.ndarray,
                     area: np.ndarray):
     """(row, largest principal curvature at each triangle's corners (1/mm)) of a free-form
     face's B-spline over its triangles (``faces`` (n, 3) into ``vertices``; their unit normals
     and areas), the row's side set by the triangles' vote; None where a corner lies more than
     ON_SURFACE_MM off it: then the surface is not the face's (or its projection did not
     converge) and the face keeps the fallback."""
-    row = _freeform_row(surface)
+    row = freeform_row(surface)
     used, corner = np.unique(faces, return_inverse=True)
     corner = corner.reshape(faces.shape)
     points = np.ascontiguousarray(vertices[used])
@@ -415,7 +415,7 @@ def build_design_geometry(mesh: SurfaceMesh) -> DesignGeometry:
             bound = None
         else:
             surface = brep.freeform[b] if b < len(brep.freeform) else None
-            built = None if surface is None else _freeform_piece(surface, V, F[tri], mesh.face_normals[tri], area[tri])
+            built = None if surface is None else freeform_piece(surface, V, F[tri], mesh.face_normals[tri], area[tri])
             if built is None:
                 fallback += 1
                 continue

@@ -12,6 +12,10 @@ edges) closed by two PLANE caps, and any solid of revolution about z whose profi
 is made of lines and circular arcs (:func:`revolution_step`: cylinders, cones, spheres,
 tori and planes, meeting at creases or tangentially).  Faces point outward and every
 edge is used once in each direction, so OpenCASCADE tessellates a closed solid.
+
+:func:`panel_step` writes a free-form part with OpenCASCADE itself (its Python bindings, OCP):
+a slab whose top is one B-spline surface through a grid of points (a crowned saddle),
+polynomial or rational, its sides extrusions of the top's edges, its bottom the top moved down.
 """
 
 from __future__ import annotations
@@ -261,6 +265,50 @@ def _planar_face(w: _Writer, plane: str, loops: list) -> str:
         el = w.add(f"EDGE_LOOP('',({','.join(oes)}))")
         bounds.append(w.add(f"{'FACE_OUTER_BOUND' if k == 0 else 'FACE_BOUND'}('',{el},.T.)"))
     return w.add(f"ADVANCED_FACE('',({','.join(bounds)}),{plane},.T.)")
+
+
+def panel_height(x, y, size=(80.0, 60.0), crown=6.0, saddle=3.0):
+    """The panel's top z over (x, y) (mm): a crown falling off along x and a saddle twist."""
+    a, b = size[0] / 2.0, size[1] / 2.0
+    return crown * (1.0 - (x / a) ** 2) * (1.0 - 0.3 * (y / b) ** 2) + saddle * (x / a) * (y / b)
+
+
+def panel_step(path, size=(80.0, 60.0), crown=6.0, saddle=3.0, thickness=20.0, rational=False, grid=(7, 5)) -> None:
+    """Write a free-form STEP part with OpenCASCADE (needs OCP): a slab centred on the origin,
+    ``size`` (mm) in x and y, whose top is the bicubic B-spline surface through ``grid`` points of
+    :func:`panel_height` (GeomAPI_PointsToBSplineSurface), made rational where ``rational`` (the
+    weights of the interior poles set off 1: a NURBS surface that is no longer the
+    interpolating one), extruded down by ``thickness`` (BRepPrimAPI_MakePrism: the sides are
+    extrusions of the top's B-spline edges).  The declared unit is mm."""
+    from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeFace
+    from OCP.BRepPrimAPI import BRepPrimAPI_MakePrism
+    from OCP.GeomAPI import GeomAPI_PointsToBSplineSurface
+    from OCP.gp import gp_Pnt, gp_Vec
+    from OCP.IFSelect import IFSelect_RetDone
+    from OCP.Interface import Interface_Static
+    from OCP.OCP.collections import Array2_gp_Pnt
+    from OCP.STEPControl import STEPControl_AsIs, STEPControl_Writer
+
+    nx, ny = grid
+    points = Array2_gp_Pnt(1, nx, 1, ny)
+    for i in range(nx):
+        for j in range(ny):
+            x = size[0] * (i / (nx - 1) - 0.5)
+            y = size[1] * (j / (ny - 1) - 0.5)
+            points.SetValue(i + 1, j + 1, gp_Pnt(x, y, panel_height(x, y, size, crown, saddle)))
+    surface = GeomAPI_PointsToBSplineSurface(points, 3, 3).Surface()
+    if rational:
+        for i in range(2, surface.NbUPoles()):
+            for j in range(2, surface.NbVPoles()):
+                surface.SetWeight(i, j, 1.0 + 0.4 * math.sin(1.3 * i + 0.7 * j))
+    u0, u1, v0, v1 = surface.Bounds()
+    face = BRepBuilderAPI_MakeFace(surface, u0, u1, v0, v1, 1e-7).Face()
+    solid = BRepPrimAPI_MakePrism(face, gp_Vec(0.0, 0.0, -thickness)).Shape()
+    Interface_Static.SetCVal_s("write.step.unit", "MM")
+    writer = STEPControl_Writer()
+    writer.Transfer(solid, STEPControl_AsIs)
+    if writer.Write(str(path)) != IFSelect_RetDone:
+        raise RuntimeError(f"OpenCASCADE could not write {path}")
 
 
 def main(argv=None) -> None:
