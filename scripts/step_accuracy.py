@@ -1,6 +1,9 @@
-"""Re-measure docs/accuracy.md's STEP table: the flat, smooth and design models on closed forms
+"""Re-measure docs/accuracy.md's STEP tables: the flat, smooth and design models on closed forms
 written as STEP (tests/data/make_step.py) at --step-tolerance 0.01 and 0.5 mm, and the shared
-featuretype part; printed as markdown.
+featuretype part; then the design model on free-form parts (a 320 × 220 mm B-spline panel and
+its NURBS sibling written with OpenCASCADE, tests/data/realparts/hood.stp) on the faces' own
+B-splines and on the patch fallback (the B-splines left out, as without OpenCASCADE's
+bindings), against OpenCASCADE's own surface (tests/bspline_reference.py); printed as markdown.
 
     python scripts/step_accuracy.py [OUT_DIR]
 
@@ -116,6 +119,49 @@ def map_and_unroll(part: Path, tol: float, surface: str, work: Path):
     return f"{s['strain']['max_abs_strain']:.1e}", f"{err:.1e}"
 
 
+def freeform_table(out: Path) -> None:
+    """Straight and curved tapes on free-form parts: (largest distance from OpenCASCADE's
+    surface / from eq. (14) integrated on it) for the B-spline pieces and the patches."""
+    from dataclasses import replace
+
+    sys.path.insert(0, str(ROOT / "tests"))
+    from bspline_reference import OccSurface, reference_trace, step_faces
+
+    panel, nurbs = out / "panel-320.step", out / "nurbs-panel-320.step"
+    make_step.panel_step(panel, size=(320.0, 220.0), crown=20.0, saddle=10.0, thickness=40.0, grid=(9, 7))
+    make_step.panel_step(nurbs, size=(320.0, 220.0), crown=20.0, saddle=10.0, thickness=40.0, grid=(9, 7),
+                         rational=True)
+    hood = ROOT / "tests" / "data" / "realparts" / "hood.stp"
+    straight = planar_path_from_pieces([240.0], [0.0], [0.0])
+    curved = planar_path_from_pieces([40.0, 300.0 * math.radians(30.0), 40.0], [0.0, 1 / 300, 0.0], [0.0, 1 / 300, 0.0])
+    parts = [("320 × 220 B-spline panel", panel, (-120.0, 20.0, 40.0), (1.0, -0.1, 0.0)),
+             ("its NURBS sibling", nurbs, (-120.0, 20.0, 40.0), (1.0, -0.1, 0.0)),
+             ("hood.stp", hood, (-120.0, 10.0, 60.0), (1.0, -0.1, 0.0))]
+    print()
+    print("| part | tolerance | triangles | model | straight 240 mm: off / error | line 40, R 300 arc 30°, line 40: "
+          "off / error |")
+    print("|---|---|---|---|---|---|")
+    for label, part, start, direction in parts:
+        surfaces = [OccSurface(f) for f in step_faces(part)]
+        references = {}
+        for tol in TOLERANCES:
+            mesh = load_mesh(part, step_tolerance_mm=tol)
+            for model_name, m in (("design (B-splines)", mesh),
+                                  ("design (patches)", replace(mesh, brep=replace(mesh.brep, freeform=())))):
+                cells = []
+                for name, path in (("straight", straight), ("curved", curved)):
+                    st = find_start(m, np.asarray(start), np.asarray(direction), 60.0)
+                    res = surface_model(m, "design").trace(path, st, np.linspace(0.0, path.total_length, 81))
+                    top = min(surfaces, key=lambda s: s.project(res.points[len(res.p) // 2])[1])
+                    off = max(top.project(x)[1] for x in res.points)
+                    if name not in references:  # the B-spline run's start: on the exact surface
+                        references[name] = reference_trace(top, path, res.points[0], res.tangents[0],
+                                                           res.normals[0], res.p)
+                    err = np.linalg.norm(references[name] - res.points, axis=1).max()
+                    cells.append(f"{off:.1e} / {err:.1e}")
+                print(f"| {label} | {tol} | {mesh.n_faces:,} | {model_name} | " + " | ".join(cells) + " |")
+
+
 def main(out: Path) -> None:
     files = {"cylinder": make_step.cylinder_step(R, 80.0), "cone": make_step.revolution_step(CONE),
              "sphere": make_step.revolution_step(SPHERE), "crease": make_step.revolution_step(CREASE)}
@@ -137,6 +183,7 @@ def main(out: Path) -> None:
     print("|---|---|---|---|---|---|---|---|---|")
     for (tol, surface), cells in rows.items():
         print(f"| {tol} | {surface} | " + " | ".join(cells) + " |")
+    freeform_table(out)
 
 
 if __name__ == "__main__":

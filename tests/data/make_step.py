@@ -21,6 +21,7 @@ polynomial or rational, its sides extrusions of the top's edges, its bottom the 
 from __future__ import annotations
 
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -306,8 +307,18 @@ def panel_step(path, size=(80.0, 60.0), crown=6.0, saddle=3.0, thickness=20.0, r
     solid = BRepPrimAPI_MakePrism(face, gp_Vec(0.0, 0.0, -thickness)).Shape()
     Interface_Static.SetCVal_s("write.step.unit", "MM")
     writer = STEPControl_Writer()
-    writer.Transfer(solid, STEPControl_AsIs)
-    if writer.Write(str(path)) != IFSelect_RetDone:
+    # OpenCASCADE reports the transfer on the process's C stdout: not among a script's output.
+    sys.stdout.flush()
+    saved, null = os.dup(1), os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(null, 1)
+        writer.Transfer(solid, STEPControl_AsIs)
+        status = writer.Write(str(path))
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(null)
+    if status != IFSelect_RetDone:
         raise RuntimeError(f"OpenCASCADE could not write {path}")
 
 
