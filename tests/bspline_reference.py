@@ -40,14 +40,19 @@ class OccSurface:
     def __init__(self, face):
         from OCP.BRep import BRep_Tool
 
+        from OCP.GeomAPI import GeomAPI_ProjectPointOnSurf
+
         self.surface = BRep_Tool.Surface_s(face)
+        # Initialised once (its sampling of the surface is most of a projection's cost).
+        self.projector = GeomAPI_ProjectPointOnSurf()
+        self.projector.Init(self.surface, *self.surface.Bounds())
 
     def project(self, x):
         """(closest point, distance, (u, v)) of x on the surface (GeomAPI_ProjectPointOnSurf)."""
-        from OCP.GeomAPI import GeomAPI_ProjectPointOnSurf
         from OCP.gp import gp_Pnt
 
-        proj = GeomAPI_ProjectPointOnSurf(gp_Pnt(*map(float, x)), self.surface)
+        proj = self.projector
+        proj.Perform(gp_Pnt(*map(float, x)))
         q = proj.NearestPoint()
         return np.array([q.X(), q.Y(), q.Z()]), float(proj.LowerDistance()), proj.LowerDistanceParameters()
 
