@@ -47,6 +47,9 @@ EXTEND = 0.1
 NEWTON_STEPS = 40
 #: The projection has converged when a Newton step moves the point by less than this (mm).
 CONVERGED_MM = 1e-11
+#: A point projected from the last one's parameters that ends farther than this (mm) is
+#: projected again from the grid (a tessellation's nodes lie ~1e-5 mm off: float32 metres).
+WARM_START_MM = 1e-4
 #: A Newton step that does not bring the point closer is halved unless it is shorter than this (mm).
 SMALL_STEP_MM = 1e-4
 
@@ -316,9 +319,8 @@ def bspline_normal_curvature(row, n, t, u, v):
 
 
 @njit(cache=True)
-def bspline_principal_max(row, u, v):
-    """The larger absolute principal curvature (1/mm) at (u, v)."""
-    d = bspline_derivatives(row, u, v)
+def _principal_max(d):
+    """The larger absolute principal curvature (1/mm) from σ and its derivatives d (6, 3)."""
     su, sv = d[1], d[2]
     n = np.array([su[1] * sv[2] - su[2] * sv[1], su[2] * sv[0] - su[0] * sv[2], su[0] * sv[1] - su[1] * sv[0]])
     n /= math.sqrt(n @ n)
@@ -331,19 +333,32 @@ def bspline_principal_max(row, u, v):
 
 
 @njit(cache=True)
+def bspline_principal_max(row, u, v):
+    """The larger absolute principal curvature (1/mm) at (u, v)."""
+    return _principal_max(bspline_derivatives(row, u, v))
+
+
+@njit(cache=True)
 def project_points(row, points, uv_out, dist_out, normal_out, curv_out):
-    """Project each point (n, 3) onto the surface (from the grid's nearest point): parameters into
-    uv_out (n, 2), distance into dist_out, the natural unit normal σ_u × σ_v there into
-    normal_out (n, 3) and the larger principal curvature into curv_out."""
-    uv = np.empty(2)
+    """Project each point (n, 3) onto the surface: parameters into uv_out (n, 2), distance into
+    dist_out, the natural unit normal σ_u × σ_v there into normal_out (n, 3) and the larger
+    principal curvature into curv_out.  Each starts from the last one's parameters (a face's
+    nodes come in order, neighbours mostly) and, where that ends more than WARM_START_MM off,
+    again from the grid's nearest point."""
+    uv = np.full(2, np.nan)
     for k in range(points.shape[0]):
-        uv[0], uv[1] = np.nan, np.nan
-        u, v = bspline_project(row, points[k], uv)
-        d = bspline_derivatives(row, u, v)
-        w = points[k] - d[0]
+        for attempt in range(2):
+            if attempt == 1:
+                uv[0], uv[1] = np.nan, np.nan
+            u, v = bspline_project(row, points[k], uv)
+            d = bspline_derivatives(row, u, v)
+            w = points[k] - d[0]
+            dist = math.sqrt(w @ w)
+            if dist <= WARM_START_MM:
+                break
         uv_out[k, 0], uv_out[k, 1] = u, v
-        dist_out[k] = math.sqrt(w @ w)
+        dist_out[k] = dist
         su, sv = d[1], d[2]
         n = np.array([su[1] * sv[2] - su[2] * sv[1], su[2] * sv[0] - su[0] * sv[2], su[0] * sv[1] - su[1] * sv[0]])
         normal_out[k] = n / math.sqrt(n @ n)
-        curv_out[k] = bspline_principal_max(row, u, v)
+        curv_out[k] = _principal_max(d)
