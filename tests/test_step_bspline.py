@@ -181,7 +181,11 @@ def test_freeform_faces_are_read_matched_and_checked(panels, monkeypatch):
     assert freeform_piece(surface, mesh.vertices, mesh.faces[tri], mesh.face_normals[tri], np.ones(len(tri)))
     moved = replace(surface, poles=surface.poles + [0.0, 0.0, 0.1])
     assert freeform_piece(moved, mesh.vertices, mesh.faces[tri], mesh.face_normals[tri], np.ones(len(tri))) is None
-    bare = replace(mesh, brep=replace(mesh.brep, freeform=()))
+    import tapeplan.formats.step_surfaces as step_surfaces
+
+    monkeypatch.setattr(step_surfaces, "ocp_available", lambda: False)
+    bare = load_mesh(panels["nurbs"], step_tolerance_mm=0.5)
+    assert bare.brep.freeform == () and bare.n_faces == mesh.n_faces
     old = build_design_geometry(bare)
     assert (old.freeform_faces, old.fallback_faces) == (0, 6)
     assert {old.kind(c) for c in range(old.n_pieces)} == {PATCH}
