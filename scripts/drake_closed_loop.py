@@ -647,12 +647,22 @@ def differences(a, b, target_n: float) -> dict:
             "e2_at": int(np.abs(a.e[:, 1] - b.e[:, 1]).argmax())}
 
 
-def patch_span(vertices_m, faces, roll: RollContact, roll_in_o: np.ndarray) -> tuple:
-    """The part's vertices inside the roll's cylinder at one pose, along the roll's axis: their
-    y range in T (m; NaN when none) — where along the roll the contact patch lies."""
-    v = (np.linalg.inv(roll_in_o) @ np.c_[vertices_m[np.unique(faces)], np.ones(len(np.unique(faces)))].T)[:3].T
-    inside = (np.hypot(v[:, 0], v[:, 2]) < roll.radius) & (np.abs(v[:, 1]) <= 0.5 * roll.length)
-    return (float(v[inside, 1].min()), float(v[inside, 1].max())) if inside.any() else (math.nan, math.nan)
+def patch_span(vertices_m, faces, roll: RollContact, roll_in_o: np.ndarray, sample_m: float = 2.5e-4) -> tuple:
+    """The part's surface inside the roll's cylinder at one pose, along the roll's axis: its
+    y range in T (m; NaN when none) — where along the roll the contact patch lies, to
+    ``sample_m``.  The faces that can reach the roll are subdivided to edges of at most
+    ``sample_m`` (trimesh) and their vertices tested: a CAD face of two triangles has no
+    vertex inside the patch it presses."""
+    import trimesh
+
+    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    near, _ = crop_to_roll(vertices_m, faces, roll, roll_in_o[None], 0.0)
+    if not len(near):
+        return math.nan, math.nan
+    v = (np.linalg.inv(roll_in_o) @ np.c_[vertices_m, np.ones(len(vertices_m))].T)[:3].T
+    fine, _ = trimesh.remesh.subdivide_to_size(v, faces[near], max_edge=sample_m, max_iter=30)
+    inside = (np.hypot(fine[:, 0], fine[:, 2]) < roll.radius) & (np.abs(fine[:, 1]) <= 0.5 * roll.length)
+    return (float(fine[inside, 1].min()), float(fine[inside, 1].max())) if inside.any() else (math.nan, math.nan)
 
 
 def same_state_difference(same: dict, log, target_n: float) -> dict:
