@@ -12,6 +12,12 @@ only where it can decide: the part's convex hull contains the part, so the dista
 the hull is a lower bound of the distance to the mesh (cheap: the hull has few faces);
 where the hull is at least as far as the smallest distance found so far, the mesh cannot
 be closer and is not asked.  A convex part is its own hull and is measured on the hull.
+
+Where the mesh is asked, a conservative bound comes first (geometry/proximity: the mesh's
+triangle clusters and triangles against the links' cylinders and spheres and the boxes, off by
+at most a triangle's radius about its centroid): ``mesh_bounds`` brackets the distance, and the
+exact distance (``mesh_distance``, python-fcl) is asked of the few triangles the bound cannot
+rule out — the same triangle-against-solid queries as on the whole mesh, so the same number.
 """
 
 from __future__ import annotations
@@ -25,12 +31,18 @@ from tapeplan.robot.cell import Cell, pose_from_mm_deg
 from tapeplan.robot.kinematics import Setup
 from tapeplan.geometry.bvh import bvh_model
 from tapeplan.geometry.mesh import SurfaceMesh
+from tapeplan.geometry.proximity import ConvexSolid, MeshClusters, MeshProximity, mesh_clusters, mesh_proximity
 from tapeplan.robot.model import URDF
 
 #: Links the part and the sensor may touch (they are next to or part of the wrist).
 PART_NEIGHBOURS = {"link_7", "flange"}
 #: Links bolted to the table: their contact with it is the mounting, not a collision.
 BASE_LINKS = {"link_0"}
+#: Widening (m) of the mesh bounds and of the near triangles' selection (``mesh_bounds``): python-fcl's
+#: GJK distances are exact to ~1e-6 m, not to the bit, so a bound decides only with this to spare.
+BOUND_MARGIN_M = 1e-5
+#: A near set above this fraction of the mesh's triangles is measured on the whole mesh (no gain).
+NEAR_FRACTION_MAX = 0.5
 #: Self-collision pairs among the links (the rest are neighbours or cannot meet).
 LINK_PAIRS = [("link_7", "link_0"), ("link_7", "link_1"), ("link_7", "link_2"), ("link_7", "link_3"),
               ("link_6", "link_0"), ("link_6", "link_1"), ("link_6", "link_2"), ("link_5", "link_0"),
@@ -106,9 +118,13 @@ class CollisionWorld:
     link_pairs: list = field(default_factory=list)
     #: the part's mesh vertices (m, in O): what bounds the part's motion (robot/transfer.motion_bounds)
     part_vertices_m: np.ndarray | None = None
+    #: its faces (vertex indices), for the distance bounds
+    part_faces: np.ndarray | None = None
     _managers: dict | None = None
     _direct: list = field(default_factory=list)
     _distance: dict | None = None
+    #: the part's mesh (m, in O) clustered for the distance bounds (built on first use)
+    _clusters: MeshClusters | None = None
 
     def place(self, data) -> None:
         """Move every moving body to the kinematics already computed in ``data``."""
@@ -202,12 +218,16 @@ class CollisionWorld:
         counted — touching it is the process.  One broad-phase distance query per group
         (python-fcl managers); the pair is named by the bodies' geometry ids.  The mesh is
         asked only where its hull (a lower bound) is nearer than the rest and than
-        ``bound`` (m): the result is exact when below ``bound``, else some number ≥ it.
+        ``bound`` (m) — and where the mesh's own bound (``mesh_bounds``) is too: the result is
+        exact when below ``bound``, else some number ≥ it.
         """
         best, pair, pending = self.clearance_bounds(data)
         for hull_d, group in pending:
             if hull_d < min(best, bound):
-                d, p = self.mesh_distance(data, group, placed=True)
+                near = self.mesh_bounds(data, group)
+                if near is not None and near.lower >= min(best, bound):
+                    continue  # the mesh is no nearer than the best, or than ``bound``
+                d, p = self.mesh_distance(data, group, placed=True, bounds=near)
                 if d < best:
                     best, pair = d, p
         return float(max(best, 0.0)), pair
@@ -234,14 +254,63 @@ class CollisionWorld:
                 best, pair = d, p
         return best, pair, pending
 
-    def mesh_distance(self, data, group: int, placed: bool = False) -> tuple[float, str]:
+    def mesh_bounds(self, data, group: int) -> MeshProximity | None:
+        """Conservative bounds of ``mesh_distance(data, group)`` (m; ``lower`` ≤ it ≤ ``upper``)
+        and the mesh's triangles that can be nearest, at the kinematics of ``data`` (the bodies are
+        not moved).  None where the group has a body the bound does not know."""
+        if self._distance is None:
+            self._distance = self._build_distance_managers()
+        if self._clusters is None:
+            self._clusters = mesh_clusters(self.part_vertices_m, self.part_faces)
+        solids = self._distance["solids"][group]
+        if solids is None:
+            return None
+        T_bo = data.oMf[self.setup.robot.flange_frame].homogeneous @ self.setup.object_in_flange
+        T_ob = _rigid_inverse(T_bo)
+        poses = [(solid, T_ob @ (body_pose if body.frame is None else data.oMf[body.frame].homogeneous @ body.offset))
+                 for body, solid, body_pose in solids]
+        return mesh_proximity(self._clusters, poses, BOUND_MARGIN_M)
+
+    def mesh_distance(self, data, group: int, placed: bool = False,
+                      bounds: MeshProximity | None = None) -> tuple[float, str]:
         """Distance (m) and pair of the part's mesh to one of its groups (0: the obstacle
-        boxes, 1: the arm) at the configuration of ``data``."""
+        boxes, 1: the arm) at the configuration of ``data``.
+
+        python-fcl measures only the triangles ``mesh_bounds`` (or ``bounds``, its answer at
+        this ``data``) leaves near each body: the same triangle-against-body distances as a
+        query on the whole mesh, of which the others cannot be the smallest.  The whole mesh is
+        asked where the bound sees the part touch or reach into a body, or leaves most of it near.
+        """
         if not placed:
             self.place(data)
             for m in self._distance["moving"]:
                 m.update()
+        if bounds is None:
+            bounds = self.mesh_bounds(data, group)
+        if bounds is not None and bounds.upper > BOUND_MARGIN_M \
+                and sum(map(len, bounds.near)) <= NEAR_FRACTION_MAX * len(self._clusters.faces):
+            found = self._near_distance(group, bounds)
+            if found[0] > 0:
+                return found
         return _group_distance(*self._distance["part"][group][1], self._distance["names"])
+
+    def _near_distance(self, group: int, bounds: MeshProximity) -> tuple[float, str]:
+        """The smallest python-fcl distance (m) of the near triangles to their body, and the pair."""
+        import fcl  # (python-fcl: heavy to import, not needed by map)
+
+        request = fcl.DistanceRequest()
+        best, pair = np.inf, "?"
+        transform = self.part.obj.getTransform()
+        for (body, _, _), near in zip(self._distance["solids"][group], bounds.near):
+            if not len(near):
+                continue
+            used, faces = np.unique(self._clusters.faces[near], return_inverse=True)
+            piece = fcl.CollisionObject(bvh_model(self.part_vertices_m[used], faces.reshape(-1, 3)), transform)
+            result = fcl.DistanceResult()
+            fcl.distance(piece, body.obj, request, result)
+            if result.min_distance < best:
+                best, pair = result.min_distance, f"{self.part.name} / {body.name}"
+        return best, pair
 
     def _build_distance_managers(self) -> dict:
         manager = _manager
@@ -259,8 +328,40 @@ class CollisionWorld:
             m_mesh = manager([self.part])
             moving.append(m_mesh)
             part = [((m_hull, m_boxes), (m_mesh, m_boxes)), ((m_hull, m_arm), (m_mesh, m_arm))]
+        # the bodies of each part group as solids for the bounds, with their fixed poses (B)
+        solids = [[(b, _solid(b.geom), _pose_of(b.obj)) for b in boxes], [(b, _solid(b.geom), None) for b in arm]]
+        solids = [None if any(s is None for _, s, _ in group) else group for group in solids]
         return {"moving": moving, "robot": (m_movers, manager(self.fixed_for_robot)), "part": part,
-                "names": names}
+                "names": names, "solids": solids}
+
+
+def _solid(geom) -> ConvexSolid | None:
+    """The python-fcl primitive as a ConvexSolid (None: one the bounds do not know)."""
+    import fcl  # (python-fcl: heavy to import, not needed by map)
+
+    if isinstance(geom, fcl.Cylinder):
+        return ConvexSolid("cylinder", (geom.radius, 0.5 * geom.lz))
+    if isinstance(geom, fcl.Capsule):
+        return ConvexSolid("capsule", (geom.radius, 0.5 * geom.lz))
+    if isinstance(geom, fcl.Sphere):
+        return ConvexSolid("sphere", (geom.radius,))
+    if isinstance(geom, fcl.Box):
+        return ConvexSolid("box", tuple(0.5 * np.asarray(geom.side, dtype=float)))
+    return None
+
+
+def _pose_of(obj) -> np.ndarray:
+    """The 4×4 pose of a python-fcl collision object."""
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = obj.getRotation(), obj.getTranslation()
+    return T
+
+
+def _rigid_inverse(T: np.ndarray) -> np.ndarray:
+    inv = np.eye(4)
+    inv[:3, :3] = T[:3, :3].T
+    inv[:3, 3] = -T[:3, :3].T @ T[:3, 3]
+    return inv
 
 
 def _group_distance(a, b, names: dict) -> tuple[float, str]:
@@ -315,7 +416,8 @@ def collision_world(cell: Cell, mesh: SurfaceMesh, setup: Setup) -> CollisionWor
     return CollisionWorld(robot_bodies=robot_bodies, sensor=sensor, part=part, part_hull=part_hull,
                           convex=bool(solid.is_convex),
                           fixed_for_robot=boxes + [roll], fixed_for_part=boxes + [roll_core], setup=setup,
-                          link_pairs=pairs, part_vertices_m=vertices)
+                          link_pairs=pairs, part_vertices_m=vertices,
+                          part_faces=np.asarray(mesh.faces))
 
 
 def placed_along(robot, qs):

@@ -368,26 +368,48 @@ def evaluate(ctx: SearchContext, cand: Candidate) -> CandidateResult:
     qt = qs[trav]
     vel = np.abs(np.diff(qt, axis=0)) / dt / robot.velocity_limit
     acc = np.abs(np.diff(qt, 2, axis=0)) / dt**2 / ACCELERATION_LIMIT
-    clearance, clear_pair = smallest_clearance(exact, hulls, lambda k, group: world.mesh_distance(placed[k], group))
+    bounds = {}
+
+    def mesh_bounds(k, group):
+        b = bounds[k, group] = world.mesh_bounds(placed[k], group)
+        return None if b is None else (b.lower, b.upper)
+
+    clearance, clear_pair = smallest_clearance(
+        exact, hulls, lambda k, group: world.mesh_distance(placed[k], group, bounds=bounds.get((k, group))),
+        mesh_bounds)
     measured = dict(clearance_mm=clearance * 1000, clearance_pair=clear_pair, joint_reserve_rad=reserve,
                     peak_joint_speed=float(vel.max()) if len(vel) else 0.0,
                     peak_joint_acceleration=float(acc.max()) if len(acc) else 0.0, manipulability=manip)
     return CandidateResult(cand, q, Scores(**measured, overall=overall(measured)))
 
 
-def smallest_clearance(exact: list, hulls: list, mesh_distance) -> tuple[float, str]:
+def smallest_clearance(exact: list, hulls: list, mesh_distance, mesh_bounds=None) -> tuple[float, str]:
     """The smallest clearance (m, ≥ 0) over a candidate's samples and its pair, as if the
     part's mesh had been measured at every sample, with the fewest mesh queries.
 
     ``exact``: (distance m, sample k, -1, pair) measured exactly; ``hulls``: (hull distance
-    m, k, group) where the part's mesh may be nearer; ``mesh_distance(k, group)`` → (m, pair).
-    The mesh is at least as far as its hull, so the hulls are visited nearest first and the
-    search stops at the first hull no nearer than the best found.  Ties go to the earlier
-    sample, then the earlier group (the order of a scan along the path).
+    m, k, group) where the part's mesh may be nearer; ``mesh_distance(k, group)`` → (m, pair);
+    ``mesh_bounds(k, group)``, if given: (lower, upper) m bounds of that distance (cheap:
+    CollisionWorld.mesh_bounds), or None.  The mesh is at least as far as its hull and its
+    lower bound, so the samples are visited nearest bound first and the search stops at the
+    first bound no nearer than the best found; a sample whose lower bound is above another's
+    upper bound is not asked at all.  Ties go to the earlier sample, then the earlier group
+    (the order of a scan along the path).
     """
     best = min(exact, key=lambda e: e[:3]) if exact else (np.inf, 0, -1, "")
-    for d_hull, k, group in sorted(hulls):
-        if (d_hull, k, group) >= best[:3]:
+    visit = sorted(hulls)
+    if mesh_bounds is not None:
+        bounded, cap = [], best[0]
+        for d_hull, k, group in visit:
+            if (d_hull, k, group) >= best[:3]:
+                break
+            b = mesh_bounds(k, group)
+            lower, upper = (d_hull, np.inf) if b is None else (max(d_hull, b[0]), b[1])
+            bounded.append((lower, k, group))
+            cap = min(cap, upper)
+        visit = sorted(e for e in bounded if e[0] <= cap)
+    for lower, k, group in visit:
+        if (lower, k, group) >= best[:3]:
             break
         d, pair = mesh_distance(k, group)
         if (d, k, group) < best[:3]:

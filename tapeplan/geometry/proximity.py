@@ -1,0 +1,184 @@
+"""Conservative bounds of the distance from a triangle mesh to convex solids (cylinders, spheres,
+capsules, boxes), cheap enough to decide most clearance questions without an exact query.
+
+The bound rests on two facts.  The signed distance d(·, S) to a convex solid S is 1-Lipschitz;
+and a triangle T contains its centroid c and lies within ρ = max_v |v − c| of it (T is the hull
+of its vertices v, and |x − c| is convex).  So for every triangle
+
+    d(c, S) − ρ  ≤  d(T, S)  ≤  d(c, S),
+
+i.e. the bound is off by at most ρ, the triangle's radius about its centroid (a sliver's ρ is
+half its length: such a triangle is rarely decided by the bound and is measured exactly).  The
+same holds for a cluster of triangles with the centre and radius of a ball around them, and any
+mesh vertex's distance is an upper bound of the mesh's.  ``mesh_proximity`` bounds the mesh
+cluster by cluster, then looks at the triangles of the clusters the bound cannot rule out: the
+mesh's distance lies in [lower, upper], and only the ``near`` triangles (their bound at most
+``upper``) can hold its nearest point — an exact distance query needs only them.
+
+Lengths in the mesh's units (the collision world uses m).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Triangles per cluster of ``mesh_clusters`` (at most).
+CLUSTER_SIZE = 64
+
+
+@dataclass(frozen=True)
+class MeshClusters:
+    """A triangle mesh prepared for the bounds: per triangle its centroid and radius ρ about it;
+    the triangles grouped into spatially compact clusters (``order[starts[i]:starts[i + 1]]`` are
+    cluster i's triangles) with a ball around each (centre, radius)."""
+
+    vertices: np.ndarray      # (n, 3)
+    faces: np.ndarray         # (m, 3)
+    centroids: np.ndarray     # (m, 3)
+    radii: np.ndarray         # (m,)
+    order: np.ndarray         # (m,) triangle indices, cluster by cluster
+    starts: np.ndarray        # (k + 1,)
+    centres: np.ndarray       # (k, 3)
+    cluster_radii: np.ndarray  # (k,)
+
+
+def mesh_clusters(vertices: np.ndarray, faces: np.ndarray, size: int = CLUSTER_SIZE) -> MeshClusters:
+    """Centroids and radii of the triangles, and clusters of at most ``size`` triangles (halved
+    along the longest side of their centroids' box until small enough)."""
+    vertices = np.asarray(vertices, dtype=float)
+    faces = np.asarray(faces, dtype=np.int64)
+    corners = vertices[faces]
+    centroids = corners.mean(axis=1)
+    radii = np.max(np.linalg.norm(corners - centroids[:, None, :], axis=2), axis=1)
+    leaves, todo = [], [np.arange(len(faces))]
+    while todo:
+        idx = todo.pop()
+        if len(idx) <= size:
+            leaves.append(idx)
+            continue
+        c = centroids[idx]
+        axis = int(np.argmax(np.ptp(c, axis=0)))
+        by = idx[np.argsort(c[:, axis], kind="stable")]
+        half = len(by) // 2
+        todo += [by[half:], by[:half]]
+    order = np.concatenate(leaves) if leaves else np.zeros(0, dtype=np.int64)
+    starts = np.concatenate(([0], np.cumsum([len(leaf) for leaf in leaves]))).astype(np.int64)
+    centres = np.empty((len(leaves), 3))
+    cluster_radii = np.empty(len(leaves))
+    for i, leaf in enumerate(leaves):
+        pts = corners[leaf].reshape(-1, 3)
+        centres[i] = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
+        cluster_radii[i] = np.max(np.linalg.norm(pts - centres[i], axis=1))
+    return MeshClusters(vertices, faces, centroids, radii, order, starts, centres, cluster_radii)
+
+
+@dataclass(frozen=True)
+class ConvexSolid:
+    """A convex solid in its own frame: "cylinder" (size = radius, half length; axis z, centred),
+    "capsule" (radius, half length of its segment on z), "sphere" (radius,), "box" (half sides)."""
+
+    kind: str
+    size: tuple
+
+
+def signed_distance(points: np.ndarray, solid: ConvexSolid, gradient: bool = False):
+    """Signed distance (≤ 0 inside) of points (n, 3) in the solid's frame to it — exact, so a
+    convex and 1-Lipschitz function — and with ``gradient`` also a subgradient (n, 3) of it at each
+    point (a unit vector outside; what ``mesh_proximity``'s linear bound needs)."""
+    p = np.asarray(points, dtype=float)
+    if solid.kind in ("sphere", "capsule"):
+        r = solid.size[0]
+        q = p.copy()
+        if solid.kind == "capsule":
+            q[:, 2] -= np.clip(p[:, 2], -solid.size[1], solid.size[1])
+        n = np.linalg.norm(q, axis=1)
+        d = n - r
+        return (d, q / np.maximum(n, 1e-300)[:, None]) if gradient else d
+    if solid.kind == "cylinder":
+        r, h = solid.size
+        rho = np.hypot(p[:, 0], p[:, 1])
+        dr, dz = rho - r, np.abs(p[:, 2]) - h
+        corner = (dr > 0) & (dz > 0)
+        d = np.where(corner, np.hypot(dr, dz), np.maximum(dr, dz))
+        if not gradient:
+            return d
+        # radial part (x, y)/ρ and axial part sign(z), weighted by the active piece (the corner:
+        # both, by (dr, dz)/d); on the axis the radial part is 0 (a subgradient there)
+        radial = p[:, :2] / np.maximum(rho, 1e-300)[:, None]
+        wr = np.where(corner, dr / np.maximum(d, 1e-300), (dr >= dz).astype(float))
+        wz = np.where(corner, dz / np.maximum(d, 1e-300), (dr < dz).astype(float))
+        g = np.column_stack((radial * wr[:, None], np.sign(p[:, 2]) * wz))
+        return d, g
+    if solid.kind == "box":
+        q = np.abs(p) - np.asarray(solid.size, dtype=float)
+        out = np.maximum(q, 0.0)
+        n = np.linalg.norm(out, axis=1)
+        inside = np.all(q <= 0, axis=1)
+        d = np.where(inside, np.max(q, axis=1), n)
+        if not gradient:
+            return d
+        face = np.zeros_like(q)
+        face[np.arange(len(q)), np.argmax(q, axis=1)] = 1.0
+        g = np.sign(p) * np.where(inside[:, None], face, out / np.maximum(n, 1e-300)[:, None])
+        return d, g
+    raise ValueError(f"no distance for a {solid.kind!r}")
+
+
+def triangle_lower_bounds(mesh: MeshClusters, triangles: np.ndarray, points_to_solid, solid: ConvexSolid):
+    """Lower bounds of the distance of ``triangles`` (indices) to ``solid``: the signed distance is
+    convex, so it lies above its linearisation at the centroid c with a subgradient g, whose
+    smallest value on the triangle is at a vertex: d(T) ≥ d(c) + min_v g·(v − c) — never below
+    the 1-Lipschitz bound d(c) − ρ, and off by ~ρ²/(2d) only (the distance field's curvature is
+    at most 1/d).  ``points_to_solid`` maps points (n, 3) of the mesh to the solid's frame."""
+    c = points_to_solid(mesh.centroids[triangles])
+    d, g = signed_distance(c, solid, gradient=True)
+    corners = points_to_solid(mesh.vertices[mesh.faces[triangles].ravel()]).reshape(-1, 3, 3)
+    reach = np.einsum("tvk,tk->tv", corners - c[:, None, :], g).min(axis=1)
+    return np.maximum(d + reach, d - mesh.radii[triangles]) - 1e-12 * (1.0 + np.abs(d))
+
+
+@dataclass(frozen=True)
+class MeshProximity:
+    """Bounds of the distance from a mesh to a group of solids: ``lower`` ≤ distance ≤ ``upper``
+    (each widened by the caller's ``margin``), and per solid (in the group's order) the
+    triangles whose bound is at most ``upper`` (the others cannot hold the nearest point)."""
+
+    lower: float
+    upper: float
+    near: tuple[np.ndarray, ...]
+
+
+def mesh_proximity(mesh: MeshClusters, solids: list[tuple[ConvexSolid, np.ndarray]],
+                   margin: float = 0.0) -> MeshProximity:
+    """Bound the distance from ``mesh`` to the nearest of ``solids`` — (solid, its pose in the
+    mesh's frame, 4×4) — clusters first, then the triangles of the clusters not ruled out.
+
+    ``margin`` widens both bounds and the selection of the near triangles (an exact query's own
+    tolerance: python-fcl's GJK is exact to ~1e-6 m, not to the last bit).
+    """
+    local = []
+    upper = np.inf
+    for solid, pose in solids:
+        R, o = pose[:3, :3], pose[:3, 3]
+        d_cluster = signed_distance((mesh.centres - o) @ R, solid)
+        local.append((solid, R, o, d_cluster))
+        # the nearest cluster's vertices: a first upper bound
+        i = int(np.argmin(d_cluster - mesh.cluster_radii))
+        tri = mesh.order[mesh.starts[i]:mesh.starts[i + 1]]
+        upper = min(upper, float(np.min(signed_distance((mesh.vertices[mesh.faces[tri].ravel()] - o) @ R, solid))))
+    candidates = []
+    for solid, R, o, d_cluster in local:
+        open_ = np.flatnonzero(d_cluster - mesh.cluster_radii <= upper + margin)
+        tri = np.concatenate([mesh.order[mesh.starts[i]:mesh.starts[i + 1]] for i in open_]) if len(open_) else \
+            np.zeros(0, dtype=np.int64)
+        bound = triangle_lower_bounds(mesh, tri, lambda x, R=R, o=o: (x - o) @ R, solid)
+        if len(tri):
+            upper = min(upper, float(np.min(signed_distance((mesh.vertices[mesh.faces[tri].ravel()] - o) @ R,
+                                                            solid))))
+        candidates.append((tri, bound))
+    near = tuple(tri[bound <= upper + margin] for tri, bound in candidates)
+    # every triangle outside the open clusters is bounded below by its cluster's bound > upper
+    lower = min([float(np.min(b)) for _, b in candidates if len(b)] + [upper])
+    return MeshProximity(lower=lower - margin, upper=upper + margin, near=near)
