@@ -1,4 +1,12 @@
-"""Benchmark of the start-pose search (run: python bench/bench_startpose.py).
+"""Benchmark of the start-pose search (run: python bench/bench_startpose.py [TAPE.yaml ...]).
+
+Issue 22's target first (>= 500 candidates/s with 2 workers): the whole search of the default
+grid with 2 workers in fresh processes, this tree and the base commit START_POSE_BASE
+(bench/base_commit.py) back to back, on the bench cylinder below, on a synthetic freeform CAD
+part of ~50k triangles (a jittered height field closed by a flat underside, tests/shapes.py) and
+on every TAPE.yaml given (a real part's tape, e.g. hood-arc.yaml beside hood.stp); each with
+the ratio of the two rates and whether both found the same results (a digest of every
+candidate's start, scores and rejection).  Then the measurements below, in this process.
 
 A 300 mm tape on the bundled cylinder (a geodesic helix, one part, so one search) is
 mapped, then the whole candidate search of the default grid (plus its refinement) is
@@ -12,6 +20,8 @@ Prints one line per measurement; nothing here is asserted.
 from __future__ import annotations
 
 import functools
+import json
+import subprocess
 import sys
 import tempfile
 import time
@@ -20,9 +30,122 @@ from pathlib import Path
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
+#: The commit the start-pose search's speed is compared with (main before the mesh bounds).
+START_POSE_BASE = "863f80a"
+
+#: Run in a fresh process with a tree on PYTHONPATH: the search of every part of a mapped tape
+#: with 2 workers; prints {"candidates", "seconds", "digest"} as JSON.
+_SEARCH_RUN = """
+import functools, hashlib, json, sys, time
+from tapeplan.formats.cell_file import load_cell
+from tapeplan.formats.mesh_file import load_mesh
+from tapeplan.formats.path_document import read_path_document, resolve_mesh
+from tapeplan.robot.search import SearchGrid, search
+from tapeplan.verbs.startpose import SEARCH_WORKER, search_context
+from pathlib import Path
+manifest = read_path_document(Path(sys.argv[1]))
+ref = manifest.object
+mesh = load_mesh(resolve_mesh(ref, Path(sys.argv[1])), units=ref.units, flip_normals=ref.flip_normals,
+                 step_tolerance_mm=ref.step_tolerance_mm)
+n, seconds, digest = 0, 0.0, hashlib.sha256()
+for part in manifest.parts:
+    factory = functools.partial(search_context, part.controller_path, mesh, load_cell())
+    ctx = factory()
+    t = time.perf_counter()
+    results = search(ctx, SearchGrid(), 2, factory, preload=(SEARCH_WORKER,))
+    seconds += time.perf_counter() - t
+    n += len(results)
+    for r in results:
+        digest.update(repr((r.candidate, None if r.q_start is None else r.q_start.tolist(), r.scores, r.reason,
+                            r.shortfall)).encode())
+print(json.dumps({"candidates": n, "seconds": seconds, "digest": digest.hexdigest()}))
+"""
+
+
+def _freeform_tape(where: Path) -> Path:
+    """A closed freeform CAD-style part of ~50k triangles (the jittered height field of
+    tests/shapes.py, 240 × 180 mm, closed below) with a 150 mm line across its crown."""
+    import importlib.util
+
+    import numpy as np
+    import trimesh
+
+    spec = importlib.util.spec_from_file_location("shapes", ROOT / "tests" / "shapes.py")
+    shapes = importlib.util.module_from_spec(spec)
+    sys.path.insert(0, str(ROOT / "tests"))
+    spec.loader.exec_module(shapes)
+    top = shapes.height_field(nx=159, ny=159)
+    v, f = np.asarray(top.vertices), np.asarray(top.faces)
+    # close it: the rim dropped to z = -20 mm and a flat underside of two triangles per rim edge fan
+    solid = trimesh.Trimesh(v, f, process=False)
+    edges = trimesh.grouping.group_rows(solid.edges_sorted, require_count=1)
+    rim = solid.edges[edges]
+    low = v.copy()
+    low[:, 2] = -20.0
+    n = len(v)
+    sides = [(a, b, n + b) for a, b in rim] + [(a, n + b, n + a) for a, b in rim]
+    centre = len(v) * 2
+    bottom = [(n + b, n + a, centre) for a, b in rim]
+    verts = np.vstack((v, low, [[0.0, 0.0, -20.0]]))
+    part = trimesh.Trimesh(verts, np.vstack((f, sides, bottom)), process=True)
+    part.fix_normals()
+    part.export(where / "freeform.stl")
+    doc = {"name": "freeform", "width": 20, "path": {"segments": [{"line": 150}]},
+           "placement": {"object": "freeform.stl", "start": [-75, 0, 70], "tolerance": 60, "direction": [1, 0, 0]}}
+    (where / "freeform.yaml").write_text(yaml.safe_dump(doc))
+    return where / "freeform.yaml"
+
+
+def _cylinder_tape(where: Path) -> Path:
+    """The bench cylinder's tape: a 300 mm geodesic helix on the bundled cylinder (one part)."""
+    tape = yaml.safe_load((ROOT / "tapes" / "cylinder-helix.yaml").read_text())
+    tape["name"] = "helix300"
+    tape["path"]["segments"] = [{"line": 300}]
+    tape["placement"]["object"] = str(ROOT / "objects" / "cylinder_r80.stl")
+    (where / "helix300.yaml").write_text(yaml.safe_dump(tape))
+    return where / "helix300.yaml"
+
+
+def against_base(tapes: list[Path]) -> None:
+    """Each tape mapped (this tree), then its whole search with 2 workers in a fresh process of
+    the base commit and of this tree, back to back; rates, ratio, same results or not."""
+    from base_commit import base_tree, env_with
+
+    trees = {f"base {START_POSE_BASE}": base_tree(START_POSE_BASE), "this tree": ROOT}
+    with tempfile.TemporaryDirectory() as tmp:
+        for tape in tapes:
+            out = Path(tmp) / tape.stem
+            done = subprocess.run([sys.executable, "-m", "tapeplan", "map", str(tape), "--out", str(out), "--json"],
+                                  capture_output=True, text=True, cwd=ROOT, env=env_with(ROOT))
+            if done.returncode != 0:
+                print(f"{tape.name}: map failed: {done.stderr.strip()}")
+                continue
+            path_json = next(out.glob("*.path.json"))
+            runs = {}
+            for label, tree in trees.items():
+                run = subprocess.run([sys.executable, "-c", _SEARCH_RUN, str(path_json)], capture_output=True,
+                                     text=True, cwd=tree, env=env_with(tree))
+                if run.returncode != 0:
+                    print(f"{tape.name}, {label}: search failed: {run.stderr.strip()[-400:]}")
+                    break
+                runs[label] = json.loads(run.stdout.strip().splitlines()[-1])
+                r = runs[label]
+                print(f"{tape.name}, {label}: {r['candidates']} candidates in {r['seconds']:.2f} s = "
+                      f"{r['candidates'] / r['seconds']:.1f} candidates/s (2 workers)")
+            if len(runs) == 2:
+                base, this = runs.values()
+                ratio = (this["candidates"] / this["seconds"]) / (base["candidates"] / base["seconds"])
+                print(f"{tape.name}: this tree / base = {ratio:.2f}x; same results: {base['digest'] == this['digest']}")
 
 
 def main() -> None:
+    with tempfile.TemporaryDirectory() as tmp:
+        given = [Path(a).resolve() for a in sys.argv[1:]]
+        against_base([_cylinder_tape(Path(tmp)), _freeform_tape(Path(tmp))] + given)
+    in_process()
+
+
+def in_process() -> None:
     from tapeplan.formats.cell_file import load_cell
     from tapeplan.formats.mesh_file import load_mesh
     from tapeplan.formats.path_document import read_path_document
