@@ -159,24 +159,26 @@ def mesh_proximity(mesh: MeshClusters, solids: list[tuple[ConvexSolid, np.ndarra
     tolerance: python-fcl's GJK is exact to ~1e-6 m, not to the last bit).
     """
     local = []
-    upper = np.inf
     for solid, pose in solids:
         R, o = pose[:3, :3], pose[:3, 3]
-        d_cluster = signed_distance((mesh.centres - o) @ R, solid)
+        d_cluster = signed_distance((mesh.centres - o) @ R, solid) - mesh.cluster_radii
         local.append((solid, R, o, d_cluster))
-        # the nearest cluster's vertices: a first upper bound
-        i = int(np.argmin(d_cluster - mesh.cluster_radii))
-        tri = mesh.order[mesh.starts[i]:mesh.starts[i + 1]]
-        upper = min(upper, float(np.min(signed_distance((mesh.vertices[mesh.faces[tri].ravel()] - o) @ R, solid))))
+    # a first upper bound: the vertices of the cluster with the lowest bound
+    solid, R, o, d_cluster = min(local, key=lambda s: float(np.min(s[3])))
+    i = int(np.argmin(d_cluster))
+    tri = mesh.order[mesh.starts[i]:mesh.starts[i + 1]]
+    upper = float(np.min(signed_distance((mesh.vertices[mesh.faces[tri].ravel()] - o) @ R, solid)))
     candidates = []
+    empty = np.zeros(0, dtype=np.int64)
     for solid, R, o, d_cluster in local:
-        open_ = np.flatnonzero(d_cluster - mesh.cluster_radii <= upper + margin)
-        tri = np.concatenate([mesh.order[mesh.starts[i]:mesh.starts[i + 1]] for i in open_]) if len(open_) else \
-            np.zeros(0, dtype=np.int64)
+        open_ = np.flatnonzero(d_cluster <= upper + margin)
+        if not len(open_):
+            candidates.append((empty, np.zeros(0)))
+            continue
+        open_ = open_[np.argsort(d_cluster[open_], kind="stable")]
+        tri = np.concatenate([mesh.order[mesh.starts[i]:mesh.starts[i + 1]] for i in open_])
         bound = triangle_lower_bounds(mesh, tri, lambda x, R=R, o=o: (x - o) @ R, solid)
-        if len(tri):
-            upper = min(upper, float(np.min(signed_distance((mesh.vertices[mesh.faces[tri].ravel()] - o) @ R,
-                                                            solid))))
+        upper = min(upper, float(np.min(signed_distance((mesh.vertices[mesh.faces[tri].ravel()] - o) @ R, solid))))
         candidates.append((tri, bound))
     near = tuple(tri[bound <= upper + margin] for tri, bound in candidates)
     # every triangle outside the open clusters is bounded below by its cluster's bound > upper
