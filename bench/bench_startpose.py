@@ -34,7 +34,8 @@ ROOT = Path(__file__).resolve().parents[1]
 START_POSE_BASE = "863f80a"
 
 #: Run in a fresh process with a tree on PYTHONPATH: the search of every part of a mapped tape
-#: with 2 workers; prints {"candidates", "seconds", "digest"} as JSON.
+#: with 2 workers (on a coarse grid, the first part only, with a second argument "warm-up": the
+#: tree's numba kernels compiled and cached); prints {"candidates", "seconds", "digest"} as JSON.
 _SEARCH_RUN = """
 import functools, hashlib, json, sys, time
 from tapeplan.formats.cell_file import load_cell
@@ -47,12 +48,14 @@ manifest = read_path_document(Path(sys.argv[1]))
 ref = manifest.object
 mesh = load_mesh(resolve_mesh(ref, Path(sys.argv[1])), units=ref.units, flip_normals=ref.flip_normals,
                  step_tolerance_mm=ref.step_tolerance_mm)
+warm = sys.argv[2:] == ["warm-up"]
+grid = SearchGrid(arm_angle_step_deg=120.0, roll_angle_max_deg=0.0) if warm else SearchGrid()
 n, seconds, digest = 0, 0.0, hashlib.sha256()
-for part in manifest.parts:
+for part in manifest.parts[:1] if warm else manifest.parts:
     factory = functools.partial(search_context, part.controller_path, mesh, load_cell())
     ctx = factory()
     t = time.perf_counter()
-    results = search(ctx, SearchGrid(), 2, factory, preload=(SEARCH_WORKER,))
+    results = search(ctx, grid, 2, factory, preload=(SEARCH_WORKER,))
     seconds += time.perf_counter() - t
     n += len(results)
     for r in results:
@@ -121,6 +124,10 @@ def against_base(tapes: list[Path]) -> None:
                 print(f"{tape.name}: map failed: {done.stderr.strip()}")
                 continue
             path_json = next(out.glob("*.path.json"))
+            if tape == tapes[0]:
+                for tree in trees.values():
+                    subprocess.run([sys.executable, "-c", _SEARCH_RUN, str(path_json), "warm-up"], capture_output=True,
+                                   cwd=tree, env=env_with(tree))
             runs = {}
             for label, tree in trees.items():
                 run = subprocess.run([sys.executable, "-c", _SEARCH_RUN, str(path_json)], capture_output=True,

@@ -175,7 +175,7 @@ def test_smallest_clearance_with_bounds_is_the_scan_with_the_mesh_everywhere():
         exact = [(robot[k], k, -1, f"r{k}") for k in range(n)]
         hulls = [(hull[k, g], k, g) for k in range(n) for g in (0, 1) if hull[k, g] < robot[k]]
         with_bounds = smallest_clearance(exact, hulls, lambda k, g: mesh_distance(k, g, asked),
-                                         lambda k, g: (lower[k, g], upper[k, g]))
+                                         lambda k, g, stop_at: (lower[k, g], upper[k, g]))
         assert with_bounds == (max(scan, 0.0), pair)
         assert smallest_clearance(exact, hulls, lambda k, g: mesh_distance(k, g, plain)) == with_bounds
         assert len(asked) <= len(plain)

@@ -42,6 +42,8 @@ class MeshClusters:
     starts: np.ndarray        # (k + 1,)
     centres: np.ndarray       # (k, 3)
     cluster_radii: np.ndarray  # (k,)
+    #: each cluster's vertices (k, m, 3), padded with its first one
+    cluster_vertices: np.ndarray
 
 
 def mesh_clusters(vertices: np.ndarray, faces: np.ndarray, size: int = CLUSTER_SIZE) -> MeshClusters:
@@ -67,11 +69,15 @@ def mesh_clusters(vertices: np.ndarray, faces: np.ndarray, size: int = CLUSTER_S
     starts = np.concatenate(([0], np.cumsum([len(leaf) for leaf in leaves]))).astype(np.int64)
     centres = np.empty((len(leaves), 3))
     cluster_radii = np.empty(len(leaves))
-    for i, leaf in enumerate(leaves):
-        pts = corners[leaf].reshape(-1, 3)
+    used = [np.unique(faces[leaf]) for leaf in leaves]
+    cluster_vertices = np.empty((len(leaves), max((len(u) for u in used), default=1), 3))
+    for i, u in enumerate(used):
+        pts = vertices[u]
         centres[i] = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
         cluster_radii[i] = np.max(np.linalg.norm(pts - centres[i], axis=1))
-    return MeshClusters(vertices, faces, centroids, radii, order, starts, centres, cluster_radii)
+        cluster_vertices[i] = pts[0]
+        cluster_vertices[i, :len(u)] = pts
+    return MeshClusters(vertices, faces, centroids, radii, order, starts, centres, cluster_radii, cluster_vertices)
 
 
 @dataclass(frozen=True)
@@ -143,20 +149,22 @@ def triangle_lower_bounds(mesh: MeshClusters, triangles: np.ndarray, points_to_s
 class MeshProximity:
     """Bounds of the distance from a mesh to a group of solids: ``lower`` ≤ distance ≤ ``upper``
     (each widened by the caller's ``margin``), and per solid (in the group's order) the
-    triangles whose bound is at most ``upper`` (the others cannot hold the nearest point)."""
+    triangles whose bound is at most ``upper`` (the others cannot hold the nearest point) — None
+    where the bound stopped at the clusters (``mesh_proximity``'s ``stop_at``)."""
 
     lower: float
     upper: float
-    near: tuple[np.ndarray, ...]
+    near: tuple[np.ndarray, ...] | None
 
 
-def mesh_proximity(mesh: MeshClusters, solids: list[tuple[ConvexSolid, np.ndarray]],
-                   margin: float = 0.0) -> MeshProximity:
+def mesh_proximity(mesh: MeshClusters, solids: list[tuple[ConvexSolid, np.ndarray]], margin: float = 0.0,
+                   stop_at: float = np.inf) -> MeshProximity:
     """Bound the distance from ``mesh`` to the nearest of ``solids`` — (solid, its pose in the
     mesh's frame, 4×4) — clusters first, then the triangles of the clusters not ruled out.
 
     ``margin`` widens both bounds and the selection of the near triangles (an exact query's own
-    tolerance: python-fcl's GJK is exact to ~1e-6 m, not to the last bit).
+    tolerance: python-fcl's GJK is exact to ~1e-6 m, not to the last bit).  Where the clusters'
+    bound is at least ``stop_at`` already, the triangles are not looked at: ``near`` is None.
     """
     local = []
     for solid, pose in solids:
@@ -168,19 +176,34 @@ def mesh_proximity(mesh: MeshClusters, solids: list[tuple[ConvexSolid, np.ndarra
     i = int(np.argmin(d_cluster))
     tri = mesh.order[mesh.starts[i]:mesh.starts[i + 1]]
     upper = float(np.min(signed_distance((mesh.vertices[mesh.faces[tri].ravel()] - o) @ R, solid)))
-    candidates = []
-    empty = np.zeros(0, dtype=np.int64)
+    opened = []
     for solid, R, o, d_cluster in local:
         open_ = np.flatnonzero(d_cluster <= upper + margin)
+        lin = np.zeros(0)
+        if len(open_):
+            # the Lipschitz bound could not rule these out: the linear one over their vertices
+            # (a cluster of long slivers has a large ball but may lie flat away from the solid)
+            c = (mesh.centres[open_] - o) @ R
+            d, g = signed_distance(c, solid, gradient=True)
+            reach = np.einsum("cvk,ck->cv", (mesh.cluster_vertices[open_] - o) @ R - c[:, None, :], g).min(axis=1)
+            lin = d + reach - 1e-12 * (1.0 + np.abs(d))
+            keep = lin <= upper + margin
+            open_, lin = open_[keep], lin[keep]
+        opened.append((solid, R, o, open_, lin))
+    # every cluster not opened is bounded below by more than upper (≥ the distance)
+    lower = min([float(np.min(lin)) for *_, lin in opened if len(lin)] + [upper])
+    if lower - margin >= stop_at:
+        return MeshProximity(lower=lower - margin, upper=upper + margin, near=None)
+    candidates = []
+    empty = np.zeros(0, dtype=np.int64)
+    for solid, R, o, open_, _ in opened:
         if not len(open_):
             candidates.append((empty, np.zeros(0)))
             continue
-        open_ = open_[np.argsort(d_cluster[open_], kind="stable")]
         tri = np.concatenate([mesh.order[mesh.starts[i]:mesh.starts[i + 1]] for i in open_])
         bound = triangle_lower_bounds(mesh, tri, lambda x, R=R, o=o: (x - o) @ R, solid)
         upper = min(upper, float(np.min(signed_distance((mesh.vertices[mesh.faces[tri].ravel()] - o) @ R, solid))))
         candidates.append((tri, bound))
     near = tuple(tri[bound <= upper + margin] for tri, bound in candidates)
-    # every triangle outside the open clusters is bounded below by its cluster's bound > upper
     lower = min([float(np.min(b)) for _, b in candidates if len(b)] + [upper])
     return MeshProximity(lower=lower - margin, upper=upper + margin, near=near)

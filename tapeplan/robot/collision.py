@@ -224,7 +224,7 @@ class CollisionWorld:
         best, pair, pending = self.clearance_bounds(data)
         for hull_d, group in pending:
             if hull_d < min(best, bound):
-                near = self.mesh_bounds(data, group)
+                near = self.mesh_bounds(data, group, stop_at=min(best, bound))
                 if near is not None and near.lower >= min(best, bound):
                     continue  # the mesh is no nearer than the best, or than ``bound``
                 d, p = self.mesh_distance(data, group, placed=True, bounds=near)
@@ -254,10 +254,11 @@ class CollisionWorld:
                 best, pair = d, p
         return best, pair, pending
 
-    def mesh_bounds(self, data, group: int) -> MeshProximity | None:
+    def mesh_bounds(self, data, group: int, stop_at: float = np.inf) -> MeshProximity | None:
         """Conservative bounds of ``mesh_distance(data, group)`` (m; ``lower`` ≤ it ≤ ``upper``)
         and the mesh's triangles that can be nearest, at the kinematics of ``data`` (the bodies are
-        not moved).  None where the group has a body the bound does not know."""
+        not moved) — only the clusters' bounds where they are at least ``stop_at`` (m) already.
+        None where the group has a body the bound does not know."""
         if self._distance is None:
             self._distance = self._build_distance_managers()
         if self._clusters is None:
@@ -269,7 +270,7 @@ class CollisionWorld:
         T_ob = _rigid_inverse(T_bo)
         poses = [(solid, T_ob @ (body_pose if body.frame is None else data.oMf[body.frame].homogeneous @ body.offset))
                  for body, solid, body_pose in solids]
-        return mesh_proximity(self._clusters, poses, BOUND_MARGIN_M)
+        return mesh_proximity(self._clusters, poses, BOUND_MARGIN_M, stop_at)
 
     def mesh_distance(self, data, group: int, placed: bool = False,
                       bounds: MeshProximity | None = None) -> tuple[float, str]:
@@ -285,7 +286,7 @@ class CollisionWorld:
             self.place(data)
             for m in self._distance["moving"]:
                 m.update()
-        if bounds is None:
+        if bounds is None or bounds.near is None:
             bounds = self.mesh_bounds(data, group)
         if bounds is not None and bounds.upper > BOUND_MARGIN_M \
                 and sum(map(len, bounds.near)) <= NEAR_FRACTION_MAX * len(self._clusters.faces):

@@ -370,8 +370,8 @@ def evaluate(ctx: SearchContext, cand: Candidate) -> CandidateResult:
     acc = np.abs(np.diff(qt, 2, axis=0)) / dt**2 / ACCELERATION_LIMIT
     bounds = {}
 
-    def mesh_bounds(k, group):
-        b = bounds[k, group] = world.mesh_bounds(placed[k], group)
+    def mesh_bounds(k, group, stop_at):
+        b = bounds[k, group] = world.mesh_bounds(placed[k], group, stop_at)
         return None if b is None else (b.lower, b.upper)
 
     clearance, clear_pair = smallest_clearance(
@@ -389,28 +389,20 @@ def smallest_clearance(exact: list, hulls: list, mesh_distance, mesh_bounds=None
 
     ``exact``: (distance m, sample k, -1, pair) measured exactly; ``hulls``: (hull distance
     m, k, group) where the part's mesh may be nearer; ``mesh_distance(k, group)`` → (m, pair);
-    ``mesh_bounds(k, group)``, if given: (lower, upper) m bounds of that distance (cheap:
-    CollisionWorld.mesh_bounds), or None.  The mesh is at least as far as its hull and its
-    lower bound, so the samples are visited nearest bound first and the search stops at the
-    first bound no nearer than the best found; a sample whose lower bound is above another's
-    upper bound is not asked at all.  Ties go to the earlier sample, then the earlier group
-    (the order of a scan along the path).
+    ``mesh_bounds(k, group, stop_at)``, if given: (lower, upper) m bounds of that distance
+    (cheaper: CollisionWorld.mesh_bounds; it may stop once the lower one is ≥ ``stop_at``), or None.  The mesh is at least as far as its hull, so the
+    hulls are visited nearest first and the search stops at the first hull no nearer than the
+    best found; a sample whose mesh bound is no nearer than the best is passed over.  Ties go
+    to the earlier sample, then the earlier group (the order of a scan along the path).
     """
     best = min(exact, key=lambda e: e[:3]) if exact else (np.inf, 0, -1, "")
-    visit = sorted(hulls)
-    if mesh_bounds is not None:
-        bounded, cap = [], best[0]
-        for d_hull, k, group in visit:
-            if (d_hull, k, group) >= best[:3]:
-                break
-            b = mesh_bounds(k, group)
-            lower, upper = (d_hull, np.inf) if b is None else (max(d_hull, b[0]), b[1])
-            bounded.append((lower, k, group))
-            cap = min(cap, upper)
-        visit = sorted(e for e in bounded if e[0] <= cap)
-    for lower, k, group in visit:
-        if (lower, k, group) >= best[:3]:
+    for d_hull, k, group in sorted(hulls):
+        if (d_hull, k, group) >= best[:3]:
             break
+        if mesh_bounds is not None:
+            b = mesh_bounds(k, group, best[0])
+            if b is not None and (b[0], k, group) >= best[:3]:
+                continue  # the mesh's own bound: no nearer than the best
         d, pair = mesh_distance(k, group)
         if (d, k, group) < best[:3]:
             best = (d, k, group, pair)
