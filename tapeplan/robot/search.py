@@ -320,7 +320,7 @@ def evaluate(ctx: SearchContext, cand: Candidate) -> CandidateResult:
     targets, phase = ctx.targets, ctx.phase
     qs = np.empty((len(targets), 7))
     reserve, manip = np.inf, np.inf
-    exact, hulls, placed = [], [], {}  # clearance samples: (m, k, group, pair); (hull m, k, group); data at k
+    clearance_at = []  # (k, the kinematics there) of the clearance samples
     for k in range(len(targets)):
         T, xi = measure(setup, table, state)
         where = f"at ξ1 = {xi[0] * 1000:.1f} mm, ξ3 = {xi[2] * 1000:.1f} mm (phase {phase[k]})"
@@ -350,12 +350,8 @@ def evaluate(ctx: SearchContext, cand: Candidate) -> CandidateResult:
             return CandidateResult(cand, q, reason=f"{kind} {where}",
                                    shortfall=Shortfall("collision", None, "mm", k / len(targets), Cause.COLLISION, kind))
         if k % CLEARANCE_EVERY == 0 or last:
-            # The exact distances now; the part's mesh later, where its hull says it may be nearest.
-            c, pair, pending = world.clearance_bounds(data)
-            exact.append((c, k, -1, pair))
-            if pending:
-                hulls.extend((d, k, group) for d, group in pending)
-                placed[k] = data.copy()
+            # measured once the candidate is followed to the end: a rejected one needs none
+            clearance_at.append((k, data.copy()))
         reserve = min(reserve, float(np.min(np.minimum(state.q - robot.q_lower, robot.q_upper - state.q))) - margin)
         qs[k] = state.q
         J = task_jacobian(setup, table, state, T)
@@ -363,6 +359,14 @@ def evaluate(ctx: SearchContext, cand: Candidate) -> CandidateResult:
             manip = min(manip, float(np.sqrt(max(np.linalg.det(J @ J.T), 0.0))))
         dt = _sample_time(ctx, k)
         state.q = state.q + newton_step(J, coordinate_error(targets[k], xi), state.q, q, pull * dt)
+    # The exact distances at every clearance sample; the part's mesh where its hull says it may be nearest.
+    exact, hulls, placed = [], [], {}  # (m, k, group, pair); (hull m, k, group); data at k
+    for k, at in clearance_at:
+        c, pair, pending = world.clearance_bounds(at)
+        exact.append((c, k, -1, pair))
+        if pending:
+            hulls.extend((d, k, group) for d, group in pending)
+            placed[k] = at
     trav = phase == 2
     dt = SEARCH_STEP_M / ctx.speed
     qt = qs[trav]
