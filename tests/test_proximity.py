@@ -219,3 +219,30 @@ def test_world_mesh_distance_is_the_whole_mesh_query(freeform_world):
                 assert b.lower <= whole[0] <= b.upper
                 seen += 1
     assert seen > 10
+
+
+def test_search_results_are_the_exact_only_paths(dome_straight_planned, monkeypatch):
+    """On the dome (not convex, 67k faces) the candidates' results — scores and clearance pairs
+    included — are those of the search that measures the mesh on the whole mesh only where its
+    hull is nearer (no bound: the path before the bounds), to the bit."""
+    from tapeplan.formats.cell_file import load_cell
+    from tapeplan.formats.mesh_file import load_mesh
+    from tapeplan.formats.path_document import read_path_document, resolve_mesh
+    from tapeplan.robot.collision import CollisionWorld
+    from tapeplan.robot.search import SearchGrid, candidates, evaluate
+    from tapeplan.verbs.startpose import search_context
+
+    path_json = dome_straight_planned / "t.path.json"
+    manifest = read_path_document(path_json)
+    mesh = load_mesh(resolve_mesh(manifest.object, path_json))
+    ctx = search_context(manifest.parts[0].controller_path, mesh, load_cell())
+    picks = candidates(SearchGrid(arm_angle_step_deg=60.0, roll_angle_max_deg=0.0))[1:]
+    measured, mesh_distance = [], CollisionWorld.mesh_distance
+    monkeypatch.setattr(CollisionWorld, "mesh_distance",
+                        lambda self, *a, **k: measured.append(1) or mesh_distance(self, *a, **k))
+    bounded = [evaluate(ctx, c) for c in picks]
+    monkeypatch.setattr(CollisionWorld, "mesh_bounds", lambda self, data, group, stop_at=np.inf: None)
+    exact_only = [evaluate(ctx, c) for c in picks]
+    assert sum(r.feasible for r in bounded) >= 3 and measured  # the mesh was measured, not only its hull
+    for a, b in zip(bounded, exact_only):
+        assert (a.reason, a.scores) == (b.reason, b.scores)
