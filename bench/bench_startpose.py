@@ -6,7 +6,9 @@ grid with 2 workers in fresh processes, this tree and the base commit START_POSE
 part of ~50k triangles (a jittered height field closed by a flat underside, tests/shapes.py) and
 on every TAPE.yaml given (a real part's tape, e.g. hood-arc.yaml beside hood.stp); each with
 the ratio of the two rates and whether both found the same results (a digest of every
-candidate's start, scores and rejection).  Then the measurements below, in this process.
+candidate's start, scores and rejection); then the same search with 1 worker in CPU time
+(``time.process_time``: on a shared machine the wall time swings with its load, the CPU time
+much less).  Then the measurements below, in this process.
 
 A 300 mm tape on the bundled cylinder (a geodesic helix, one part, so one search) is
 mapped, then the whole candidate search of the default grid (plus its refinement) is
@@ -48,15 +50,21 @@ manifest = read_path_document(Path(sys.argv[1]))
 ref = manifest.object
 mesh = load_mesh(resolve_mesh(ref, Path(sys.argv[1])), units=ref.units, flip_normals=ref.flip_normals,
                  step_tolerance_mm=ref.step_tolerance_mm)
-warm = sys.argv[2:] == ["warm-up"]
+warm, cpu = sys.argv[2:] == ["warm-up"], sys.argv[2:] == ["cpu"]
 grid = SearchGrid(arm_angle_step_deg=120.0, roll_angle_max_deg=0.0) if warm else SearchGrid()
 n, seconds, digest = 0, 0.0, hashlib.sha256()
 for part in manifest.parts[:1] if warm else manifest.parts:
     factory = functools.partial(search_context, part.controller_path, mesh, load_cell())
     ctx = factory()
-    t = time.perf_counter()
-    results = search(ctx, grid, 2, factory, preload=(SEARCH_WORKER,))
-    seconds += time.perf_counter() - t
+    if cpu:  # one worker, this process: its CPU time (the waits for a core left out)
+        search(ctx, SearchGrid(arm_angle_step_deg=120.0, roll_angle_max_deg=0.0), 1)  # the world built, kernels warm
+        t = time.process_time()
+        results = search(ctx, grid, 1)
+        seconds += time.process_time() - t
+    else:
+        t = time.perf_counter()
+        results = search(ctx, grid, 2, factory, preload=(SEARCH_WORKER,))
+        seconds += time.perf_counter() - t
     n += len(results)
     for r in results:
         digest.update(repr((r.candidate, None if r.q_start is None else r.q_start.tolist(), r.scores, r.reason,
@@ -128,21 +136,23 @@ def against_base(tapes: list[Path]) -> None:
                 for tree in trees.values():
                     subprocess.run([sys.executable, "-c", _SEARCH_RUN, str(path_json), "warm-up"], capture_output=True,
                                    cwd=tree, env=env_with(tree))
-            runs = {}
-            for label, tree in trees.items():
-                run = subprocess.run([sys.executable, "-c", _SEARCH_RUN, str(path_json)], capture_output=True,
-                                     text=True, cwd=tree, env=env_with(tree))
-                if run.returncode != 0:
-                    print(f"{tape.name}, {label}: search failed: {run.stderr.strip()[-400:]}")
-                    break
-                runs[label] = json.loads(run.stdout.strip().splitlines()[-1])
-                r = runs[label]
-                print(f"{tape.name}, {label}: {r['candidates']} candidates in {r['seconds']:.2f} s = "
-                      f"{r['candidates'] / r['seconds']:.1f} candidates/s (2 workers)")
-            if len(runs) == 2:
-                base, this = runs.values()
-                ratio = (this["candidates"] / this["seconds"]) / (base["candidates"] / base["seconds"])
-                print(f"{tape.name}: this tree / base = {ratio:.2f}x; same results: {base['digest'] == this['digest']}")
+            for mode, what in (([], "2 workers, wall time"), (["cpu"], "1 worker, CPU time")):
+                runs = {}
+                for label, tree in trees.items():
+                    run = subprocess.run([sys.executable, "-c", _SEARCH_RUN, str(path_json), *mode],
+                                         capture_output=True, text=True, cwd=tree, env=env_with(tree))
+                    if run.returncode != 0:
+                        print(f"{tape.name}, {label}: search failed: {run.stderr.strip()[-400:]}")
+                        break
+                    runs[label] = json.loads(run.stdout.strip().splitlines()[-1])
+                    r = runs[label]
+                    print(f"{tape.name}, {label}: {r['candidates']} candidates in {r['seconds']:.2f} s = "
+                          f"{r['candidates'] / r['seconds']:.1f} candidates/s ({what})")
+                if len(runs) == 2:
+                    base, this = runs.values()
+                    ratio = (this["candidates"] / this["seconds"]) / (base["candidates"] / base["seconds"])
+                    print(f"{tape.name}: this tree / base = {ratio:.2f}x ({what}); "
+                          f"same results: {base['digest'] == this['digest']}")
 
 
 def main() -> None:
