@@ -258,7 +258,9 @@ class CollisionWorld:
         """Conservative bounds of ``mesh_distance(data, group)`` (m; ``lower`` ≤ it ≤ ``upper``)
         and the mesh's triangles that can be nearest, at the kinematics of ``data`` (the bodies are
         not moved) — only the clusters' bounds where they are at least ``stop_at`` (m) already.
-        None where the group has a body the bound does not know."""
+        None where the group has a body the bound does not know (or the world has no faces)."""
+        if self.part_faces is None:
+            return None
         if self._distance is None:
             self._distance = self._build_distance_managers()
         if self._clusters is None:
