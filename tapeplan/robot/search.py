@@ -320,7 +320,7 @@ def evaluate(ctx: SearchContext, cand: Candidate) -> CandidateResult:
     targets, phase = ctx.targets, ctx.phase
     qs = np.empty((len(targets), 7))
     reserve, manip = np.inf, np.inf
-    exact, hulls, placed = [], [], {}  # clearance samples: (m, k, group, pair); (hull m, k, group); data at k
+    clearance_at = []  # (k, the kinematics there) of the clearance samples
     for k in range(len(targets)):
         T, xi = measure(setup, table, state)
         where = f"at ξ1 = {xi[0] * 1000:.1f} mm, ξ3 = {xi[2] * 1000:.1f} mm (phase {phase[k]})"
@@ -350,12 +350,8 @@ def evaluate(ctx: SearchContext, cand: Candidate) -> CandidateResult:
             return CandidateResult(cand, q, reason=f"{kind} {where}",
                                    shortfall=Shortfall("collision", None, "mm", k / len(targets), Cause.COLLISION, kind))
         if k % CLEARANCE_EVERY == 0 or last:
-            # The exact distances now; the part's mesh later, where its hull says it may be nearest.
-            c, pair, pending = world.clearance_bounds(data)
-            exact.append((c, k, -1, pair))
-            if pending:
-                hulls.extend((d, k, group) for d, group in pending)
-                placed[k] = data.copy()
+            # measured once the candidate is followed to the end: a rejected one needs none
+            clearance_at.append((k, data.copy()))
         reserve = min(reserve, float(np.min(np.minimum(state.q - robot.q_lower, robot.q_upper - state.q))) - margin)
         qs[k] = state.q
         J = task_jacobian(setup, table, state, T)
@@ -363,32 +359,54 @@ def evaluate(ctx: SearchContext, cand: Candidate) -> CandidateResult:
             manip = min(manip, float(np.sqrt(max(np.linalg.det(J @ J.T), 0.0))))
         dt = _sample_time(ctx, k)
         state.q = state.q + newton_step(J, coordinate_error(targets[k], xi), state.q, q, pull * dt)
+    # The exact distances at every clearance sample; the part's mesh where its hull says it may be nearest.
+    exact, hulls, placed = [], [], {}  # (m, k, group, pair); (hull m, k, group); data at k
+    for k, at in clearance_at:
+        c, pair, pending = world.clearance_bounds(at)
+        exact.append((c, k, -1, pair))
+        if pending:
+            hulls.extend((d, k, group) for d, group in pending)
+            placed[k] = at
     trav = phase == 2
     dt = SEARCH_STEP_M / ctx.speed
     qt = qs[trav]
     vel = np.abs(np.diff(qt, axis=0)) / dt / robot.velocity_limit
     acc = np.abs(np.diff(qt, 2, axis=0)) / dt**2 / ACCELERATION_LIMIT
-    clearance, clear_pair = smallest_clearance(exact, hulls, lambda k, group: world.mesh_distance(placed[k], group))
+    bounds = {}
+
+    def mesh_bounds(k, group, stop_at):
+        b = bounds[k, group] = world.mesh_bounds(placed[k], group, stop_at)
+        return None if b is None else (b.lower, b.upper)
+
+    clearance, clear_pair = smallest_clearance(
+        exact, hulls, lambda k, group: world.mesh_distance(placed[k], group, bounds=bounds.get((k, group))),
+        mesh_bounds)
     measured = dict(clearance_mm=clearance * 1000, clearance_pair=clear_pair, joint_reserve_rad=reserve,
                     peak_joint_speed=float(vel.max()) if len(vel) else 0.0,
                     peak_joint_acceleration=float(acc.max()) if len(acc) else 0.0, manipulability=manip)
     return CandidateResult(cand, q, Scores(**measured, overall=overall(measured)))
 
 
-def smallest_clearance(exact: list, hulls: list, mesh_distance) -> tuple[float, str]:
+def smallest_clearance(exact: list, hulls: list, mesh_distance, mesh_bounds=None) -> tuple[float, str]:
     """The smallest clearance (m, ≥ 0) over a candidate's samples and its pair, as if the
     part's mesh had been measured at every sample, with the fewest mesh queries.
 
     ``exact``: (distance m, sample k, -1, pair) measured exactly; ``hulls``: (hull distance
-    m, k, group) where the part's mesh may be nearer; ``mesh_distance(k, group)`` → (m, pair).
-    The mesh is at least as far as its hull, so the hulls are visited nearest first and the
-    search stops at the first hull no nearer than the best found.  Ties go to the earlier
-    sample, then the earlier group (the order of a scan along the path).
+    m, k, group) where the part's mesh may be nearer; ``mesh_distance(k, group)`` → (m, pair);
+    ``mesh_bounds(k, group, stop_at)``, if given: (lower, upper) m bounds of that distance
+    (cheaper: CollisionWorld.mesh_bounds; it may stop once the lower one is ≥ ``stop_at``), or None.  The mesh is at least as far as its hull, so the
+    hulls are visited nearest first and the search stops at the first hull no nearer than the
+    best found; a sample whose mesh bound is no nearer than the best is passed over.  Ties go
+    to the earlier sample, then the earlier group (the order of a scan along the path).
     """
     best = min(exact, key=lambda e: e[:3]) if exact else (np.inf, 0, -1, "")
     for d_hull, k, group in sorted(hulls):
         if (d_hull, k, group) >= best[:3]:
             break
+        if mesh_bounds is not None:
+            b = mesh_bounds(k, group, best[0])
+            if b is not None and (b[0], k, group) >= best[:3]:
+                continue  # the mesh's own bound: no nearer than the best
         d, pair = mesh_distance(k, group)
         if (d, k, group) < best[:3]:
             best = (d, k, group, pair)
