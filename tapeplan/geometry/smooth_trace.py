@@ -368,6 +368,14 @@ def _unit(x: np.ndarray) -> np.ndarray:
     return x / np.linalg.norm(x)
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a × b of two 3-vectors with np.cross's arithmetic (the same bits): np.cross costs ~10 µs
+    a call on its axis handling, and the transitions of a smooth trace make ~5 a face crossed."""
+    a0, a1, a2 = a.tolist()
+    b0, b1, b2 = b.tolist()
+    return np.array((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0))
+
+
 def _plane_coordinates(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
     """(α, β) with α a + β b the projection of t on the plane of a, b (Cramer's rule).
 
@@ -378,9 +386,9 @@ def _plane_coordinates(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarra
     plane ending 8e-4 mm off its line (tests/robustness/test_awkward_geometry.py); this
     form errs by ~1e-16 × the aspect ratio.
     """
-    N = np.cross(a, b)
+    N = _cross(a, b)
     nn = N @ N
-    return np.array([np.cross(t, b) @ N / nn, np.cross(a, t) @ N / nn])
+    return np.array([_cross(t, b) @ N / nn, _cross(a, t) @ N / nn])
 
 
 def _param_velocity(su: np.ndarray, sv: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -408,7 +416,7 @@ def transfer_tangent(t: np.ndarray, edge: np.ndarray, n_from: np.ndarray, n_to: 
     ``edge`` is the unit edge tangent (common to both patches, which meet C0 there);
     the component across the edge turns from n_from × edge to n_to × edge.
     """
-    return (t @ edge) * edge + (t @ np.cross(n_from, edge)) * np.cross(n_to, edge)
+    return (t @ edge) * edge + (t @ _cross(n_from, edge)) * _cross(n_to, edge)
 
 
 def _cross_edge(mesh: SurfaceMesh, coef: np.ndarray, f: int, y: np.ndarray, i_exit: int):
@@ -475,13 +483,13 @@ def _edge_length(mesh: SurfaceMesh, f: int, i: int) -> float:
 
 def _rotate_between(t: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """t turned by the least rotation that takes unit normal a to unit normal b (about a × b)."""
-    k = np.cross(a, b)
+    k = _cross(a, b)
     s = float(np.linalg.norm(k))
     c = float(a @ b)
     if s == 0.0:
         return t
     k = k / s
-    return t * c + np.cross(k, t) * s + k * (k @ t) * (1.0 - c)
+    return t * c + _cross(k, t) * s + k * (k @ t) * (1.0 - c)
 
 
 def _through_vertex(mesh: SurfaceMesh, geo: SmoothGeometry, v: int, t: np.ndarray, n_ref: np.ndarray, f_in: int):
