@@ -37,6 +37,8 @@ class SurfaceMesh:
         vertex_angle_sum: (V,) total angle around each vertex, rad (2π − angle defect).
         boundary_vertex: (V,) True for vertices on a boundary or non-manifold edge.
         vertex_face_ptr, vertex_face_list: CSR incidence vertex → faces.
+        max_edge_length: the longest edge, mm; area_mm2: the surface area, mm² (both known
+            while the mesh is prepared: another pass over a million faces' corners costs ~0.3 s).
         brep: the B-rep face of each triangle and its analytic surface (a STEP part read with
             its B-rep, :mod:`tapeplan.geometry.brep`), None for other meshes.
     """
@@ -52,6 +54,8 @@ class SurfaceMesh:
     boundary_vertex: np.ndarray
     vertex_face_ptr: np.ndarray
     vertex_face_list: np.ndarray
+    max_edge_length: float
+    area_mm2: float
     repairs: dict = field(default_factory=dict)
     source: str | None = None
     sha256: str | None = None
@@ -68,15 +72,41 @@ class SurfaceMesh:
         v = self.vertices[self.faces[:: max(1, self.n_faces // 20000)]]
         return float(np.mean(np.linalg.norm(v - np.roll(v, 1, axis=1), axis=2)))
 
-    @cached_property
-    def max_edge_length(self) -> float:
-        v = self.vertices[self.faces]
-        return float(np.max(np.linalg.norm(v - np.roll(v, 1, axis=1), axis=2)))
+    def faces_near(self, points, reach_mm: float) -> np.ndarray:
+        """Ascending indices of the faces that may come within ``reach_mm`` of one of the
+        ``points`` (n, 3): every face that does, and some more (a superset for an exact test).
 
-    @cached_property
-    def _face_boxes(self) -> tuple[np.ndarray, np.ndarray]:
-        tri = self.vertices[self.faces]
-        return tri.min(axis=1), tri.max(axis=1)
+        Without touching the faces' corners as (F, 3, 3) arrays or a tree of the whole mesh: the
+        points mark the cells of a grid (cell ``reach_mm`` + the longest edge) they lie in and
+        the cells round them; a face within ``reach_mm`` of a point has every corner within one
+        cell of the point's in each axis, so only faces with a corner in a marked cell are kept.
+        Linear in the mesh's vertices and faces with small constants (~30 ms on 1.3M faces).
+        """
+        points = np.asarray(points, dtype=float).reshape(-1, 3)
+        if len(points) == 0:
+            return np.zeros(0, dtype=np.int64)
+        # (a hair larger than needed, so that rounding cannot move a corner two cells away; and
+        # at least 1/200 of the points' extent, so that the grid stays small)
+        extent = float(np.max(np.ptp(points, axis=0)))
+        cell = max((float(reach_mm) + self.max_edge_length) * (1 + 1e-9) + 1e-9, extent / 200)
+        if not np.isfinite(cell):
+            return np.arange(self.n_faces)
+        origin = points.min(axis=0) - 1.5 * cell
+        # marked cells: those of the points, grown by one in every direction
+        pc = np.floor((points - origin) / cell).astype(np.int64)
+        shape = pc.max(axis=0) + 3
+        marked = np.zeros(tuple(shape), dtype=bool)
+        for dx in (-1, 0, 1):
+            for dy in (-1, 0, 1):
+                for dz in (-1, 0, 1):
+                    marked[pc[:, 0] + dx, pc[:, 1] + dy, pc[:, 2] + dz] = True
+        vc = np.floor((self.vertices - origin) / cell)
+        inside = np.all((vc >= 0) & (vc < shape), axis=1)
+        vc = vc[inside].astype(np.int64)
+        near_vertex = np.zeros(len(self.vertices), dtype=bool)
+        near_vertex[inside] = marked[vc[:, 0], vc[:, 1], vc[:, 2]]
+        f = self.faces
+        return np.flatnonzero(near_vertex[f[:, 0]] | near_vertex[f[:, 1]] | near_vertex[f[:, 2]])
 
     def vertex_faces(self, v: int) -> np.ndarray:
         return self.vertex_face_list[self.vertex_face_ptr[v]:self.vertex_face_ptr[v + 1]]
@@ -98,8 +128,16 @@ class SurfaceMesh:
                 return found
         d2 = np.einsum("ij,ij->i", self.vertices - point, self.vertices - point)
         reach = math.sqrt(float(d2.min())) * (1 + 1e-12) + 1e-12
-        lo, hi = self._face_boxes
-        cand = np.flatnonzero(np.all((lo <= point + reach) & (hi >= point - reach), axis=1))
+        # The faces whose bounding box comes within reach: those without all three corners
+        # beyond it on one side in one axis.  Per vertex, one bit for each side and axis it lies
+        # beyond; a face's corners share a bit exactly when its box misses (a (F, 3, 3) array of
+        # the corners' boxes cost ~15× as much on a million faces).
+        beyond = np.zeros(len(self.vertices), dtype=np.uint8)
+        for axis in range(3):
+            beyond |= (self.vertices[:, axis] > point[axis] + reach).astype(np.uint8) << np.uint8(2 * axis)
+            beyond |= (self.vertices[:, axis] < point[axis] - reach).astype(np.uint8) << np.uint8(2 * axis + 1)
+        f = self.faces
+        cand = np.flatnonzero((beyond[f[:, 0]] & beyond[f[:, 1]] & beyond[f[:, 2]]) == 0)
         cp = closest_points_on_triangles(self.vertices[self.faces[cand]], point)
         dist = np.linalg.norm(cp - point, axis=1)
         k = int(np.argmin(dist))
@@ -206,6 +244,7 @@ def prepare_mesh(vertices, faces, *, repairs: dict | None = None, source=None, s
     dots = np.column_stack((-np.einsum("ij,ij->i", e01, e20), -np.einsum("ij,ij->i", e12, e01),
                             -np.einsum("ij,ij->i", e20, e12)))
     corner_angles = np.arctan2(double_area[:, None], dots)
+    longest_sq = max(float(np.max(np.einsum("ij,ij->i", e, e), initial=0.0)) for e in (e01, e12, e20))
 
     flat_v = faces.ravel()
     vertex_angle_sum = np.bincount(flat_v, weights=corner_angles.ravel(), minlength=n_v)
@@ -217,12 +256,15 @@ def prepare_mesh(vertices, faces, *, repairs: dict | None = None, source=None, s
 
     neighbors, neighbor_edge, _, boundary_vertex = adjacency or edge_adjacency(faces, n_v)
 
-    order = np.argsort(flat_v, kind="stable")
-    vertex_face_list = (order // 3).astype(np.int64)
+    from tapeplan.geometry.mesh_sorts import stable_argsort_small
+
+    order = stable_argsort_small(flat_v, n_v)  # = np.argsort(flat_v, kind="stable")
+    vertex_face_list = order // 3
     vertex_face_ptr = np.concatenate(([0], np.cumsum(np.bincount(flat_v, minlength=n_v))))
     return SurfaceMesh(vertices, faces, face_normals, vertex_normals, neighbors, neighbor_edge,
                        corner_angles, vertex_angle_sum, boundary_vertex, vertex_face_ptr,
-                       vertex_face_list, repairs=dict(repairs or {}), source=source, sha256=sha256,
+                       vertex_face_list, math.sqrt(longest_sq), 0.5 * float(double_area.sum()),
+                       repairs=dict(repairs or {}), source=source, sha256=sha256,
                        units=units, brep=brep)
 
 
@@ -234,8 +276,11 @@ def edge_adjacency(faces: np.ndarray, n_vertices: int):
     n_f = len(faces)
     a = faces.ravel()
     b = np.roll(faces, -1, axis=1).ravel()
-    key = np.minimum(a, b) * np.int64(n_vertices) + np.maximum(a, b)
-    order = np.argsort(key, kind="stable")
+    from tapeplan.geometry.mesh_sorts import pair_argsort
+
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    key = lo * np.int64(n_vertices) + hi
+    order = pair_argsort(lo, hi, n_vertices)  # = np.argsort(key, kind="stable")
     k_sorted = key[order]
     starts = np.flatnonzero(np.concatenate(([True], k_sorted[1:] != k_sorted[:-1])))
     counts = np.diff(np.append(starts, len(k_sorted)))

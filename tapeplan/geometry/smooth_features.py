@@ -86,8 +86,7 @@ def corner_wedges(mesh: SurfaceMesh, feature: np.ndarray) -> tuple[np.ndarray, n
     get the indices from V on, in order: where every vertex has one wedge (no feature edges,
     no non-manifold fans) wedge == faces, and the fit is the feature-blind one.
     """
-    import scipy.sparse as sp
-    from scipy.sparse.csgraph import connected_components
+    from tapeplan.geometry.mesh_sorts import lowest_of_component
 
     faces = mesh.faces
     n_f, n_v = len(faces), len(mesh.vertices)
@@ -99,10 +98,12 @@ def corner_wedges(mesh: SurfaceMesh, feature: np.ndarray) -> tuple[np.ndarray, n
     gb = np.where(faces[g, k] == b, k, (k + 1) % 3)
     src = np.concatenate((3 * f + e, 3 * f + (e + 1) % 3))
     dst = np.concatenate((3 * g + ga, 3 * g + gb))
-    graph = sp.csr_matrix((np.ones(len(src)), (src, dst)), shape=(3 * n_f, 3 * n_f))
-    _, label = connected_components(graph, directed=False)
+    # the wedges are the connected components of this graph of corners, each known by its lowest corner
+    lowest = lowest_of_component(3 * n_f, src.astype(np.int64), dst.astype(np.int64))
+    is_first = lowest == np.arange(3 * n_f)
+    label = (np.cumsum(is_first) - 1)[lowest]
     corner_vertex = faces.ravel()
-    first = np.unique(label, return_index=True)[1]  # each wedge's lowest corner
+    first = np.flatnonzero(is_first)  # each wedge's lowest corner
     vertex = corner_vertex[first]
     order = np.lexsort((first, vertex))
     # rank of each wedge among its vertex's wedges (0 for the first)

@@ -147,19 +147,11 @@ def face_step_lengths(P: np.ndarray, n: np.ndarray) -> np.ndarray:
 
 
 def _vertex_rings(faces: np.ndarray, n_vertices: int, rings: int):
-    """CSR (ptr, idx) of the vertices within ``rings`` edges of each vertex (itself included)."""
-    import scipy.sparse as sp
+    """CSR (ptr, idx) of the vertices within ``rings`` edges of each vertex (itself included),
+    each row ascending (the order the fit sums its neighbours in)."""
+    from tapeplan.geometry.mesh_sorts import vertex_rings
 
-    a = faces.ravel()
-    b = np.roll(faces, -1, axis=1).ravel()
-    adj = sp.csr_matrix((np.ones(2 * len(a)), (np.concatenate((a, b)), np.concatenate((b, a)))),
-                        shape=(n_vertices, n_vertices)) + sp.identity(n_vertices, format="csr")
-    reach = adj
-    for _ in range(rings - 1):
-        reach = reach @ adj
-    reach = reach.tocsr()
-    reach.sort_indices()
-    return reach.indptr.astype(np.int64), reach.indices.astype(np.int64)
+    return vertex_rings(np.ascontiguousarray(faces, dtype=np.int64), int(n_vertices), int(rings))
 
 
 @njit(cache=True)

@@ -63,9 +63,11 @@ def part_bvh(mesh: SurfaceMesh, near: np.ndarray | None = None, reach_mm: float 
 
     faces = mesh.faces
     if near is not None and np.isfinite(reach_mm):
-        centres = mesh.vertices[faces].mean(axis=1)
+        # the centres of the faces that can be near at all (mesh.faces_near, a superset), not of all
+        candidates = mesh.faces_near(near, reach_mm)
+        centres = mesh.vertices[faces[candidates]].mean(axis=1)
         d, _ = cKDTree(near).query(centres, distance_upper_bound=reach_mm)
-        faces = faces[np.isfinite(d)]
+        faces = faces[candidates[np.isfinite(d)]]
     used, inverse = np.unique(faces, return_inverse=True)
     return fcl.CollisionObject(bvh_model(mesh.vertices[used], inverse.reshape(-1, 3)), fcl.Transform())
 
