@@ -129,7 +129,8 @@ def main() -> None:
                     out_dir = work / label.replace(" ", "_")
                     runs[label].append(fresh(CHILD, [tape, out_dir, args.surface], tree))
                 runs["trimesh.load"].append(fresh(TRIMESH_LOAD, [mesh], ROOT))
-            r = runs["this tree"][-1][0]
+            mine = sorted(runs["this tree"], key=lambda x: x[0]["run_s"])
+            r = mine[len(mine) // 2][0]  # the stages of this tree's median run
             t = r["timings"]
             model = r["run_s"] - sum(t.values())
             rows.append((faces, length, r["faces_crossed"], t["load_s"], model, t["map_s"], t["controller_path_s"],

@@ -15,7 +15,9 @@ from scipy.spatial import cKDTree
 
 from tapeplan.formats.mesh_file import load_mesh
 from tapeplan.geometry.mesh import NON_MANIFOLD, closest_points_on_triangles, prepare_mesh
-from tapeplan.geometry.mesh_sorts import lowest_of_component, pair_argsort, stable_argsort_small, vertex_rings
+from tapeplan.geometry.mesh import _row_hash
+from tapeplan.geometry.mesh_sorts import (groups_of_sorted, has_twin_neighbour, lowest_of_component, pair_argsort,
+                                          stable_argsort_small, vertex_rings)
 from tapeplan.geometry.sizes import part_size
 from tapeplan.geometry.smooth_features import corner_wedges, feature_edges
 
@@ -39,6 +41,28 @@ def test_counting_sorts_are_numpys_stable_argsorts(cad):
     n = len(cad.vertices)
     assert np.array_equal(pair_argsort(lo, hi, n), np.argsort(lo * np.int64(n) + hi, kind="stable"))
     assert np.array_equal(stable_argsort_small(a, n), np.argsort(a, kind="stable"))
+
+
+def test_groups_along_the_hash_order_are_numpys(cad):
+    """The vertex merge's groups: STL-style corners (every triangle its own three) of the CAD
+    part grouped as np.unique groups the rows; a hash collision is reported."""
+    rows = cad.vertices[cad.faces].reshape(-1, 3) + 0.0
+    keys = _row_hash(rows)
+    order = np.argsort(keys)
+    first, inverse, collision = groups_of_sorted(keys, order, rows)
+    assert not collision
+    _, ref_inverse = np.unique(keys, return_inverse=True)
+    assert np.array_equal(inverse, ref_inverse.ravel())
+    assert np.array_equal(rows[first][inverse], rows) and len(first) == len(cad.vertices)
+    keys[1] = keys[0]  # two different rows under one key
+    assert groups_of_sorted(keys, np.argsort(keys), rows)[2] or np.array_equal(rows[0], rows[1])
+
+
+def test_twin_neighbours_are_found(cad):
+    assert not has_twin_neighbour(cad.faces, cad.neighbors)
+    faces = np.array([[0, 1, 2], [2, 1, 0], [1, 3, 2]])
+    assert has_twin_neighbour(faces, np.array([[1, -1, -1], [-1, -1, -1], [-1, -1, -1]]))
+    assert not has_twin_neighbour(faces, np.array([[2, -1, -1], [-1, -1, -1], [-1, -1, -1]]))
 
 
 def _rings_by_sparse_products(faces, n, rings):

@@ -66,7 +66,8 @@ def load_mesh(path, units: str = "mm", flip_normals: bool = False,
         stl = _read_binary_stl(data) if suffix == ".stl" else None
         if stl is not None:
             vertices, faces = stl
-            vertices = vertices * UNIT_SCALE_MM[units]
+            if UNIT_SCALE_MM[units] != 1.0:  # (x * 1.0 is x: a copy of 4M coordinates saved)
+                vertices = vertices * UNIT_SCALE_MM[units]
         elif suffix in STEP_SUFFIXES:
             vertices, faces, brep = read_step(data, path.name, suffix, step_tolerance_mm)
             units = "mm"

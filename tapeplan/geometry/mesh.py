@@ -311,19 +311,15 @@ def _group_rows(keys: np.ndarray, rows: np.ndarray):
     ``keys`` must be equal for equal rows; if two different rows share a key (a hash
     collision) an exact row-wise unique is used instead.  Groups come in key order.
     """
+    from tapeplan.geometry.mesh_sorts import groups_of_sorted
+
     order = np.argsort(keys)
-    k_sorted = keys[order]
-    new_group = np.empty(len(keys), dtype=bool)
-    new_group[0] = True
-    np.not_equal(k_sorted[1:], k_sorted[:-1], out=new_group[1:])
-    r_sorted = rows[order]
-    same_rows = np.all(r_sorted[1:] == r_sorted[:-1], axis=1)
-    if np.any(~new_group[1:] & ~same_rows):  # a collision: fall back to exact
+    # along the order: a new group where the key changes, a collision where it does not and the rows differ
+    first, inverse, collision = groups_of_sorted(keys, order, np.ascontiguousarray(rows))
+    if collision:  # fall back to exact
         _, first, inverse = np.unique(rows, axis=0, return_index=True, return_inverse=True)
         return first, inverse.ravel()
-    inverse = np.empty(len(keys), dtype=np.int64)
-    inverse[order] = np.cumsum(new_group) - 1
-    return order[new_group], inverse
+    return first, inverse
 
 
 def _row_hash(rows: np.ndarray) -> np.ndarray:
@@ -508,11 +504,8 @@ def _drop_degenerate(v: np.ndarray, f: np.ndarray, bad: np.ndarray) -> tuple[np.
 
 
 def _has_twin_neighbour(faces: np.ndarray, neighbors: np.ndarray) -> bool:
-    """Whether some face has a neighbour made of the same three vertices."""
-    g = neighbors[:, 0]
-    has = g >= 0
-    if not np.any(has):
-        return False
-    a = np.sort(faces[has], axis=1)
-    b = np.sort(faces[g[has]], axis=1)
-    return bool(np.any(np.all(a == b, axis=1)))
+    """Whether some face has a neighbour made of the same three vertices (across its first edge:
+    a twin shares all three)."""
+    from tapeplan.geometry.mesh_sorts import has_twin_neighbour
+
+    return bool(has_twin_neighbour(np.ascontiguousarray(faces, dtype=np.int64), np.ascontiguousarray(neighbors)))

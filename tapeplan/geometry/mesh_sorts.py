@@ -135,3 +135,44 @@ def lowest_of_component(n, src, dst):
     for i in range(n):  # roots are lower than their nodes: one pass in order resolves all
         root[i] = root[root[i]]
     return root
+
+
+@njit(cache=True)
+def groups_of_sorted(keys, order, rows):
+    """Groups of equal keys along ``order`` (an argsort of ``keys``): (one index per group, the
+    group of each row, whether two different rows share a key).  Rows of one key must be equal
+    (``==`` in every column); the groups come in key order."""
+    n = len(order)
+    first = np.empty(n, dtype=np.int64)
+    inverse = np.empty(n, dtype=np.int64)
+    g = -1
+    for q in range(n):
+        i = order[q]
+        if q == 0 or keys[i] != keys[order[q - 1]]:
+            g += 1
+            first[g] = i
+        else:
+            j = order[q - 1]
+            for c in range(rows.shape[1]):
+                if rows[i, c] != rows[j, c]:
+                    return first[:0], inverse, True
+        inverse[i] = g
+    return first[:g + 1].copy(), inverse, False
+
+
+@njit(cache=True)
+def has_twin_neighbour(faces, neighbours):
+    """Whether some face's neighbour across its first edge is made of the same three vertices."""
+    for f in range(faces.shape[0]):
+        g = neighbours[f, 0]
+        if g < 0:
+            continue
+        a0, a1, a2 = faces[f, 0], faces[f, 1], faces[f, 2]
+        same = 0
+        for c in range(3):
+            w = faces[g, c]
+            if w == a0 or w == a1 or w == a2:
+                same += 1
+        if same == 3:
+            return True
+    return False

@@ -32,7 +32,7 @@ import math
 
 import numpy as np
 
-from tapeplan.geometry.mesh import SurfaceMesh
+from tapeplan.geometry.mesh import SurfaceMesh, cross3
 
 #: Rule 1: an edge whose dihedral exceeds this (rad) is a feature edge (module docstring).
 FEATURE_DIHEDRAL_RAD = math.radians(30.0)
@@ -50,7 +50,7 @@ def edge_dihedrals(mesh: SurfaceMesh) -> np.ndarray:
     g = mesh.neighbors
     nf = mesh.face_normals[:, None, :]
     ng = mesh.face_normals[np.where(g >= 0, g, 0)]
-    angle = np.arctan2(np.linalg.norm(np.cross(nf, ng), axis=2), np.einsum("fik,fik->fi", nf.repeat(3, 1), ng))
+    angle = np.arctan2(np.linalg.norm(cross3(nf, ng), axis=2), np.einsum("fik,fik->fi", nf.repeat(3, 1), ng))
     return np.where(g >= 0, angle, np.nan)
 
 
@@ -144,7 +144,9 @@ def _largest_per(label: np.ndarray, value: np.ndarray, n: int) -> np.ndarray:
     """(n,) the largest non-negative ``value`` of each label (0 for a label without any)."""
     out = np.zeros(n)
     if len(label):
-        order = np.argsort(label, kind="stable")
+        from tapeplan.geometry.mesh_sorts import stable_argsort_small
+
+        order = stable_argsort_small(label, n)  # = np.argsort(label, kind="stable")
         starts = np.flatnonzero(np.r_[True, np.diff(label[order]) != 0])
         out[label[order][starts]] = np.maximum.reduceat(value[order], starts)
     return out

@@ -53,7 +53,7 @@ except ImportError:  # pragma: no cover - same results, pure Python speed
     def njit(*args, **kwargs):
         return args[0] if args and callable(args[0]) else (lambda fn: fn)
 
-from tapeplan.geometry.mesh import SurfaceMesh
+from tapeplan.geometry.mesh import SurfaceMesh, cross3
 from tapeplan.geometry.smooth_features import (FEATURE_DIHEDRAL_RAD, bulging_planes, corner_wedges, edge_dihedrals,
                                                feature_edges, plane_regions)
 from tapeplan.small_linalg import cholesky_into, cholesky_substitute_into
@@ -281,7 +281,7 @@ def _area_weighted(vertices: np.ndarray, faces: np.ndarray, n_out: int, fallback
     """(n_out, 3) unit sums of the face cross products over the corners ``faces`` name
     (``fallback`` rows where they cancel)."""
     tri = vertices[faces]
-    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    cross = cross3(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     corners = faces.ravel()
     n = np.column_stack([np.bincount(corners, weights=np.repeat(cross[:, c], 3), minlength=n_out)
                          for c in range(3)])
