@@ -14,7 +14,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from tapeplan.formats.mesh_file import load_mesh
-from tapeplan.geometry.mesh import NON_MANIFOLD, closest_points_on_triangles, prepare_mesh
+from tapeplan.geometry.mesh import BOUNDARY, NON_MANIFOLD, closest_points_on_triangles, edge_adjacency, prepare_mesh
 from tapeplan.geometry.mesh import _row_hash
 from tapeplan.geometry.mesh_sorts import (groups_of_sorted, has_twin_neighbour, lowest_of_component, pair_argsort,
                                           stable_argsort_small, vertex_rings)
@@ -56,6 +56,38 @@ def test_groups_along_the_hash_order_are_numpys(cad):
     assert np.array_equal(rows[first][inverse], rows) and len(first) == len(cad.vertices)
     keys[1] = keys[0]  # two different rows under one key
     assert groups_of_sorted(keys, np.argsort(keys), rows)[2] or np.array_equal(rows[0], rows[1])
+
+
+def _adjacency_by_dict(faces, n):
+    """edge_adjacency written out with a dict of the edges (the reference)."""
+    edges = {}
+    for f, tri in enumerate(faces.tolist()):
+        for i in range(3):
+            a, b = tri[i], tri[(i + 1) % 3]
+            edges.setdefault((min(a, b), max(a, b)), []).append((f, i, a))
+    neighbors = np.full(faces.shape, BOUNDARY)
+    neighbor_edge = np.full(faces.shape, -1)
+    consistent = np.ones(faces.shape, dtype=bool)
+    boundary = np.zeros(n, dtype=bool)
+    for (a, b), uses in edges.items():
+        if len(uses) == 2:
+            (f, i, sa), (g, k, sb) = uses
+            neighbors[f, i], neighbors[g, k], neighbor_edge[f, i], neighbor_edge[g, k] = g, f, k, i
+            consistent[f, i] = consistent[g, k] = sa != sb
+        else:
+            boundary[[a, b]] = True
+            for f, i, _ in uses:
+                neighbors[f, i] = BOUNDARY if len(uses) == 1 else NON_MANIFOLD
+    return neighbors, neighbor_edge, consistent, boundary
+
+
+def test_edge_adjacency_of_a_messy_mesh_and_the_cad_part(cad):
+    """A fin (three faces on one edge), a face wound the other way, open edges; and featuretype."""
+    messy = np.array([[0, 1, 2], [1, 3, 2], [2, 1, 4], [1, 2, 5], [3, 4, 6], [6, 4, 3], [3, 6, 7]])
+    for faces, n in ((messy, 8), (cad.faces, len(cad.vertices))):
+        for got, ref in zip(edge_adjacency(faces, n), _adjacency_by_dict(faces, n)):
+            assert np.array_equal(got, ref)
+    assert NON_MANIFOLD in edge_adjacency(messy, 8)[0]
 
 
 def test_twin_neighbours_are_found(cad):

@@ -271,38 +271,16 @@ def prepare_mesh(vertices, faces, *, repairs: dict | None = None, source=None, s
 def edge_adjacency(faces: np.ndarray, n_vertices: int):
     """Face neighbours across each edge, and whether the winding is consistent.
 
-    Returns (neighbors (F,3), neighbor_edge (F,3), consistent (F,3) bool, boundary_vertex (V,)).
+    Returns (neighbors (F,3), neighbor_edge (F,3), consistent (F,3) bool, boundary_vertex (V,)):
+    the faces sharing an edge are those of equal (lower, higher) vertex; an edge of two faces
+    pairs them (consistent when they run it in opposite directions), of one is a BOUNDARY, of
+    more NON_MANIFOLD in all of them; boundary_vertex marks the ends of the open edges (both
+    kinds).  Compiled (:func:`tapeplan.geometry.mesh_sorts.edge_pairs`): one counting sort and one
+    pass instead of a dozen numpy passes over the 3F edges.
     """
-    n_f = len(faces)
-    a = faces.ravel()
-    b = np.roll(faces, -1, axis=1).ravel()
-    from tapeplan.geometry.mesh_sorts import pair_argsort
+    from tapeplan.geometry.mesh_sorts import edge_pairs
 
-    lo, hi = np.minimum(a, b), np.maximum(a, b)
-    key = lo * np.int64(n_vertices) + hi
-    order = pair_argsort(lo, hi, n_vertices)  # = np.argsort(key, kind="stable")
-    k_sorted = key[order]
-    starts = np.flatnonzero(np.concatenate(([True], k_sorted[1:] != k_sorted[:-1])))
-    counts = np.diff(np.append(starts, len(k_sorted)))
-    neighbors = np.full(3 * n_f, BOUNDARY, dtype=np.int64)
-    neighbor_edge = np.full(3 * n_f, -1, dtype=np.int64)
-    consistent = np.ones(3 * n_f, dtype=bool)
-    two = starts[counts == 2]
-    ea, eb = order[two], order[two + 1]
-    neighbors[ea], neighbors[eb] = eb // 3, ea // 3
-    neighbor_edge[ea], neighbor_edge[eb] = eb % 3, ea % 3
-    same_dir = a[ea] == a[eb]
-    consistent[ea[same_dir]] = False
-    consistent[eb[same_dir]] = False
-    many = counts > 2
-    if np.any(many):
-        idx = np.concatenate([order[s:s + c] for s, c in zip(starts[many], counts[many])])
-        neighbors[idx] = NON_MANIFOLD
-    boundary_vertex = np.zeros(n_vertices, dtype=bool)
-    open_edges = neighbors < 0
-    boundary_vertex[a[open_edges]] = True
-    boundary_vertex[b[open_edges]] = True
-    return neighbors.reshape(n_f, 3), neighbor_edge.reshape(n_f, 3), consistent.reshape(n_f, 3), boundary_vertex
+    return edge_pairs(np.ascontiguousarray(faces, dtype=np.int64), int(n_vertices), BOUNDARY, NON_MANIFOLD)
 
 
 def _group_rows(keys: np.ndarray, rows: np.ndarray):

@@ -176,3 +176,45 @@ def has_twin_neighbour(faces, neighbours):
         if same == 3:
             return True
     return False
+
+
+@njit(cache=True)
+def edge_pairs(faces, n_vertices, boundary, non_manifold):
+    """The faces across every edge, from one sort of the edges by their (lower, higher) vertex:
+    (neighbours, the edge's index in the neighbour, whether the two faces run the edge in opposite
+    directions, the vertices on open edges), as :func:`tapeplan.geometry.mesh.edge_adjacency`
+    documents them (``boundary``, ``non_manifold``: its codes for edges without a single neighbour)."""
+    n_f = faces.shape[0]
+    n = 3 * n_f
+    lo = np.empty(n, dtype=np.int64)
+    hi = np.empty(n, dtype=np.int64)
+    for f in range(n_f):
+        for i in range(3):
+            a, b = faces[f, i], faces[f, (i + 1) % 3]
+            lo[3 * f + i], hi[3 * f + i] = min(a, b), max(a, b)
+    order = pair_argsort(lo, hi, n_vertices)
+    neighbours = np.full(n, boundary, dtype=np.int64)
+    neighbour_edge = np.full(n, -1, dtype=np.int64)
+    consistent = np.ones(n, dtype=np.bool_)
+    q = 0
+    while q < n:
+        r = q + 1
+        while r < n and lo[order[r]] == lo[order[q]] and hi[order[r]] == hi[order[q]]:
+            r += 1
+        if r - q == 2:
+            ea, eb = order[q], order[q + 1]
+            neighbours[ea], neighbours[eb] = eb // 3, ea // 3
+            neighbour_edge[ea], neighbour_edge[eb] = eb % 3, ea % 3
+            if faces[ea // 3, ea % 3] == faces[eb // 3, eb % 3]:  # both start at the same vertex
+                consistent[ea] = consistent[eb] = False
+        elif r - q > 2:
+            for s in range(q, r):
+                neighbours[order[s]] = non_manifold
+        q = r
+    boundary_vertex = np.zeros(n_vertices, dtype=np.bool_)
+    for e in range(n):
+        if neighbours[e] < 0:
+            boundary_vertex[lo[e]] = True
+            boundary_vertex[hi[e]] = True
+    return (neighbours.reshape(n_f, 3), neighbour_edge.reshape(n_f, 3), consistent.reshape(n_f, 3),
+            boundary_vertex)
