@@ -38,6 +38,10 @@ def test_planar_path_closed_forms_and_fresnel():
     d2 = (path.position(p[5:-5] + h) - 2 * path.position(p[5:-5]) + path.position(p[5:-5] - h)) / h**2
     kappa = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
     assert np.abs(kappa - path.curvature(p[5:-5])).max() < 1e-5
+    # One arc length at a time (the smooth tracer's form): the same numbers, at the pieces' ends
+    # and beyond the path's too.
+    for q in [*p, *path.p_start, -1.0, path.total_length + 1.0]:
+        assert path.curvature_at(float(q)) == float(path.curvature(q))
 
 
 def test_points_fit_reproduces_a_curve():

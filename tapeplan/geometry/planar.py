@@ -17,6 +17,7 @@ Units: mm, rad, 1/mm.  The path starts at the origin heading +x.
 
 from __future__ import annotations
 
+import bisect
 from dataclasses import dataclass
 
 import numpy as np
@@ -70,6 +71,14 @@ class PlanarPath:
         i = self.piece_index(p)
         s = p - self.p_start[i]
         return self.k0[i] + (self.k1[i] - self.k0[i]) / self.length[i] * s
+
+    def curvature_at(self, p: float) -> float:
+        """:meth:`curvature` at one arc length (mm), the same number without numpy's per-call
+        cost on 0-d arrays (~30 µs: a smooth trace asks it at every face it crosses)."""
+        starts = self.p_start.tolist()
+        i = min(max(bisect.bisect_right(starts, p) - 1, 0), len(starts) - 1)  # piece_index
+        k0, k1 = float(self.k0[i]), float(self.k1[i])
+        return k0 + (k1 - k0) / float(self.length[i]) * (p - starts[i])
 
     def heading(self, p) -> np.ndarray:
         """Tangent angle φ(p) = ∫ κg dp to the x-axis of A, eq. (9), rad."""

@@ -435,9 +435,8 @@ def _cross_edge(mesh: SurfaceMesh, coef: np.ndarray, f: int, y: np.ndarray, i_ex
     t = su * y[2] + sv * y[3]
     du, dv = _bary_direction(ia, ib)
     edge = _unit(su * du + sv * dv)
-    fv, gv = mesh.faces[f], mesh.faces[g]
-    ja = int(np.flatnonzero(gv == fv[ia])[0])
-    jb = int(np.flatnonzero(gv == fv[ib])[0])
+    fv, gv = mesh.faces[f].tolist(), mesh.faces[g].tolist()
+    ja, jb = gv.index(fv[ia]), gv.index(fv[ib])
     bg = np.zeros(3)
     bg[ja], bg[jb] = b[ia], b[ib]
     _, su_g, sv_g, n_g = patch_frame(coef[g], bg[1], bg[2])
@@ -641,7 +640,7 @@ def trace_smooth(mesh: SurfaceMesh, geo: SmoothGeometry, path: PlanarPath, start
                 if _bary(y, slide_i) > 0.0:
                     slide_i = -1  # the curve has turned into f by itself
                     continue
-                kappa = float(path.curvature(p))
+                kappa = path.curvature_at(p)
                 g, y_g, i_g = _cross_edge(mesh, coef, f, y, slide_i)
                 out_f, out_g, _ = _attracting_edge(coef, f, y, slide_i, g, y_g, i_g, kappa)
                 if not out_f:
@@ -670,7 +669,7 @@ def trace_smooth(mesh: SurfaceMesh, geo: SmoothGeometry, path: PlanarPath, start
         if not at_vertex:
             g, y_g, i_g = _cross_edge(mesh, coef, f, y, i_exit)
             if y_g is not None:
-                out_f, out_g, hop = _attracting_edge(coef, f, y, i_exit, g, y_g, i_g, float(path.curvature(p)))
+                out_f, out_g, hop = _attracting_edge(coef, f, y, i_exit, g, y_g, i_g, path.curvature_at(p))
                 if out_f and out_g and hop < SLIDE_HOP_FRACTION * _edge_length(mesh, f, i_exit):
                     y, slide_i = _edge_state(coef[f], y, i_exit), i_exit  # slide on in f
                     continue
