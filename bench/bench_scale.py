@@ -15,7 +15,8 @@ the same file with ``--surface flat``, within 1.5× it smooth): in the same run,
 fresh processes, the same map by the base commit's tree (``--base``, bench/base_commit.py; its
 files checked byte-identical to this tree's) and a process that only imports trimesh and
 ``trimesh.load``s the file.  Ratios of whole processes (interpreter, imports and work) and of the
-work alone (run_map's wall time against the trimesh.load call's).  Nothing here is asserted.
+work alone (run_map's wall time against the trimesh.load call's) and of the work's CPU time (less
+moved by other processes on a shared machine).  Nothing here is asserted.
 """
 
 from __future__ import annotations
@@ -37,10 +38,10 @@ ROOT = Path(__file__).resolve().parents[1]
 CHILD = r"""
 import json, resource, sys, time
 from tapeplan.verbs.map import run_map
-t = time.perf_counter()
+t, c = time.perf_counter(), time.process_time()
 s = run_map(sys.argv[1], out_dir=sys.argv[2], surface=sys.argv[3], force=True)
 print(json.dumps({"timings": s["timings"], "faces_crossed": s["faces_crossed"], "length_mm": s["length_mm"],
-                  "run_s": time.perf_counter() - t,
+                  "run_s": time.perf_counter() - t, "cpu_s": time.process_time() - c,
                   "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
 """
 
@@ -48,9 +49,9 @@ print(json.dumps({"timings": s["timings"], "faces_crossed": s["faces_crossed"], 
 TRIMESH_LOAD = r"""
 import json, sys, time
 import trimesh
-t = time.perf_counter()
+t, c = time.perf_counter(), time.process_time()
 mesh = trimesh.load(sys.argv[1])
-print(json.dumps({"load_s": time.perf_counter() - t, "faces": len(mesh.faces)}))
+print(json.dumps({"load_s": time.perf_counter() - t, "cpu_s": time.process_time() - c, "faces": len(mesh.faces)}))
 """
 
 
@@ -141,15 +142,17 @@ def main() -> None:
                   f"{t['controller_path_s']:6.2f} s  run_map {r['run_s']:6.2f} s  peak RSS {r['peak_rss_mb']:.0f} MB",
                   flush=True)
             med = {label: (statistics.median(x[0].get("run_s", x[0].get("load_s")) for x in v),
-                           statistics.median(x[1] for x in v)) for label, v in runs.items()}
-            ref_work, ref_proc = med["trimesh.load"]
+                           statistics.median(x[1] for x in v), statistics.median(x[0]["cpu_s"] for x in v))
+                   for label, v in runs.items()}
+            ref_work, ref_proc, ref_cpu = med["trimesh.load"]
             for label in trees:
-                work_s, proc_s = med[label]
-                targets.append((faces, length, label, work_s, proc_s, work_s / ref_work, proc_s / ref_proc))
+                work_s, proc_s, cpu_s = med[label]
+                targets.append((faces, length, label, work_s, proc_s, work_s / ref_work, proc_s / ref_proc,
+                                cpu_s, cpu_s / ref_cpu))
             if len(trees) > 1:
                 a, b = (work / label.replace(" ", "_") for label in trees)
                 print(f"  outputs of this tree and the base byte-identical: {same_files(a, b, *trees.values())}")
-            print(f"  trimesh.load: {ref_work:.2f} s (process {ref_proc:.2f} s)", flush=True)
+            print(f"  trimesh.load: {ref_work:.2f} s (process {ref_proc:.2f} s, CPU {ref_cpu:.2f} s)", flush=True)
     print("\n| mesh faces | tape (mm) | faces crossed | load (s) | load per mesh face (µs) | smooth model (s) | map (s) "
           "| map per face crossed (µs) | controller path (s) | run_map (s) | peak RSS (MB) |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
@@ -157,15 +160,17 @@ def main() -> None:
         print(f"| {faces:,} | {length:.0f} | {crossed:,} | {load:.2f} | {1e6 * load / faces:.1f} | {model:.2f} | "
               f"{mp:.3f} | {1e6 * mp / crossed:.0f} | {cp:.2f} | {run:.2f} | {rss:.0f} |")
     print(f"\nissue 22 (--surface {args.surface}; median of {args.rounds}; target: flat ≤ 1×, smooth ≤ 1.5× trimesh.load)")
-    print("| mesh faces | tape (mm) | tree | run_map (s) | process (s) | run_map / trimesh.load | process / process |")
-    print("|---|---|---|---|---|---|---|")
-    for faces, length, label, work_s, proc_s, rw, rp in targets:
-        print(f"| {faces:,} | {length:.0f} | {label} | {work_s:.2f} | {proc_s:.2f} | {rw:.2f} | {rp:.2f} |")
+    print("| mesh faces | tape (mm) | tree | run_map (s) | process (s) | run_map / trimesh.load | process / process "
+          "| run_map CPU (s) | CPU / trimesh.load's |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for faces, length, label, work_s, proc_s, rw, rp, cpu_s, rc in targets:
+        print(f"| {faces:,} | {length:.0f} | {label} | {work_s:.2f} | {proc_s:.2f} | {rw:.2f} | {rp:.2f} | {cpu_s:.2f} "
+              f"| {rc:.2f} |")
     if len(trees) > 1:
         for k in range(0, len(targets), len(trees)):
             a, b = targets[k], targets[k + 1]
             print(f"{a[0]:,} faces, {a[1]:.0f} mm: this tree / base = {a[3] / b[3]:.2f} (run_map), "
-                  f"{a[4] / b[4]:.2f} (process)")
+                  f"{a[4] / b[4]:.2f} (process), {a[7] / b[7]:.2f} (CPU)")
 
 
 if __name__ == "__main__":
