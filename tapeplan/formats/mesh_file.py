@@ -19,7 +19,7 @@ from tapeplan.errors import InputError
 from tapeplan.formats.files import read_input_bytes
 from tapeplan.geometry.brep import BrepFaces, Primitive
 from tapeplan.geometry.mesh import SurfaceMesh, prepare_mesh, repair_arrays
-from tapeplan.geometry.sizes import fitting_unit, part_size, size_mismatch
+from tapeplan.geometry.sizes import PartSize, fitting_unit, size_mismatch
 
 #: Length of one mesh unit in mm.
 UNIT_SCALE_MM = {"mm": 1.0, "m": 1000.0, "in": 25.4}
@@ -66,7 +66,8 @@ def load_mesh(path, units: str = "mm", flip_normals: bool = False,
         stl = _read_binary_stl(data) if suffix == ".stl" else None
         if stl is not None:
             vertices, faces = stl
-            vertices = vertices * UNIT_SCALE_MM[units]
+            if UNIT_SCALE_MM[units] != 1.0:  # (x * 1.0 is x: a copy of 4M coordinates saved)
+                vertices = vertices * UNIT_SCALE_MM[units]
         elif suffix in STEP_SUFFIXES:
             vertices, faces, brep = read_step(data, path.name, suffix, step_tolerance_mm)
             units = "mm"
@@ -268,7 +269,7 @@ def check_tape_fits(mesh: SurfaceMesh, length_mm: float, width_mm: float) -> Non
     """InputError (exit 2) when the tape cannot lie on the part at all (geometry.sizes: wider
     than the part, or more tape area than the part has surface): most likely the mesh's unit.
     The message says which ``--units`` would make the sizes agree, where one does."""
-    size = part_size(mesh.vertices, mesh.faces)
+    size = PartSize(np.ptp(mesh.vertices, axis=0), mesh.area_mm2)  # part_size, known since the mesh was prepared
     why = size_mismatch(size, length_mm, width_mm)
     if why is None:
         return

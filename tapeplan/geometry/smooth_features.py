@@ -32,7 +32,7 @@ import math
 
 import numpy as np
 
-from tapeplan.geometry.mesh import SurfaceMesh
+from tapeplan.geometry.mesh import SurfaceMesh, cross3
 
 #: Rule 1: an edge whose dihedral exceeds this (rad) is a feature edge (module docstring).
 FEATURE_DIHEDRAL_RAD = math.radians(30.0)
@@ -50,7 +50,7 @@ def edge_dihedrals(mesh: SurfaceMesh) -> np.ndarray:
     g = mesh.neighbors
     nf = mesh.face_normals[:, None, :]
     ng = mesh.face_normals[np.where(g >= 0, g, 0)]
-    angle = np.arctan2(np.linalg.norm(np.cross(nf, ng), axis=2), np.einsum("fik,fik->fi", nf.repeat(3, 1), ng))
+    angle = np.arctan2(np.linalg.norm(cross3(nf, ng), axis=2), np.einsum("fik,fik->fi", nf.repeat(3, 1), ng))
     return np.where(g >= 0, angle, np.nan)
 
 
@@ -86,8 +86,7 @@ def corner_wedges(mesh: SurfaceMesh, feature: np.ndarray) -> tuple[np.ndarray, n
     get the indices from V on, in order: where every vertex has one wedge (no feature edges,
     no non-manifold fans) wedge == faces, and the fit is the feature-blind one.
     """
-    import scipy.sparse as sp
-    from scipy.sparse.csgraph import connected_components
+    from tapeplan.geometry.mesh_sorts import lowest_of_component
 
     faces = mesh.faces
     n_f, n_v = len(faces), len(mesh.vertices)
@@ -99,10 +98,12 @@ def corner_wedges(mesh: SurfaceMesh, feature: np.ndarray) -> tuple[np.ndarray, n
     gb = np.where(faces[g, k] == b, k, (k + 1) % 3)
     src = np.concatenate((3 * f + e, 3 * f + (e + 1) % 3))
     dst = np.concatenate((3 * g + ga, 3 * g + gb))
-    graph = sp.csr_matrix((np.ones(len(src)), (src, dst)), shape=(3 * n_f, 3 * n_f))
-    _, label = connected_components(graph, directed=False)
+    # the wedges are the connected components of this graph of corners, each known by its lowest corner
+    lowest = lowest_of_component(3 * n_f, src.astype(np.int64), dst.astype(np.int64))
+    is_first = lowest == np.arange(3 * n_f)
+    label = (np.cumsum(is_first) - 1)[lowest]
     corner_vertex = faces.ravel()
-    first = np.unique(label, return_index=True)[1]  # each wedge's lowest corner
+    first = np.flatnonzero(is_first)  # each wedge's lowest corner
     vertex = corner_vertex[first]
     order = np.lexsort((first, vertex))
     # rank of each wedge among its vertex's wedges (0 for the first)
@@ -143,7 +144,9 @@ def _largest_per(label: np.ndarray, value: np.ndarray, n: int) -> np.ndarray:
     """(n,) the largest non-negative ``value`` of each label (0 for a label without any)."""
     out = np.zeros(n)
     if len(label):
-        order = np.argsort(label, kind="stable")
+        from tapeplan.geometry.mesh_sorts import stable_argsort_small
+
+        order = stable_argsort_small(label, n)  # = np.argsort(label, kind="stable")
         starts = np.flatnonzero(np.r_[True, np.diff(label[order]) != 0])
         out[label[order][starts]] = np.maximum.reduceat(value[order], starts)
     return out

@@ -53,7 +53,7 @@ except ImportError:  # pragma: no cover - same results, pure Python speed
     def njit(*args, **kwargs):
         return args[0] if args and callable(args[0]) else (lambda fn: fn)
 
-from tapeplan.geometry.mesh import SurfaceMesh
+from tapeplan.geometry.mesh import SurfaceMesh, cross3
 from tapeplan.geometry.smooth_features import (FEATURE_DIHEDRAL_RAD, bulging_planes, corner_wedges, edge_dihedrals,
                                                feature_edges, plane_regions)
 from tapeplan.small_linalg import cholesky_into, cholesky_substitute_into
@@ -147,19 +147,11 @@ def face_step_lengths(P: np.ndarray, n: np.ndarray) -> np.ndarray:
 
 
 def _vertex_rings(faces: np.ndarray, n_vertices: int, rings: int):
-    """CSR (ptr, idx) of the vertices within ``rings`` edges of each vertex (itself included)."""
-    import scipy.sparse as sp
+    """CSR (ptr, idx) of the vertices within ``rings`` edges of each vertex (itself included),
+    each row ascending (the order the fit sums its neighbours in)."""
+    from tapeplan.geometry.mesh_sorts import vertex_rings
 
-    a = faces.ravel()
-    b = np.roll(faces, -1, axis=1).ravel()
-    adj = sp.csr_matrix((np.ones(2 * len(a)), (np.concatenate((a, b)), np.concatenate((b, a)))),
-                        shape=(n_vertices, n_vertices)) + sp.identity(n_vertices, format="csr")
-    reach = adj
-    for _ in range(rings - 1):
-        reach = reach @ adj
-    reach = reach.tocsr()
-    reach.sort_indices()
-    return reach.indptr.astype(np.int64), reach.indices.astype(np.int64)
+    return vertex_rings(np.ascontiguousarray(faces, dtype=np.int64), int(n_vertices), int(rings))
 
 
 @njit(cache=True)
@@ -289,7 +281,7 @@ def _area_weighted(vertices: np.ndarray, faces: np.ndarray, n_out: int, fallback
     """(n_out, 3) unit sums of the face cross products over the corners ``faces`` name
     (``fallback`` rows where they cancel)."""
     tri = vertices[faces]
-    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    cross = cross3(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     corners = faces.ravel()
     n = np.column_stack([np.bincount(corners, weights=np.repeat(cross[:, c], 3), minlength=n_out)
                          for c in range(3)])
