@@ -35,19 +35,9 @@ def stable_argsort_small(keys, n_values):
 def pair_argsort(first, second, n_values):
     """Stable argsort by (first, second), both integers in [0, n_values): the order of
     ``np.argsort(first * n_values + second, kind="stable")``, by two counting passes."""
+    # Least significant key first: a stable sort by ``first`` of the order by ``second``.
     by_second = stable_argsort_small(second, n_values)
-    count = np.zeros(n_values + 1, dtype=np.int64)
-    for k in first:
-        count[k + 1] += 1
-    for i in range(n_values):
-        count[i + 1] += count[i]
-    order = np.empty(len(first), dtype=np.int64)
-    for i in by_second:
-        k = first[i]
-        order[count[k]] = i
-        count[k] += 1
-    return order
-
+    return by_second[stable_argsort_small(first[by_second], n_values)]
 
 
 @njit(cache=True)
