@@ -6,6 +6,11 @@
    `map_path` (trace + samples every 4 mm), and for the one-off preparation.
 2. Wall time of the whole `tapeplan map` command (process start to exit) on a
    1,310,720-face binary STL (icosphere, subdivision 8), generated into bench/out/.
+3. (`python bench/bench_map.py edges [COMMIT ...]`) The tape's edges (`tape_edges`: one short
+   trace per row and side) and the whole `map_tape` (warm) on the free-form STEP part
+   tests/data/realparts/hood.stp (design model) and on tapes/dome-straight.yaml (smooth model),
+   with the working tree against base commits (bench/base_commit.py; default: the base of issue
+   22's targets and the given ones), each tree in a fresh process, the trees taken in turns.
 
 Prints one line per measurement; nothing here is asserted.
 """
@@ -119,6 +124,71 @@ placement:
               f"wall {min(walls):.2f} s best of 3 (median {statistics.median(walls):.2f} s); stages {timings}")
 
 
+#: Run in each tree's process: the median edges time and map_tape time over repeats (JSON on stdout).
+EDGES_SNIPPET = r"""
+import json, statistics, sys, time
+from tapeplan.formats.cell_file import load_cell
+from tapeplan.formats.mesh_file import load_mesh
+from tapeplan.formats.tape import load_tape
+from tapeplan.geometry.surface_models import surface_model
+from tapeplan.path import stage
+from tapeplan.verbs.map import MapOptions, map_tape
+
+tape_file, part, surface, repeat = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4])
+spent = []
+inner = stage.tape_edges
+def timed(*args, **kwargs):
+    t = time.perf_counter()
+    out = inner(*args, **kwargs)
+    spent.append(time.perf_counter() - t)
+    return out
+stage.tape_edges = timed
+tape, cell = load_tape(tape_file), load_cell(None)
+mesh = load_mesh(part)
+model = surface_model(mesh, surface)
+options = MapOptions(surface=surface)
+map_tape(tape, mesh, model, cell, options)  # compile and warm
+edges, runs = [], []
+for _ in range(repeat):
+    spent.clear()
+    t = time.perf_counter()
+    map_tape(tape, mesh, model, cell, options)
+    runs.append(time.perf_counter() - t)
+    edges.append(sum(spent))
+print(json.dumps({"edges_s": statistics.median(edges), "map_tape_s": statistics.median(runs), "edge_calls": len(spent)}))
+"""
+
+
+def bench_edges(commits) -> None:
+    import json
+
+    from base_commit import BASE_COMMIT, ROOT, base_tree, env_with
+
+    cases = (("hood-arc (design, B-spline STEP)", ROOT / "tests/data/realparts/hood-arc.yaml",
+              ROOT / "tests/data/realparts/hood.stp", "design"),
+             ("dome-straight (smooth)", ROOT / "tapes/dome-straight.yaml", ROOT / "objects/dome.stl", "smooth"))
+    trees = [("working tree", ROOT)] + [(c, base_tree(c)) for c in (commits or [BASE_COMMIT])]
+    for label, tape, part, surface in cases:
+        results = {name: [] for name, _ in trees}
+        for turn in range(2):
+            for name, tree in trees:
+                run = subprocess.run([sys.executable, "-c", EDGES_SNIPPET, str(tape), str(part), surface, "3"],
+                                     cwd=tree, env=env_with(tree, bytecode=True), check=True, capture_output=True,
+                                     text=True)
+                results[name].append(json.loads(run.stdout.strip().splitlines()[-1]))
+        print(f"{label}: median of 3 warm map_tape runs, best of 2 processes per tree")
+        best = {name: (min(r["edges_s"] for r in rs), min(r["map_tape_s"] for r in rs)) for name, rs in results.items()}
+        ours = best["working tree"]
+        for name, (edges, whole) in best.items():
+            print(f"  {name:12s}: tape_edges {edges * 1e3:8.1f} ms   map_tape {whole * 1e3:8.1f} ms"
+                  + ("" if name == "working tree" else
+                     f"   ratio working/base: edges {ours[0] / edges:.2f}, map_tape {ours[1] / whole:.2f}"))
+
+
 if __name__ == "__main__":
-    bench_against_potpourri3d()
-    bench_large_stl()
+    if sys.argv[1:2] == ["edges"]:
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        bench_edges(sys.argv[2:])
+    else:
+        bench_against_potpourri3d()
+        bench_large_stl()

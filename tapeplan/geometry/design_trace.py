@@ -227,7 +227,143 @@ def _event_root(code, lo, f_lo, hi, f_hi, row, y, p, k0, kc, pk, A, B, C, K, tmp
     return s
 
 
+# Why _advance returned (its first value).
+_ADV_END, _ADV_STEPPED, _ADV_EVENT, _ADV_PASSES, _ADV_NODES = 0, 1, 2, 3, 4
+
+
+@njit(cache=True)
+def _piece_at(p_start, p):
+    """Index of the path piece holding arc length p (PlanarPath.piece_index, clipped)."""
+    j = -1
+    for i in range(p_start.shape[0]):
+        if p_start[i] <= p:
+            j = i
+    return min(max(j, 0), p_start.shape[0] - 1)
+
+
+@njit(cache=True)
+def _advance(row, piece, y, p, L, face, passable, uv, p_start, k0s, k1s, slopes, p_end_piece, next_p, step_mm,
+             transitions, max_transitions, passes, max_passes, A, B, C, K, neighbors, table, piece_start,
+             piece_of_face, face_origin, face_dual, node_p, node_x, node_n, y1):
+    """The integration passes of :func:`trace_design` that stay on ``piece``: step by step from y
+    (at p, over ``face``; updated in place) while the footprint stays over the piece's triangles
+    (or ``passable`` ones), each step's end a node (into node_p, node_x, node_n).
+
+    Returns (why, p, face, passable_cleared, transitions, passes, nodes, h, code, under, own,
+    exit_face, exit_index, across): why _ADV_END at p ≥ L, _ADV_PASSES when ``max_passes`` are
+    used, _ADV_NODES when the node buffer is full, _ADV_STEPPED after a step that reached
+    ``next_p`` (a sample is due) or used more than ``max_transitions``, _ADV_EVENT when the step
+    of length h (its end state in y1, y unchanged) leaves the piece's triangles: the walk's result
+    (code, ...) says where.  One pass is one step, as in the tracer's loop."""
+    n_pass = passable.shape[0]
+    cleared = False
+    nodes = 0
+    out = np.empty(6)
+    while True:
+        if passes >= max_passes:
+            return _ADV_PASSES, p, face, cleared, transitions, passes, nodes, 0.0, -1, -1, -1, -1, -1, -1
+        passes += 1
+        if p >= L:
+            return _ADV_END, p, face, cleared, transitions, passes, nodes, 0.0, -1, -1, -1, -1, -1, -1
+        j = _piece_at(p_start, p)
+        kappa_max = max(abs(k0s[j]), abs(k1s[j]))
+        h_max = max(step_mm[face], MIN_STEP_MM)
+        if kappa_max > 0.0:
+            h_max = min(h_max, STEP_TURN_RAD / kappa_max)
+        target = min(p_end_piece[j], p + h_max, next_p)
+        if target <= p:  # p sits on the piece's end: the next piece
+            target = min(p + h_max, L)
+        h = target - p
+        _rk_step(row, y, p, h, k0s[j], slopes[j], p_start[j], A, B, C, K, out, uv)
+        y1[:] = out
+        code, under, own, exit_face, exit_index, across, hops = _walk(
+            face, y1[:3], piece, passable[:n_pass], neighbors, table, piece_start, piece_of_face, face_origin,
+            face_dual)
+        transitions += hops
+        if code != _DONE:
+            return (_ADV_EVENT, p, face, cleared, transitions, passes, nodes, h, code, under, own, exit_face,
+                    exit_index, across)
+        p = target
+        y[:] = y1
+        if piece_of_face[under] == piece:
+            face = under
+            n_pass = 0  # clear of the sliver: back over the edge is a switch again
+            cleared = True
+        elif own >= 0:
+            face = own
+        _, n, _ = surface_point(row, y[:3], uv)
+        node_p[nodes] = p
+        node_x[nodes] = y[:3]
+        node_n[nodes] = row[1] * n
+        nodes += 1
+        if next_p <= p or transitions > max_transitions:
+            return _ADV_STEPPED, p, face, cleared, transitions, passes, nodes, h, -1, -1, -1, -1, -1, -1
+        if nodes == node_p.shape[0]:
+            return _ADV_NODES, p, face, cleared, transitions, passes, nodes, h, -1, -1, -1, -1, -1, -1
+
+
+@njit(cache=True)
+def _advance_ends(pieces, ys, faces, passable_flat, passable_start, uvs, L, p_start, k0s, k1s, slopes, p_end_piece,
+                  step_mm, max_transitions, max_passes, A, B, C, K, neighbors, table, piece_start, piece_of_face,
+                  face_origin, face_dual, ends, done):
+    """Many traces of one path sampled only at its end L, each from its start state (pieces, ys,
+    faces, passable triangles, uvs), in one call: the passes of :func:`trace_design` by
+    :func:`_advance`, as that tracer takes them.  A trace whose footprint leaves its piece's
+    triangles (an event: another piece, the mesh's boundary) or that uses up its passes or
+    transitions is left to the tracer (done[k] False); the others' end points go to ends[k]."""
+    node_p, node_x, node_n = np.empty(64), np.empty((64, 3)), np.empty((64, 3))
+    y1 = np.empty(6)
+    for k in range(pieces.shape[0]):
+        piece = pieces[k]
+        row = table[piece_start[piece]:piece_start[piece + 1]]
+        y = ys[k].copy()
+        uv = uvs[k].copy()
+        passable = passable_flat[passable_start[k]:passable_start[k + 1]]
+        p, face, transitions, passes, next_p = 0.0, faces[k], 0, 0, L
+        done[k] = False
+        while True:
+            why, p, face, cleared, transitions, passes, _, _, _, _, _, _, _, _ = _advance(
+                row, piece, y, p, L, face, passable, uv, p_start, k0s, k1s, slopes, p_end_piece, next_p, step_mm,
+                transitions, max_transitions, passes, max_passes, A, B, C, K, neighbors, table, piece_start,
+                piece_of_face, face_origin, face_dual, node_p, node_x, node_n, y1)
+            if cleared:
+                passable = passable[:0]
+            if why == _ADV_NODES:
+                continue
+            if why == _ADV_STEPPED:
+                if next_p <= p:  # the one sample, at L
+                    ends[k] = y[:3]
+                    next_p = np.inf
+                    done[k] = True
+                if transitions > max_transitions:
+                    done[k] = False
+                    break
+                continue
+            if why != _ADV_END:
+                done[k] = False
+            break
+
+
 # --------------------------------------------------------------------------- tracer
+
+
+class _PathCurvature:
+    """The planar path's pieces as the kernels read them: starts p_start (mm), κg at their starts
+    k0 and ends k1 (1/mm) and its slope (1/mm²), contiguous float64."""
+
+    def __init__(self, path: PlanarPath):
+        f = lambda a: np.ascontiguousarray(a, dtype=np.float64)
+        self.p_start, self.k0, self.k1 = f(path.p_start), f(path.k0), f(path.k1)
+        self.slope = f((path.k1 - path.k0) / path.length)
+
+
+class _NodeBuffer:
+    """Where :func:`_advance` writes the nodes of its steps (arc length, point, normal)."""
+
+    SIZE = 256
+
+    def __init__(self):
+        self.p, self.x, self.n = np.empty(self.SIZE), np.empty((self.SIZE, 3)), np.empty((self.SIZE, 3))
 
 
 class _Tracer:
@@ -368,30 +504,30 @@ def trace_design(mesh: SurfaceMesh, geo: DesignGeometry, path: PlanarPath, start
     while rec.pending(0.0):
         tr.emit(rec.next_p, y, piece, face, uv)
     max_passes = 4 * max_transitions + 4 * path.n_pieces + int(L / MIN_STEP_MM) + 100
-    for _ in range(max_passes):
-        if p >= L:
+    passes = 0
+    kappa = _PathCurvature(path)
+    y1 = np.empty(6)
+    nodes = _NodeBuffer()
+    while True:
+        # The steps that stay on the piece, compiled (_advance); the events here.
+        why, p, face, cleared, transitions, passes, n_nodes, h, code, under, own, exit_face, exit_index, across = \
+            _advance(geo.row(piece), piece, y, p, L, face, passable, uv, kappa.p_start, kappa.k0, kappa.k1,
+                     kappa.slope, p_end_piece, rec.next_p, geo.step_mm, transitions, max_transitions, passes,
+                     max_passes, tr.A, tr.B, tr.C, tr.K, mesh.neighbors, geo.table, geo.piece_start,
+                     geo.piece_of_face, geo.face_origin, geo.face_dual, nodes.p, nodes.x, nodes.n, y1)
+        if cleared:
+            passable = passable[:0]
+        for k in range(n_nodes):
+            n = nodes.n[k].copy()
+            tr.node(float(nodes.p[k]), nodes.x[k], n, n)
+        if why == _ADV_END:
             break
-        j = int(path.piece_index(p))
-        kappa_max = max(abs(path.k0[j]), abs(path.k1[j]))
-        h_max = max(float(geo.step_mm[face]), MIN_STEP_MM)
-        if kappa_max > 0.0:
-            h_max = min(h_max, STEP_TURN_RAD / kappa_max)
-        target = min(float(p_end_piece[j]), p + h_max, rec.next_p)
-        if target <= p:  # p sits on the piece's end: the next piece
-            target = min(p + h_max, L)
-        h = target - p
-        y1 = tr.step(piece, y, p, h, uv)
-        code, under, own, exit_face, exit_index, across, hops = tr.walk(face, y1[:3], piece, passable)
-        transitions += hops
-        if code == _DONE:
-            p, y = target, y1
-            if geo.piece_of_face[under] == piece:
-                face = int(under)
-                passable = passable[:0]  # clear of the sliver: back over the edge is a switch again
-            elif own >= 0:
-                face = int(own)
-            n = tr.normal(piece, y[:3], uv)
-            tr.node(p, y[:3], n, n)
+        if why == _ADV_PASSES:
+            status = ITERATION_CAP
+            break
+        if why == _ADV_NODES:
+            continue
+        if why == _ADV_STEPPED:
             while rec.pending(p):
                 tr.emit(rec.next_p, y, piece, face, uv)
             if transitions > max_transitions:
@@ -446,9 +582,45 @@ def trace_design(mesh: SurfaceMesh, geo: DesignGeometry, path: PlanarPath, start
         if transitions > max_transitions:
             status = ITERATION_CAP
             break
-    else:
-        status = ITERATION_CAP
 
     end_p = L if status == OK else p
     return rec.finish(status, end_p, lambda: (y[:3], y[3:], tr.normal(piece, y[:3], uv), face),
                       lambda: (y[:3], tr.normal(piece, y[:3], uv)), transitions, 0)
+
+
+def trace_design_ends(mesh: SurfaceMesh, geo: DesignGeometry, path: PlanarPath, starts) -> np.ndarray:
+    """The end points (n, 3) of ``path`` mapped from each of ``starts`` (:func:`trace_design`,
+    sampled only at the path's end), NaN where a trace stops early.
+
+    One compiled call (:func:`_advance_ends`) takes every trace that stays on the piece it starts
+    on, by the tracer's own passes (:func:`_advance`), so their ends are the tracer's to the bit;
+    the others (a B-rep edge, the mesh's boundary within reach) are traced by :func:`trace_design`.
+    """
+    L = path.total_length
+    sample = np.array([L])
+    n = len(starts)
+    pieces, faces = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)
+    ys, uvs = np.empty((n, 6)), np.empty((n, 2))
+    passable, passable_start = [], np.zeros(n + 1, dtype=np.int64)
+    tr = _Tracer(mesh, geo, path, sample)
+    for k, start in enumerate(starts):
+        piece, face, around, y, uv = _start_state(tr, start)
+        tr.normal(piece, y[:3], uv)  # as trace_design's first node: the projection's warm start moves on
+        pieces[k], faces[k], ys[k], uvs[k] = piece, face, y, uv
+        passable.append(around)
+        passable_start[k + 1] = passable_start[k] + len(around)
+    kappa = _PathCurvature(path)
+    p_end_piece = path.p_start + path.length
+    p_end_piece[-1] = L
+    max_transitions = default_transition_cap(L, geo)
+    max_passes = 4 * max_transitions + 4 * path.n_pieces + int(L / MIN_STEP_MM) + 100
+    ends, done = np.full((n, 3), np.nan), np.zeros(n, dtype=np.bool_)
+    flat = np.concatenate(passable).astype(np.int64) if n else np.empty(0, dtype=np.int64)
+    _advance_ends(pieces, ys, faces, flat, passable_start, uvs, L, kappa.p_start, kappa.k0, kappa.k1, kappa.slope,
+                  np.ascontiguousarray(p_end_piece, dtype=np.float64), geo.step_mm, max_transitions, max_passes,
+                  tr.A, tr.B, tr.C, tr.K, mesh.neighbors, geo.table, geo.piece_start, geo.piece_of_face,
+                  geo.face_origin, geo.face_dual, ends, done)
+    for k in np.flatnonzero(~done):
+        res = trace_design(mesh, geo, path, starts[k], sample)
+        ends[k] = res.points[-1] if res.status == OK else np.nan
+    return ends

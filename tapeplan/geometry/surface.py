@@ -19,7 +19,7 @@ import numpy as np
 
 from tapeplan.geometry.mesh import SurfaceMesh
 from tapeplan.geometry.planar import PlanarPath
-from tapeplan.geometry.trace_types import PathEnds, SurfaceStart, TraceResult
+from tapeplan.geometry.trace_types import OK, PathEnds, SurfaceStart, TraceResult
 
 
 class SurfaceModel(ABC):
@@ -39,6 +39,19 @@ class SurfaceModel(ABC):
         """Map ``path`` onto the model from ``start`` (Algorithm 1), sampled at the ascending arc
         lengths ``sample_p`` (mm); ``max_transitions`` caps the face transitions (a default
         scaled to the path's length and the mesh's edges when None)."""
+
+    def trace_ends(self, path: PlanarPath, starts) -> np.ndarray:
+        """The end points (n, 3) of ``path`` mapped from each of the ``starts`` (n SurfaceStart),
+        NaN where a trace stops early: what :meth:`trace` sampled at the path's end gives, for many
+        short traces at once (the tape's edges).  A model whose tracer can take them in one
+        compiled call overrides this; here one trace each."""
+        sample = np.array([path.total_length])
+        ends = np.full((len(starts), 3), np.nan)
+        for k, start in enumerate(starts):
+            res = self.trace(path, start, sample)
+            if res.status == OK:
+                ends[k] = res.points[-1]
+        return ends
 
     @abstractmethod
     def point_normal(self, face: int, bary) -> tuple[np.ndarray, np.ndarray]:

@@ -110,6 +110,13 @@ class DesignSurface(SurfaceModel):
 
         return trace_design(self.mesh, self.geometry, path, start, sample_p, max_transitions)
 
+    def trace_ends(self, path: PlanarPath, starts) -> np.ndarray:
+        """In one compiled call where the traces stay on their B-rep surface
+        (:func:`tapeplan.geometry.design_trace.trace_design_ends`)."""
+        from tapeplan.geometry.design_trace import trace_design_ends
+
+        return trace_design_ends(self.mesh, self.geometry, path, list(starts))
+
     def point_normal(self, face: int, bary) -> tuple[np.ndarray, np.ndarray]:
         """The point of the face's B-rep surface over ``bary`` of the triangle (along its normal)."""
         from tapeplan.geometry.design_surface import design_point_normal

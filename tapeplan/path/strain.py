@@ -40,9 +40,8 @@ def edge_points(surface: SurfaceModel, points: np.ndarray, e2: np.ndarray,
     # Both edges start from the same centre point: its closest point on the mesh, searched once.
     closest = [surface.mesh.closest_point(np.asarray(x, dtype=float), None if hint_faces is None else int(hint_faces[k]))
                for k, x in enumerate(points)]
-    out = []
+    starts = []
     for sign in (1.0, -1.0):
-        edge = np.empty_like(points)
         for k, (x, d) in enumerate(zip(points, e2)):
             hint = None if hint_faces is None else int(hint_faces[k])
             face, q, dist = closest[k]
@@ -51,13 +50,11 @@ def edge_points(surface: SurfaceModel, points: np.ndarray, e2: np.ndarray,
             # tolerance (1.049 mm next to the apex of a 4-sided pyramid with 20 mm edges); a
             # limit here turned a successful map into "exit 2: tape edge.start is … mm from
             # the surface" (tests/robustness/test_awkward_geometry.py).
-            start = find_start(surface.mesh, x, sign * d, math.inf, where="tape edge", hint_face=hint,
-                               closest=(face, q.copy(), dist))
-            res = surface.trace(line, start, np.array([half_width_mm]))
-            edge[k] = res.points[-1] if res.status == OK else np.nan
-        out.append(edge)
-    return out[0], out[1]
-
+            starts.append(find_start(surface.mesh, x, sign * d, math.inf, where="tape edge", hint_face=hint,
+                                     closest=(face, q.copy(), dist)))
+    # Every row's two edges in one call: a model whose tracer is compiled takes them in one pass.
+    ends = surface.trace_ends(line, starts).reshape(2, len(points), 3)
+    return ends[0], ends[1]
 
 def edge_columns(surface: SurfaceModel, points: np.ndarray, e2: np.ndarray, distances_mm: np.ndarray,
                  hint_faces=None) -> tuple[np.ndarray, np.ndarray]:
