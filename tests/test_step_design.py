@@ -316,6 +316,37 @@ def test_a_path_along_a_b_rep_edge_gets_on(parts):
         assert first_crease(res, rule).p_mm == 0.0
 
 
+
+def test_many_short_traces_at_once_end_where_the_tracer_ends_them(parts, monkeypatch):
+    """``trace_ends`` (the tape's edges: every row's short trace in one compiled call) gives each
+    trace's end to the bit.  10 mm up and down the crease part's cylinder from z = 5 ... 38: up
+    from below z = 30 (and down from above 10) the meridian stays on the cylinder, a geodesic,
+    so the end is the start ± 10 mm along z; the others run over the creases onto the cone or
+    the bottom disc (there: 10 − z mm in from the rim) and only those are left to the tracer."""
+    from tapeplan.geometry import design_trace
+
+    m = model(parts, "crease", TOLERANCES[0])
+    line = planar_path_from_pieces([10.0], [0.0], [0.0])
+    angle, z = np.linspace(0.0, 2.0, 12), np.linspace(5.0, 38.0, 12)
+    points = np.column_stack((R * np.cos(angle), R * np.sin(angle), z))
+    up, down = (np.tile([0.0, 0.0, sign], (len(z), 1)) for sign in (1.0, -1.0))
+    starts = [find_start(m.mesh, x, d, 1.0) for x, d in zip(np.vstack((points, points)), np.vstack((up, down)))]
+    traced = []
+    inner = design_trace.trace_design
+    monkeypatch.setattr(design_trace, "trace_design", lambda *a, **k: traced.append(1) or inner(*a, **k))
+    ends = m.trace_ends(line, starts)
+    on_cylinder = np.concatenate((z + 10.0 < 40.0, z - 10.0 > 0.0))
+    assert len(traced) == np.sum(~on_cylinder) > 0
+    one_by_one = np.array([m.trace(line, st, np.array([10.0])).points[-1] for st in starts])
+    assert np.array_equal(ends, one_by_one)
+    expected = np.vstack((points + [0, 0, 10], points - [0, 0, 10]))
+    np.testing.assert_allclose(ends[on_cylinder], expected[on_cylinder], atol=1e-9)
+    disc = np.flatnonzero(~on_cylinder[len(z):]) + len(z)
+    radius = R - (10.0 - z[disc - len(z)])
+    np.testing.assert_allclose(ends[disc], np.column_stack((radius * np.cos(angle[disc - len(z)]),
+                                                            radius * np.sin(angle[disc - len(z)]), 0 * radius)),
+                               atol=1e-9)
+
 def write_tape(path: Path, part: Path, start, direction, segments, width=20.0) -> Path:
     doc = {"name": path.stem, "width": width, "path": {"segments": segments},
            "placement": {"object": str(part), "start": list(map(float, start)), "direction": list(map(float, direction))}}

@@ -31,6 +31,12 @@ over the new piece's own.  A mesh boundary or non-manifold edge stops the trace 
 footprint reaches it.  Nodes are the start, the end of every
 integration step, every change of piece and the end.
 
+The steps that stay on a piece run in one compiled kernel (:func:`_advance`), which returns for
+a due sample, an event (the footprint leaving the piece's triangles) or a cap; the events are
+handled here.  The tape's edges, one short trace per row and side, are all taken by that same
+kernel in one compiled call (:func:`trace_design_ends`), the traces that meet an event by
+:func:`trace_design`.
+
 Units: mm, rad, 1/mm.  The tape lies on the side the face normals point to; κg > 0 turns
 left seen from there.
 """
