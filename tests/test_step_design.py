@@ -347,6 +347,25 @@ def test_many_short_traces_at_once_end_where_the_tracer_ends_them(parts, monkeyp
                                                             radius * np.sin(angle[disc - len(z)]), 0 * radius)),
                                atol=1e-9)
 
+
+def test_the_design_normals_search_the_triangles_as_the_mesh_does(parts):
+    """``exact_normals`` with hints finds each point's triangle in one compiled search: the same
+    triangle as the mesh's own local search from that hint (SurfaceMesh.closest_point), so the
+    same normal, on points up to 0.5 mm off the crease part's cylinder, cone and discs."""
+    from tapeplan.geometry.design_surface import nearest_piece
+
+    m = model(parts, "crease", TOLERANCES[1])
+    mesh, rng = m.mesh, np.random.default_rng(3)
+    faces = rng.integers(mesh.n_faces, size=200)
+    points = np.einsum("ij,ijk->ik", rng.dirichlet([1, 1, 1], size=200), mesh.vertices[mesh.faces[faces]])
+    points += rng.uniform(-0.5, 0.5, size=(200, 3))
+    hints = np.where(mesh.neighbors[faces, 0] >= 0, mesh.neighbors[faces, 0], faces)
+    expected = []
+    for x, h in zip(points, hints):
+        piece, _, n, _, _ = nearest_piece(m.geometry, mesh, mesh.closest_point(x, int(h))[0], x)
+        expected.append(m.geometry.side(piece) * n)
+    assert np.array_equal(m.exact_normals(points, hints), np.array(expected))
+
 def write_tape(path: Path, part: Path, start, direction, segments, width=20.0) -> Path:
     doc = {"name": path.stem, "width": width, "path": {"segments": segments},
            "placement": {"object": str(part), "start": list(map(float, start)), "direction": list(map(float, direction))}}
