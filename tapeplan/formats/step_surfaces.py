@@ -28,10 +28,10 @@ WIDEN = 0.25
 def ocp_available() -> bool:
     """Whether OpenCASCADE's Python bindings can be imported."""
     try:
-        import OCP.Geom  # noqa: F401
+        from OCP.Geom import Geom_BSplineSurface
     except ImportError:
         return False
-    return True
+    return Geom_BSplineSurface is not None
 
 
 def bspline_data(surface, source: str = "bspline") -> FreeformSurface:
