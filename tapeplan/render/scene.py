@@ -102,13 +102,6 @@ def mm_pose(T_m: np.ndarray) -> np.ndarray:
     return T
 
 
-def fcl_pose(obj) -> np.ndarray:
-    """The 4×4 pose (m) an fcl collision object is placed at."""
-    T = np.eye(4)
-    T[:3, :3], T[:3, 3] = obj.getRotation(), obj.getTranslation()
-    return T
-
-
 def robot_nodes(world, data) -> list[Node]:
     """One node per link (``robot.link_0`` … ``robot.link_7``) at its pose, and the ``sensor``.
 
@@ -143,6 +136,8 @@ def robot_nodes(world, data) -> list[Node]:
 
 def fixed_nodes(world) -> list[Node]:
     """The roll (``roll``, a cylinder along its node's z axis) and the obstacles (``obstacle.NAME``)."""
+    from tapeplan.robot.collision import fcl_pose  # (the world's module: loaded already with ``world``)
+
     nodes = []
     for body in world.fixed_for_robot:
         geom = primitive_mesh(body.geom)

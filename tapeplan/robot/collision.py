@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from tapeplan.robot.cell import Cell, pose_from_mm_deg
-from tapeplan.robot.kinematics import Setup
+from tapeplan.robot.kinematics import Setup, rigid_inverse
 from tapeplan.geometry.bvh import bvh_model
 from tapeplan.geometry.mesh import SurfaceMesh
 from tapeplan.geometry.proximity import ConvexSolid, MeshClusters, MeshProximity, mesh_clusters, mesh_proximity
@@ -269,7 +269,7 @@ class CollisionWorld:
         if solids is None:
             return None
         T_bo = data.oMf[self.setup.robot.flange_frame].homogeneous @ self.setup.object_in_flange
-        T_ob = _rigid_inverse(T_bo)
+        T_ob = rigid_inverse(T_bo)
         poses = [(solid, T_ob @ (body_pose if body.frame is None else data.oMf[body.frame].homogeneous @ body.offset))
                  for body, solid, body_pose in solids]
         return mesh_proximity(self._clusters, poses, BOUND_MARGIN_M, stop_at)
@@ -332,7 +332,7 @@ class CollisionWorld:
             moving.append(m_mesh)
             part = [((m_hull, m_boxes), (m_mesh, m_boxes)), ((m_hull, m_arm), (m_mesh, m_arm))]
         # the bodies of each part group as solids for the bounds, with their fixed poses (B)
-        solids = [[(b, _solid(b.geom), _pose_of(b.obj)) for b in boxes], [(b, _solid(b.geom), None) for b in arm]]
+        solids = [[(b, _solid(b.geom), fcl_pose(b.obj)) for b in boxes], [(b, _solid(b.geom), None) for b in arm]]
         solids = [None if any(s is None for _, s, _ in group) else group for group in solids]
         return {"moving": moving, "robot": (m_movers, manager(self.fixed_for_robot)), "part": part,
                 "names": names, "solids": solids}
@@ -353,18 +353,11 @@ def _solid(geom) -> ConvexSolid | None:
     return None
 
 
-def _pose_of(obj) -> np.ndarray:
-    """The 4×4 pose of a python-fcl collision object."""
+def fcl_pose(obj) -> np.ndarray:
+    """The 4×4 pose (m) a python-fcl collision object is placed at."""
     T = np.eye(4)
     T[:3, :3], T[:3, 3] = obj.getRotation(), obj.getTranslation()
     return T
-
-
-def _rigid_inverse(T: np.ndarray) -> np.ndarray:
-    inv = np.eye(4)
-    inv[:3, :3] = T[:3, :3].T
-    inv[:3, 3] = -T[:3, :3].T @ T[:3, 3]
-    return inv
 
 
 def _group_distance(a, b, names: dict) -> tuple[float, str]:
