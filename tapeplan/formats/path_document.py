@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -17,14 +18,15 @@ from tapeplan.errors import InputError
 from tapeplan.formats.cell_file import mount_document, parse_mount
 from tapeplan.formats.files import read_csv_columns, read_json_document, to_jsonable
 from tapeplan.formats.stamp import file_sha256
-from tapeplan.formats.tape import Tape
-from tapeplan.geometry.mapping import MappedPath
-from tapeplan.geometry.mesh import SurfaceMesh
 from tapeplan.geometry.surface_models import DEFAULT_SURFACE
-from tapeplan.path.controller_path import spline_document
 from tapeplan.path.roll_reach import bridging_warning
-from tapeplan.path.stage import ControllerStage, PathRows
 from tapeplan.robot.cell import Mount
+
+if TYPE_CHECKING:  # (records only named in signatures: reading a manifest needs no tracer, no spline)
+    from tapeplan.formats.tape import Tape
+    from tapeplan.geometry.mapping import MappedPath
+    from tapeplan.geometry.mesh import SurfaceMesh
+    from tapeplan.path.stage import ControllerStage, PathRows
 
 FRAMES_CSV_COMMENT = (f"tapeplan frames.csv format_version={FORMAT_VERSION}; units: p,x,y,z,lateral,geodesic "
                       "in mm; e1,e2,e3 (parallel contact frame, eq. (16)/(38)) unit; kappa_g in 1/mm; phi in rad; "
@@ -84,6 +86,8 @@ def _range(values: np.ndarray) -> list[float]:
 
 
 def _part_entries(stage: ControllerStage, tape_name: str) -> list[dict]:
+    from tapeplan.path.controller_path import spline_document
+
     entries = []
     split = len(stage.parts) > 1
     for k, part in enumerate(stage.parts, start=1):
@@ -105,6 +109,8 @@ def path_document(tape: Tape, mesh: SurfaceMesh, mp: MappedPath, stage: Controll
                   inputs_sha256: str, mounting: dict | None = None) -> dict:
     """The ``NAME.path.json`` manifest of a mapped tape (JSON-ready; ``roll`` is the cell's;
     ``mounting``: :func:`mounting_entry` of the mount check)."""
+    from tapeplan.path.controller_path import spline_document
+
     st = mp.start
     q = stage.rows.quantities
     return {

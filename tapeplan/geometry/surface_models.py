@@ -27,11 +27,12 @@ from tapeplan.geometry.mesh import SurfaceMesh
 from tapeplan.geometry.planar import PlanarPath
 from tapeplan.geometry.surface import SurfaceModel
 from tapeplan.geometry.trace_types import PathEnds, SurfaceStart, TraceResult
-from tapeplan.geometry.unroll import unroll_points, unroll_points_flat
 
 # Each model's modules are imported when that model is built or used: a call pays only for the
 # model it maps on (the smooth and design tracers and their numba kernels are most of the
-# import time of a flat map; bench/bench_startup.py).
+# import time of a flat map; bench/bench_startup.py), and the unrolling (unroll.py, which takes
+# the flat tracer and numba with it) only when a path is unrolled: a manifest's reader, which
+# takes DEFAULT_SURFACE from here, imports no tracer.
 if TYPE_CHECKING:
     from tapeplan.geometry.design_surface import DesignGeometry
     from tapeplan.geometry.smooth_surface import SmoothGeometry
@@ -64,6 +65,8 @@ class FlatSurface(SurfaceModel):
     def unroll(self, points: np.ndarray, tolerance_mm: float,
                ends: PathEnds | None = None) -> tuple[PlanarPath, dict]:
         """By development of the triangles (:func:`tapeplan.geometry.unroll.unroll_points_flat`)."""
+        from tapeplan.geometry.unroll import unroll_points_flat
+
         return unroll_points_flat(self.mesh, points, tolerance_mm=tolerance_mm, ends=ends)
 
 
@@ -91,6 +94,8 @@ class SmoothSurface(SurfaceModel):
     def unroll(self, points: np.ndarray, tolerance_mm: float,
                ends: PathEnds | None = None) -> tuple[PlanarPath, dict]:
         """By Remark 3 on the patches' normals (:func:`tapeplan.geometry.unroll.unroll_points`)."""
+        from tapeplan.geometry.unroll import unroll_points
+
         return unroll_points(self, points, tolerance_mm=tolerance_mm, ends=ends)
 
 
@@ -126,6 +131,8 @@ class DesignSurface(SurfaceModel):
     def unroll(self, points: np.ndarray, tolerance_mm: float,
                ends: PathEnds | None = None) -> tuple[PlanarPath, dict]:
         """By Remark 3 on the design surface's normals (:func:`tapeplan.geometry.unroll.unroll_points`)."""
+        from tapeplan.geometry.unroll import unroll_points
+
         return unroll_points(self, points, tolerance_mm=tolerance_mm, ends=ends)
 
     def exact_normals(self, points: np.ndarray, hint_faces=None) -> np.ndarray:
