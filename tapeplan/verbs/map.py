@@ -12,6 +12,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -31,17 +32,20 @@ from tapeplan.formats.path_document import (
 )
 from tapeplan.formats.stamp import file_sha256, inputs_digest, up_to_date
 from tapeplan.formats.tape import Tape, load_tape
-from tapeplan.formats.mesh_file import check_tape_fits, load_mesh
-from tapeplan.geometry.mapping import MappedPath, find_start, map_path
-from tapeplan.geometry.mesh import SurfaceMesh
-from tapeplan.geometry.surface import SurfaceModel
 from tapeplan.geometry.surface_models import surface_model
-from tapeplan.geometry.trace_types import SurfaceStart
 from tapeplan.path.roll_reach import bridging_limit_mm, crease_rule
-from tapeplan.path.stage import ControllerStage, controller_stage
-from tapeplan.render.plots import plot_tape
 from tapeplan.robot.cell import NORMAL_FORCE_TOLERANCE, Cell
-from tapeplan.robot.mounting import MountCheck, mount_check
+
+# The mesh reader, the mapping, the controller stage (scipy's splines) and the plot are imported
+# by the functions that use them: a map whose inputs are unchanged reads the tape and the cell,
+# hashes and stops, without importing the tracers, numba or scipy's splines (bench/bench_startup.py).
+if TYPE_CHECKING:
+    from tapeplan.geometry.mapping import MappedPath
+    from tapeplan.geometry.mesh import SurfaceMesh
+    from tapeplan.geometry.surface import SurfaceModel
+    from tapeplan.geometry.trace_types import SurfaceStart
+    from tapeplan.path.stage import ControllerStage
+    from tapeplan.robot.mounting import MountCheck
 
 
 @dataclass(frozen=True)
@@ -109,6 +113,8 @@ def map_digest(tape: Tape, mesh_sha256: str, cell: Cell, options: MapOptions) ->
 
 def load_part(mesh_file: Path, options: MapOptions) -> SurfaceMesh:
     """The part's mesh read as ``options`` say (units, flip_normals, STEP tolerance)."""
+    from tapeplan.formats.mesh_file import load_mesh
+
     return load_mesh(mesh_file, units=options.units, flip_normals=options.flip_normals,
                      step_tolerance_mm=options.step_tolerance_mm)
 
@@ -126,6 +132,11 @@ def map_tape(tape: Tape, mesh: SurfaceMesh, model: SurfaceModel, cell: Cell, opt
     1, 5) and the mount check.  ``where`` names the tape in errors (default: its file, else its
     name).  Raises InputError for a tape that cannot lie on the part, GeometryError (exit 3)
     at a crease the roll cannot follow."""
+    from tapeplan.formats.mesh_file import check_tape_fits
+    from tapeplan.geometry.mapping import find_start, map_path
+    from tapeplan.path.stage import controller_stage
+    from tapeplan.robot.mounting import mount_check
+
     t0 = time.perf_counter()
     if where is None:
         where = f"{tape.source if tape.source is not None else tape.name}: placement"
@@ -168,6 +179,8 @@ def write_mapped(out_dir: Path, mapped: MappedTape, mesh: SurfaceMesh) -> list[P
                 write_csv(out.path(part_frames_csv(tape.name, k)), frames_csv_columns(part.rows),
                           FRAMES_CSV_COMMENT)
         if "plot_png" in files:
+            from tapeplan.render.plots import plot_tape
+
             plot_tape(out.path(files["plot_png"]), mesh, tape.name, tape.width_mm, stage.rows,
                       [p.part.from_mm for p in stage.parts[1:]], tape.strain_limit, mount=mapped.mount)
         write_json(out.path(files["manifest"]), mapped.document)
