@@ -1,12 +1,14 @@
-"""The fixed cost of a call, as a batch script feels it (run: python bench/bench_startup.py [N]).
+"""The fixed cost of a call, as a batch script feels it (run: python bench/bench_startup.py [N [BASE]]).
 
 1. Issue 22's target: whole-process wall time of a small ``tapeplan map --surface flat`` (the
-   bundled sphere-straight tape: a 120 mm geodesic on the 20,480-face sphere) and of
-   ``tapeplan map --help`` against the bare imports of numpy, scipy, trimesh and yaml (the least
-   any such call pays), for the working tree and for the base commit (bench/base_commit.py),
-   all in fresh processes N times round-robin in this run; medians and ratios.  Twice: with
-   Python's bytecode cache (.pyc files written and used, as an installed package has them) and
-   without it (``PYTHONDONTWRITEBYTECODE=1``: every tapeplan module compiled from source).
+   bundled sphere-straight tape: a 120 mm geodesic on the 20,480-face sphere), of the same map
+   run again on its own outputs (inputs unchanged: the work skipped) and of ``tapeplan map
+   --help`` against the bare imports of numpy, scipy, trimesh and yaml (the least any such call
+   pays), for the working tree and for the base commit (BASE, default bench/base_commit.py's),
+   all in fresh processes N times round-robin in this run; medians and ratios of the wall times
+   and of the CPU times (user + system; less moved by the machine's other processes).  Twice:
+   with Python's bytecode cache (.pyc files written and used, as an installed package has them)
+   and without it (``PYTHONDONTWRITEBYTECODE=1``: every tapeplan module compiled from source).
 2. Against a reference script that does the least the same job needs: start Python, load the
    same mesh with trimesh and trace the same geodesic with potpourri3d (geometry-central).
 3. map's own stage times and where the import time goes (``python -X importtime``, the largest
@@ -18,6 +20,7 @@ Nothing here is asserted.
 from __future__ import annotations
 
 import json
+import resource
 import statistics
 import subprocess
 import sys
@@ -50,47 +53,60 @@ np.savetxt(sys.argv[2], path, delimiter=",")
 
 
 def run(cmd: list[str], env: dict | None = None) -> float:
+    return run_timed(cmd, env)[0]
+
+
+def run_timed(cmd: list[str], env: dict | None = None) -> tuple[float, float]:
+    """(wall time, CPU time: user + system of the process and its children), s."""
+    c = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
     # cwd: the tree run (``-m`` puts the working directory first on sys.path)
     subprocess.run(cmd, check=True, capture_output=True, cwd=(env or {}).get("PYTHONPATH", ROOT), env=env)
-    return time.perf_counter() - t
+    wall = time.perf_counter() - t
+    d = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, (d.ru_utime - c.ru_utime) + (d.ru_stime - c.ru_stime)
 
 
 BARE = [sys.executable, "-c", "import numpy, scipy, trimesh, yaml"]
 
 
-def against_base(n: int, tmp: str) -> None:
+def against_base(n: int, tmp: str, base: str | None = None) -> None:
     """Issue 22's startup target: map and map --help against the bare imports, head and base."""
     from base_commit import BASE_COMMIT, base_tree, env_with
 
-    trees = {"this tree": ROOT, f"base {BASE_COMMIT}": base_tree()}
+    base = base or BASE_COMMIT
+    trees = {"this tree": ROOT, f"base {base}": base_tree(base)}
     for bytecode in (True, False):
         cmds = {"bare imports of numpy, scipy, trimesh, yaml": (BARE, env_with(ROOT, bytecode))}
         for label, tree in trees.items():
             env = env_with(tree, bytecode)
             out = str(Path(tmp) / label.replace(" ", "_"))
-            cmds[f"map --surface flat, {label}"] = (
-                [sys.executable, "-m", "tapeplan", "map", str(TAPE), "--surface", "flat", "--out", out, "--force"], env)
+            flat_map = [sys.executable, "-m", "tapeplan", "map", str(TAPE), "--surface", "flat", "--out", out]
+            cmds[f"map --surface flat, {label}"] = (flat_map + ["--force"], env)
+            # the same call again on its own outputs: a batch script's rerun, the work skipped
+            cmds[f"map, inputs unchanged, {label}"] = (flat_map, env)
             cmds[f"map --help, {label}"] = ([sys.executable, "-m", "tapeplan", "map", "--help"], env)
         for cmd, env in cmds.values():
             run(cmd, env)  # warm the file cache, numba's caches and (with bytecode) the .pyc files
         times = {k: [] for k in cmds}
         for _ in range(n):
             for k, (cmd, env) in cmds.items():
-                times[k].append(run(cmd, env))
-        med = {k: statistics.median(v) for k, v in times.items()}
+                times[k].append(run_timed(cmd, env))
+        # wall time (the target's measure) and CPU time (less moved by the machine's other processes)
+        med = {k: (statistics.median(w for w, _ in v), statistics.median(c for _, c in v)) for k, v in times.items()}
         bare = next(iter(med.values()))
-        print(f"startup, {'with' if bytecode else 'without'} the bytecode cache (median of {n}, round-robin):")
-        for k, v in med.items():
-            print(f"  {k:55s} {v:6.3f} s  {v / bare:5.2f}x the bare imports")
-        for verb in ("map --surface flat", "map --help"):
-            a, b = (med[f"{verb}, {label}"] for label in trees)
-            print(f"  {verb}: this tree / base = {a / b:.2f}")
+        print(f"startup, {'with' if bytecode else 'without'} the bytecode cache (median of {n}, round-robin; "
+              f"wall time, CPU time):")
+        for k, (w, c) in med.items():
+            print(f"  {k:55s} {w:6.3f} s  {w / bare[0]:5.2f}x the bare imports; CPU {c:6.3f} s  {c / bare[1]:5.2f}x")
+        for verb in ("map --surface flat", "map, inputs unchanged", "map --help"):
+            (a, ac), (b, bc) = (med[f"{verb}, {label}"] for label in trees)
+            print(f"  {verb}: this tree / base = {a / b:.2f} (CPU {ac / bc:.2f})")
 
 
-def main(n: int = 7) -> None:
+def main(n: int = 7, base: str | None = None) -> None:
     with tempfile.TemporaryDirectory() as tmp:
-        against_base(n, tmp)
+        against_base(n, tmp, base)
         ref = Path(tmp) / "reference.py"
         ref.write_text(REFERENCE)
         ours = [sys.executable, "-m", "tapeplan", "map", str(TAPE), "--surface", "flat", "--out", tmp, "--force"]
@@ -107,19 +123,46 @@ def main(n: int = 7) -> None:
         done = subprocess.run(ours + ["--json"], check=True, capture_output=True, text=True, cwd=ROOT)
         stages = json.loads(done.stdout)["timings"]
         print("map's stages (s): " + ", ".join(f"{k} {v:.3f}" for k, v in stages.items()))
-        imp = subprocess.run([sys.executable, "-X", "importtime", "-c", "import tapeplan.cli, tapeplan.verbs.map"],
-                             capture_output=True, text=True, cwd=ROOT).stderr
+        # the imports of the whole call: the verb's modules are imported as it runs
+        imp = subprocess.run([sys.executable, "-X", "importtime"] + ours[1:], capture_output=True, text=True,
+                             cwd=ROOT).stderr
         rows = []
         for line in imp.splitlines():
             fields = line.removeprefix("import time:").split("|")
             if line.startswith("import time:") and len(fields) == 3 and fields[1].strip().isdigit():
-                rows.append((int(fields[1]), fields[2].strip()))
-        top = [r for r in rows if r[1].count(".") <= 1 or r[1].startswith("tapeplan")]
-        total = max(c for c, _ in rows)
-        print(f"imports of the CLI and map: {total / 1e6:.3f} s; largest (cumulative s):")
+                name = fields[2].rstrip()
+                rows.append((int(fields[1]), name.strip(), (len(name) - len(name.lstrip()) - 1) // 2))
+        top = [(c, m) for c, m, _ in rows if m.count(".") <= 1 or m.startswith("tapeplan")]
+        total = sum(c for c, _, depth in rows if depth == 0)
+        print(f"imports of map --surface flat: {total / 1e6:.3f} s; largest (cumulative s):")
         for cum, name in sorted(top, reverse=True)[:12]:
             print(f"  {cum / 1e6:7.3f}  {name}")
+        split = [statistics.median(v) for v in zip(*(json.loads(subprocess.run(
+            [sys.executable, "-c", SPLIT, str(TAPE), tmp], check=True, capture_output=True, text=True,
+            cwd=ROOT).stdout.splitlines()[-1]) for _ in range(3)))]
+        print("beyond the bare imports, in one process (CPU s, median of 3): "
+              + ", ".join(f"{k} {v:.3f}" for k, v in zip(SPLIT_STEPS, split)))
 
+
+#: What a small flat map costs beyond the bare imports, step by step in one process (CPU time).
+SPLIT_STEPS = ("bare imports", "typer", "pydantic (typer's parameter adapters)", "tapeplan.cli", "numba's import",
+               "numba's first cached kernel (its target context)", "tapeplan's modules of map", "the call")
+SPLIT = """
+import json, sys, time
+marks = [time.process_time()]
+import numpy, scipy, trimesh, yaml; marks.append(time.process_time())
+import typer; marks.append(time.process_time())
+import typer._adapters; marks.append(time.process_time())
+import tapeplan.cli; marks.append(time.process_time())
+import numba; marks.append(time.process_time())
+from tapeplan.geometry.mesh_sorts import stable_argsort_small
+stable_argsort_small(numpy.arange(3), 3); marks.append(time.process_time())
+import tapeplan.verbs.map, tapeplan.formats.mesh_file, tapeplan.geometry.mapping, tapeplan.path.stage
+import tapeplan.robot.mounting, tapeplan.geometry.flat; marks.append(time.process_time())
+assert tapeplan.cli.main(["map", sys.argv[1], "--surface", "flat", "--out", sys.argv[2], "--force"]) == 0
+marks.append(time.process_time())
+print(json.dumps([b - a for a, b in zip(marks, marks[1:])]))  # the last line of stdout
+"""
 
 if __name__ == "__main__":
-    main(int(sys.argv[1]) if len(sys.argv) > 1 else 7)
+    main(int(sys.argv[1]) if len(sys.argv) > 1 else 7, sys.argv[2] if len(sys.argv) > 2 else None)
