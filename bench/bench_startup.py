@@ -137,10 +137,12 @@ def main(n: int = 7, base: str | None = None) -> None:
         print(f"imports of map --surface flat: {total / 1e6:.3f} s; largest (cumulative s):")
         for cum, name in sorted(top, reverse=True)[:12]:
             print(f"  {cum / 1e6:7.3f}  {name}")
+        from base_commit import env_with
+
         split = [statistics.median(v) for v in zip(*(json.loads(subprocess.run(
             [sys.executable, "-c", SPLIT, str(TAPE), tmp], check=True, capture_output=True, text=True,
-            cwd=ROOT).stdout.splitlines()[-1]) for _ in range(3)))]
-        print("beyond the bare imports, in one process (CPU s, median of 3): "
+            cwd=ROOT, env=env_with(ROOT, bytecode=True)).stdout.splitlines()[-1]) for _ in range(3)))]
+        print("beyond the bare imports, in one process (CPU s, median of 3; bytecode cache on): "
               + ", ".join(f"{k} {v:.3f}" for k, v in zip(SPLIT_STEPS, split)))
 
 
