@@ -17,9 +17,15 @@ accurate to ~1e-13 mm), also when the curve only dips out and back within a step
 Across an edge the 3D tangent keeps its angle to the shared edge (line 10 of
 Algorithm 1); at a vertex the fan face whose corner contains the tangent is taken.
 
+The integration on a patch (:func:`_advance`) and the passes over edges and path pieces
+around it (:func:`_passes`: crossing an edge, sliding along one) run compiled; a vertex
+transition returns to Python (:func:`_through_vertex`).  The tape's edges, one short trace
+per row and side, are all taken by those same passes in one compiled call
+(:func:`trace_smooth_ends`), the few that reach a vertex by :func:`trace_smooth`.
+
 Units: mm, rad, 1/mm.  The tape lies on the side the face normals point to; κg > 0
-turns left seen from there.  The inner loops are compiled with numba when it is
-installed (cached on disk); without it the same code runs in Python, ~100× slower.
+turns left seen from there.  The kernels are compiled with numba when it is installed
+(cached on disk); without it the same code runs in Python, ~100× slower.
 """
 
 from __future__ import annotations
@@ -35,7 +41,7 @@ except ImportError:  # pragma: no cover - same results, pure Python speed
     def njit(*args, **kwargs):
         return args[0] if args and callable(args[0]) else (lambda fn: fn)
 
-from tapeplan.geometry.mesh import NON_MANIFOLD as MESH_NON_MANIFOLD, SurfaceMesh, barycentric
+from tapeplan.geometry.mesh import NON_MANIFOLD as MESH_NON_MANIFOLD, SurfaceMesh
 from tapeplan.geometry.planar import PlanarPath
 from tapeplan.geometry.smooth_surface import STEP_TURN_RAD, SmoothGeometry, patch_frame
 from tapeplan.geometry.trace_recorder import TraceRecorder
@@ -362,21 +368,31 @@ def _advance(cf, y, p, p_stop, h_max, k0, kc, pk, A, B, C, sample_p, k, face,
 
 
 # --------------------------------------------------------------------------- transitions
+#
+# Compiled, and called both by the tracer's compiled passes (:func:`_passes`) and, at a vertex,
+# from Python.  Their sums run in numpy's order (a 3-vector dot or norm, np.cross), so they give
+# the bits the same formulas gave in numpy.
 
 
-def _unit(x: np.ndarray) -> np.ndarray:
-    return x / np.linalg.norm(x)
+@njit(cache=True)
+def _dot(a, b):
+    """a · b of two 3-vectors."""
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a × b of two 3-vectors with np.cross's arithmetic (the same bits): np.cross costs ~10 µs
-    a call on its axis handling, and the transitions of a smooth trace make ~5 a face crossed."""
-    a0, a1, a2 = a.tolist()
-    b0, b1, b2 = b.tolist()
-    return np.array((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0))
+@njit(cache=True)
+def _unit(x):
+    return x / math.sqrt(_dot(x, x))
 
 
-def _plane_coordinates(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
+@njit(cache=True)
+def _cross(a, b):
+    """a × b of two 3-vectors, with np.cross's arithmetic."""
+    return np.array((a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]))
+
+
+@njit(cache=True)
+def _plane_coordinates(a, b, t):
     """(α, β) with α a + β b the projection of t on the plane of a, b (Cramer's rule).
 
     With N = a × b: α = (t × b)·N / |N|², β = (a × t)·N / |N|², the least-squares
@@ -387,78 +403,94 @@ def _plane_coordinates(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarra
     form errs by ~1e-16 × the aspect ratio.
     """
     N = _cross(a, b)
-    nn = N @ N
-    return np.array([_cross(t, b) @ N / nn, _cross(a, t) @ N / nn])
+    nn = _dot(N, N)
+    return np.array((_dot(_cross(t, b), N) / nn, _dot(_cross(a, t), N) / nn))
 
 
-def _param_velocity(su: np.ndarray, sv: np.ndarray, t: np.ndarray) -> np.ndarray:
+@njit(cache=True)
+def _param_velocity(su, sv, t):
     """Parameter velocity s′ = G⁻¹ Jᵀ t of a tangent t, scaled so |J s′| = 1."""
     ds = _plane_coordinates(su, sv, t)
-    return ds / np.linalg.norm(su * ds[0] + sv * ds[1])
+    w = su * ds[0] + sv * ds[1]
+    return ds / math.sqrt(_dot(w, w))
 
 
 #: (u, v) of the triangle's corners 0, 1, 2 (b = (1 − u − v, u, v)).
 _CORNER_UV = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
 
 
-def _bary_direction(i_from: int, i_to: int) -> np.ndarray:
+@njit(cache=True)
+def _bary_direction(i_from, i_to):
     """(du, dv) of moving from corner i_from towards corner i_to."""
     return _CORNER_UV[i_to] - _CORNER_UV[i_from]
 
 
-def _state_bary(y: np.ndarray) -> np.ndarray:
-    return np.array([1.0 - y[0] - y[1], y[0], y[1]])
+@njit(cache=True)
+def _state_bary(y):
+    return np.array((1.0 - y[0] - y[1], y[0], y[1]))
 
 
-def transfer_tangent(t: np.ndarray, edge: np.ndarray, n_from: np.ndarray, n_to: np.ndarray) -> np.ndarray:
+@njit(cache=True)
+def transfer_tangent(t, edge, n_from, n_to):
     """Carry a tangent across an edge keeping its angle to the edge (Algorithm 1, line 10).
 
     ``edge`` is the unit edge tangent (common to both patches, which meet C0 there);
     the component across the edge turns from n_from × edge to n_to × edge.
     """
-    return (t @ edge) * edge + (t @ _cross(n_from, edge)) * _cross(n_to, edge)
+    return _dot(t, edge) * edge + _dot(t, _cross(n_from, edge)) * _cross(n_to, edge)
 
 
-def _cross_edge(mesh: SurfaceMesh, coef: np.ndarray, f: int, y: np.ndarray, i_exit: int):
+@njit(cache=True)
+def _cross_edge(coef, faces, neighbors, f, y, i_exit):
     """The neighbour across the edge where b_{i_exit} = 0 and the state there.
 
-    Returns (face, y, i_entry) with b_{i_entry} = 0 in the neighbour, or (code, None, -1)
-    at a boundary or non-manifold edge.
+    Returns (face, y, i_entry) with b_{i_entry} = 0 in the neighbour, or (code, -, -1)
+    at a boundary or non-manifold edge (code < 0).
     """
     e = (i_exit + 1) % 3  # edge e = (corner e, corner e+1) is opposite corner i_exit
-    g = int(mesh.neighbors[f, e])
+    g = neighbors[f, e]
+    y_g = np.empty(4)
     if g < 0:
-        return g, None, -1
+        return g, y_g, -1
     ia, ib = e, (e + 1) % 3
     b = _state_bary(y)
     _, su, sv, n_f = patch_frame(coef[f], y[0], y[1])
     t = su * y[2] + sv * y[3]
-    du, dv = _bary_direction(ia, ib)
-    edge = _unit(su * du + sv * dv)
-    fv, gv = mesh.faces[f].tolist(), mesh.faces[g].tolist()
-    ja, jb = gv.index(fv[ia]), gv.index(fv[ib])
+    d = _bary_direction(ia, ib)
+    edge = _unit(su * d[0] + sv * d[1])
+    ja, jb = -1, -1
+    for q in range(3):
+        if ja < 0 and faces[g, q] == faces[f, ia]:
+            ja = q
+        if jb < 0 and faces[g, q] == faces[f, ib]:
+            jb = q
     bg = np.zeros(3)
     bg[ja], bg[jb] = b[ia], b[ib]
     _, su_g, sv_g, n_g = patch_frame(coef[g], bg[1], bg[2])
     ds = _param_velocity(su_g, sv_g, transfer_tangent(t, edge, n_f, n_g))
-    return g, np.array([bg[1], bg[2], ds[0], ds[1]]), 3 - ja - jb
+    y_g[0], y_g[1], y_g[2], y_g[3] = bg[1], bg[2], ds[0], ds[1]
+    return g, y_g, 3 - ja - jb
 
 
-def _edge_state(coef_f: np.ndarray, y: np.ndarray, i: int) -> np.ndarray:
+@njit(cache=True)
+def _edge_state(coef_f, y, i):
     """The state on edge b_i = 0 with its velocity turned along the edge (the sliding limit)."""
     y_edge = y.copy()
     _slide_project(coef_f, y_edge, i)
     return y_edge
 
 
-def _push_out(coef_f: np.ndarray, y: np.ndarray, i: int, kappa: float) -> float:
+@njit(cache=True)
+def _push_out(coef_f, y, i, kappa):
     """d²b_i/dp² (1/mm²) of the curve leaving edge b_i = 0 along it: < 0 pushes it out of the face."""
     ddu, ddv = _rhs(coef_f, y[0], y[1], y[2], y[3], kappa)
-    return (-ddu - ddv, ddu, ddv)[i]
+    if i == 0:
+        return -ddu - ddv
+    return ddu if i == 1 else ddv
 
 
-def _attracting_edge(coef: np.ndarray, f: int, y: np.ndarray, i: int, g: int, y_g: np.ndarray, i_g: int,
-                     kappa: float) -> tuple[bool, bool, float]:
+@njit(cache=True)
+def _attracting_edge(coef, f, y, i, g, y_g, i_g, kappa):
     """How the curve at edge b_i = 0 of face f (y_g: the same in neighbour g) would move.
 
     Patches meet only C0, so an edge can attract the curve from both sides: each patch
@@ -469,15 +501,27 @@ def _attracting_edge(coef: np.ndarray, f: int, y: np.ndarray, i: int, g: int, y_
     """
     out_f = _push_out(coef[f], _edge_state(coef[f], y, i), i, kappa) < 0.0
     acc_g = _push_out(coef[g], _edge_state(coef[g], y_g, i_g), i_g, kappa)
-    rate_in = max((-y_g[2] - y_g[3], y_g[2], y_g[3])[i_g], 0.0)  # db/dp into g
+    rate_in = _dbary(y_g, i_g)  # db/dp into g
+    if 0.0 > rate_in:
+        rate_in = 0.0
     hop = 2.0 * rate_in / -acc_g if acc_g < 0.0 else math.inf
     return out_f, acc_g < 0.0, hop
 
 
-def _edge_length(mesh: SurfaceMesh, f: int, i: int) -> float:
+@njit(cache=True)
+def _edge_length(vertices, faces, f, i):
     """Length (mm) of the edge b_i = 0 of face f, the one opposite corner i."""
-    P = mesh.vertices[mesh.faces[f]]
-    return float(np.linalg.norm(P[(i + 1) % 3] - P[(i + 2) % 3]))
+    d = vertices[faces[f, (i + 1) % 3]] - vertices[faces[f, (i + 2) % 3]]
+    return math.sqrt(_dot(d, d))
+
+
+@njit(cache=True)
+def _curvature_at(p_start, k0s, slopes, p):
+    """κg at arc length p (1/mm): PlanarPath.curvature_at from the kernels' arrays."""
+    i = 0
+    while i + 1 < p_start.shape[0] and p_start[i + 1] <= p:
+        i += 1
+    return k0s[i] + slopes[i] * (p - p_start[i])
 
 
 def _rotate_between(t: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -545,32 +589,199 @@ def _on_non_manifold_edge(mesh: SurfaceMesh, v: int) -> bool:
     return False
 
 
-def _start_state(mesh: SurfaceMesh, coef: np.ndarray, start: SurfaceStart) -> np.ndarray:
-    """Initial values (7) on the start face's patch: y = (u, v, u′, v′).
+def _start_states(mesh: SurfaceMesh, coef: np.ndarray, starts) -> np.ndarray:
+    """Initial values (n, 4) on the start faces' patches: y = (u, v, u′, v′), one row a start.
 
-    The flat start point is lifted to the patch at the same barycentric coordinates;
-    the start direction (as requested, if known) is projected on the patch's tangent
-    plane there.
+    The flat start point is lifted to the patch at the same barycentric coordinates (those of
+    :func:`tapeplan.geometry.mesh.barycentric`, vectorised to the same bits); the start direction
+    (as requested, if known) is projected on the patch's tangent plane there
+    (:func:`_lift_starts`).
     """
-    b = np.clip(barycentric(mesh, start.face, start.point), 0.0, None)
-    b = np.where(b < EPS_START, 0.0, b)
-    b /= b.sum()
-    if b.max() > 1.0 - EPS_START:
-        b = (b == b.max()).astype(float)
-    _, su, sv, nrm = patch_frame(coef[start.face], b[1], b[2])
-    d = np.asarray(start.direction if start.requested_direction is None else start.requested_direction,
-                   dtype=float)
-    t = _unit(d - (d @ nrm) * nrm)
-    ds = _param_velocity(su, sv, t)
-    return np.array([b[1], b[2], ds[0], ds[1]])
+    n = len(starts)
+    faces = np.array([int(s.face) for s in starts], dtype=np.int64)
+    points = np.array([s.point for s in starts], dtype=float).reshape(n, 3)
+    directions = np.array([s.direction if s.requested_direction is None else s.requested_direction for s in starts],
+                          dtype=float).reshape(n, 3)
+    a, b, c = (mesh.vertices[mesh.faces[faces, i]] for i in range(3))
+    e1, e2, r = b - a, c - a, points - a
+    dot = lambda u, w: np.sum(u * w, axis=1)
+    g = np.empty((n, 2, 2))
+    g[:, 0, 0], g[:, 0, 1], g[:, 1, 1] = dot(e1, e1), dot(e1, e2), dot(e2, e2)
+    g[:, 1, 0] = g[:, 0, 1]
+    uv = np.linalg.solve(g, np.column_stack((dot(r, e1), dot(r, e2)))[:, :, None])[:, :, 0]
+    ys = np.empty((n, 4))
+    _lift_starts(coef, faces, np.column_stack((1.0 - uv[:, 0] - uv[:, 1], uv[:, 0], uv[:, 1])), directions, ys)
+    return ys
+
+
+@njit(cache=True)
+def _lift_starts(coef, faces, bary, directions, ys):
+    """The start states ys (n, 4) from barycentric coordinates in the start faces: within
+    EPS_START of an edge on it, of a corner on the corner; the direction projected on the
+    patch's tangent plane, the state's velocity of unit speed."""
+    b = np.empty(3)
+    for q in range(faces.shape[0]):
+        for i in range(3):
+            b[i] = 0.0 if bary[q, i] < EPS_START else bary[q, i]
+        b /= b[0] + b[1] + b[2]
+        top = max(b[0], b[1], b[2])
+        if top > 1.0 - EPS_START:
+            for i in range(3):
+                b[i] = 1.0 if b[i] == top else 0.0
+        _, su, sv, nrm = patch_frame(coef[faces[q]], b[1], b[2])
+        d = directions[q]
+        ds = _param_velocity(su, sv, _unit(d - _dot(d, nrm) * nrm))
+        ys[q, 0], ys[q, 1], ys[q, 2], ys[q, 3] = b[1], b[2], ds[0], ds[1]
 
 
 def default_transition_cap(path_length_mm: float, geo: SmoothGeometry) -> int:
     """Generous cap on face transitions (:meth:`TraceTolerances.transition_cap` per shortest edge)."""
     return SMOOTH_TOLERANCES.transition_cap(path_length_mm, geo.min_edge_mm)
 
+# Why _passes returned (its first value).
+_RUN_END, _RUN_CAP, _RUN_BOUNDARY, _RUN_NON_MANIFOLD, _RUN_VERTEX, _RUN_NODES = 0, 1, 2, 3, 4, 5
+_RUN_STATUS = {_RUN_END: OK, _RUN_CAP: ITERATION_CAP, _RUN_BOUNDARY: BOUNDARY, _RUN_NON_MANIFOLD: NON_MANIFOLD}
+
+
+@njit(cache=True)
+def _passes(coef, step_mm, vertices, faces, neighbors, f, y, p, j, slide_i, transitions, passes, max_passes,
+            max_transitions, last_vertex, p_last_vertex, p_start, k0s, k1s, slopes, p_end_piece, A, B, C, sample_p, k,
+            out_p, out_pts, out_tan, out_nrm, out_face, node_p, node_x, node_n):
+    """The passes of :func:`trace_smooth` from face f, state y (updated in place) at arc length p on
+    path piece j: each integrates on one patch (:func:`_advance`, writing the samples it reaches
+    from row k) to the piece's end or an exit, then crosses the edge, slides along it or moves on
+    to the next piece, as the tracer's loop does; every edge reached is a node (into node_p,
+    node_x and node_n, (before, after)).  ``slide_i`` ≥ 0 while sliding along that edge of f.
+
+    Returns (why, f, p, j, slide_i, k, transitions, passes, nodes, v): why _RUN_END at the path's
+    end, _RUN_CAP when a cap is used up (passes, transitions, steps) or the integration fails,
+    _RUN_BOUNDARY / _RUN_NON_MANIFOLD at such an edge, _RUN_NODES when the node buffer is full,
+    _RUN_VERTEX at an exit through vertex v (its transition is the caller's; y is the exit)."""
+    n_pieces = p_start.shape[0]
+    nodes = 0
+    v = -1
+    why = _RUN_CAP
+    while passes < max_passes:
+        if nodes == node_p.shape[0]:
+            why = _RUN_NODES
+            break
+        passes += 1
+        h_max = step_mm[f]
+        kappa_max = max(abs(k0s[j]), abs(k1s[j]))
+        if kappa_max > 0.0:
+            h_max = min(h_max, STEP_TURN_RAD / kappa_max)
+        p_stop = p_end_piece[j]
+        if slide_i >= 0:  # revisit the sliding decision now and then
+            p_stop = min(p_stop, p + max(SLIDE_CHUNK_FRACTION * _edge_length(vertices, faces, f, slide_i),
+                                         MIN_SLIDE_CHUNK_MM))
+        code, p, k, i_exit = _advance(coef[f], y, p, p_stop, h_max, k0s[j], slopes[j], p_start[j], A, B, C, sample_p,
+                                      k, f, out_p, out_pts, out_tan, out_nrm, out_face, MAX_STEPS_PER_FACE, slide_i)
+        if code == _REACHED:
+            if p >= p_end_piece[j]:
+                if j + 1 == n_pieces:
+                    why = _RUN_END
+                    break
+                j += 1
+            if slide_i >= 0:
+                if _bary(y, slide_i) > 0.0:
+                    slide_i = -1  # the curve has turned into f by itself
+                    continue
+                g, y_g, i_g = _cross_edge(coef, faces, neighbors, f, y, slide_i)
+                out_f, out_g, _ = _attracting_edge(coef, f, y, slide_i, g, y_g, i_g,
+                                                   _curvature_at(p_start, k0s, slopes, p))
+                if not out_f:
+                    slide_i = -1  # f takes the curve: integrate on freely
+                elif not out_g:  # g takes it: cross, along the edge
+                    x_f, _, _, n_f = patch_frame(coef[f], y[0], y[1])
+                    f, slide_i = g, -1
+                    y[:] = y_g
+                    node_p[nodes] = p
+                    node_x[nodes] = x_f
+                    node_n[nodes, 0] = n_f
+                    node_n[nodes, 1] = patch_frame(coef[f], y[0], y[1])[3]
+                    nodes += 1
+                    transitions += 1
+                    if transitions > max_transitions:
+                        break
+            continue
+        slide_i = -1
+        if code != _EXITED:
+            break
+        x, _, _, nrm = patch_frame(coef[f], y[0], y[1])
+        b = _state_bary(y)
+        e = (i_exit + 1) % 3
+        corner = e if b[e] >= b[(e + 1) % 3] else (e + 1) % 3
+        # A vertex transition, unless the last one left this same vertex without progress
+        # (the tangent ran along the chosen corner's edge and curved out): then cross the edge.
+        if b[corner] > 1.0 - EPS_VERTEX and not (faces[f, corner] == last_vertex and p - p_last_vertex <= ROOT_TOL_MM):
+            why, v = _RUN_VERTEX, faces[f, corner]
+            break
+        g, y_g, i_g = _cross_edge(coef, faces, neighbors, f, y, i_exit)
+        if g >= 0:
+            out_f, out_g, hop = _attracting_edge(coef, f, y, i_exit, g, y_g, i_g,
+                                                 _curvature_at(p_start, k0s, slopes, p))
+            if out_f and out_g and hop < SLIDE_HOP_FRACTION * _edge_length(vertices, faces, f, i_exit):
+                _slide_project(coef[f], y, i_exit)  # slide on in f
+                slide_i = i_exit
+                continue
+        # The normal after it once the next face is known.
+        node_p[nodes] = p
+        node_x[nodes] = x
+        node_n[nodes, 0] = nrm
+        node_n[nodes, 1] = nrm
+        nodes += 1
+        transitions += 1
+        if transitions > max_transitions:
+            break
+        if g < 0:
+            why = _RUN_NON_MANIFOLD if g == MESH_NON_MANIFOLD else _RUN_BOUNDARY
+            break
+        f = g
+        y[:] = y_g
+        node_n[nodes - 1, 1] = patch_frame(coef[f], y[0], y[1])[3]
+    return why, f, p, j, slide_i, k, transitions, passes, nodes, v
+
+
+@njit(cache=True)
+def _passes_ends(coef, step_mm, vertices, faces, neighbors, start_faces, start_ys, max_passes, max_transitions,
+                 p_start, k0s, k1s, slopes, p_end_piece, A, B, C, L, ends, done):
+    """Many traces of one path sampled only at its end L, each from its start face and state, in
+    one call: the passes of :func:`trace_smooth` by :func:`_passes`, as that tracer takes them.
+    A trace that reaches a vertex is left to the tracer (done[k] False: the vertex transition
+    is Python's); the others' end points go to ends[k], NaN where they stop early."""
+    sample_p = np.array([L])
+    out_p, out_pts, out_tan, out_nrm = np.empty(2), np.empty((2, 3)), np.empty((2, 3)), np.empty((2, 3))
+    out_face = np.empty(2, dtype=np.int64)
+    node_p, node_x, node_n = np.empty(64), np.empty((64, 3)), np.empty((64, 2, 3))
+    for q in range(start_faces.shape[0]):
+        f, y, p, j, slide_i, k, transitions, passes = start_faces[q], start_ys[q].copy(), 0.0, 0, -1, 0, 0, 0
+        why = _RUN_NODES
+        while why == _RUN_NODES:
+            why, f, p, j, slide_i, k, transitions, passes, _, _ = _passes(
+                coef, step_mm, vertices, faces, neighbors, f, y, p, j, slide_i, transitions, passes, max_passes,
+                max_transitions, -1, -1.0, p_start, k0s, k1s, slopes, p_end_piece, A, B, C, sample_p, k, out_p,
+                out_pts, out_tan, out_nrm, out_face, node_p, node_x, node_n)
+        done[q] = why != _RUN_VERTEX
+        if why == _RUN_END:
+            ends[q] = out_pts[0]
+
 
 # --------------------------------------------------------------------------- tracer
+
+
+def _piece_arrays(path: PlanarPath) -> tuple[np.ndarray, ...]:
+    """The planar path's pieces as the kernels read them, contiguous float64: their starts (mm),
+    κg at their starts and ends (1/mm), κg's slope (1/mm²) and their ends (mm; the last at L)."""
+    p_end = path.p_start + path.length
+    p_end[-1] = path.total_length
+    return tuple(np.ascontiguousarray(a, dtype=np.float64)
+                 for a in (path.p_start, path.k0, path.k1, (path.k1 - path.k0) / path.length, p_end))
+
+
+def _max_passes(path: PlanarPath, max_transitions: int) -> int:
+    """Every pass makes a transition, ends a piece or slides a chunk of at least
+    MIN_SLIDE_CHUNK_MM: so many passes can only mean something spins."""
+    return 4 * max_transitions + 4 * path.n_pieces + int(path.total_length / MIN_SLIDE_CHUNK_MM) + 100
 
 
 def trace_smooth(mesh: SurfaceMesh, geo: SmoothGeometry, path: PlanarPath, start: SurfaceStart,
@@ -597,101 +808,48 @@ def trace_smooth(mesh: SurfaceMesh, geo: SmoothGeometry, path: PlanarPath, start
     """
     coef = geo.coef
     rec = TraceRecorder(sample_p)
-    sample_p = rec.sample_p
     L = path.total_length
     if max_transitions is None:
         max_transitions = default_transition_cap(L, geo)
-    kappa_slope = (path.k1 - path.k0) / path.length
-    p_end_piece = path.p_start + path.length
-    p_end_piece[-1] = L
-
+    pieces = _piece_arrays(path)
     rk_a, rk_b, rk_c = _dop853_tableau()
     f = int(start.face)
-    y = _start_state(mesh, coef, start)
+    y = _start_states(mesh, coef, [start])[0]
     x0, _, _, n0 = patch_frame(coef[f], y[0], y[1])
     rec.node(0.0, x0, n0, n0)
-    p, j = 0.0, 0
+    p, j, slide_i, passes = 0.0, 0, -1, 0
     transitions = vertex_hits = 0
     last_vertex, p_last_vertex = -1, -1.0
-    slide_i = -1  # ≥ 0 while sliding along edge b_slide_i = 0 of face f
-    status = OK
-    # Every pass of the loop makes a transition, ends a piece or slides a chunk of at
-    # least MIN_SLIDE_CHUNK_MM: so many passes can only mean something spins.
-    max_passes = 4 * max_transitions + 4 * path.n_pieces + int(L / MIN_SLIDE_CHUNK_MM) + 100
-    for _ in range(max_passes):
-        h_max = geo.step_mm[f]
-        kappa_max = max(abs(path.k0[j]), abs(path.k1[j]))
-        if kappa_max > 0.0:
-            h_max = min(h_max, STEP_TURN_RAD / kappa_max)
-        p_stop = p_end_piece[j]
-        if slide_i >= 0:  # revisit the sliding decision now and then
-            p_stop = min(p_stop, p + max(SLIDE_CHUNK_FRACTION * _edge_length(mesh, f, slide_i), MIN_SLIDE_CHUNK_MM))
-        # The kernel writes the samples it reaches into the recorder's rows itself.
-        code, p, rec.count, i_exit = _advance(coef[f], y, p, p_stop, h_max, path.k0[j], kappa_slope[j],
-                                              path.p_start[j], rk_a, rk_b, rk_c, sample_p, rec.count, f, rec.p,
-                                              rec.points, rec.tangents, rec.normals, rec.faces, MAX_STEPS_PER_FACE,
-                                              slide_i)
-        if code == _REACHED:
-            if p >= p_end_piece[j]:
-                if j + 1 == path.n_pieces:
-                    break
-                j += 1
-            if slide_i >= 0:
-                if _bary(y, slide_i) > 0.0:
-                    slide_i = -1  # the curve has turned into f by itself
-                    continue
-                kappa = path.curvature_at(p)
-                g, y_g, i_g = _cross_edge(mesh, coef, f, y, slide_i)
-                out_f, out_g, _ = _attracting_edge(coef, f, y, slide_i, g, y_g, i_g, kappa)
-                if not out_f:
-                    slide_i = -1  # f takes the curve: integrate on freely
-                elif not out_g:  # g takes it: cross, along the edge
-                    x_f, _, _, n_f = patch_frame(coef[f], y[0], y[1])
-                    f, y, slide_i = g, y_g, -1
-                    rec.node(p, x_f, n_f, patch_frame(coef[f], y[0], y[1])[3])
-                    transitions += 1
-                    if transitions > max_transitions:
-                        status = ITERATION_CAP
-                        break
+    max_passes = _max_passes(path, max_transitions)
+    node_p, node_x, node_n = np.empty(256), np.empty((256, 3)), np.empty((256, 2, 3))
+    while True:
+        # The passes over edges and path pieces, compiled (_passes; the kernel writes the samples
+        # it reaches into the recorder's rows itself); a vertex here.
+        why, f, p, j, slide_i, rec.count, transitions, passes, n_nodes, v = _passes(
+            coef, geo.step_mm, mesh.vertices, mesh.faces, mesh.neighbors, f, y, p, j, slide_i, transitions, passes,
+            max_passes, max_transitions, last_vertex, p_last_vertex, *pieces, rk_a, rk_b, rk_c, rec.sample_p,
+            rec.count, rec.p, rec.points, rec.tangents, rec.normals, rec.faces, node_p, node_x, node_n)
+        for k in range(n_nodes):
+            rec.node(float(node_p[k]), node_x[k], node_n[k, 0].copy(), node_n[k, 1].copy())
+        if why == _RUN_NODES:
             continue
-        slide_i = -1
-        if code != _EXITED:
-            status = ITERATION_CAP
+        if why != _RUN_VERTEX:
+            status = _RUN_STATUS[why]
             break
         x, su, sv, nrm = patch_frame(coef[f], y[0], y[1])
-        b = _state_bary(y)
-        e = (i_exit + 1) % 3
-        corner = e if b[e] >= b[(e + 1) % 3] else (e + 1) % 3
-        v = int(mesh.faces[f, corner])
-        # A vertex transition, unless the last one left this same vertex without progress
-        # (the tangent ran along the chosen corner's edge and curved out): then cross the edge.
-        at_vertex = b[corner] > 1.0 - EPS_VERTEX and not (v == last_vertex and p - p_last_vertex <= ROOT_TOL_MM)
-        if not at_vertex:
-            g, y_g, i_g = _cross_edge(mesh, coef, f, y, i_exit)
-            if y_g is not None:
-                out_f, out_g, hop = _attracting_edge(coef, f, y, i_exit, g, y_g, i_g, path.curvature_at(p))
-                if out_f and out_g and hop < SLIDE_HOP_FRACTION * _edge_length(mesh, f, i_exit):
-                    y, slide_i = _edge_state(coef[f], y, i_exit), i_exit  # slide on in f
-                    continue
         rec.node(p, x, nrm, nrm)  # the normal after it once the next face is known
         transitions += 1
         if transitions > max_transitions:
             status = ITERATION_CAP
             break
-        if at_vertex:
-            g, y_g = _through_vertex(mesh, geo, v, su * y[2] + sv * y[3], nrm, f)
-            if g is None:
-                status = NON_MANIFOLD if _on_non_manifold_edge(mesh, v) else BOUNDARY
-                break
-            vertex_hits += 1
-            last_vertex, p_last_vertex = v, p
-        elif y_g is None:
-            status = NON_MANIFOLD if g == MESH_NON_MANIFOLD else BOUNDARY
+        g, y_g = _through_vertex(mesh, geo, v, su * y[2] + sv * y[3], nrm, f)
+        if g is None:
+            status = NON_MANIFOLD if _on_non_manifold_edge(mesh, v) else BOUNDARY
             break
+        vertex_hits += 1
+        last_vertex, p_last_vertex = v, p
         f, y = g, y_g
         rec.set_after(patch_frame(coef[f], y[0], y[1])[3])
-    else:
-        status = ITERATION_CAP
 
     end_p = L if status == OK else p
 
@@ -706,3 +864,27 @@ def trace_smooth(mesh: SurfaceMesh, geo: SmoothGeometry, path: PlanarPath, start
         return x_end, n_end
 
     return rec.finish(status, end_p, stop_row, end_node, transitions, vertex_hits)
+
+
+def trace_smooth_ends(mesh: SurfaceMesh, geo: SmoothGeometry, path: PlanarPath, starts) -> np.ndarray:
+    """The end points (n, 3) of ``path`` mapped from each of ``starts`` (:func:`trace_smooth`,
+    sampled only at the path's end), NaN where a trace stops early.
+
+    One compiled call (:func:`_passes_ends`) takes every trace by the tracer's own passes
+    (:func:`_passes`), so their ends are the tracer's to the bit; those that reach a vertex
+    (rare: an exit within EPS_VERTEX of a corner) are traced by :func:`trace_smooth`.
+    """
+    L = path.total_length
+    n = len(starts)
+    start_faces = np.array([int(s.face) for s in starts], dtype=np.int64)
+    start_ys = _start_states(mesh, geo.coef, starts)
+    max_transitions = default_transition_cap(L, geo)
+    ends, done = np.full((n, 3), np.nan), np.zeros(n, dtype=np.bool_)
+    _passes_ends(geo.coef, geo.step_mm, mesh.vertices, mesh.faces, mesh.neighbors, start_faces, start_ys,
+                 _max_passes(path, max_transitions), max_transitions, *_piece_arrays(path), *_dop853_tableau(), L,
+                 ends, done)
+    sample = np.array([L])
+    for k in np.flatnonzero(~done):
+        res = trace_smooth(mesh, geo, path, starts[k], sample)
+        ends[k] = res.points[-1] if res.status == OK else np.nan
+    return ends

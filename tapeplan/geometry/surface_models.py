@@ -83,6 +83,12 @@ class SmoothSurface(SurfaceModel):
 
         return trace_smooth(self.mesh, self.geometry, path, start, sample_p, max_transitions)
 
+    def trace_ends(self, path: PlanarPath, starts) -> np.ndarray:
+        """In one compiled call (:func:`tapeplan.geometry.smooth_trace.trace_smooth_ends`)."""
+        from tapeplan.geometry.smooth_trace import trace_smooth_ends
+
+        return trace_smooth_ends(self.mesh, self.geometry, path, list(starts))
+
     def point_normal(self, face: int, bary) -> tuple[np.ndarray, np.ndarray]:
         from tapeplan.geometry.smooth_surface import patch_point_normal
 
