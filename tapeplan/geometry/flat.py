@@ -364,14 +364,16 @@ def _walk(V, F, FN, NB, NE, CA, pieces, face0, U0, max_transitions, vis_face, vi
         p_cur = p_hit
 
 
-def unfold_face(mesh: SurfaceMesh, face: int, origin3, x_axis3):
-    """2D coordinates (3×2) of a face's vertices in a frame at origin3 with +x along x_axis3."""
-    n = mesh.face_normals[face]
-    x = x_axis3 - (x_axis3 @ n) * n
-    x /= np.linalg.norm(x)
+def unfold_faces(mesh: SurfaceMesh, faces, origins3, x_axes3) -> np.ndarray:
+    """2D coordinates (n, 3, 2) of faces' vertices, each in a frame at its origin3 (n, 3) with +x
+    along its x_axis3 (n, 3) (vectorised: each row the bits one face alone gives)."""
+    faces = np.asarray(faces, dtype=np.int64)
+    n = mesh.face_normals[faces]
+    x = x_axes3 - np.sum(x_axes3 * n, axis=1)[:, None] * n
+    x /= np.linalg.norm(x, axis=1)[:, None]
     y = np.cross(n, x)
-    rel = mesh.vertices[mesh.faces[face]] - origin3
-    return np.column_stack((rel @ x, rel @ y))
+    rel = mesh.vertices[mesh.faces[faces]] - np.asarray(origins3, dtype=float)[:, None, :]
+    return np.stack((np.matmul(rel, x[:, :, None])[:, :, 0], np.matmul(rel, y[:, :, None])[:, :, 0]), axis=2)
 
 
 def _map_to_3d(mesh: SurfaceMesh, faces, U, xy, direction2):
@@ -408,7 +410,8 @@ def trace_flat(mesh: SurfaceMesh, path: PlanarPath, start: SurfaceStart, sample_
     vis_U = np.empty((cap, 3, 2))
     vis_p = np.empty(cap)
     vis_via = np.empty(cap, dtype=np.int8)
-    U0 = unfold_face(mesh, start.face, start.point, start.direction)
+    U0 = unfold_faces(mesh, [start.face], np.asarray([start.point], dtype=float),
+                      np.asarray([start.direction], dtype=float))[0]
     n, code, end_p, vertex_hits = _walk(
         mesh.vertices, mesh.faces, mesh.face_normals, mesh.neighbors, mesh.neighbor_edge, mesh.corner_angles,
         _pieces(path), start.face, U0, max_transitions, vis_face, vis_U, vis_p, vis_via)
@@ -433,3 +436,42 @@ def trace_flat(mesh: SurfaceMesh, path: PlanarPath, start: SurfaceStart, sample_
         faces=vis_face[k].astype(np.int64), node_p=node_p, node_points=node_points,
         faces_crossed=int(n - 1), vertex_hits=int(vertex_hits), status=_STATUS[int(code)],
         end_p=float(end_p), node_normals=np.stack((before, after), axis=1))
+
+
+@njit(cache=True)
+def _walk_ends(V, F, FN, NB, NE, CA, pieces, faces0, U0s, max_transitions, end_faces, end_U, codes):
+    """Many walks of one path (:func:`_walk`), each from its face and unfolding, in one call: the
+    face and unfolding each ends in (the last entered at or before L) and its walk status."""
+    L = pieces[-1, 1] + pieces[-1, 2]
+    cap = max_transitions + 2
+    vis_face, vis_U = np.empty(cap, dtype=np.int64), np.empty((cap, 3, 2))
+    vis_p, vis_via = np.empty(cap), np.empty(cap, dtype=np.int8)
+    for q in range(faces0.shape[0]):
+        n, codes[q], _, _ = _walk(V, F, FN, NB, NE, CA, pieces, faces0[q], U0s[q], max_transitions, vis_face, vis_U,
+                                  vis_p, vis_via)
+        k = 0
+        while k + 1 < n and vis_p[k + 1] <= L:
+            k += 1
+        end_faces[q] = vis_face[k]
+        end_U[q] = vis_U[k]
+
+
+def trace_flat_ends(mesh: SurfaceMesh, path: PlanarPath, starts) -> np.ndarray:
+    """The end points (n, 3) of ``path`` mapped from each of ``starts`` (:func:`trace_flat`
+    sampled only at the path's end), NaN where a walk stops early: every walk in one compiled
+    call (:func:`_walk_ends`, the tracer's own :func:`_walk`), the unfoldings of the start faces
+    and the end points vectorised, each row the bits of its own trace."""
+    L = path.total_length
+    n = len(starts)
+    faces0 = np.array([int(s.face) for s in starts], dtype=np.int64)
+    U0s = unfold_faces(mesh, faces0, np.array([s.point for s in starts], dtype=float).reshape(n, 3),
+                       np.array([s.direction for s in starts], dtype=float).reshape(n, 3))
+    end_faces, end_U, codes = np.empty(n, dtype=np.int64), np.empty((n, 3, 2)), np.empty(n, dtype=np.int64)
+    _walk_ends(mesh.vertices, mesh.faces, mesh.face_normals, mesh.neighbors, mesh.neighbor_edge, mesh.corner_angles,
+               _pieces(path), faces0, U0s, FLAT_TOLERANCES.transition_cap(L, mesh.mean_edge_length), end_faces, end_U,
+               codes)
+    ends = np.full((n, 3), np.nan)
+    ok = codes == _OK
+    xy = np.repeat(path.position(np.array([L])), np.count_nonzero(ok), axis=0)
+    ends[ok] = _map_to_3d(mesh, end_faces[ok], end_U[ok], xy, None)[0]
+    return ends
