@@ -6,11 +6,13 @@
    `map_path` (trace + samples every 4 mm), and for the one-off preparation.
 2. Wall time of the whole `tapeplan map` command (process start to exit) on a
    1,310,720-face binary STL (icosphere, subdivision 8), generated into bench/out/.
-3. (`python bench/bench_map.py edges [COMMIT ...]`) The tape's edges (`tape_edges`: one short
+3. (`python bench/bench_map.py edges [--case=TEXT ...] [COMMIT ...]`) The tape's edges (`tape_edges`: one short
    trace per row and side) and the whole `map_tape` (warm) on the free-form STEP part
-   tests/data/realparts/hood.stp (design model) and on tapes/dome-straight.yaml (smooth model),
+   tests/data/realparts/hood.stp (design model) and on tapes/dome-straight.yaml (smooth and flat model),
    with the working tree against base commits (bench/base_commit.py; default: the base of issue
-   22's targets and the given ones), each tree in a fresh process, the trees taken in turns.
+   22's targets and the given ones), each tree in a fresh process, the trees taken in turns;
+   wall and CPU time (``time.process_time``, less moved by other processes); ``--case=TEXT``
+   runs only the cases whose label holds TEXT (e.g. ``--case=dome``).
 
 Prints one line per measurement; nothing here is asserted.
 """
@@ -135,12 +137,13 @@ from tapeplan.path import stage
 from tapeplan.verbs.map import MapOptions, map_tape
 
 tape_file, part, surface, repeat = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4])
-spent = []
+spent, spent_cpu = [], []
 inner = stage.tape_edges
 def timed(*args, **kwargs):
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     out = inner(*args, **kwargs)
     spent.append(time.perf_counter() - t)
+    spent_cpu.append(time.process_time() - c)
     return out
 stage.tape_edges = timed
 tape, cell = load_tape(tape_file), load_cell(None)
@@ -148,25 +151,32 @@ mesh = load_mesh(part)
 model = surface_model(mesh, surface)
 options = MapOptions(surface=surface)
 map_tape(tape, mesh, model, cell, options)  # compile and warm
-edges, runs = [], []
+edges, runs, edges_cpu, runs_cpu = [], [], [], []
 for _ in range(repeat):
     spent.clear()
-    t = time.perf_counter()
+    spent_cpu.clear()
+    t, c = time.perf_counter(), time.process_time()
     map_tape(tape, mesh, model, cell, options)
     runs.append(time.perf_counter() - t)
+    runs_cpu.append(time.process_time() - c)
     edges.append(sum(spent))
-print(json.dumps({"edges_s": statistics.median(edges), "map_tape_s": statistics.median(runs), "edge_calls": len(spent)}))
+    edges_cpu.append(sum(spent_cpu))
+print(json.dumps({"edges_s": statistics.median(edges), "map_tape_s": statistics.median(runs),
+                  "edges_cpu_s": statistics.median(edges_cpu), "map_tape_cpu_s": statistics.median(runs_cpu),
+                  "edge_calls": len(spent)}))
 """
 
 
-def bench_edges(commits) -> None:
+def bench_edges(commits, only=()) -> None:
     import json
 
     from base_commit import BASE_COMMIT, ROOT, base_tree, env_with
 
     cases = (("hood-arc (design, B-spline STEP)", ROOT / "tests/data/realparts/hood-arc.yaml",
               ROOT / "tests/data/realparts/hood.stp", "design"),
-             ("dome-straight (smooth)", ROOT / "tapes/dome-straight.yaml", ROOT / "objects/dome.stl", "smooth"))
+             ("dome-straight (smooth)", ROOT / "tapes/dome-straight.yaml", ROOT / "objects/dome.stl", "smooth"),
+             ("dome-straight (flat)", ROOT / "tapes/dome-straight.yaml", ROOT / "objects/dome.stl", "flat"))
+    cases = [case for case in cases if not only or any(text in case[0] for text in only)]
     trees = [("working tree", ROOT)] + [(c, base_tree(c)) for c in (commits or [BASE_COMMIT])]
     for label, tape, part, surface in cases:
         results = {name: [] for name, _ in trees}
@@ -177,18 +187,22 @@ def bench_edges(commits) -> None:
                                      text=True)
                 results[name].append(json.loads(run.stdout.strip().splitlines()[-1]))
         print(f"{label}: median of 3 warm map_tape runs, best of 2 processes per tree")
-        best = {name: (min(r["edges_s"] for r in rs), min(r["map_tape_s"] for r in rs)) for name, rs in results.items()}
-        ours = best["working tree"]
-        for name, (edges, whole) in best.items():
-            print(f"  {name:12s}: tape_edges {edges * 1e3:8.1f} ms   map_tape {whole * 1e3:8.1f} ms"
-                  + ("" if name == "working tree" else
-                     f"   ratio working/base: edges {ours[0] / edges:.2f}, map_tape {ours[1] / whole:.2f}"))
+        for clock, suffix in (("wall", "_s"), ("CPU", "_cpu_s")):
+            best = {name: (min(r["edges" + suffix] for r in rs), min(r["map_tape" + suffix] for r in rs))
+                    for name, rs in results.items()}
+            ours = best["working tree"]
+            for name, (edges, whole) in best.items():
+                print(f"  {clock:4s} {name:12s}: tape_edges {edges * 1e3:8.1f} ms   map_tape {whole * 1e3:8.1f} ms"
+                      + ("" if name == "working tree" else
+                         f"   ratio working/base: edges {ours[0] / edges:.2f}, map_tape {ours[1] / whole:.2f}"))
 
 
 if __name__ == "__main__":
     if sys.argv[1:2] == ["edges"]:
         sys.path.insert(0, str(Path(__file__).resolve().parent))
-        bench_edges(sys.argv[2:])
+        args = sys.argv[2:]
+        bench_edges([a for a in args if not a.startswith("--case=")],
+                    [a.split("=", 1)[1] for a in args if a.startswith("--case=")])
     else:
         bench_against_potpourri3d()
         bench_large_stl()
