@@ -97,7 +97,8 @@ def one_by_one(model, path, starts):
 @pytest.mark.parametrize("length", [6.0, 30.0])
 def test_ends_on_a_cad_panel_are_the_single_traces(panel, surface, length, monkeypatch):
     """Every end to the bit; the traces that run off the panel NaN.  The smooth model leaves
-    only the traces through a vertex to its single tracer (here those from the vertices)."""
+    only the traces through a vertex to its single tracer (here those aimed at the centre); on
+    the flat one a trace within the flat disc is the straight line, through the centre too."""
     model = surface_model(panel, surface)
     path = planar_path_from_pieces([length], [0.0], [0.0])
     starts = panel_starts(panel)
@@ -120,7 +121,7 @@ def test_ends_on_a_cad_panel_are_the_single_traces(panel, surface, length, monke
 
 def test_a_non_manifold_edge_ends_the_traces_as_one_by_one():
     """Two squares and a fin on their shared edge x = 10: the traces across it stop there (NaN),
-    those that turn back before it end on the plane."""
+    those heading away from it end on the plane."""
     V = np.array([[0, 0, 0], [10, 0, 0], [10, 10, 0], [0, 10, 0], [20, 0, 0], [20, 10, 0],
                   [10, 0, 10], [10, 10, 10]], float)
     F = np.array([[0, 1, 2], [0, 2, 3], [1, 4, 5], [1, 5, 2], [1, 2, 7], [1, 7, 6]])
