@@ -12,6 +12,13 @@ ROOT = Path(__file__).resolve().parents[1]
 GRID = ["--arm-angle-step", "30", "--roll-angle-max", "15", "--roll-angle-step", "15"]
 
 
+def coarse_grid():
+    """GRID as the search's record, for a test that calls the verb's function."""
+    from tapeplan.robot.search import SearchGrid
+
+    return SearchGrid(arm_angle_step_deg=30.0, roll_angle_max_deg=15.0, roll_angle_step_deg=15.0)
+
+
 def plan_dome_straight(out: Path, *extra: str) -> Path:
     """Copy the dome, map dome-straight as tape 't' and plan it with one worker (no processes
     inside the test's: test_startpose plans it again with two and compares); out/t.path.json."""

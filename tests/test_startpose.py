@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from planning import GRID, ROOT, assert_at_least_as_good_as_naive
+from planning import GRID, ROOT, assert_at_least_as_good_as_naive, coarse_grid
 
 from tapeplan.cli import main
 from tapeplan.formats.cell_file import DEFAULT_CELL, load_cell
@@ -164,13 +164,16 @@ def test_changed_mesh_is_refused(planned, tmp_path, capsys):
     assert code == 2 and "sha256 mismatch" in err
 
 
-# The demo tape (dome-mixed) is tests/test_inputs.py's demo test.
+# The demo tape (dome-mixed) is tests/test_inputs.py's demo test (on the default grid).
 @pytest.mark.parametrize("tape", sorted(p.name for p in (ROOT / "tapes").glob("*.yaml") if p.name != "dome-mixed.yaml"))
 def test_every_example_tape_gets_a_plan_at_least_as_good_as_the_naive_start(tape, tmp_path):
     """Acceptance 2: a plan for every part of every example tape; the chosen start is at least
     as good as the naive single-IK start on every score and better overall (or the naive one
     is infeasible).  And (issue 5) every part passes the closed-loop check — where the roll
-    rests nowhere beside the tape, as map reports for every example."""
+    rests nowhere beside the tape, as map reports for every example.
+
+    On the coarse grid (planning.GRID): the property holds on any grid, since the naive start is
+    one of its candidates; the default grid's search is the demo's (tests/test_inputs.py)."""
     from tapeplan.verbs.map import run_map
     from tapeplan.verbs.simulate import run_simulate
     from tapeplan.verbs.startpose import run_startpose
@@ -178,7 +181,7 @@ def test_every_example_tape_gets_a_plan_at_least_as_good_as_the_naive_start(tape
     mapped = run_map(ROOT / "tapes" / tape, out_dir=tmp_path)
     assert mapped["roll_reach"]["ok"], mapped["roll_reach"]
     name = next(tmp_path.glob("*.path.json"))
-    summary = run_startpose(name, out_dir=tmp_path, workers=1)
+    summary = run_startpose(name, out_dir=tmp_path, grid=coarse_grid(), workers=1)
     assert_at_least_as_good_as_naive(summary)
     for part in summary["parts"]:  # (the realistic plant's verdicts per part: docs/accuracy.md)
         sim = run_simulate(Path(part["plan_dir"]), ideal=True)
