@@ -24,11 +24,12 @@ def test_batch_plans_every_tape_and_stops_at_a_broken_one(tmp_path):
     tapes.mkdir()
     base = yaml.safe_load((ROOT / "tapes" / "cylinder-helix.yaml").read_text())
     base["placement"]["object"] = str(ROOT / "objects" / "cylinder_r80.stl")
-    for name, z in (("a", 55.0), ("b", 120.0)):
-        tape = dict(base, name=name, path={"segments": [{"line": 50}]})
-        tape["placement"] = dict(base["placement"], start=[0, -80, z])
-        (tapes / f"{name}.yaml").write_text(yaml.safe_dump(tape))
-    # Sorted after a and b; the part's mesh is fine, the start is 1000 times too far (m for mm).
+    # One good tape: the loop over the directory goes on from a tape it planned to the next one
+    # (each tape's map, startpose and simulate are the verbs' own, tested in their files).
+    tape = dict(base, name="a", path={"segments": [{"line": 50}]})
+    tape["placement"] = dict(base["placement"], start=[0, -80, 55.0])
+    (tapes / "a.yaml").write_text(yaml.safe_dump(tape))
+    # Sorted after a; the part's mesh is fine, the start is 1000 times too far (m for mm).
     broken = dict(tape, name="c")
     broken["placement"] = dict(base["placement"], start=[0, -80000, 55000])
     (tapes / "c.yaml").write_text(yaml.safe_dump(broken))
@@ -38,11 +39,11 @@ def test_batch_plans_every_tape_and_stops_at_a_broken_one(tmp_path):
     assert "batch: c: tapeplan map failed with exit code 2" in run.stderr
     assert run.stderr.count("error: ") == 1 and "c.yaml" in run.stderr
     rows = [line.split() for line in run.stdout.splitlines() if line.endswith("passed")]
-    assert [r[:2] for r in rows] == [["a", "a"], ["b", "b"]]
+    assert [r[:2] for r in rows] == [["a", "a"]]
     assert not any(p.name.startswith(("c.", ".c.")) for p in (tmp_path / "out").iterdir())
 
     (tapes / "c.yaml").unlink()
     again = _batch(tapes, tmp_path / "out")  # the work is done: every verb skips it
     assert again.returncode == 0, again.stderr
-    assert "batch: 2 tapes planned and checked" in again.stdout
-    assert again.stdout.count("passed") == 2
+    assert "batch: 1 tapes planned and checked" in again.stdout
+    assert again.stdout.count("passed") == 1
