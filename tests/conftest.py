@@ -29,6 +29,10 @@ number of files (and of xdist workers) using it:
 
 A new test file that needs a planned tape takes one of these fixtures (or adds one here built
 with ``shared_build``) instead of planning in a module fixture of its own.
+
+Before the xdist workers start, when the numba cache is cold (a fresh clone), the compiled
+functions are compiled once for the session by two processes (tests/numba_warmup.py) instead of
+once in every worker and in every CLI subprocess that runs before the cache is written.
 """
 
 from __future__ import annotations
@@ -43,6 +47,18 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent / "data"))
+
+
+def pytest_configure(config):
+    """The numba cache filled once, in the controller of an xdist run (see the module docstring)."""
+    if hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", 0):
+        return
+    if config.option.collectonly:
+        return
+    from numba_warmup import numba_cache_is_cold, run_both
+
+    if numba_cache_is_cold():
+        run_both()
 
 
 def shared_build(tmp_path_factory, name: str, build) -> Path:
