@@ -67,9 +67,9 @@ def geometry(where: Path) -> None:
     _box(where)
     main(["map", str(_tape(where, "flat", "box.stl", (-20, 0, 10), (1, 0, 0))), "--surface", "flat",
           "--out", str(where)])
-    try:
-        import cascadio  # noqa: F401
-    except ImportError:
+    import importlib.util
+
+    if importlib.util.find_spec("cascadio") is None:  # no STEP reader: no design model to compile
         return
     import make_step
 
