@@ -44,8 +44,8 @@ def test_unchanged_inputs_are_not_redone(work, capsys):
 
 def test_force_redoes_the_work_and_gives_the_same_files(work, capsys):
     plan_json = (work / "h.plan" / "plan.json").read_bytes()
-    # one worker, as the build: that the workers do not change the plan is test_startpose's
-    # test_same_plan_with_two_workers (and robustness/test_determinism's)
+    # one worker, as the build: that the workers do not change the plan is
+    # robustness/test_determinism's (and test_workers')
     code, summary, _ = _run(capsys, "startpose", work / "h.path.json", "--workers", "1", "--force", *GRID)
     assert code == 0 and summary["skipped"] is False
     assert (work / "h.plan" / "plan.json").read_bytes() == plan_json

@@ -125,11 +125,8 @@ def test_plan_is_self_contained_and_scored(planned):
     assert chosen["overall"] > naive["overall"]
 
 
-def test_same_plan_with_two_workers(planned, tmp_path):
-    out, name = planned
-    assert main(["startpose", str(out / f"{name}.path.json"), "--out", str(tmp_path), "--workers", "2", *GRID]) == 0
-    for f in ("plan.json", "trajectory.csv", "joints.csv", "approach.csv"):
-        assert (tmp_path / f"{name}.plan" / f).read_bytes() == (out / f"{name}.plan" / f).read_bytes(), f
+# The same plan with two workers as with one: robustness/test_determinism.py (every output of
+# startpose, byte for byte) and test_workers.py (a STEP part).
 
 
 def test_infeasible_cell_exits_3_with_the_reasons(planned, tmp_path, capsys):
