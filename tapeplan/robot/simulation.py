@@ -41,6 +41,10 @@ from dataclasses import dataclass, field, replace
 import numba
 import numpy as np
 from numba import njit, types
+from numba.core import cgutils, imputils
+from numba.core.datamodel import default_manager, models
+from numba.core.extending import lower_getattr_generic, lower_setattr_generic
+from numba.core.typing.templates import AttributeTemplate, infer_getattr
 from numba.experimental import structref
 
 from tapeplan.robot.cell import Impedance
@@ -192,9 +196,57 @@ _B1 = types.Array(types.boolean, 1, "C")
 _f8 = types.float64
 
 
-@structref.register
 class _SimType(types.StructRef):
     """numba's type of ``_Sim``."""
+
+
+def _register_unowned_array_reads(struct_typeclass) -> None:
+    """``structref.register`` for ``struct_typeclass``, but a field read of an array gives it
+    without its owner (a NULL meminfo and parent): numba then counts no references to it.
+
+    structref's own read takes a reference to the field's array (and drops it after its last
+    use), an atomic add on the array's meminfo each time: the step reads its fields ~600 times,
+    so those were about a quarter of its time.  The structure still owns its arrays (a field's
+    assignment takes a reference and drops the old one, as structref's), and every read is used
+    while the structure is alive (the step's caller holds it).  So a read array must not be
+    stored in another field, returned to Python or outlive the structure."""
+    default_manager.register(struct_typeclass, models.StructRefModel)
+
+    @infer_getattr
+    class _Fields(AttributeTemplate):
+        key = struct_typeclass
+
+        def generic_resolve(self, typ, attr):
+            return typ.field_dict.get(attr)
+
+    def payload(context, builder, typ, val):
+        meminfo = cgutils.create_struct_proxy(typ)(context, builder, value=val).meminfo
+        data_type = context.data_model_manager[typ.get_data_type()].get_value_type()
+        data = builder.bitcast(context.nrt.meminfo_data(builder, meminfo), data_type.as_pointer())
+        return cgutils.create_struct_proxy(typ.get_data_type())(context, builder, ref=data)
+
+    @lower_getattr_generic(struct_typeclass)
+    def _read(context, builder, typ, val, attr):
+        value, field_type = getattr(payload(context, builder, typ, val), attr), typ.field_dict[attr]
+        if not isinstance(field_type, types.Array):
+            return imputils.impl_ret_borrowed(context, builder, field_type, value)
+        array = cgutils.create_struct_proxy(field_type)(context, builder, value=value)
+        array.meminfo = cgutils.get_null_value(array.meminfo.type)
+        array.parent = cgutils.get_null_value(array.parent.type)
+        return array._getvalue()
+
+    @lower_setattr_generic(struct_typeclass)
+    def _write(context, builder, sig, args, attr):
+        (typ, value_type), (instance, value) = sig.args, args
+        data = payload(context, builder, typ, instance)
+        cast = context.cast(builder, value, value_type, typ.field_dict[attr])
+        old = getattr(data, attr)
+        context.nrt.incref(builder, value_type, cast)
+        context.nrt.decref(builder, value_type, old)  # (after the incref: the value may be the old one)
+        setattr(data, attr, cast)
+
+
+_register_unowned_array_reads(_SimType)
 
 
 class _Sim(structref.StructRefProxy):
