@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
+from numba import njit
 from scipy.interpolate import BSpline, make_interp_spline
 from scipy.spatial.transform import Rotation
 
@@ -71,10 +72,9 @@ class QuaternionSpline:
     @cached_property
     def _controls(self) -> Rotation:
         """Control orientations R_i = q0 ∏_{j ≤ i} exp(ω_j), i = 0 … n (all factors full)."""
-        r = [Rotation.from_quat(self.q0)]
-        for w in self.omega:
-            r.append(r[-1] * Rotation.from_rotvec(w))
-        return Rotation.concatenate(r)
+        factors = Rotation.from_rotvec(self.omega.reshape(-1, 3)).as_quat()
+        chain = _chained_quaternions(Rotation.from_quat(self.q0).as_quat(), factors, False)
+        return Rotation(chain, normalize=False, copy=False)
 
     def _active(self, s):
         """Per s: index i0 of the last full factor and the (m, k+1) active weights and ω."""
@@ -162,18 +162,51 @@ def _quaternion_spline_from_controls(s: np.ndarray, normals: np.ndarray, degree:
     """The cumulative spline whose control orientations carry the given normals."""
     z = np.array([0.0, 0.0, 1.0])
     first = Rotation.align_vectors([normals[0]], [z])[0]
-    rotations = [first]
-    omegas = []
-    for a, b in zip(normals[:-1], normals[1:]):
-        axis = np.cross(a, b)
-        ang = np.arctan2(np.linalg.norm(axis), a @ b)
-        rotvec = axis / np.linalg.norm(axis) * ang if ang > 1e-15 else np.zeros(3)
-        step = Rotation.from_rotvec(rotvec)  # spatial: applied on the left
-        # In the cumulative (body) form q_i = q_{i-1} exp(ω_i): ω_i = R_{i-1}^{-1} rotvec.
-        omegas.append(rotations[-1].inv().apply(rotvec))
-        rotations.append(step * rotations[-1])
+    a, b = normals[:-1], normals[1:]
+    axis = np.cross(a, b)
+    # a @ b of each pair, summed in its order (the BLAS dot of three numbers adds them so)
+    dot = a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1] + a[:, 2] * b[:, 2]
+    norm = np.linalg.norm(axis, axis=1)
+    ang = np.arctan2(norm, dot)
+    turned = ang > 1e-15
+    rotvec = np.zeros_like(axis)
+    rotvec[turned] = axis[turned] / norm[turned, None] * ang[turned, None]
+    # Spatial steps, applied on the left: R_i = exp(rotvec_i) R_{i-1}.
+    rotations = _chained_quaternions(first.as_quat(), Rotation.from_rotvec(rotvec).as_quat(), True)
+    # In the cumulative (body) form q_i = q_{i-1} exp(ω_i): ω_i = R_{i-1}^{-1} rotvec.
+    inverse = Rotation(rotations[:-1], normalize=False, copy=False).inv().as_matrix()
+    omegas = np.array([m @ v for m, v in zip(inverse, rotvec)]).reshape(-1, 3)
     knots = _greville_knots(s, degree)
-    return QuaternionSpline(q0=first.as_quat(), omega=np.array(omegas), knots=knots, degree=degree)
+    return QuaternionSpline(q0=first.as_quat(), omega=omegas, knots=knots, degree=degree)
+
+
+@njit(cache=True)
+def _chained_quaternions(q0, factors, on_left):
+    """(n + 1, 4) unit quaternions (x, y, z, w): q0, then each the last composed with the next of
+    ``factors`` (n, 4), on the left (factor · last) or on the right (last · factor), each
+    product normalised — scipy's ``Rotation.__mul__``, with its products and normalisation
+    written in the same order of operations (the same bits, without its per-call cost)."""
+    n = factors.shape[0]
+    out = np.empty((n + 1, 4))
+    out[0] = q0
+    for i in range(n):
+        if on_left:
+            p, q = factors[i], out[i]
+        else:
+            p, q = out[i], factors[i]
+        cx = p[1] * q[2] - p[2] * q[1]
+        cy = p[2] * q[0] - p[0] * q[2]
+        cz = p[0] * q[1] - p[1] * q[0]
+        x = p[3] * q[0] + q[3] * p[0] + cx
+        y = p[3] * q[1] + q[3] * p[1] + cy
+        z = p[3] * q[2] + q[3] * p[2] + cz
+        w = p[3] * q[3] - p[0] * q[0] - p[1] * q[1] - p[2] * q[2]
+        norm = np.sqrt(x * x + y * y + z * z + w * w)
+        out[i + 1, 0] = x / norm
+        out[i + 1, 1] = y / norm
+        out[i + 1, 2] = z / norm
+        out[i + 1, 3] = w / norm
+    return out
 
 
 def _greville_knots(s: np.ndarray, degree: int) -> np.ndarray:
@@ -269,16 +302,43 @@ def parallel_contact_frame(path: ControllerPath, s: np.ndarray) -> np.ndarray:
     e2_k = e3_k × e1_k; e1_0 = ẽ1(s_0).  Evaluated on a grid of FRAME_STEP_MM and
     read off at s.  Returns (m, 3, 3): rows e1, e2, e3.
     """
+    return _frame_at(_frame_grid(path, s), s)
+
+
+def _frame_grid(path: ControllerPath, s: np.ndarray):
+    """Eq. (38) on the FRAME_STEP_MM grid joined with s and the end: (grid, e1, e3)."""
     grid = np.union1d(np.arange(0.0, path.length_mm, FRAME_STEP_MM), np.append(s, path.length_mm))
     e3 = path.orthonormal_frame(grid)[:, 2]
-    e1 = np.empty_like(e3)
-    e1[0] = path.orthonormal_frame(grid[:1])[0, 0]
-    for k in range(1, len(grid)):
-        v = e1[k - 1] - (e3[k] @ e1[k - 1]) * e3[k]
-        e1[k] = v / np.linalg.norm(v)
+    e1 = _transported_e1(path.orthonormal_frame(grid[:1])[0, 0], np.ascontiguousarray(e3))
+    return grid, e1, e3
+
+
+def _frame_at(on_grid, s: np.ndarray) -> np.ndarray:
+    """The frame of ``_frame_grid`` read off at s (each s a grid point): (m, 3, 3)."""
+    grid, e1, e3 = on_grid
     idx = np.searchsorted(grid, s)
     e1s, e3s = e1[idx], e3[idx]
     return np.stack((e1s, np.cross(e3s, e1s), e3s), axis=1)
+
+
+@njit(cache=True)
+def _transported_e1(e1_first, e3):
+    """e1 along the grid by eq. (38)'s projection step, from ``e1_first``: each e1 the last one
+    less its part along the next e3, normalised.  The dot products and norms are summed in the
+    order numpy's of three numbers sum them (the same bits as the step in numpy)."""
+    n = e3.shape[0]
+    e1 = np.empty((n, 3))
+    e1[0] = e1_first
+    for k in range(1, n):
+        d = e3[k, 0] * e1[k - 1, 0] + e3[k, 1] * e1[k - 1, 1] + e3[k, 2] * e1[k - 1, 2]
+        v0 = e1[k - 1, 0] - d * e3[k, 0]
+        v1 = e1[k - 1, 1] - d * e3[k, 1]
+        v2 = e1[k - 1, 2] - d * e3[k, 2]
+        norm = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+        e1[k, 0] = v0 / norm
+        e1[k, 1] = v1 / norm
+        e1[k, 2] = v2 / norm
+    return e1
 
 
 @dataclass(frozen=True)
@@ -303,14 +363,27 @@ def path_quantities(path: ControllerPath, s: np.ndarray, frame: np.ndarray) -> P
     ``frame`` is the parallel contact frame at s.  The integrals use the composite
     trapezoidal rule on a FRAME_STEP_MM grid.
     """
+    return _quantities(path, s, frame, _frame_grid(path, s))
+
+
+def contact_frame_and_quantities(path: ControllerPath, s: np.ndarray) -> tuple[np.ndarray, PathQuantities]:
+    """``parallel_contact_frame(path, s)`` and ``path_quantities`` at s from one pass of eq. (38)
+    along the grid (both walk the same grid: the FRAME_STEP_MM steps joined with s)."""
+    on_grid = _frame_grid(path, s)
+    frame = _frame_at(on_grid, s)
+    return frame, _quantities(path, s, frame, on_grid)
+
+
+def _quantities(path: ControllerPath, s: np.ndarray, frame: np.ndarray, on_grid) -> PathQuantities:
     d1 = path.position.derivative(1)(s)
     d2 = path.position.derivative(2)(s)
     e3 = path.orthonormal_frame(s)[:, 2]
     kappa_g = np.einsum("ij,ij->i", e3, np.cross(d1, d2))
     e1 = frame[:, 0]
     phi = np.arctan2(np.einsum("ij,ij->i", np.cross(e1, d1), frame[:, 2]), np.einsum("ij,ij->i", e1, d1))
-    grid = np.union1d(np.arange(0.0, path.length_mm, FRAME_STEP_MM), np.append(s, path.length_mm))
-    fg = parallel_contact_frame(path, grid)
+    # Eq. (38)'s grid joined with s is its own grid: the frames at its points are those walked.
+    grid = on_grid[0]
+    fg = _frame_at(on_grid, grid)
     dg = path.position.derivative(1)(grid)
     cos_phi = np.einsum("ij,ij->i", fg[:, 0], dg)
     sin_phi = np.einsum("ij,ij->i", np.cross(fg[:, 0], dg), fg[:, 2])

@@ -21,8 +21,8 @@ from tapeplan.geometry.mesh import SurfaceMesh
 from tapeplan.geometry.planar import PlanarPath
 from tapeplan.geometry.surface import SurfaceModel
 from tapeplan.geometry.trace_types import SurfaceStart
-from tapeplan.path.controller_path import (ControllerPath, PathQuantities, controller_path, interpolation_quality,
-                                           parallel_contact_frame, path_quantities)
+from tapeplan.path.controller_path import (ControllerPath, PathQuantities, contact_frame_and_quantities,
+                                           controller_path, interpolation_quality)
 from tapeplan.path.roll_reach import (bridging_depths, bridging_summary, core_collisions,
                                       reach_summary)
 from tapeplan.path.splitting import PathPart, split_path
@@ -132,8 +132,7 @@ def path_rows(surface: SurfaceModel, width_mm: float, strain_limit: float, cpath
     The mapped path ``mp`` gives each row a nearby face, so surface look-ups stay local.
     """
     s = sample_positions(cpath.length_mm, ROW_SPACING_MM)
-    frame = parallel_contact_frame(cpath, s)
-    q = path_quantities(cpath, s, frame)
+    frame, q = contact_frame_and_quantities(cpath, s)
     x = cpath.position(s)
     hints = mp.faces[cKDTree(mp.points).query(x)[1]]
     edges = tape_edges(surface, s, x, frame, q.phi, path_turn(surface, cpath, s, q.phi, hints), 0.5 * width_mm,
