@@ -5,7 +5,7 @@ the part is laterally concave with a radius below the roll's, the roll meets the
 beside the contact point first; its compliant layer absorbs up to its thickness.  So
 the check places the roll's rigid core — a cylinder of radius R − t_layer and the
 roll's length, its axis through π + R e3 along e2 — and asks python-fcl whether it
-collides with the part (a BVH of the whole mesh).  Where it does, the valley is
+collides with the part (a BVH of the faces that can reach it).  Where it does, the valley is
 deeper than the roll can reach and the tape would not be pressed on there.
 
 The roll can also rest on the part beside the tape (it bridges a dip the tape runs
@@ -55,43 +55,104 @@ def crease_rule(roll, normal_force_n: float, max_crease_deg: float | None = None
     return CreaseRule(max_turn_rad=limit, window_mm=a)
 
 
-def part_bvh(mesh: SurfaceMesh, near: np.ndarray | None = None, reach_mm: float = np.inf):
+def part_bvh(mesh: SurfaceMesh, near: np.ndarray | None = None, reach_mm: float = np.inf,
+             faces: np.ndarray | None = None):
     """python-fcl collision object of the part (mm): the faces within ``reach_mm`` of the
-    points ``near`` (all faces if None) — building the BVH costs ~4 µs a face."""
+    points ``near`` (all faces if None; :func:`faces_within`), or the faces of the indices
+    ``faces`` — building the BVH costs ~4 µs a face."""
     import fcl
+
+    if faces is None:
+        faces = faces_within(mesh, near, reach_mm) if near is not None and np.isfinite(reach_mm) else None
+    chosen = mesh.faces if faces is None else mesh.faces[faces]
+    used, inverse = np.unique(chosen, return_inverse=True)
+    return fcl.CollisionObject(bvh_model(mesh.vertices[used], inverse.reshape(-1, 3)), fcl.Transform())
+
+
+def faces_within(mesh: SurfaceMesh, near: np.ndarray, reach_mm: float) -> np.ndarray:
+    """Ascending indices of the faces whose centres lie within ``reach_mm`` of one of the
+    points ``near`` (n, 3)."""
     from scipy.spatial import cKDTree
 
-    faces = mesh.faces
-    if near is not None and np.isfinite(reach_mm):
-        # the centres of the faces that can be near at all (mesh.faces_near, a superset), not of all
-        candidates = mesh.faces_near(near, reach_mm)
-        centres = mesh.vertices[faces[candidates]].mean(axis=1)
-        d, _ = cKDTree(near).query(centres, distance_upper_bound=reach_mm)
-        faces = faces[candidates[np.isfinite(d)]]
-    used, inverse = np.unique(faces, return_inverse=True)
-    return fcl.CollisionObject(bvh_model(mesh.vertices[used], inverse.reshape(-1, 3)), fcl.Transform())
+    # the centres of the faces that can be near at all (mesh.faces_near, a superset), not of all
+    candidates = mesh.faces_near(near, reach_mm)
+    centres = mesh.vertices[mesh.faces[candidates]].mean(axis=1)
+    d, _ = cKDTree(near).query(centres, distance_upper_bound=reach_mm)
+    return candidates[np.isfinite(d)]
+
+
+#: Margin (mm) of the faces' prefilter in core_collisions (far above its rounding errors).
+CORE_MARGIN_MM = 0.5
 
 
 def core_collisions(mesh: SurfaceMesh, radius_mm: float, length_mm: float, layer_mm: float,
                     points: np.ndarray, e2: np.ndarray, e3: np.ndarray) -> np.ndarray:
-    """Per contact point: does the roll's rigid core hit the part? (bool array)."""
+    """Per contact point: does the roll's rigid core hit the part? (bool array).
+
+    Only the faces that can touch a core are given to python-fcl, and only the cores such a
+    face can touch are tested.  Cut a core (radius r) across its axis into m slices of length
+    ≤ r/2: each slice lies in the sphere of radius ρ_s = √(r² + (L/2m)²) about its middle, and a
+    face whose centre is farther than ρ_s, the face's own radius (centre to its farthest corner)
+    and CORE_MARGIN_MM from every such sphere's middle has no point in the core: python-fcl's
+    test of it would be negative.  So the answers are python-fcl's on all the faces within
+    reach; on a convex stretch the part stays ~R from the axis and no face comes near (ρ_s
+    is within r/30 of r, the rigid core is the layer's thickness t above the part).
+    """
     import fcl
 
+    n = len(points)
+    hits = np.zeros(n, dtype=bool)
+    if n == 0:
+        return hits
     # Faces the core can touch: within its farthest point from the contact point (plus a
     # face's size, as faces are selected by their centres).
     reach = float(np.hypot(0.5 * length_mm, 2.0 * radius_mm)) + mesh.max_edge_length + 1.0
-    part = part_bvh(mesh, points, reach)
-    core = fcl.Cylinder(radius_mm - layer_mm, length_mm)  # fcl cylinders run along their z axis
-    hits = np.zeros(len(points), dtype=bool)
+    within = faces_within(mesh, points, reach)
+    core_radius = radius_mm - layer_mm
+    near_face, near_row = _faces_near_cores(mesh, within, points + radius_mm * e3,
+                                            e2 / np.linalg.norm(e2, axis=1)[:, None], core_radius, length_mm)
+    if not near_face.any():
+        return hits
+    part = part_bvh(mesh, faces=within[near_face])
+    core = fcl.Cylinder(core_radius, length_mm)  # fcl cylinders run along their z axis
     request = fcl.CollisionRequest()
-    for k, (x, a, n) in enumerate(zip(points, e2, e3)):
+    for k in np.flatnonzero(near_row):
+        x, a, nrm = points[k], e2[k], e3[k]
         z = a / np.linalg.norm(a)
-        xaxis = n - (n @ z) * z
+        xaxis = nrm - (nrm @ z) * z
         xaxis /= np.linalg.norm(xaxis)
         rot = np.column_stack((xaxis, np.cross(z, xaxis), z))
-        obj = fcl.CollisionObject(core, fcl.Transform(rot, x + radius_mm * n))
+        obj = fcl.CollisionObject(core, fcl.Transform(rot, x + radius_mm * nrm))
         hits[k] = fcl.collide(obj, part, request, fcl.CollisionResult()) > 0
     return hits
+
+
+def _faces_near_cores(mesh: SurfaceMesh, faces: np.ndarray, centres: np.ndarray, axes: np.ndarray,
+                      radius_mm: float, length_mm: float):
+    """Which of the faces (indices) may touch a cylinder (radius, length; centres and unit axes
+    (n, 3)), and which cylinders such a face may touch: (bool per face, bool per cylinder), by
+    the cover of core_collisions.  Faces are taken in classes of their radius (up to 0.5 mm,
+    1 mm, 2 mm, …) so that a CAD part's long slivers do not widen the search of the others."""
+    from scipy.spatial import cKDTree
+
+    slices = max(int(np.ceil(length_mm / (0.5 * radius_mm))), 1)
+    t = (np.arange(slices) + 0.5) * (length_mm / slices) - 0.5 * length_mm
+    cover = float(np.hypot(radius_mm, 0.5 * length_mm / slices)) + CORE_MARGIN_MM
+    spheres = cKDTree((centres[:, None, :] + t[None, :, None] * axes[:, None, :]).reshape(-1, 3))
+    corners = mesh.vertices[mesh.faces[faces]]
+    face_centres = corners.mean(axis=1)
+    face_radius = np.linalg.norm(corners - face_centres[:, None, :], axis=2).max(axis=1)
+    size = np.maximum(np.ceil(np.log2(np.maximum(face_radius, 1e-12) / 0.5)), 0.0)
+    near_face = np.zeros(len(faces), dtype=bool)
+    near_row = np.zeros(len(centres), dtype=bool)
+    for c in np.unique(size):
+        members = np.flatnonzero(size == c)
+        pairs = spheres.sparse_distance_matrix(cKDTree(face_centres[members]), cover + 0.5 * 2.0 ** c,
+                                               output_type="ndarray")
+        ok = pairs["v"] <= cover + face_radius[members[pairs["j"]]]
+        near_face[members[pairs["j"][ok]]] = True
+        near_row[pairs["i"][ok] // slices] = True
+    return near_face, near_row
 
 
 def bridging_depths(mesh: SurfaceMesh, radius_mm: float, length_mm: float, points: np.ndarray,
