@@ -71,3 +71,29 @@ def test_core_collisions_are_fcls_on_every_face_within_reach():
         assert np.array_equal(hits, expected)
     assert core_collisions(mesh, 19.0, 60.0, 3.0, *rows[0]).any()
     assert not core_collisions(mesh, 19.0, 60.0, 3.0, *rows[1]).any()
+
+
+def test_flat_trace_ends_are_the_traces_ends():
+    import math
+
+    from tapeplan.geometry.mapping import find_start
+    from tapeplan.geometry.planar import planar_path_from_pieces
+    from tapeplan.geometry.surface import SurfaceModel
+    from tapeplan.geometry.surface_models import surface_model
+
+    # an open cap of a sphere: some edges run off its boundary (NaN), most end on it
+    sphere = trimesh.creation.icosphere(subdivisions=3, radius=50.0)
+    cap = sphere.faces[sphere.vertices[sphere.faces].mean(axis=1)[:, 2] > 10.0]
+    mesh = prepare_mesh(sphere.vertices, cap)
+    model = surface_model(mesh, "flat")
+    rng = np.random.default_rng(14)
+    starts = []
+    for f in rng.integers(mesh.n_faces, size=200):
+        point = rng.dirichlet([1, 1, 1]) @ mesh.vertices[mesh.faces[f]]
+        starts.append(find_start(mesh, point, np.cross(mesh.face_normals[f], rng.normal(size=3)), math.inf,
+                                 hint_face=int(f)))
+    line = planar_path_from_pieces([30.0], [0.0], [0.0])
+    ends = model.trace_ends(line, starts)
+    one_by_one = SurfaceModel.trace_ends(model, line, starts)
+    assert 0 < np.isnan(ends[:, 0]).sum() < len(starts)
+    assert np.array_equal(ends, one_by_one, equal_nan=True)

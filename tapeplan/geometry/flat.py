@@ -433,3 +433,68 @@ def trace_flat(mesh: SurfaceMesh, path: PlanarPath, start: SurfaceStart, sample_
         faces=vis_face[k].astype(np.int64), node_p=node_p, node_points=node_points,
         faces_crossed=int(n - 1), vertex_hits=int(vertex_hits), status=_STATUS[int(code)],
         end_p=float(end_p), node_normals=np.stack((before, after), axis=1))
+
+
+def trace_flat_ends(mesh: SurfaceMesh, path: PlanarPath, starts) -> np.ndarray:
+    """The end points (n, 3) of ``path`` mapped from each of ``starts`` by :func:`trace_flat`
+    sampled only at the path's end, NaN where a trace stops early (the tape's edges).
+
+    The walks of all starts run in one compiled call (:func:`_walk_ends`): the same walk and the
+    same end point arithmetic as :func:`trace_flat`'s, without its Python work per trace (the
+    start's unfolding aside), so the ends are its ends to the bit.
+    """
+    n = len(starts)
+    ends = np.full((n, 3), np.nan)
+    if n == 0:
+        return ends
+    L = path.total_length
+    max_transitions = FLAT_TOLERANCES.transition_cap(L, mesh.mean_edge_length)
+    faces = np.array([int(s.face) for s in starts], dtype=np.int64)
+    U0 = np.array([unfold_face(mesh, int(s.face), s.point, s.direction) for s in starts]).reshape(n, 3, 2)
+    xy = path.position(np.array([L]))[0]
+    stopped = _walk_ends(mesh.vertices, mesh.faces, mesh.face_normals, mesh.neighbors, mesh.neighbor_edge,
+                         mesh.corner_angles, _pieces(path), faces, U0, max_transitions, float(xy[0]),
+                         float(xy[1]), L, ends)
+    for k in np.flatnonzero(stopped):  # (never seen: a walk that ended OK short of L) as trace_flat does
+        res = trace_flat(mesh, path, starts[k], np.array([L]))
+        ends[k] = res.points[-1] if res.status == OK else np.nan
+    return ends
+
+
+@njit(cache=True)
+def _walk_ends(V, F, FN, NB, NE, CA, pieces, faces0, U0, max_transitions, x_end, y_end, L, ends):
+    """:func:`_walk` from each start (faces0 (n,), unfoldings U0 (n, 3, 2)) and, where it ends OK,
+    the point at the planar end (x_end, y_end) on the last face entered at or before L, written
+    into ends (n, 3) as :func:`_map_to_3d` computes it.  Returns per start whether it ended OK
+    before L (left to the caller)."""
+    cap = max_transitions + 2
+    vis_face = np.empty(cap, dtype=np.int64)
+    vis_U = np.empty((cap, 3, 2))
+    vis_p = np.empty(cap)
+    vis_via = np.empty(cap, dtype=np.int8)
+    stopped = np.zeros(faces0.shape[0], dtype=np.bool_)
+    for t in range(faces0.shape[0]):
+        n, code, end_p, _ = _walk(V, F, FN, NB, NE, CA, pieces, faces0[t], U0[t], max_transitions,
+                                  vis_face, vis_U, vis_p, vis_via)
+        if code != _OK:
+            continue
+        if not L <= end_p:
+            stopped[t] = True
+            continue
+        # np.searchsorted(vis_p, L, side="right") - 1, clipped to the visits
+        k = 0
+        while k < n and vis_p[k] <= L:
+            k += 1
+        k = min(max(k - 1, 0), n - 1)
+        U = vis_U[k]
+        tri = F[vis_face[k]]
+        m00, m10 = U[1, 0] - U[0, 0], U[1, 1] - U[0, 1]
+        m01, m11 = U[2, 0] - U[0, 0], U[2, 1] - U[0, 1]
+        det = m00 * m11 - m01 * m10
+        rx, ry = x_end - U[0, 0], y_end - U[0, 1]
+        l1 = (m11 * rx - m01 * ry) / det
+        l2 = (-m10 * rx + m00 * ry) / det
+        for c in range(3):
+            p0 = V[tri[0], c]
+            ends[t, c] = p0 + l1 * (V[tri[1], c] - p0) + l2 * (V[tri[2], c] - p0)
+    return stopped

@@ -57,6 +57,12 @@ class FlatSurface(SurfaceModel):
 
         return trace_flat(self.mesh, path, start, sample_p, max_transitions)
 
+    def trace_ends(self, path: PlanarPath, starts) -> np.ndarray:
+        """All the traces' walks in one compiled call (:func:`tapeplan.geometry.flat.trace_flat_ends`)."""
+        from tapeplan.geometry.flat import trace_flat_ends
+
+        return trace_flat_ends(self.mesh, path, starts)
+
     def point_normal(self, face: int, bary) -> tuple[np.ndarray, np.ndarray]:
         """The point in the face's plane (mm) and the face normal."""
         return np.asarray(bary, dtype=float) @ self.mesh.vertices[self.mesh.faces[face]], self.mesh.face_normals[face]
