@@ -27,6 +27,9 @@ number of files (and of xdist workers) using it:
   ``short_helix_built`` is the shared build itself, for a test that compares files naming the
   part's mesh by its absolute path (the copy's still name the shared cyl.stl).
 
+The STEP tessellation cache (tapeplan.formats.mesh_cache) is the session's own
+(``step_cache_dir``, autouse): the suite neither reads nor fills the user's ~/.cache.
+
 A new test file that needs a planned tape takes one of these fixtures (or adds one here built
 with ``shared_build``) instead of planning in a module fixture of its own.
 """
@@ -68,6 +71,24 @@ def shared_build(tmp_path_factory, name: str, build) -> Path:
                 raise
             (target / ".built").touch()  # last: a half-made build is never taken for done
     return target
+
+
+@pytest.fixture(scope="session", autouse=True)
+def step_cache_dir(tmp_path_factory) -> Path:
+    """``TAPEPLAN_CACHE_DIR`` for the session (its processes and the verbs' subprocesses): one
+    directory of the session's temporary area that every xdist worker shares."""
+    root = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        root = root.parent
+    directory = root / "step-cache"
+    directory.mkdir(exist_ok=True)
+    saved = os.environ.get("TAPEPLAN_CACHE_DIR")
+    os.environ["TAPEPLAN_CACHE_DIR"] = str(directory)
+    yield directory
+    if saved is None:
+        os.environ.pop("TAPEPLAN_CACHE_DIR", None)
+    else:
+        os.environ["TAPEPLAN_CACHE_DIR"] = saved
 
 
 def copied(source: Path, tmp_path_factory, name: str) -> Path:

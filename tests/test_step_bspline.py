@@ -184,6 +184,7 @@ def test_freeform_faces_are_read_matched_and_checked(panels, monkeypatch):
     import tapeplan.formats.step_surfaces as step_surfaces
 
     monkeypatch.setattr(step_surfaces, "ocp_available", lambda: False)
+    monkeypatch.setenv("TAPEPLAN_CACHE_DIR", "off")  # a fresh read without OCP, not the entry read above
     bare = load_mesh(panels["nurbs"], step_tolerance_mm=0.5)
     assert bare.brep.freeform == () and bare.n_faces == mesh.n_faces
     old = build_design_geometry(bare)

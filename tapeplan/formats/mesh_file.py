@@ -1,7 +1,8 @@
 """Mesh files in: STL, OBJ, PLY, GLB/glTF, OFF and STEP read into a :class:`SurfaceMesh` in mm.
 
 Binary STL is read here directly (fast, no trimesh import); the other formats with trimesh,
-STEP tessellated by OpenCASCADE (cascadio) with its B-rep faces (:func:`read_step`).
+STEP tessellated by OpenCASCADE (cascadio) with its B-rep faces (:func:`read_step`), once per
+file, tolerance and reader (:mod:`tapeplan.formats.mesh_cache`).
 Coordinates are converted once to mm (``units``), then repaired and prepared by
 :mod:`tapeplan.geometry.mesh`; the mesh records its file, the file's sha256 and the repairs
 made, and a STEP part the B-rep face of every triangle (:mod:`tapeplan.geometry.brep`).
@@ -17,6 +18,7 @@ import numpy as np
 
 from tapeplan.errors import InputError
 from tapeplan.formats.files import read_input_bytes
+from tapeplan.formats.mesh_cache import cached_step_read
 from tapeplan.geometry.brep import BrepFaces, Primitive
 from tapeplan.geometry.mesh import SurfaceMesh, prepare_mesh, repair_arrays
 from tapeplan.geometry.sizes import PartSize, fitting_unit, size_mismatch
@@ -25,6 +27,7 @@ from tapeplan.geometry.sizes import PartSize, fitting_unit, size_mismatch
 UNIT_SCALE_MM = {"mm": 1.0, "m": 1000.0, "in": 25.4}
 MESH_SUFFIXES = (".stl", ".obj", ".ply", ".glb", ".gltf", ".off", ".step", ".stp")
 STEP_SUFFIXES = (".step", ".stp")
+CASCADIO_MISSING = "install the optional cascadio package: pip install 'tapeplan[step]'"
 UNIT_WORDS = {"mm": "millimetres", "m": "metres", "in": "inches"}
 
 
@@ -69,7 +72,10 @@ def load_mesh(path, units: str = "mm", flip_normals: bool = False,
             if UNIT_SCALE_MM[units] != 1.0:  # (x * 1.0 is x: a copy of 4M coordinates saved)
                 vertices = vertices * UNIT_SCALE_MM[units]
         elif suffix in STEP_SUFFIXES:
-            vertices, faces, brep = read_step(data, path.name, suffix, step_tolerance_mm)
+            _require_cascadio()  # also for a cached read: whether a STEP file reads does not depend on the cache
+            # the tessellation is the slow part of a STEP read: once per file, tolerance and reader
+            vertices, faces, brep = cached_step_read(
+                sha, step_tolerance_mm, lambda: read_step(data, path.name, suffix, step_tolerance_mm))
             units = "mm"
         else:
             import io
@@ -104,6 +110,18 @@ def load_mesh(path, units: str = "mm", flip_normals: bool = False,
                         adjacency=adjacency, brep=brep)
 
 
+def _require_cascadio() -> None:
+    """ImportError (the install hint) when cascadio is not importable; not imported here."""
+    from importlib.util import find_spec
+
+    try:
+        found = find_spec("cascadio") is not None
+    except (ImportError, ValueError):
+        found = False
+    if not found:
+        raise ImportError(CASCADIO_MISSING)
+
+
 def read_step(data: bytes, name: str, suffix: str, step_tolerance_mm: float):
     """A STEP file's tessellation in mm: (vertices, faces, BrepFaces or None).
 
@@ -126,7 +144,7 @@ def read_step(data: bytes, name: str, suffix: str, step_tolerance_mm: float):
     try:
         import cascadio  # noqa: F401  (also registers trimesh's reader of TM_brep_faces)
     except ImportError:
-        raise ImportError("install the optional cascadio package: pip install 'tapeplan[step]'")
+        raise ImportError(CASCADIO_MISSING)
     import trimesh
 
     tol = float(step_tolerance_mm)
