@@ -16,7 +16,6 @@ Lengths in mm.
 
 from __future__ import annotations
 
-import io
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -66,6 +65,29 @@ def decimate(vertices: np.ndarray, faces: np.ndarray, max_faces: int) -> tuple[n
     f[over] = f[over][:, ::-1]
     first = np.unique(np.sort(f, axis=1), axis=0, return_index=True)[1]  # one of each duplicate
     return merged, f[np.sort(first)]
+
+
+def split_long_triangles(tris: np.ndarray, max_edge_mm: float) -> np.ndarray:
+    """A triangle soup (n, 3, 3) whose edges are at most ``max_edge_mm`` long (mm): each triangle
+    with a longer edge is halved at that edge's midpoint, until none is left.
+
+    For the picture's depth sort only (a soup: the halves need not meet their neighbours'), so a
+    long thin triangle (a cylinder's side) becomes a row of short ones — not the 4^k pieces of
+    splitting every edge of it (trimesh's subdivide_to_size: a link's 48-section cylinder gave
+    thousands of triangles)."""
+    tris = np.asarray(tris, dtype=float)
+    done = []
+    while len(tris):
+        edge2 = np.sum((np.roll(tris, -1, axis=1) - tris) ** 2, axis=2)  # edge k: corner k → k+1
+        k = np.argmax(edge2, axis=1)
+        long = edge2[np.arange(len(tris)), k] > max_edge_mm ** 2
+        done.append(tris[~long])
+        t, k = tris[long], k[long]
+        rows = np.arange(len(t))
+        a, b, c = t[rows, k], t[rows, (k + 1) % 3], t[rows, (k + 2) % 3]
+        m = 0.5 * (a + b)
+        tris = np.concatenate((np.stack((a, m, c), axis=1), np.stack((m, b, c), axis=1)))
+    return np.concatenate(done) if done else np.empty((0, 3, 3))
 
 
 def view_direction(elev_deg: float, azim_deg: float) -> np.ndarray:
@@ -155,14 +177,13 @@ def png_soups(nodes: list[Node], part_faces: int | None = PNG_PART_FACES) -> lis
         if not isinstance(g, trimesh.Trimesh):
             continue
         v, f = np.asarray(g.vertices), np.asarray(g.faces)
-        if n.kind == "part":
-            if part_faces is not None:
-                v, f = decimate(v, f, part_faces)
-        elif n.kind not in ("tape", "mount"):
-            # long thin triangles (a cylinder's sides) sort badly where bodies overlap
-            v, f = trimesh.remesh.subdivide_to_size(v, f, max_edge=PNG_MAX_EDGE_MM)
+        if n.kind == "part" and part_faces is not None:
+            v, f = decimate(v, f, part_faces)
         v = trimesh.transform_points(v, n.transform)
         t = v[f]
+        if n.kind not in ("part", "tape", "mount"):
+            # long thin triangles (a cylinder's sides) sort badly where bodies overlap
+            t = split_long_triangles(t, PNG_MAX_EDGE_MM)
         nrm = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
         if n.kind == "part":
             # slivers have no reliable normal (they would show as dark scratches) and cover
@@ -211,14 +232,52 @@ def edge_segments(soup: Soup) -> Soup:
     return Soup("tape_edges", segs, np.concatenate(nrms), np.tile(rgba, (len(segs), 1)), bias_mm=soup.bias_mm + 0.5)
 
 
+def panel_frame(soups: list[Soup], basis: np.ndarray, panel_px: tuple[float, float],
+                frame_kinds: set[str] | None = None, margin: float = 0.03) -> tuple[np.ndarray, np.ndarray]:
+    """The panel's frame in camera coordinates (mm): its middle (3,) and its half width and
+    height (2,), fitting the soups of ``frame_kinds`` (all if None) with ``margin`` (a fraction
+    of the size) on each side at an equal scale of ``panel_px`` (width, height in pixels)."""
+    pts = np.concatenate([s.tris.reshape(-1, 3) for s in soups
+                          if frame_kinds is None or s.kind in frame_kinds]) @ basis.T
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    mm_per_px = max((hi[0] - lo[0]) / panel_px[0], (hi[1] - lo[1]) / panel_px[1], 1e-6) * (1 + 2 * margin)
+    return 0.5 * (lo + hi), 0.5 * mm_per_px * np.asarray(panel_px, dtype=float)
+
+
+def in_frame(proj: np.ndarray, mid: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """(n,) bool: the projected polygons (n, k, ≥2) whose bounding box meets the frame."""
+    return (np.all(proj[:, :, :2].max(axis=1) >= mid[:2] - half, axis=1)
+            & np.all(proj[:, :, :2].min(axis=1) <= mid[:2] + half, axis=1))
+
+
+def segment_quads(segments: np.ndarray, half_width: float) -> np.ndarray:
+    """Screen line segments (n, 2, 2) as two triangles each (2n, 3, 2), ``half_width`` to each side
+    (the same units): drawn among the triangles with their edge width, so that the whole picture
+    is one collection of triangles of one line width (matplotlib then makes each path from one
+    template and broadcasts one width, not one dash pattern per polygon)."""
+    p, q = segments[:, 0], segments[:, 1]
+    d = q - p
+    n = np.column_stack((-d[:, 1], d[:, 0])) / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-300)
+    off = half_width * n
+    first = np.stack((p + off, q + off, q - off), axis=1)
+    second = np.stack((p + off, q - off, p - off), axis=1)
+    return np.stack((first, second), axis=1).reshape(-1, 3, 2)
+
+
+#: The width of every triangle's edge in the picture, points: drawn in the triangle's colour,
+#: it closes the hairline seams between neighbours.
+PNG_SEAM_PT = 0.3
+
+
 def draw_panel(ax, soups: list[Soup], direction: np.ndarray, title: str, panel_px: tuple[float, float],
                frame_kinds: set[str] | None = None, margin: float = 0.03) -> None:
     """One panel: the soups' front faces projected orthographically along ``direction``,
-    sorted far to near (depth + bias), Lambert-shaded, equal scale.
+    sorted far to near (depth + bias), Lambert-shaded, equal scale, as one PolyCollection of
+    triangles (the tape's edges as thin quads, :func:`segment_quads`).
 
     The frame fits the soups of ``frame_kinds`` (all if None) with ``margin`` (a fraction
-    of the size) on each side; the rest is cut at it.  ``panel_px`` is the axes' width
-    and height in pixels.
+    of the size) on each side (:func:`panel_frame`); the rest is cut at it.  ``panel_px`` is
+    the axes' width and height in pixels.
     """
     from matplotlib.collections import PolyCollection  # matplotlib only for a picture (not --no-png)
 
@@ -227,33 +286,31 @@ def draw_panel(ax, soups: list[Soup], direction: np.ndarray, title: str, panel_p
     # the light comes from a little above and left of the camera
     light = view + 0.35 * basis[1] - 0.2 * basis[0]
     light /= np.linalg.norm(light)
-    pts = np.concatenate([s.tris.reshape(-1, 3) for s in soups
-                          if frame_kinds is None or s.kind in frame_kinds]) @ basis.T
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
-    mm_per_px = max((hi[0] - lo[0]) / panel_px[0], (hi[1] - lo[1]) / panel_px[1], 1e-6) * (1 + 2 * margin)
-    mid = 0.5 * (lo + hi)
-    half = 0.5 * mm_per_px * np.asarray(panel_px, dtype=float)
+    mid, half = panel_frame(soups, basis, panel_px, frame_kinds, margin)
+    mm_per_pt = 2 * half[0] / panel_px[0] * ax.figure.dpi / 72.0
     soups = soups + [edge_segments(s) for s in soups if s.grid is not None]
-    polys, depth, colours, widths = [], [], [], []
+    polys, depth, colours = [], [], []
     for s in soups:
         proj = s.tris @ basis.T
         # back faces are hidden anyway (fewer to sort, fewer sorting errors), so is what lies outside the frame
-        keep = ((s.normals @ view > 0) & np.all(proj[:, :, :2].max(axis=1) >= mid[:2] - half, axis=1)
-                & np.all(proj[:, :, :2].min(axis=1) <= mid[:2] + half, axis=1))
-        polys += list(proj[keep, :, :2])
+        keep = (s.normals @ view > 0) & in_frame(proj, mid, half)
         d = proj[keep, :, 2].mean(axis=1)
         if s.under_tape is not None:  # the tape on these faces is nearer than their far corner
             d = np.where(s.under_tape[keep], proj[keep, :, 2].min(axis=1), d)
-        depth.append(d + s.bias_mm)
         lit = s.colours[keep] if s.kind == "tape_edges" else lambert(s.normals[keep], s.colours[keep], light)
+        if s.kind == "tape_edges":
+            # a line PNG_EDGE_PT wide: a quad that wide less the seam drawn round it
+            polys.append(segment_quads(proj[keep, :, :2], 0.5 * (PNG_EDGE_PT - PNG_SEAM_PT) * mm_per_pt))
+            d, lit = np.repeat(d, 2), np.repeat(lit, 2, axis=0)
+        else:
+            polys.append(proj[keep, :, :2])
+        depth.append(d + s.bias_mm)
         colours.append(lit)
-        # a triangle's edge in its own colour closes the hairline seams between neighbours;
-        # a segment (a two-corner polygon) is all edge
-        widths.append(np.full(keep.sum(), PNG_EDGE_PT if s.kind == "tape_edges" else 0.3))
     order = np.argsort(np.concatenate(depth), kind="stable")  # far (small depth) first
-    colours, widths = np.concatenate(colours)[order], np.concatenate(widths)[order]
-    ax.add_collection(PolyCollection([polys[k] for k in order], facecolors=colours, edgecolors=colours,
-                                     linewidths=widths))
+    polys, colours = np.concatenate(polys)[order], np.concatenate(colours)[order]
+    if len(polys):
+        ax.add_collection(PolyCollection(polys, facecolors=colours, edgecolors=colours, linewidths=PNG_SEAM_PT),
+                          autolim=False)
     ax.set_xlim(mid[0] - half[0], mid[0] + half[0])
     ax.set_ylim(mid[1] - half[1], mid[1] + half[1])
     ax.set_axis_off()
@@ -272,44 +329,66 @@ def close_up_direction(soups: list[Soup], overview: np.ndarray) -> np.ndarray:
     return np.cos(CLOSE_UP_TILT) * n + np.sin(CLOSE_UP_TILT) * u / np.linalg.norm(u)
 
 
+def part_in_frame(node: Node, direction: np.ndarray, mid: np.ndarray, half: np.ndarray,
+                  max_faces: int | None = PNG_PART_FACES) -> Node:
+    """The part's node cut to the faces whose projection along ``direction`` meets the frame
+    (``panel_frame``'s ``mid``, ``half``), decimated to about ``max_faces``: the close-up's
+    part, finer than the overview's where it is seen, no more triangles than it."""
+    g = node.geometry
+    v = trimesh.transform_points(np.asarray(g.vertices), node.transform)
+    proj = v[np.asarray(g.faces)] @ camera_basis(direction).T
+    f = np.asarray(g.faces)[in_frame(proj, mid, half)]
+    used, f = np.unique(f, return_inverse=True)
+    v, f = v[used], f.reshape(-1, 3)
+    if max_faces is not None:
+        v, f = decimate(v, f, max_faces)
+    cut = trimesh.Trimesh(v, f, process=False)
+    cut.visual.face_colors = np.asarray(g.visual.face_colors)[0]
+    return Node(node.name, node.kind, cut, np.eye(4))
+
+
 def render_png(path: Path, nodes: list[Node], title: str, size_px=PNG_SIZE_PX, plan: bool = False) -> None:
     """The picture: part and tape (a manifest), or the cell at q_start and a close-up of
-    the tape side (a plan), with matplotlib's Agg backend (no screen, no OpenGL).
+    the tape side (a plan), with matplotlib's Agg canvas (no screen, no OpenGL, no pyplot).
 
     Obstacles bigger than the rest of the cell (table, wall) are left out of the
     overview: they would fill it.
     """
-    import matplotlib  # only for a picture (not --no-png); the Agg backend before pyplot
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.backends.backend_agg import FigureCanvasAgg  # only for a picture (not --no-png)
+    from matplotlib.figure import Figure
     from PIL import Image  # matplotlib's own dependency
 
+    if plan:
+        # (before the soups: the table's and the wall's triangles split for the sort are many)
+        sizes = [np.ptp(trimesh.transform_points(np.asarray(n.geometry.vertices), n.transform), axis=0).max()
+                 if isinstance(n.geometry, trimesh.Trimesh) else 0.0 for n in nodes]
+        extent = max(d for n, d in zip(nodes, sizes) if n.kind != "obstacle")
+        nodes = [n for n, d in zip(nodes, sizes) if n.kind != "obstacle" or d <= extent]
     soups = png_soups(nodes)
     overview = view_direction(*OVERVIEW_VIEW)
     close = close_up_direction(soups, overview)
     near = [s for s in soups if s.kind in ("part", "tape", "roll", "sensor", "mount")]
     dpi = 100
-    fig = plt.figure(figsize=(size_px[0] / dpi, size_px[1] / dpi), dpi=dpi)
+    fig = Figure(figsize=(size_px[0] / dpi, size_px[1] / dpi), dpi=dpi)
+    canvas = FigureCanvasAgg(fig)
     if plan:
-        sizes = [np.ptp(s.tris.reshape(-1, 3), axis=0).max() for s in soups]
-        extent = max(d for s, d in zip(soups, sizes) if s.kind != "obstacle")
-        cell = [s for s, d in zip(soups, sizes) if s.kind != "obstacle" or d <= extent]
         half = (0.5 * size_px[0], 0.93 * size_px[1])
-        draw_panel(fig.add_axes((0.0, 0.0, 0.5, 0.93)), cell, overview, f"{title}: the cell at q_start", half)
-        # the close-up shows a part of the part only: its full mesh (cut at the frame) looks smoother
-        fine = (png_soups([n for n in nodes if n.kind in ("part", "tape")], None)
-                + [s for s in near if s.kind not in ("part", "tape")])
-        draw_panel(fig.add_axes((0.5, 0.0, 0.5, 0.93)), fine, close, "the tape side: part, tape and roll", half,
-                   frame_kinds={"tape", "roll"}, margin=0.12)
+        draw_panel(fig.add_axes((0.0, 0.0, 0.5, 0.93)), soups, overview, f"{title}: the cell at q_start", half)
+        # the close-up shows a part of the part only: its mesh cut at the frame, decimated no
+        # more than the overview's whole part, looks smoother
+        others = [s for s in near if s.kind not in ("part", "tape")]
+        tape = [s for s in near if s.kind == "tape"]
+        margin = 0.12
+        mid, frame_half = panel_frame(tape + [s for s in others if s.kind == "roll"], camera_basis(close), half,
+                                      margin=margin)
+        cut = [part_in_frame(n, close, mid, frame_half, None) if n.kind == "part" else n
+               for n in nodes if n.kind in ("part", "tape")]
+        draw_panel(fig.add_axes((0.5, 0.0, 0.5, 0.93)), png_soups(cut, None) + others, close,
+                   "the tape side: part, tape and roll", half, frame_kinds={"tape", "roll"}, margin=margin)
     else:
         draw_panel(fig.add_axes((0.0, 0.0, 1.0, 0.93)), near, close, title, (size_px[0], 0.93 * size_px[1]))
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi)
-    plt.close(fig)
+    canvas.draw()
     # 256 colours (dithered: no bands on the smooth part) make the file ~3× smaller
-    with Image.open(buf) as im:
-        rgb = im.convert("RGB")
-        palette = rgb.quantize(colors=256, method=Image.Quantize.FASTOCTREE)
-        rgb.quantize(palette=palette, dither=Image.Dither.FLOYDSTEINBERG).save(path, format="PNG", optimize=True)
-
+    rgb = Image.fromarray(np.asarray(canvas.buffer_rgba())[:, :, :3])
+    palette = rgb.quantize(colors=256, method=Image.Quantize.FASTOCTREE)
+    rgb.quantize(palette=palette, dither=Image.Dither.FLOYDSTEINBERG).save(path, format="PNG", optimize=True)
