@@ -105,7 +105,7 @@ def mm_pose(T_m: np.ndarray) -> np.ndarray:
 def robot_nodes(world, data) -> list[Node]:
     """One node per link (``robot.link_0`` … ``robot.link_7``) at its pose, and the ``sensor``.
 
-    The collision world's bodies (:func:`tapeplan.robot.collision.collision_world`) are the
+    The cell's bodies (``world``: :func:`tapeplan.robot.collision.cell_bodies`, or a collision world) are the
     URDF's collision primitives and the sensor stack; a link's node sits at the link
     frame (pinocchio's FK in ``data``) and holds its primitives at their offsets.
     """

@@ -370,10 +370,27 @@ def _group_distance(a, b, names: dict) -> tuple[float, str]:
     return r.min_distance, f"{names.get(id(r.o1), '?')} / {names.get(id(r.o2), '?')}"
 
 
-def collision_world(cell: Cell, mesh: SurfaceMesh, setup: Setup) -> CollisionWorld:
-    """Build the cell's bodies (the part's mesh converted from mm to m)."""
+@dataclass(frozen=True)
+class CellBodies:
+    """The cell's bodies without the part: the arm's links, the sensor, the obstacle boxes, the
+    roll and its rigid core (fixed ones placed in B, m; moving ones on their frames)."""
+
+    robot_bodies: list
+    sensor: Body
+    boxes: list
+    roll: Body
+    roll_core: Body
+
+    @property
+    def fixed_for_robot(self) -> list:
+        """What the arm must clear: the boxes and the roll (as :class:`CollisionWorld` has them)."""
+        return self.boxes + [self.roll]
+
+
+def cell_bodies(cell: Cell, setup: Setup) -> CellBodies:
+    """The cell's bodies (:class:`CellBodies`): what :func:`collision_world` adds the part to,
+    and all that a picture of the cell needs (no BVH of the part's mesh)."""
     import fcl  # (python-fcl: heavy to import, not needed by map)
-    import trimesh  # (trimesh: heavy to import, not needed by map)
 
     model = setup.robot.model
     robot_bodies = []
@@ -386,13 +403,6 @@ def collision_world(cell: Cell, mesh: SurfaceMesh, setup: Setup) -> CollisionWor
     sensor_geom = fcl.Cylinder(0.5 * cell.sensor.diameter_m, stack)
     sensor = Body("sensor", fcl.CollisionObject(sensor_geom, fcl.Transform()), setup.robot.flange_frame,
                   sensor_offset, sensor_geom)
-    vertices = mesh.vertices / 1000.0
-    part_geom = bvh_model(vertices, mesh.faces)
-    part = Body("part", fcl.CollisionObject(part_geom, fcl.Transform()), None, np.eye(4), part_geom)
-    solid = trimesh.Trimesh(vertices, mesh.faces, process=False)
-    hull = solid.convex_hull
-    hull_geom = bvh_model(hull.vertices, hull.faces)
-    part_hull = Body("part", fcl.CollisionObject(hull_geom, fcl.Transform()), None, np.eye(4), hull_geom)
     base_inv = np.linalg.inv(cell.base_pose)
     boxes = []
     for b in cell.obstacles:
@@ -407,11 +417,28 @@ def collision_world(cell: Cell, mesh: SurfaceMesh, setup: Setup) -> CollisionWor
     roll = Body("roll", fcl.CollisionObject(roll_geom, _transform(roll_pose)), None, roll_pose, roll_geom)
     roll_core = Body("roll core", fcl.CollisionObject(fcl.Cylinder(core, length), _transform(roll_pose)), None,
                      roll_pose)
-    by_name = {b.name: b for b in robot_bodies}
+    return CellBodies(robot_bodies, sensor, boxes, roll, roll_core)
+
+
+def collision_world(cell: Cell, mesh: SurfaceMesh, setup: Setup) -> CollisionWorld:
+    """Build the cell's bodies (the part's mesh converted from mm to m)."""
+    import fcl  # (python-fcl: heavy to import, not needed by map)
+    import trimesh  # (trimesh: heavy to import, not needed by map)
+
+    bodies = cell_bodies(cell, setup)
+    vertices = mesh.vertices / 1000.0
+    part_geom = bvh_model(vertices, mesh.faces)
+    part = Body("part", fcl.CollisionObject(part_geom, fcl.Transform()), None, np.eye(4), part_geom)
+    solid = trimesh.Trimesh(vertices, mesh.faces, process=False)
+    hull = solid.convex_hull
+    hull_geom = bvh_model(hull.vertices, hull.faces)
+    part_hull = Body("part", fcl.CollisionObject(hull_geom, fcl.Transform()), None, np.eye(4), hull_geom)
+    by_name = {b.name: b for b in bodies.robot_bodies}
     pairs = [(by_name[a], by_name[b]) for a, b in LINK_PAIRS if a in by_name and b in by_name]
-    return CollisionWorld(robot_bodies=robot_bodies, sensor=sensor, part=part, part_hull=part_hull,
+    return CollisionWorld(robot_bodies=bodies.robot_bodies, sensor=bodies.sensor, part=part, part_hull=part_hull,
                           convex=bool(solid.is_convex),
-                          fixed_for_robot=boxes + [roll], fixed_for_part=boxes + [roll_core], setup=setup,
+                          fixed_for_robot=bodies.fixed_for_robot, fixed_for_part=bodies.boxes + [bodies.roll_core],
+                          setup=setup,
                           link_pairs=pairs, part_vertices_m=vertices,
                           part_faces=np.asarray(mesh.faces))
 

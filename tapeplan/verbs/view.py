@@ -75,7 +75,7 @@ def plan_nodes(plan_dir: Path, plan: PlanDocument | None = None) -> tuple[list[N
 
     ``plan``: the PlanDocument ``read_plan`` returned, if it has been read already."""
     # numba (the kinematics' compiled kernels) only for a plan's cell, not for a manifest's view
-    from tapeplan.robot.collision import collision_world
+    from tapeplan.robot.collision import cell_bodies
     from tapeplan.robot.kinematics import make_setup, object_pose
 
     plan = read_plan(plan_dir) if plan is None else plan
@@ -88,8 +88,9 @@ def plan_nodes(plan_dir: Path, plan: PlanDocument | None = None) -> tuple[list[N
     data = robot.model.createData()
     q = np.asarray(plan.q_start_rad, dtype=float)
     T_bo = mm_pose(object_pose(setup, data, q))  # also leaves the FK of q in data
-    world = collision_world(cell, mesh, setup)
-    world.place(data)
+    # the cell without the part: its bodies' poses are all the picture needs (the part's BVH
+    # and hull, which collision_world builds, took most of a second on an 85k-face part)
+    world = cell_bodies(cell, setup)
     x, frame, phi = frames_of_path(plan.controller_path)
     nodes = ([part_node(mesh, T_bo)]
              + tape_nodes(surface_model(mesh, plan.surface), [("", x, frame, phi)], plan.tape_width_mm, T_bo)
