@@ -67,29 +67,6 @@ def decimate(vertices: np.ndarray, faces: np.ndarray, max_faces: int) -> tuple[n
     return merged, f[np.sort(first)]
 
 
-def split_long_triangles(tris: np.ndarray, max_edge_mm: float) -> np.ndarray:
-    """A triangle soup (n, 3, 3) whose edges are at most ``max_edge_mm`` long (mm): each triangle
-    with a longer edge is halved at that edge's midpoint, until none is left.
-
-    For the picture's depth sort only (a soup: the halves need not meet their neighbours'), so a
-    long thin triangle (a cylinder's side) becomes a row of short ones — not the 4^k pieces of
-    splitting every edge of it (trimesh's subdivide_to_size: a link's 48-section cylinder gave
-    thousands of triangles)."""
-    tris = np.asarray(tris, dtype=float)
-    done = []
-    while len(tris):
-        edge2 = np.sum((np.roll(tris, -1, axis=1) - tris) ** 2, axis=2)  # edge k: corner k → k+1
-        k = np.argmax(edge2, axis=1)
-        long = edge2[np.arange(len(tris)), k] > max_edge_mm ** 2
-        done.append(tris[~long])
-        t, k = tris[long], k[long]
-        rows = np.arange(len(t))
-        a, b, c = t[rows, k], t[rows, (k + 1) % 3], t[rows, (k + 2) % 3]
-        m = 0.5 * (a + b)
-        tris = np.concatenate((np.stack((a, m, c), axis=1), np.stack((m, b, c), axis=1)))
-    return np.concatenate(done) if done else np.empty((0, 3, 3))
-
-
 def view_direction(elev_deg: float, azim_deg: float) -> np.ndarray:
     """Unit vector from the scene towards a camera at elevation/azimuth (degrees, like matplotlib's)."""
     e, a = np.radians(elev_deg), np.radians(azim_deg)
@@ -177,13 +154,14 @@ def png_soups(nodes: list[Node], part_faces: int | None = PNG_PART_FACES) -> lis
         if not isinstance(g, trimesh.Trimesh):
             continue
         v, f = np.asarray(g.vertices), np.asarray(g.faces)
-        if n.kind == "part" and part_faces is not None:
-            v, f = decimate(v, f, part_faces)
+        if n.kind == "part":
+            if part_faces is not None:
+                v, f = decimate(v, f, part_faces)
+        elif n.kind not in ("tape", "mount"):
+            # long thin triangles (a cylinder's sides) sort badly where bodies overlap
+            v, f = trimesh.remesh.subdivide_to_size(v, f, max_edge=PNG_MAX_EDGE_MM)
         v = trimesh.transform_points(v, n.transform)
         t = v[f]
-        if n.kind not in ("part", "tape", "mount"):
-            # long thin triangles (a cylinder's sides) sort badly where bodies overlap
-            t = split_long_triangles(t, PNG_MAX_EDGE_MM)
         nrm = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
         if n.kind == "part":
             # slivers have no reliable normal (they would show as dark scratches) and cover
