@@ -307,20 +307,16 @@ def close_up_direction(soups: list[Soup], overview: np.ndarray) -> np.ndarray:
     return np.cos(CLOSE_UP_TILT) * n + np.sin(CLOSE_UP_TILT) * u / np.linalg.norm(u)
 
 
-def part_in_frame(node: Node, direction: np.ndarray, mid: np.ndarray, half: np.ndarray,
-                  max_faces: int | None = PNG_PART_FACES) -> Node:
+def part_in_frame(node: Node, direction: np.ndarray, mid: np.ndarray, half: np.ndarray) -> Node:
     """The part's node cut to the faces whose projection along ``direction`` meets the frame
-    (``panel_frame``'s ``mid``, ``half``), decimated to about ``max_faces``: the close-up's
-    part, finer than the overview's where it is seen, no more triangles than it."""
+    (``panel_frame``'s ``mid``, ``half``), in the scene frame: the close-up's part, undecimated
+    where it is seen, without the faces the panel would cut away anyway."""
     g = node.geometry
     v = trimesh.transform_points(np.asarray(g.vertices), node.transform)
     proj = v[np.asarray(g.faces)] @ camera_basis(direction).T
     f = np.asarray(g.faces)[in_frame(proj, mid, half)]
     used, f = np.unique(f, return_inverse=True)
-    v, f = v[used], f.reshape(-1, 3)
-    if max_faces is not None:
-        v, f = decimate(v, f, max_faces)
-    cut = trimesh.Trimesh(v, f, process=False)
+    cut = trimesh.Trimesh(v[used], f.reshape(-1, 3), process=False)
     cut.visual.face_colors = np.asarray(g.visual.face_colors)[0]
     return Node(node.name, node.kind, cut, np.eye(4))
 
@@ -352,14 +348,14 @@ def render_png(path: Path, nodes: list[Node], title: str, size_px=PNG_SIZE_PX, p
     if plan:
         half = (0.5 * size_px[0], 0.93 * size_px[1])
         draw_panel(fig.add_axes((0.0, 0.0, 0.5, 0.93)), soups, overview, f"{title}: the cell at q_start", half)
-        # the close-up shows a part of the part only: its mesh cut at the frame, decimated no
-        # more than the overview's whole part, looks smoother
+        # the close-up shows a part of the part only: its full mesh, cut at the frame first
+        # (fewer faces to sort out), looks smoother
         others = [s for s in near if s.kind not in ("part", "tape")]
         tape = [s for s in near if s.kind == "tape"]
         margin = 0.12
         mid, frame_half = panel_frame(tape + [s for s in others if s.kind == "roll"], camera_basis(close), half,
                                       margin=margin)
-        cut = [part_in_frame(n, close, mid, frame_half, None) if n.kind == "part" else n
+        cut = [part_in_frame(n, close, mid, frame_half) if n.kind == "part" else n
                for n in nodes if n.kind in ("part", "tape")]
         draw_panel(fig.add_axes((0.5, 0.0, 0.5, 0.93)), png_soups(cut, None) + others, close,
                    "the tape side: part, tape and roll", half, frame_kinds={"tape", "roll"}, margin=margin)
