@@ -174,3 +174,11 @@ def test_without_cascadio_a_cached_part_is_still_an_input_error(cylinder, tmp_pa
                          cwd=Path(__file__).resolve().parents[1])
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip().startswith(str(cylinder)) and "cascadio" in out.stdout
+
+
+def test_no_reader_source_means_no_cache(cylinder, tmp_path, monkeypatch):
+    """Installed without the reader's .py files the key cannot be made: the read goes uncached."""
+    monkeypatch.setenv("TAPEPLAN_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setattr(mesh_cache, "READER_SOURCES", ("no-such-module.py",))
+    assert_same_mesh(load_mesh(cylinder, step_tolerance_mm=0.5), fresh(cylinder, monkeypatch, 0.5))
+    assert not (tmp_path / "cache").exists()

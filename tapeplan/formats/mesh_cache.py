@@ -16,8 +16,8 @@ not agree, is ignored and written anew from a fresh read.
 Where: ``$TAPEPLAN_CACHE_DIR`` if set (``off``, ``0``, ``no`` or empty: no cache), else
 ``$XDG_CACHE_HOME/tapeplan``, else ``~/.cache/tapeplan``.  Entries are written under a temporary
 name and renamed (atomic: a reader never sees half a file, two processes writing the same
-entry write the same bytes).  A directory that cannot be written is no error: the read then
-goes uncached.  Deleting the directory is always safe.
+entry write the same bytes).  A directory that cannot be written, or reader sources that cannot
+be read (a bytecode-only install), is no error: the read then goes uncached.  Deleting the directory is always safe.
 """
 
 from __future__ import annotations
@@ -186,7 +186,10 @@ def cached_step_read(file_sha256: str, step_tolerance_mm: float, read):
     directory = cache_dir()
     if directory is None:
         return read()
-    key = step_key(file_sha256, step_tolerance_mm)
+    try:
+        key = step_key(file_sha256, step_tolerance_mm)
+    except OSError:  # the reader's source is not there to read (a bytecode-only install): no cache
+        return read()
     path = entry_path(directory, key)
     hit = read_entry(path, key) if path.exists() else None
     if hit is not None:
