@@ -161,7 +161,6 @@ def test_ends_on_a_cylinder_are_its_geodesics(cylinder, surface):
     path = planar_path_from_pieces([L], [0.0], [0.0])
     ends = model.trace_ends(path, starts)
     assert np.array_equal(ends, one_by_one(model, path, starts))
-    q = np.array([s.point for s in starts])
     if surface == "smooth":  # from the start lifted onto the patch
         lifted = np.array([model.point_normal(s.face, barycentric(cylinder, s.face, s.point))[0] for s in starts])
         a0 = np.arctan2(lifted[:, 1], lifted[:, 0])
