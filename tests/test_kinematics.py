@@ -112,3 +112,36 @@ def test_coordinate_map_is_the_derivative_of_the_coordinates(sphere_table):
                 out.append(coordinates(sphere_table, Tp, project(sphere_table, Tp[:3, 3], s)))
             num[:, i] = (out[0] - out[1]) / (2 * h)
         assert np.abs(L - num).max() < 2e-3 * max(1.0, np.abs(L).max())
+
+
+def test_compiled_chain_is_pinocchios_forward_kinematics_and_jacobian():
+    """The compiled chain (the start-pose search's) against pinocchio's own forwardKinematics,
+    updateFramePlacements and computeJointJacobians at random configurations: every joint frame,
+    the flange, every link frame and the flange's LOCAL Jacobian to 1e-12."""
+    import pinocchio as pin
+
+    from tapeplan.robot.kinematics import (arm_chain, body_jacobian_into, chain_poses_into, frame_pose_into,
+                                           frame_poses, frame_table)
+
+    robot = load_robot()
+    model, data, chain = robot.model, robot.model.createData(), arm_chain(robot)
+    links = [model.getFrameId(f"link_{i}") for i in range(8)] + [robot.flange_frame]
+    table = frame_table(robot, links)
+    R, p, T, J = np.empty((8, 3, 3)), np.empty((8, 3)), np.empty((4, 4)), np.empty((6, 7))
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        q = rng.uniform(robot.q_lower, robot.q_upper)
+        pin.forwardKinematics(model, data, q)
+        pin.updateFramePlacements(model, data)
+        pin.computeJointJacobians(model, data, q)
+        chain_poses_into(q, chain.joint_rotation, chain.joint_translation, R, p)
+        for i in range(8):
+            assert np.abs(data.oMi[i].rotation - R[i]).max() < 1e-12
+            assert np.abs(data.oMi[i].translation - p[i]).max() < 1e-12
+        frame_pose_into(R, p, 7, chain.flange_in_joint, T)
+        assert np.abs(data.oMf[robot.flange_frame].homogeneous - T).max() < 1e-12
+        J_ref = pin.getFrameJacobian(model, data, robot.flange_frame, pin.ReferenceFrame.LOCAL)
+        assert np.abs(body_jacobian_into(R, p, T, J) - J_ref).max() < 1e-12
+        poses = frame_poses(chain, table, q).poses
+        for f in links:
+            assert np.abs(poses[f] - data.oMf[f].homogeneous).max() < 1e-12
