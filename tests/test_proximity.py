@@ -246,3 +246,53 @@ def test_search_results_are_the_exact_only_paths(dome_straight_planned, monkeypa
     assert sum(r.feasible for r in bounded) >= 3 and measured  # the mesh was measured, not only its hull
     for a, b in zip(bounded, exact_only):
         assert (a.reason, a.scores) == (b.reason, b.scores)
+
+
+def test_sphere_covers_contain_their_solids():
+    """Points sampled in a cylinder, capsule, sphere and box lie in the union of their covers."""
+    from tapeplan.geometry.proximity import sphere_cover
+
+    rng = np.random.default_rng(5)
+    for solid in [ConvexSolid("cylinder", (0.1, 0.145)), ConvexSolid("capsule", (0.03, 0.05)),
+                  ConvexSolid("sphere", (0.06,)), ConvexSolid("box", (0.2, 0.04, 0.3))]:
+        extent = np.array(solid.size if solid.kind == "box" else
+                          (solid.size[0], solid.size[0], solid.size[0] + (solid.size[1] if len(solid.size) > 1 else 0)))
+        p = rng.uniform(-extent, extent, (20000, 3))
+        p = p[signed_distance(p, solid) <= 0]
+        centres, radii = sphere_cover(solid, 0.005)
+        gap = np.min(np.linalg.norm(p[:, None, :] - centres[None], axis=2) - radii, axis=1)
+        assert len(p) > 100 and np.all(gap <= 1e-12)
+        if solid.kind in ("cylinder", "capsule"):
+            assert np.all(radii <= solid.size[0] + 0.005 + 1e-12)
+
+
+def test_world_may_collide_is_false_only_where_python_fcl_sees_the_bodies_apart(freeform_world):
+    """At random arm configurations the spheres' bound says "apart" only where python-fcl's
+    collision test (without the roll's core) finds no collision and every pair it tests is
+    further apart than the bound's margin; and it does say so at some (it decides)."""
+    import fcl
+
+    from tapeplan.robot.collision import COLLISION_BOUND_MARGIN_M, PART_NEIGHBOURS
+    from tapeplan.robot.kinematics import FramePoses, arm_chain, frame_poses_along, frame_table
+
+    robot, world = freeform_world
+    chain, table = arm_chain(robot), frame_table(robot, world.frames)
+    rng = np.random.default_rng(4)
+    qs = rng.uniform(robot.q_lower, robot.q_upper, (60, 7))
+    poses = frame_poses_along(chain, table, qs)
+    flags = world.may_collide(poses)
+    boxes = [f for f in world.fixed_for_part if f.name != "roll core"]
+    arm = [b for b in world.robot_bodies if b.name not in PART_NEIGHBOURS | {"link_6"}]
+    link_6 = [b for b in world.robot_bodies if b.name == "link_6"]
+    pairs = ([(m, f) for m in world._movers for f in world.fixed_for_robot] + [(world.part, f) for f in boxes]
+             + [(a, b) for a in (world.part, world.sensor) for b in arm] + [(world.part, b) for b in link_6]
+             + list(world.link_pairs))
+    for pose, near in zip(poses, flags):
+        if near:
+            continue
+        world.place(FramePoses(pose))
+        assert not world.collides(FramePoses(pose), with_roll_core=False)
+        for a, b in pairs:
+            d = fcl.distance(a.obj, b.obj, fcl.DistanceRequest(), fcl.DistanceResult())
+            assert d > COLLISION_BOUND_MARGIN_M, (a.name, b.name, d)
+    assert 0 < np.sum(~flags) < len(flags)

@@ -23,6 +23,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 #: Triangles per cluster of ``mesh_clusters`` (at most).
 CLUSTER_SIZE = 64
@@ -207,3 +208,124 @@ def mesh_proximity(mesh: MeshClusters, solids: list[tuple[ConvexSolid, np.ndarra
     near = tuple(tri[bound <= upper + margin] for tri, bound in candidates)
     lower = min([float(np.min(b)) for _, b in candidates if len(b)] + [upper])
     return MeshProximity(lower=lower - margin, upper=upper + margin, near=near)
+
+
+# -- a conservative "apart or not" test of bodies covered by spheres (the search's collision
+# samples: most are far from any contact, and python-fcl is asked only where this cannot tell)
+
+#: ``ConvexSolid.kind`` as the compiled test reads it.
+SOLID_CODES = {"sphere": 0, "capsule": 1, "cylinder": 2, "box": 3}
+
+
+def sphere_cover(solid: ConvexSolid, excess: float) -> tuple[np.ndarray, np.ndarray]:
+    """Spheres (centres (n, 3) in the solid's frame, radii (n,)) whose union contains ``solid``,
+    each at most ``excess`` wider than the solid's own radius where the solid is round.  A
+    cylinder (r, h) is cut into m slices of height 2h/m along z, each inside the sphere about its
+    centre of radius √(r² + (h/m)²); a capsule's segment into m pieces, each piece's points
+    within h/m of its midpoint, so r + h/m covers; a box: the sphere of its half diagonal."""
+    if solid.kind == "sphere":
+        return np.zeros((1, 3)), np.array([float(solid.size[0])])
+    if solid.kind == "box":
+        return np.zeros((1, 3)), np.array([float(np.linalg.norm(solid.size))])
+    r, h = (float(v) for v in solid.size)
+    if solid.kind == "cylinder":
+        m = max(int(np.ceil(h / np.sqrt((r + excess) ** 2 - r**2))), 1)
+        radius = np.sqrt(r**2 + (h / m) ** 2)
+    elif solid.kind == "capsule":
+        m = max(int(np.ceil(h / excess)), 1)
+        radius = r + h / m
+    else:
+        raise ValueError(f"no cover for a {solid.kind!r}")
+    z = -h + (2 * np.arange(m) + 1) * h / m
+    return np.column_stack((np.zeros(m), np.zeros(m), z)), np.full(m, radius)
+
+
+@njit(cache=True)
+def solid_distance(kind, size, x, y, z):
+    """Signed distance (≤ 0 inside) of the point (x, y, z) in a solid's frame to it (kind: the
+    SOLID_CODES; size as ``ConvexSolid``'s) — ``signed_distance``, compiled."""
+    if kind == 0:
+        return np.sqrt(x * x + y * y + z * z) - size[0]
+    if kind == 1:
+        zc = z - min(max(z, -size[1]), size[1])
+        return np.sqrt(x * x + y * y + zc * zc) - size[0]
+    if kind == 2:
+        dr, dz = np.sqrt(x * x + y * y) - size[0], abs(z) - size[1]
+        if dr > 0.0 and dz > 0.0:
+            return np.sqrt(dr * dr + dz * dz)
+        return max(dr, dz)
+    qx, qy, qz = abs(x) - size[0], abs(y) - size[1], abs(z) - size[2]
+    if qx <= 0.0 and qy <= 0.0 and qz <= 0.0:
+        return max(qx, max(qy, qz))
+    ox, oy, oz = max(qx, 0.0), max(qy, 0.0), max(qz, 0.0)
+    return np.sqrt(ox * ox + oy * oy + oz * oz)
+
+
+@njit(cache=True)
+def spheres_may_touch(poses, sphere_row, sphere_centre, sphere_radius, body_start, ball_row, ball_centre, ball_radius,
+                      solid_kind, solid_size, solid_inverse, body_solid_tests, body_body_tests, margin, out):
+    """For each sample s (``poses[s]``: the 4×4 poses of the rows the spheres ride on): may any
+    tested pair be nearer than ``margin``?  False only where every pair is provably apart by more.
+
+    Body b is the union of spheres ``body_start[b]:body_start[b + 1]`` (centre in the frame of
+    pose row ``sphere_row``, radius), inside the ball ``ball_*[b]`` (tested first: where the balls
+    are apart, so are the spheres).  ``body_solid_tests`` (t, 2): body against fixed solid (kind,
+    size, the inverse of its pose); ``body_body_tests`` (u, 2): body against body.  Two spheres are
+    apart by |c₁ − c₂| − r₁ − r₂, a sphere and a convex solid by the solid's signed distance at
+    its centre − r (1-Lipschitz): both at most the distance of what they contain.  ``out`` (S,)."""
+    n = sphere_centre.shape[0]
+    world = np.empty((n, 3))
+    balls = np.empty((ball_centre.shape[0], 3))
+    for s in range(poses.shape[0]):
+        P = poses[s]
+        for i in range(n):
+            T, c = P[sphere_row[i]], sphere_centre[i]
+            for a in range(3):
+                world[i, a] = T[a, 0] * c[0] + T[a, 1] * c[1] + T[a, 2] * c[2] + T[a, 3]
+        for b in range(ball_centre.shape[0]):
+            T, c = P[ball_row[b]], ball_centre[b]
+            for a in range(3):
+                balls[b, a] = T[a, 0] * c[0] + T[a, 1] * c[1] + T[a, 2] * c[2] + T[a, 3]
+        near = False
+        for t in range(body_solid_tests.shape[0]):
+            b, f = body_solid_tests[t, 0], body_solid_tests[t, 1]
+            if _solid_gap(solid_kind[f], solid_size[f], solid_inverse[f], balls[b]) - ball_radius[b] > margin:
+                continue
+            for i in range(body_start[b], body_start[b + 1]):
+                if _solid_gap(solid_kind[f], solid_size[f], solid_inverse[f], world[i]) - sphere_radius[i] <= margin:
+                    near = True
+                    break
+            if near:
+                break
+        if not near:
+            for t in range(body_body_tests.shape[0]):
+                b, c = body_body_tests[t, 0], body_body_tests[t, 1]
+                if _gap(balls[b], balls[c]) - ball_radius[b] - ball_radius[c] > margin:
+                    continue
+                for i in range(body_start[b], body_start[b + 1]):
+                    # the sphere against the other body's ball first
+                    if _gap(world[i], balls[c]) - sphere_radius[i] - ball_radius[c] > margin:
+                        continue
+                    for j in range(body_start[c], body_start[c + 1]):
+                        if _gap(world[i], world[j]) - sphere_radius[i] - sphere_radius[j] <= margin:
+                            near = True
+                            break
+                    if near:
+                        break
+                if near:
+                    break
+        out[s] = near
+    return out
+
+
+@njit(cache=True)
+def _gap(a, b):
+    return np.sqrt((a[0] - b[0]) ** 2 + (a[1] - b[1]) ** 2 + (a[2] - b[2]) ** 2)
+
+
+@njit(cache=True)
+def _solid_gap(kind, size, inverse, p):
+    x = inverse[0, 0] * p[0] + inverse[0, 1] * p[1] + inverse[0, 2] * p[2] + inverse[0, 3]
+    y = inverse[1, 0] * p[0] + inverse[1, 1] * p[1] + inverse[1, 2] * p[2] + inverse[1, 3]
+    z = inverse[2, 0] * p[0] + inverse[2, 1] * p[1] + inverse[2, 2] * p[2] + inverse[2, 3]
+    return solid_distance(kind, size, x, y, z)

@@ -28,10 +28,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from tapeplan.robot.cell import Cell, pose_from_mm_deg
-from tapeplan.robot.kinematics import Setup, rigid_inverse
+from tapeplan.robot.kinematics import FramePoses, Setup, rigid_inverse
 from tapeplan.geometry.bvh import bvh_model
 from tapeplan.geometry.mesh import SurfaceMesh
-from tapeplan.geometry.proximity import ConvexSolid, MeshClusters, MeshProximity, mesh_clusters, mesh_proximity
+from tapeplan.geometry.proximity import (SOLID_CODES, ConvexSolid, MeshClusters, MeshProximity, mesh_clusters,
+                                        mesh_proximity, sphere_cover, spheres_may_touch)
 from tapeplan.robot.model import URDF
 
 #: Links the part and the sensor may touch (they are next to or part of the wrist).
@@ -43,10 +44,21 @@ BASE_LINKS = {"link_0"}
 BOUND_MARGIN_M = 1e-5
 #: A near set above this fraction of the mesh's triangles is measured on the whole mesh (no gain).
 NEAR_FRACTION_MAX = 0.5
+#: A sample whose bodies the spheres' bound (``may_collide``) keeps further apart than this (m) is
+#: free without python-fcl: its collision answers are exact to ~1e-6 m, far below it.
+COLLISION_BOUND_MARGIN_M = 1e-3
+#: How much wider (m) than a link's cylinder the spheres covering it may be (more: fewer spheres).
+COVER_EXCESS_M = 0.005
 #: Self-collision pairs among the links (the rest are neighbours or cannot meet).
 LINK_PAIRS = [("link_7", "link_0"), ("link_7", "link_1"), ("link_7", "link_2"), ("link_7", "link_3"),
               ("link_6", "link_0"), ("link_6", "link_1"), ("link_6", "link_2"), ("link_5", "link_0"),
               ("link_5", "link_1")]
+
+
+def frame_pose(data, frame: int) -> np.ndarray:
+    """The pose (4×4, m, base) of pinocchio frame ``frame`` in ``data``: a pinocchio data after
+    forward kinematics, or kinematics.FramePoses (the compiled chain's)."""
+    return data.poses[frame] if isinstance(data, FramePoses) else data.oMf[frame].homogeneous
 
 
 def _transform(T: np.ndarray):
@@ -125,12 +137,76 @@ class CollisionWorld:
     _distance: dict | None = None
     #: the part's mesh (m, in O) clustered for the distance bounds (built on first use)
     _clusters: MeshClusters | None = None
+    _cover: dict | None = None
+
+    def may_collide(self, poses: np.ndarray) -> np.ndarray:
+        """Per sample, may ``collides(·, with_roll_core=False)`` find a collision there?  ``poses``
+        (S, frames, 4, 4): the pinocchio frames' poses at each sample (kinematics.frame_poses_along).
+        False where every pair that test asks of python-fcl is provably further apart than
+        COLLISION_BOUND_MARGIN_M: the arm's bodies covered by spheres, the part's mesh by the
+        balls of its triangle clusters (geometry/proximity), the fixed bodies exact."""
+        if self._cover is None:
+            self._cover = self._build_cover()
+        c = self._cover
+        rows = np.empty((len(poses), poses.shape[1] + 1, 4, 4))
+        rows[:, :-1] = poses
+        rows[:, -1] = poses[:, self.setup.robot.flange_frame] @ self.setup.object_in_flange  # O
+        out = np.empty(len(poses), dtype=np.bool_)
+        return spheres_may_touch(rows, c["row"], c["centre"], c["radius"], c["start"], c["ball_row"], c["ball_centre"],
+                                 c["ball_radius"], c["kind"], c["size"], c["inverse"], c["body_solid"],
+                                 c["body_body"], COLLISION_BOUND_MARGIN_M, out)
+
+    def _build_cover(self) -> dict:
+        """The spheres and tests of ``may_collide``: the pairs of ``collides`` without the roll's core."""
+        if self._clusters is None:
+            self._clusters = mesh_clusters(self.part_vertices_m, self.part_faces)
+        o_row = len(self.setup.robot.model.frames)
+        bodies = {}  # name → (row, centres in the row's frame, radii)
+        for b in self.robot_bodies + [self.sensor]:
+            centres, radii = sphere_cover(_solid(b.geom), COVER_EXCESS_M)
+            centres = centres @ b.offset[:3, :3].T + b.offset[:3, 3]
+            bodies.setdefault(b.name, []).append((b.frame, centres, radii))
+        bodies = {name: (parts[0][0], np.vstack([p[1] for p in parts]), np.concatenate([p[2] for p in parts]))
+                  for name, parts in bodies.items()}
+        bodies["part"] = (o_row, self._clusters.centres, self._clusters.cluster_radii)
+        names = list(bodies)
+        row, centre, radius, start, ball_row, ball_centre, ball_radius = [], [], [], [0], [], [], []
+        for name in names:
+            r, cs, rs = bodies[name]
+            row += [r] * len(rs)
+            centre.append(cs)
+            radius.append(rs)
+            start.append(start[-1] + len(rs))
+            mid = 0.5 * (cs.min(axis=0) + cs.max(axis=0))
+            ball_row.append(r)
+            ball_centre.append(mid)
+            ball_radius.append(float(np.max(np.linalg.norm(cs - mid, axis=1) + rs)))
+        boxes = [f for f in self.fixed_for_part if f.name != "roll core"]
+        fixed = list({id(f): f for f in self.fixed_for_robot + boxes}.values())
+        solids = [_solid(f.geom) for f in fixed]
+        index = {name: i for i, name in enumerate(names)}
+        fixed_index = {id(f): i for i, f in enumerate(fixed)}
+        movers = [b.name for b in self._movers]
+        arm = [b.name for b in self.robot_bodies if b.name not in PART_NEIGHBOURS | {"link_6"}]
+        body_solid = [(index[m], fixed_index[id(f)]) for m in movers for f in self.fixed_for_robot]
+        body_solid += [(index["part"], fixed_index[id(f)]) for f in boxes]
+        body_body = [(index[a], index[b]) for a in ("part", "sensor") for b in arm]
+        body_body += [(index["part"], index[b.name]) for b in self.robot_bodies if b.name == "link_6"]
+        body_body += [(index[a.name], index[b.name]) for a, b in self.link_pairs]
+        return {"row": np.array(row, dtype=np.int64), "centre": np.vstack(centre), "radius": np.concatenate(radius),
+                "start": np.array(start, dtype=np.int64), "ball_row": np.array(ball_row, dtype=np.int64),
+                "ball_centre": np.array(ball_centre), "ball_radius": np.array(ball_radius),
+                "kind": np.array([SOLID_CODES[s.kind] for s in solids], dtype=np.int64),
+                "size": np.array([list(s.size) + [0.0] * (3 - len(s.size)) for s in solids]),
+                "inverse": np.array([rigid_inverse(fcl_pose(f.obj)) for f in fixed]),
+                "body_solid": np.array(body_solid, dtype=np.int64).reshape(-1, 2),
+                "body_body": np.array(body_body, dtype=np.int64).reshape(-1, 2)}
 
     def place(self, data) -> None:
-        """Move every moving body to the kinematics already computed in ``data``."""
+        """Move every moving body to the kinematics already computed in ``data`` (``frame_pose``)."""
         for b in self.robot_bodies + [self.sensor]:
-            b.obj.setTransform(_transform(data.oMf[b.frame].homogeneous @ b.offset))
-        T_bo = data.oMf[self.setup.robot.flange_frame].homogeneous @ self.setup.object_in_flange
+            b.obj.setTransform(_transform(frame_pose(data, b.frame) @ b.offset))
+        T_bo = frame_pose(data, self.setup.robot.flange_frame) @ self.setup.object_in_flange
         self.part.obj.setTransform(_transform(T_bo))
         self.part_hull.obj.setTransform(_transform(T_bo))
 
@@ -165,6 +241,11 @@ class CollisionWorld:
         roll = next(b for b in self.fixed_for_robot if b.name == "roll")
         self.part.obj.setTransform(_transform(T_bo))
         return bool(fcl.collide(self.part.obj, roll.obj, fcl.CollisionRequest(), fcl.CollisionResult()))
+
+    @property
+    def frames(self) -> list[int]:
+        """The pinocchio frames the world reads (``place``): the moving bodies' and the flange."""
+        return sorted({b.frame for b in self.robot_bodies + [self.sensor]} | {self.setup.robot.flange_frame})
 
     @property
     def _movers(self) -> list:
@@ -268,9 +349,9 @@ class CollisionWorld:
         solids = self._distance["solids"][group]
         if solids is None:
             return None
-        T_bo = data.oMf[self.setup.robot.flange_frame].homogeneous @ self.setup.object_in_flange
+        T_bo = frame_pose(data, self.setup.robot.flange_frame) @ self.setup.object_in_flange
         T_ob = rigid_inverse(T_bo)
-        poses = [(solid, T_ob @ (body_pose if body.frame is None else data.oMf[body.frame].homogeneous @ body.offset))
+        poses = [(solid, T_ob @ (body_pose if body.frame is None else frame_pose(data, body.frame) @ body.offset))
                  for body, solid, body_pose in solids]
         return mesh_proximity(self._clusters, poses, BOUND_MARGIN_M, stop_at)
 

@@ -25,10 +25,10 @@ from tapeplan.errors import WorkerFailed
 from tapeplan.interrupts import pause_point, signals_deferred
 from tapeplan.robot.cell import Cell
 from tapeplan.robot.collision import collision_world
-from tapeplan.robot.follow import (CORRECTION_TOL_M, CORRECTION_TOL_RAD, FollowState, coordinate_error, measure,
-                                   newton_step, task_jacobian, track)
+from tapeplan.robot.follow import AT_LIMIT, CANNOT_FOLLOW, follow_path
 from tapeplan.robot.ik import BRANCHES, arm_angle, reach_excess_m, solve_ik, srs_ik
-from tapeplan.robot.kinematics import Setup, make_setup
+from tapeplan.robot.kinematics import (ArmChain, FramePoses, FrameTable, Setup, arm_chain, frame_poses, frame_poses_along,
+                                      frame_table, make_setup)
 from tapeplan.robot.path_coordinates import PathTable, desired_pose
 from tapeplan.robot.rejections import Cause
 from tapeplan.robot.model import ACCELERATION_LIMIT, Robot
@@ -254,6 +254,20 @@ class SearchContext:
     targets: np.ndarray
     phase: np.ndarray
     collisions: object = None  # the CollisionWorld, built on first use
+    #: the arm's chain for the compiled following, the frames the world reads, and the nullspace
+    #: pull K_n/D_n Δt (36) of each sample (``prepare``)
+    chain: ArmChain | None = None
+    frames: FrameTable | None = None
+    pulls: np.ndarray | None = None
+
+    def prepare(self, setup: Setup) -> None:
+        """Build, once, what every candidate's following needs (the world for ``setup``'s cell)."""
+        world = self.world(setup)
+        if self.chain is None:
+            self.chain = arm_chain(self.robot)
+            self.frames = frame_table(self.robot, world.frames)
+            pull = self.cell.nullspace_stiffness / self.cell.nullspace_damping
+            self.pulls = np.array([pull * _sample_time(self, k) for k in range(len(self.targets))])
 
     def world(self, setup: Setup):
         # The fixed bodies do not depend on the setup and the part's BVH is dear to build
@@ -311,54 +325,44 @@ def evaluate(ctx: SearchContext, cand: Candidate) -> CandidateResult:
     setup, q, reason, short = start_configuration(ctx, cand)
     if q is None:
         return CandidateResult(cand, reason=reason, shortfall=short)
-    robot, cell, table = ctx.robot, ctx.cell, ctx.table
+    ctx.prepare(setup)
+    robot, cell = ctx.robot, ctx.cell
     world = ctx.world(setup)
-    data = robot.model.createData()
-    state = FollowState(q=q.copy(), s_star=0.0, data=data)
     margin = cell.joint_limit_margin_rad
-    pull = cell.nullspace_stiffness / cell.nullspace_damping
-    targets, phase = ctx.targets, ctx.phase
-    qs = np.empty((len(targets), 7))
-    reserve, manip = np.inf, np.inf
-    clearance_at = []  # (k, the kinematics there) of the clearance samples
-    for k in range(len(targets)):
-        T, xi = measure(setup, table, state)
-        where = f"at ξ1 = {xi[0] * 1000:.1f} mm, ξ3 = {xi[2] * 1000:.1f} mm (phase {phase[k]})"
-        if k > 0:
-            # Where one Newton step left a residual (fast turns of the frame), correct
-            # towards the same target before going on.
-            T, xi, _, converged = track(setup, table, state, targets[k - 1], q, (0.0,) * CORRECTIONS,
-                                        (CORRECTION_TOL_M, CORRECTION_TOL_RAD), measured=(T, xi))
-            if not converged:
-                T, xi = measure(setup, table, state)
-                res = coordinate_error(targets[k - 1], xi)
-                if np.linalg.norm(res[:3]) > MAX_TRACKING_RESIDUAL_M:
-                    return CandidateResult(cand, q, reason=f"cannot follow the path {where} (singular)",
-                                           shortfall=Shortfall("the tracking residual",
-                                                               float(np.linalg.norm(res[:3])) * 1000, "mm",
-                                                               k / len(targets), Cause.SINGULAR,
-                                                               "cannot follow the path"))
-        bad = _limit_violation(robot, state.q, margin)
-        if bad is not None:
-            kind = f"A{bad + 1} reaches its limit minus the margin"
-            return CandidateResult(cand, q, reason=f"{kind} {where}",
-                                   shortfall=Shortfall("past limit − margin", limit_excess_rad(robot, state.q, margin),
-                                                       "rad", k / len(targets), Cause.LIMIT, kind))
-        last = k == len(targets) - 1
-        if (k % COLLISION_EVERY == 0 or last) and world.collides(data, with_roll_core=False):
+    targets, phase, n = ctx.targets, ctx.phase, len(ctx.targets)
+    # The kinematic following first (one compiled call), then the collision tests along what it
+    # followed: at a sample where it stopped, its own test came first.
+    path = follow_path(ctx.chain, setup, ctx.table, targets, phase, q, ctx.pulls, robot.q_lower, robot.q_upper,
+                       margin, CORRECTIONS, MAX_TRACKING_RESIDUAL_M)
+    stop = path.stopped_at
+
+    def where(k):
+        return f"at ξ1 = {path.xi[k, 0] * 1000:.1f} mm, ξ3 = {path.xi[k, 2] * 1000:.1f} mm (phase {phase[k]})"
+
+    tested = list(range(0, stop, COLLISION_EVERY)) + ([n - 1] if stop == n and (n - 1) % COLLISION_EVERY else [])
+    poses = frame_poses_along(ctx.chain, ctx.frames, path.qs[tested])
+    for k, pose, near in zip(tested, poses, world.may_collide(poses)):
+        data = FramePoses(pose)
+        if near and world.collides(data, with_roll_core=False):  # (python-fcl only where the bound cannot tell)
             kind = f"collision {world.collisions(data)[0]}"
-            return CandidateResult(cand, q, reason=f"{kind} {where}",
-                                   shortfall=Shortfall("collision", None, "mm", k / len(targets), Cause.COLLISION, kind))
-        if k % CLEARANCE_EVERY == 0 or last:
-            # measured once the candidate is followed to the end: a rejected one needs none
-            clearance_at.append((k, data.copy()))
-        reserve = min(reserve, float(np.min(np.minimum(state.q - robot.q_lower, robot.q_upper - state.q))) - margin)
-        qs[k] = state.q
-        J = task_jacobian(setup, table, state, T)
-        if phase[k] == 2:
-            manip = min(manip, float(np.sqrt(max(np.linalg.det(J @ J.T), 0.0))))
-        dt = _sample_time(ctx, k)
-        state.q = state.q + newton_step(J, coordinate_error(targets[k], xi), state.q, q, pull * dt)
+            return CandidateResult(cand, q, reason=f"{kind} {where(k)}",
+                                   shortfall=Shortfall("collision", None, "mm", k / n, Cause.COLLISION, kind))
+    if path.outcome == CANNOT_FOLLOW:
+        residual = path.residual_m * 1000
+        return CandidateResult(cand, q, reason=f"cannot follow the path {where(stop)} (singular)",
+                               shortfall=Shortfall("the tracking residual", residual, "mm", stop / n, Cause.SINGULAR,
+                                                   "cannot follow the path"))
+    if path.outcome == AT_LIMIT:
+        kind = f"A{path.joint + 1} reaches its limit minus the margin"
+        return CandidateResult(cand, q, reason=f"{kind} {where(stop)}",
+                               shortfall=Shortfall("past limit − margin", limit_excess_rad(robot, path.qs[stop], margin),
+                                                   "rad", stop / n, Cause.LIMIT, kind))
+    qs = path.qs
+    reserve = float(np.min(np.min(np.minimum(qs - robot.q_lower, robot.q_upper - qs), axis=1) - margin))
+    manip = path.manipulability
+    # measured once the candidate is followed to the end: a rejected one needs none
+    clearance_at = [(k, frame_poses(ctx.chain, ctx.frames, qs[k])) for k in range(n)
+                    if k % CLEARANCE_EVERY == 0 or k == n - 1]
     # The exact distances at every clearance sample; the part's mesh where its hull says it may be nearest.
     exact, hulls, placed = [], [], {}  # (m, k, group, pair); (hull m, k, group); data at k
     for k, at in clearance_at:
