@@ -212,19 +212,42 @@ def test_world_mesh_distance_is_the_whole_mesh_query(freeform_world):
         pin.framesForwardKinematics(robot.model, data, q)
         world.clearance_bounds(data)  # places the bodies, builds the distance groups
         for group in (0, 1):
-            whole = _group_distance(*world._distance["part"][group][1], world._distance["names"])
-            b = world.mesh_bounds(data, group)
-            assert world.mesh_distance(data, group, placed=True) == whole
-            if whole[0] > 0:
-                assert b.lower <= whole[0] <= b.upper
-                seen += 1
-    assert seen > 10
+            for hull in (False, True):  # the mesh, and its convex hull (clearance_bounds measures it so)
+                whole = _group_distance(*world._distance["part"][group][0 if hull else 1], world._distance["names"])
+                b = world.mesh_bounds(data, group, hull=hull)
+                assert world.mesh_distance(data, group, placed=True, hull=hull) == whole
+                if whole[0] > 0:
+                    assert b.lower <= whole[0] <= b.upper
+                    seen += 1
+    assert seen > 20
+
+
+def test_compiled_mesh_proximity_is_the_numpy_form():
+    """The compiled bound gives the numpy form's bounds (to rounding) and the same near triangles,
+    in the same order, against several solids at once, with and without ``stop_at``."""
+    from tapeplan.geometry.proximity import mesh_proximity_numpy
+
+    vertices, faces = freeform()
+    clusters = mesh_clusters(vertices, faces)
+    rng = np.random.default_rng(7)
+    centre = vertices.mean(axis=0)
+    stopped = 0
+    for _ in range(40):
+        solids = [(s, _random_pose(rng, centre, 0.3)) for s in SOLIDS]
+        for stop in (np.inf, 0.005):
+            a, b = mesh_proximity(clusters, solids, 1e-5, stop), mesh_proximity_numpy(clusters, solids, 1e-5, stop)
+            assert abs(a.lower - b.lower) < 1e-14 and abs(a.upper - b.upper) < 1e-14
+            assert (a.near is None) == (b.near is None)
+            stopped += a.near is None
+            if a.near is not None:
+                assert all(np.array_equal(x, y) for x, y in zip(a.near, b.near))
+    assert 0 < stopped < 80
 
 
 def test_search_results_are_the_exact_only_paths(dome_straight_planned, monkeypatch):
     """On the dome (not convex, 67k faces) the candidates' results — scores and clearance pairs
     included — are those of the search that measures the mesh on the whole mesh only where its
-    hull is nearer (no bound: the path before the bounds), to the bit."""
+    hull is nearer, and the hull on the whole hull (no bound: the path before the bounds), to the bit."""
     from tapeplan.formats.cell_file import load_cell
     from tapeplan.formats.mesh_file import load_mesh
     from tapeplan.formats.path_document import read_path_document, resolve_mesh
@@ -241,7 +264,7 @@ def test_search_results_are_the_exact_only_paths(dome_straight_planned, monkeypa
     monkeypatch.setattr(CollisionWorld, "mesh_distance",
                         lambda self, *a, **k: measured.append(1) or mesh_distance(self, *a, **k))
     bounded = [evaluate(ctx, c) for c in picks]
-    monkeypatch.setattr(CollisionWorld, "mesh_bounds", lambda self, data, group, stop_at=np.inf: None)
+    monkeypatch.setattr(CollisionWorld, "mesh_bounds", lambda self, data, group, stop_at=np.inf, hull=False: None)
     exact_only = [evaluate(ctx, c) for c in picks]
     assert sum(r.feasible for r in bounded) >= 3 and measured  # the mesh was measured, not only its hull
     for a, b in zip(bounded, exact_only):

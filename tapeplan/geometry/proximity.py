@@ -160,6 +160,24 @@ class MeshProximity:
 
 def mesh_proximity(mesh: MeshClusters, solids: list[tuple[ConvexSolid, np.ndarray]], margin: float = 0.0,
                    stop_at: float = np.inf) -> MeshProximity:
+    """``mesh_proximity_numpy`` compiled: the same bounds (to rounding) and near triangles."""
+    kinds = np.array([SOLID_CODES[solid.kind] for solid, _ in solids], dtype=np.int64)
+    sizes = np.array([list(solid.size) + [0.0] * (3 - len(solid.size)) for solid, _ in solids], dtype=float)
+    poses = np.array([pose for _, pose in solids], dtype=float).reshape(-1, 4, 4)
+    near = np.empty((len(solids) * len(mesh.faces), 2), dtype=np.int64)
+    lower, upper, n = _mesh_proximity(mesh.centres, mesh.cluster_radii, mesh.cluster_vertices, mesh.order,
+                                      mesh.starts, mesh.centroids, mesh.radii, mesh.vertices, mesh.faces, kinds, sizes,
+                                      np.ascontiguousarray(poses[:, :3, :3]), np.ascontiguousarray(poses[:, :3, 3]),
+                                      float(margin), float(stop_at), near)
+    if n < 0:
+        return MeshProximity(lower=float(lower), upper=float(upper), near=None)
+    near = near[:n]  # (solid, triangle) in the numpy form's order: cluster by cluster
+    return MeshProximity(lower=float(lower), upper=float(upper),
+                         near=tuple(near[near[:, 0] == s, 1] for s in range(len(solids))))
+
+
+def mesh_proximity_numpy(mesh: MeshClusters, solids: list[tuple[ConvexSolid, np.ndarray]], margin: float = 0.0,
+                         stop_at: float = np.inf) -> MeshProximity:
     """Bound the distance from ``mesh`` to the nearest of ``solids`` — (solid, its pose in the
     mesh's frame, 4×4) — clusters first, then the triangles of the clusters not ruled out.
 
@@ -329,3 +347,131 @@ def _solid_gap(kind, size, inverse, p):
     y = inverse[1, 0] * p[0] + inverse[1, 1] * p[1] + inverse[1, 2] * p[2] + inverse[1, 3]
     z = inverse[2, 0] * p[0] + inverse[2, 1] * p[1] + inverse[2, 2] * p[2] + inverse[2, 3]
     return solid_distance(kind, size, x, y, z)
+
+
+# -- ``mesh_proximity`` compiled (the search bounds the part's hull and mesh a few times a
+# candidate; the numpy form costs ~100 µs a solid in calls alone)
+
+@njit(cache=True)
+def _distance_gradient(kind, size, x, y, z, g):
+    """``signed_distance`` with its subgradient (into ``g``, 3) at the point (x, y, z) of the
+    solid's frame — the same pieces as the numpy form."""
+    if kind <= 1:
+        qz = z
+        if kind == 1:
+            qz = z - min(max(z, -size[1]), size[1])
+        n = np.sqrt(x * x + y * y + qz * qz)
+        m = max(n, 1e-300)
+        g[0], g[1], g[2] = x / m, y / m, qz / m
+        return n - size[0]
+    if kind == 2:
+        rho = np.sqrt(x * x + y * y)
+        dr, dz = rho - size[0], abs(z) - size[1]
+        corner = dr > 0.0 and dz > 0.0
+        d = np.sqrt(dr * dr + dz * dz) if corner else max(dr, dz)
+        if corner:
+            wr, wz = dr / max(d, 1e-300), dz / max(d, 1e-300)
+        else:
+            wr, wz = (1.0, 0.0) if dr >= dz else (0.0, 1.0)
+        m = max(rho, 1e-300)
+        g[0], g[1], g[2] = x / m * wr, y / m * wr, np.sign(z) * wz
+        return d
+    qx, qy, qz = abs(x) - size[0], abs(y) - size[1], abs(z) - size[2]
+    if qx <= 0.0 and qy <= 0.0 and qz <= 0.0:
+        g[0], g[1], g[2] = 0.0, 0.0, 0.0
+        if qx >= qy and qx >= qz:
+            g[0] = np.sign(x)
+            return qx
+        if qy >= qz:
+            g[1] = np.sign(y)
+            return qy
+        g[2] = np.sign(z)
+        return qz
+    ox, oy, oz = max(qx, 0.0), max(qy, 0.0), max(qz, 0.0)
+    n = np.sqrt(ox * ox + oy * oy + oz * oz)
+    m = max(n, 1e-300)
+    g[0], g[1], g[2] = np.sign(x) * ox / m, np.sign(y) * oy / m, np.sign(z) * oz / m
+    return n
+
+
+@njit(cache=True)
+def _local(R, o, p, out):
+    """Rᵀ (p − o) into ``out``: a point of the mesh in a solid's frame."""
+    for a in range(3):
+        out[a] = R[0, a] * (p[0] - o[0]) + R[1, a] * (p[1] - o[1]) + R[2, a] * (p[2] - o[2])
+    return out
+
+
+@njit(cache=True)
+def _linear_bound(kind, size, R, o, centre, points, count, g, c, v):
+    """d(c) + min over the points of g·(v − c) (the linearised lower bound, ``triangle_lower_bounds``)
+    and d(c), for the first ``count`` points."""
+    _local(R, o, centre, c)
+    d = _distance_gradient(kind, size, c[0], c[1], c[2], g)
+    reach = np.inf
+    for i in range(count):
+        _local(R, o, points[i], v)
+        reach = min(reach, g[0] * (v[0] - c[0]) + g[1] * (v[1] - c[1]) + g[2] * (v[2] - c[2]))
+    return d + reach, d
+
+
+@njit(cache=True)
+def _mesh_proximity(centres, cluster_radii, cluster_vertices, order, starts, centroids, radii, vertices, faces, kinds,
+                    sizes, Rs, os, margin, stop_at, near_out):
+    ns, nc = kinds.shape[0], centres.shape[0]
+    g, c, v = np.empty(3), np.empty(3), np.empty(3)
+    d_cluster = np.empty((ns, nc))
+    best, best_s, best_i = np.inf, 0, 0
+    for s in range(ns):
+        for i in range(nc):
+            _local(Rs[s], os[s], centres[i], c)
+            d_cluster[s, i] = solid_distance(kinds[s], sizes[s], c[0], c[1], c[2]) - cluster_radii[i]
+            if d_cluster[s, i] < best:
+                best, best_s, best_i = d_cluster[s, i], s, i
+    # a first upper bound: the vertices of the cluster with the lowest bound
+    upper = np.inf
+    for t in range(starts[best_i], starts[best_i + 1]):
+        for a in range(3):
+            _local(Rs[best_s], os[best_s], vertices[faces[order[t], a]], v)
+            upper = min(upper, solid_distance(kinds[best_s], sizes[best_s], v[0], v[1], v[2]))
+    opened = np.zeros((ns, nc), dtype=np.bool_)
+    lower = upper
+    for s in range(ns):
+        for i in range(nc):
+            if d_cluster[s, i] <= upper + margin:
+                lin, d = _linear_bound(kinds[s], sizes[s], Rs[s], os[s], centres[i], cluster_vertices[i],
+                                       cluster_vertices.shape[1], g, c, v)
+                lin -= 1e-12 * (1.0 + abs(d))
+                if lin <= upper + margin:
+                    opened[s, i] = True
+                    lower = min(lower, lin)
+    if lower - margin >= stop_at:
+        return lower - margin, upper + margin, -1  # the triangles not looked at
+    corners = np.empty((3, 3))
+    for s in range(ns):
+        for i in range(nc):
+            if not opened[s, i]:
+                continue
+            for t in range(starts[i], starts[i + 1]):
+                f = order[t]
+                for a in range(3):
+                    corners[a] = vertices[faces[f, a]]
+                    _local(Rs[s], os[s], corners[a], v)
+                    upper = min(upper, solid_distance(kinds[s], sizes[s], v[0], v[1], v[2]))
+    lower = upper
+    n_near = 0
+    for s in range(ns):
+        for i in range(nc):
+            if not opened[s, i]:
+                continue
+            for t in range(starts[i], starts[i + 1]):
+                f = order[t]
+                for a in range(3):
+                    corners[a] = vertices[faces[f, a]]
+                lin, d = _linear_bound(kinds[s], sizes[s], Rs[s], os[s], centroids[f], corners, 3, g, c, v)
+                b = max(lin, d - radii[f]) - 1e-12 * (1.0 + abs(d))
+                lower = min(lower, b)
+                if b <= upper + margin:
+                    near_out[n_near, 0], near_out[n_near, 1] = s, f
+                    n_near += 1
+    return lower - margin, upper + margin, n_near

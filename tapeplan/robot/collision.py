@@ -138,6 +138,10 @@ class CollisionWorld:
     #: the part's mesh (m, in O) clustered for the distance bounds (built on first use)
     _clusters: MeshClusters | None = None
     _cover: dict | None = None
+    #: the part's convex hull (m, in O: vertices, faces) and its clusters, for the hull's bounds
+    hull_vertices_m: np.ndarray | None = None
+    hull_faces: np.ndarray | None = None
+    _hull_clusters: MeshClusters | None = None
 
     def may_collide(self, poses: np.ndarray) -> np.ndarray:
         """Per sample, may ``collides(·, with_roll_core=False)`` find a collision there?  ``poses``
@@ -158,8 +162,7 @@ class CollisionWorld:
 
     def _build_cover(self) -> dict:
         """The spheres and tests of ``may_collide``: the pairs of ``collides`` without the roll's core."""
-        if self._clusters is None:
-            self._clusters = mesh_clusters(self.part_vertices_m, self.part_faces)
+        clusters = self._clustered(hull=False)
         o_row = len(self.setup.robot.model.frames)
         bodies = {}  # name → (row, centres in the row's frame, radii)
         for b in self.robot_bodies + [self.sensor]:
@@ -168,7 +171,7 @@ class CollisionWorld:
             bodies.setdefault(b.name, []).append((b.frame, centres, radii))
         bodies = {name: (parts[0][0], np.vstack([p[1] for p in parts]), np.concatenate([p[2] for p in parts]))
                   for name, parts in bodies.items()}
-        bodies["part"] = (o_row, self._clusters.centres, self._clusters.cluster_radii)
+        bodies["part"] = (o_row, clusters.centres, clusters.cluster_radii)
         names = list(bodies)
         row, centre, radius, start, ball_row, ball_centre, ball_radius = [], [], [], [0], [], [], []
         for name in names:
@@ -327,7 +330,12 @@ class CollisionWorld:
         best, pair = _group_distance(*dist["robot"], dist["names"])
         pending = []
         for group, (hull_group, mesh_group) in enumerate(dist["part"]):
-            d, p = _group_distance(*hull_group, dist["names"])
+            # the hull as the mesh is measured (a bound first, python-fcl on its near triangles:
+            # the whole hull's number); a hull no nearer than the best is neither pending nor the best
+            near = self.mesh_bounds(data, group, stop_at=best, hull=True)
+            if near is not None and near.lower >= best:
+                continue
+            d, p = self.mesh_distance(data, group, placed=True, bounds=near, hull=True)
             if mesh_group is not None:
                 if d < best:
                     pending.append((d, group))
@@ -335,17 +343,16 @@ class CollisionWorld:
                 best, pair = d, p
         return best, pair, pending
 
-    def mesh_bounds(self, data, group: int, stop_at: float = np.inf) -> MeshProximity | None:
+    def mesh_bounds(self, data, group: int, stop_at: float = np.inf, hull: bool = False) -> MeshProximity | None:
         """Conservative bounds of ``mesh_distance(data, group)`` (m; ``lower`` ≤ it ≤ ``upper``)
         and the mesh's triangles that can be nearest, at the kinematics of ``data`` (the bodies are
         not moved) — only the clusters' bounds where they are at least ``stop_at`` (m) already.
-        None where the group has a body the bound does not know (or the world has no faces)."""
-        if self.part_faces is None:
+        None where the group has a body the bound does not know (or the world has no faces).
+        ``hull``: of the part's convex hull's distance instead (``mesh_distance(…, hull=True)``)."""
+        if (self.hull_faces if hull else self.part_faces) is None:
             return None
         if self._distance is None:
             self._distance = self._build_distance_managers()
-        if self._clusters is None:
-            self._clusters = mesh_clusters(self.part_vertices_m, self.part_faces)
         solids = self._distance["solids"][group]
         if solids is None:
             return None
@@ -353,12 +360,22 @@ class CollisionWorld:
         T_ob = rigid_inverse(T_bo)
         poses = [(solid, T_ob @ (body_pose if body.frame is None else frame_pose(data, body.frame) @ body.offset))
                  for body, solid, body_pose in solids]
-        return mesh_proximity(self._clusters, poses, BOUND_MARGIN_M, stop_at)
+        return mesh_proximity(self._clustered(hull), poses, BOUND_MARGIN_M, stop_at)
+
+    def _clustered(self, hull: bool) -> MeshClusters:
+        """The part's mesh (or its hull) clustered for the bounds, built on first use."""
+        if hull:
+            if self._hull_clusters is None:
+                self._hull_clusters = mesh_clusters(self.hull_vertices_m, self.hull_faces)
+            return self._hull_clusters
+        if self._clusters is None:
+            self._clusters = mesh_clusters(self.part_vertices_m, self.part_faces)
+        return self._clusters
 
     def mesh_distance(self, data, group: int, placed: bool = False,
-                      bounds: MeshProximity | None = None) -> tuple[float, str]:
+                      bounds: MeshProximity | None = None, hull: bool = False) -> tuple[float, str]:
         """Distance (m) and pair of the part's mesh to one of its groups (0: the obstacle
-        boxes, 1: the arm) at the configuration of ``data``.
+        boxes, 1: the arm) at the configuration of ``data``; ``hull``: of the part's convex hull.
 
         python-fcl measures only the triangles ``mesh_bounds`` (or ``bounds``, its answer at
         this ``data``) leaves near each body: the same triangle-against-body distances as a
@@ -370,26 +387,27 @@ class CollisionWorld:
             for m in self._distance["moving"]:
                 m.update()
         if bounds is None or bounds.near is None:
-            bounds = self.mesh_bounds(data, group)
+            bounds = self.mesh_bounds(data, group, hull=hull)
         if bounds is not None and bounds.upper > BOUND_MARGIN_M \
-                and sum(map(len, bounds.near)) <= NEAR_FRACTION_MAX * len(self._clusters.faces):
-            found = self._near_distance(group, bounds)
+                and sum(map(len, bounds.near)) <= NEAR_FRACTION_MAX * len(self._clustered(hull).faces):
+            found = self._near_distance(group, bounds, hull)
             if found[0] > 0:
                 return found
-        return _group_distance(*self._distance["part"][group][1], self._distance["names"])
+        return _group_distance(*self._distance["part"][group][0 if hull else 1], self._distance["names"])
 
-    def _near_distance(self, group: int, bounds: MeshProximity) -> tuple[float, str]:
+    def _near_distance(self, group: int, bounds: MeshProximity, hull: bool = False) -> tuple[float, str]:
         """The smallest python-fcl distance (m) of the near triangles to their body, and the pair."""
         import fcl  # (python-fcl: heavy to import, not needed by map)
 
         request = fcl.DistanceRequest()
         best, pair = np.inf, "?"
         transform = self.part.obj.getTransform()
+        faces_of, vertices = self._clustered(hull).faces, self.hull_vertices_m if hull else self.part_vertices_m
         for (body, _, _), near in zip(self._distance["solids"][group], bounds.near):
             if not len(near):
                 continue
-            used, faces = np.unique(self._clusters.faces[near], return_inverse=True)
-            piece = fcl.CollisionObject(bvh_model(self.part_vertices_m[used], faces.reshape(-1, 3)), transform)
+            used, faces = np.unique(faces_of[near], return_inverse=True)
+            piece = fcl.CollisionObject(bvh_model(vertices[used], faces.reshape(-1, 3)), transform)
             result = fcl.DistanceResult()
             fcl.distance(piece, body.obj, request, result)
             if result.min_distance < best:
@@ -494,7 +512,8 @@ def collision_world(cell: Cell, mesh: SurfaceMesh, setup: Setup) -> CollisionWor
                           convex=bool(solid.is_convex),
                           fixed_for_robot=boxes + [roll], fixed_for_part=boxes + [roll_core], setup=setup,
                           link_pairs=pairs, part_vertices_m=vertices,
-                          part_faces=np.asarray(mesh.faces))
+                          part_faces=np.asarray(mesh.faces), hull_vertices_m=np.asarray(hull.vertices, dtype=float),
+                          hull_faces=np.asarray(hull.faces))
 
 
 def placed_along(robot, qs):
