@@ -318,14 +318,14 @@ def spheres_may_touch(poses, sphere_row, sphere_centre, sphere_radius, body_star
         if not near:
             for t in range(body_body_tests.shape[0]):
                 b, c = body_body_tests[t, 0], body_body_tests[t, 1]
-                if _gap(balls[b], balls[c]) - ball_radius[b] - ball_radius[c] > margin:
+                if _apart(balls[b], balls[c], ball_radius[b] + ball_radius[c] + margin):
                     continue
                 for i in range(body_start[b], body_start[b + 1]):
                     # the sphere against the other body's ball first
-                    if _gap(world[i], balls[c]) - sphere_radius[i] - ball_radius[c] > margin:
+                    if _apart(world[i], balls[c], sphere_radius[i] + ball_radius[c] + margin):
                         continue
                     for j in range(body_start[c], body_start[c + 1]):
-                        if _gap(world[i], world[j]) - sphere_radius[i] - sphere_radius[j] <= margin:
+                        if not _apart(world[i], world[j], sphere_radius[i] + sphere_radius[j] + margin):
                             near = True
                             break
                     if near:
@@ -336,9 +336,11 @@ def spheres_may_touch(poses, sphere_row, sphere_centre, sphere_radius, body_star
     return out
 
 
-@njit(cache=True)
-def _gap(a, b):
-    return np.sqrt((a[0] - b[0]) ** 2 + (a[1] - b[1]) ** 2 + (a[2] - b[2]) ** 2)
+@njit(cache=True, inline="always")
+def _apart(a, b, reach):
+    """|a − b| > reach (≥ 0), without the square root."""
+    dx, dy, dz = a[0] - b[0], a[1] - b[1], a[2] - b[2]
+    return dx * dx + dy * dy + dz * dz > reach * reach
 
 
 @njit(cache=True)

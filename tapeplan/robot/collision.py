@@ -49,6 +49,8 @@ NEAR_FRACTION_MAX = 0.5
 COLLISION_BOUND_MARGIN_M = 1e-3
 #: How much wider (m) than a link's cylinder the spheres covering it may be (more: fewer spheres).
 COVER_EXCESS_M = 0.005
+#: Triangle clusters per piece of the part's cover in ``may_collide`` (each piece has its own ball).
+PART_COVER_PIECE = 16
 #: Self-collision pairs among the links (the rest are neighbours or cannot meet).
 LINK_PAIRS = [("link_7", "link_0"), ("link_7", "link_1"), ("link_7", "link_2"), ("link_7", "link_3"),
               ("link_6", "link_0"), ("link_6", "link_1"), ("link_6", "link_2"), ("link_5", "link_0"),
@@ -171,7 +173,12 @@ class CollisionWorld:
             bodies.setdefault(b.name, []).append((b.frame, centres, radii))
         bodies = {name: (parts[0][0], np.vstack([p[1] for p in parts]), np.concatenate([p[2] for p in parts]))
                   for name, parts in bodies.items()}
-        bodies["part"] = (o_row, clusters.centres, clusters.cluster_radii)
+        # the part in pieces of PART_COVER_PIECE clusters (neighbours in the clusters' order), each
+        # with its ball: a piece far from a body is passed over whole
+        pieces = [f"part {i}" for i in range(0, len(clusters.centres), PART_COVER_PIECE)]
+        for i, name in zip(range(0, len(clusters.centres), PART_COVER_PIECE), pieces):
+            bodies[name] = (o_row, clusters.centres[i:i + PART_COVER_PIECE],
+                            clusters.cluster_radii[i:i + PART_COVER_PIECE])
         names = list(bodies)
         row, centre, radius, start, ball_row, ball_centre, ball_radius = [], [], [], [0], [], [], []
         for name in names:
@@ -192,9 +199,9 @@ class CollisionWorld:
         movers = [b.name for b in self._movers]
         arm = [b.name for b in self.robot_bodies if b.name not in PART_NEIGHBOURS | {"link_6"}]
         body_solid = [(index[m], fixed_index[id(f)]) for m in movers for f in self.fixed_for_robot]
-        body_solid += [(index["part"], fixed_index[id(f)]) for f in boxes]
-        body_body = [(index[a], index[b]) for a in ("part", "sensor") for b in arm]
-        body_body += [(index["part"], index[b.name]) for b in self.robot_bodies if b.name == "link_6"]
+        body_solid += [(index[p], fixed_index[id(f)]) for p in pieces for f in boxes]
+        body_body = [(index[a], index[b]) for a in pieces + ["sensor"] for b in arm]
+        body_body += [(index[p], index[b.name]) for p in pieces for b in self.robot_bodies if b.name == "link_6"]
         body_body += [(index[a.name], index[b.name]) for a, b in self.link_pairs]
         return {"row": np.array(row, dtype=np.int64), "centre": np.vstack(centre), "radius": np.concatenate(radius),
                 "start": np.array(start, dtype=np.int64), "ball_row": np.array(ball_row, dtype=np.int64),

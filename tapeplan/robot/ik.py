@@ -69,7 +69,7 @@ def solve_ik(robot: Robot, target: np.ndarray, q0: np.ndarray, max_iterations: i
 BRANCHES = tuple((s, e, w) for s in (1, -1) for e in (1, -1) for w in (1, -1))
 
 
-def _dh_flange_offset(robot: Robot) -> np.ndarray:
+def dh_flange_offset(robot: Robot) -> np.ndarray:
     """Constant rotation from the DH end frame to the URDF flange frame (FK at q = 0)."""
     return dh_flange_pose(np.zeros(7))[:3, :3].T @ flange_pose(robot, np.zeros(7))[:3, :3]
 
@@ -120,7 +120,7 @@ def reach_excess_m(robot: Robot, target: np.ndarray) -> float:
     the shoulder's reach annulus |d_se − d_ew| < |S→W| < d_se + d_ew that ``srs_ik`` needs
     (0 inside it): how far a start pose out of reach is from reachable."""
     d_bs, d_se, d_ew, d_wf = DH_D[0], DH_D[2], DH_D[4], DH_D[6]
-    R = np.asarray(target, dtype=float)[:3, :3] @ _dh_flange_offset(robot).T
+    R = np.asarray(target, dtype=float)[:3, :3] @ dh_flange_offset(robot).T
     p_w = np.asarray(target, dtype=float)[:3, 3] - d_wf * R[:, 2]
     dist = float(np.linalg.norm(p_w - np.array([0.0, 0.0, d_bs])))
     return max(dist - (d_se + d_ew), abs(d_se - d_ew) - dist, 0.0)
@@ -139,7 +139,7 @@ def srs_ik(robot: Robot, target: np.ndarray, arm_angle: float, branch=(1, 1, 1),
     checks the limits.
     """
     d_bs, d_se, d_ew, d_wf = DH_D[0], DH_D[2], DH_D[4], DH_D[6]
-    off = _dh_flange_offset(robot) if flange_offset is None else flange_offset
+    off = dh_flange_offset(robot) if flange_offset is None else flange_offset
     R = np.asarray(target, dtype=float)[:3, :3] @ off.T  # the DH end frame's orientation
     p_w = np.asarray(target, dtype=float)[:3, 3] - d_wf * R[:, 2]
     x_sw = p_w - np.array([0.0, 0.0, d_bs])

@@ -17,7 +17,7 @@ import signal
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures import TimeoutError as FutureTimeout
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -26,7 +26,7 @@ from tapeplan.interrupts import pause_point, signals_deferred
 from tapeplan.robot.cell import Cell
 from tapeplan.robot.collision import collision_world
 from tapeplan.robot.follow import AT_LIMIT, CANNOT_FOLLOW, follow_path
-from tapeplan.robot.ik import BRANCHES, arm_angle, reach_excess_m, solve_ik, srs_ik
+from tapeplan.robot.ik import BRANCHES, arm_angle, dh_flange_offset, reach_excess_m, solve_ik, srs_ik
 from tapeplan.robot.kinematics import (ArmChain, FramePoses, FrameTable, Setup, arm_chain, frame_poses, frame_poses_along,
                                       frame_table, make_setup)
 from tapeplan.robot.path_coordinates import PathTable, desired_pose
@@ -259,6 +259,8 @@ class SearchContext:
     chain: ArmChain | None = None
     frames: FrameTable | None = None
     pulls: np.ndarray | None = None
+    _flange_offset: np.ndarray | None = None
+    _starts: dict = field(default_factory=dict)
 
     def prepare(self, setup: Setup) -> None:
         """Build, once, what every candidate's following needs (the world for ``setup``'s cell)."""
@@ -268,6 +270,22 @@ class SearchContext:
             self.frames = frame_table(self.robot, world.frames)
             pull = self.cell.nullspace_stiffness / self.cell.nullspace_damping
             self.pulls = np.array([pull * _sample_time(self, k) for k in range(len(self.targets))])
+
+    @property
+    def flange_offset(self) -> np.ndarray:
+        """``ik.dh_flange_offset`` of the arm (the same for every candidate: formed once)."""
+        if self._flange_offset is None:
+            self._flange_offset = dh_flange_offset(self.robot)
+        return self._flange_offset
+
+    def start_target(self, roll_angle: float, mount_angle: float) -> tuple[Setup, np.ndarray]:
+        """The setup of a roll and mount angle and its ``start_flange_target`` — the same for
+        every arm angle and branch: formed once for each pair."""
+        key = (roll_angle, mount_angle)
+        if key not in self._starts:
+            setup = make_setup(self.robot, self.cell, roll_angle, mount_angle)
+            self._starts[key] = setup, start_flange_target(setup, self.table, self.phases.approach_xi3)
+        return self._starts[key]
 
     def world(self, setup: Setup):
         # The fixed bodies do not depend on the setup and the part's BVH is dear to build
@@ -290,13 +308,12 @@ def make_context(robot, cell, table, mesh) -> SearchContext:
 
 def start_configuration(ctx: SearchContext, cand: Candidate):
     """(setup, q_start (rad), None, None), or (setup, None, the reason there is none, its Shortfall)."""
-    setup = make_setup(ctx.robot, ctx.cell, cand.roll_angle, cand.mount_angle)
-    target = start_flange_target(setup, ctx.table, ctx.phases.approach_xi3)
+    setup, target = ctx.start_target(cand.roll_angle, cand.mount_angle)
     if cand.naive:
         res = solve_ik(ctx.robot, target, ctx.cell.home_q)
         q = res.q if res.converged else None
     else:
-        q = srs_ik(ctx.robot, target, cand.arm_angle, cand.branch)
+        q = srs_ik(ctx.robot, target, cand.arm_angle, cand.branch, flange_offset=ctx.flange_offset)
     if q is None:
         if cand.naive:  # the numeric IK did not converge: its final q measures the miss
             return setup, None, "start pose out of reach", Shortfall(
