@@ -6,7 +6,9 @@ grid with 2 workers in fresh processes, this tree and the base commit START_POSE
 part of ~50k triangles (a jittered height field closed by a flat underside, tests/shapes.py) and
 on every TAPE.yaml given (a real part's tape, e.g. hood-arc.yaml beside hood.stp); each with
 the ratio of the two rates and whether both found the same results (a digest of every
-candidate's start, scores and rejection); then the same search with 1 worker in CPU time
+candidate's start, scores and rejection; where it differs, how many candidates agree in start,
+rejection and clearance pair, how far their scores are apart and whether both choose the same
+start: ``agreement``); then the same search with 1 worker in CPU time
 (``time.process_time``: on a shared machine the wall time swings with its load, the CPU time
 much less).  Then the measurements below, in this process.
 
@@ -43,7 +45,7 @@ import functools, hashlib, json, sys, time
 from tapeplan.formats.cell_file import load_cell
 from tapeplan.formats.mesh_file import load_mesh
 from tapeplan.formats.path_document import read_path_document, resolve_mesh
-from tapeplan.robot.search import SearchGrid, search
+from tapeplan.robot.search import SearchGrid, choose, search
 from tapeplan.verbs.startpose import SEARCH_WORKER, search_context
 from pathlib import Path
 manifest = read_path_document(Path(sys.argv[1]))
@@ -52,7 +54,7 @@ mesh = load_mesh(resolve_mesh(ref, Path(sys.argv[1])), units=ref.units, flip_nor
                  step_tolerance_mm=ref.step_tolerance_mm)
 warm, cpu = sys.argv[2:] == ["warm-up"], sys.argv[2:] == ["cpu"]
 grid = SearchGrid(arm_angle_step_deg=120.0, roll_angle_max_deg=0.0) if warm else SearchGrid()
-n, seconds, digest = 0, 0.0, hashlib.sha256()
+n, seconds, digest, each, chosen = 0, 0.0, hashlib.sha256(), [], []
 for part in manifest.parts[:1] if warm else manifest.parts:
     factory = functools.partial(search_context, part.controller_path, mesh, load_cell())
     ctx = factory()
@@ -69,7 +71,16 @@ for part in manifest.parts[:1] if warm else manifest.parts:
     for r in results:
         digest.update(repr((r.candidate, None if r.q_start is None else r.q_start.tolist(), r.scores, r.reason,
                             r.shortfall)).encode())
-print(json.dumps({"candidates": n, "seconds": seconds, "digest": digest.hexdigest()}))
+        s, f = r.scores, r.shortfall
+        each.append({"candidate": repr(r.candidate), "q": None if r.q_start is None else r.q_start.tolist(),
+                     "reason": r.reason, "pair": None if s is None else s.clearance_pair,
+                     "numbers": ([] if s is None else [s.clearance_mm, s.joint_reserve_rad, s.peak_joint_speed,
+                                                       s.peak_joint_acceleration, s.manipulability, s.overall])
+                                + ([] if f is None or f.amount is None else [f.amount, f.progress])})
+    best = choose(results)
+    chosen.append(None if best is None else [repr(best.candidate), best.q_start.tolist()])
+print(json.dumps({"candidates": n, "seconds": seconds, "digest": digest.hexdigest(), "each": each,
+                  "chosen": chosen}))
 """
 
 
@@ -117,6 +128,22 @@ def _cylinder_tape(where: Path) -> Path:
     return where / "helix300.yaml"
 
 
+def agreement(base: dict, this: dict) -> str:
+    """How two searches' results agree where their digests differ (python-fcl's GJK clearances
+    move by up to ~1e-6 m with the last bits of a pose): candidates with the same grid point,
+    start and rejection and clearance pair, the largest relative difference of their scores and
+    shortfalls, and whether both choose the same start."""
+    same, worst = 0, 0.0
+    for a, b in zip(base["each"], this["each"]):
+        if (a["candidate"], a["q"], a["reason"], a["pair"]) == (b["candidate"], b["q"], b["reason"], b["pair"]) \
+                and len(a["numbers"]) == len(b["numbers"]):
+            same += 1
+            for x, y in zip(a["numbers"], b["numbers"]):
+                worst = max(worst, abs(x - y) / max(abs(x), abs(y), 1e-300) if x != y else 0.0)
+    return (f"{same} of {len(base['each'])} candidates alike (start, rejection, clearance pair; "
+            f"scores within {worst:.1e} relative); same chosen start: {base['chosen'] == this['chosen']}")
+
+
 def against_base(tapes: list[Path]) -> None:
     """Each tape mapped (this tree), then its whole search with 2 workers in a fresh process of
     the base commit and of this tree, back to back; rates, ratio, same results or not."""
@@ -152,7 +179,7 @@ def against_base(tapes: list[Path]) -> None:
                     base, this = runs.values()
                     ratio = (this["candidates"] / this["seconds"]) / (base["candidates"] / base["seconds"])
                     print(f"{tape.name}: this tree / base = {ratio:.2f}x ({what}); "
-                          f"same results: {base['digest'] == this['digest']}")
+                          f"same results: {base['digest'] == this['digest']}; {agreement(base, this)}")
 
 
 def main() -> None:

@@ -42,6 +42,9 @@ BASE_LINKS = {"link_0"}
 #: Widening (m) of the mesh bounds and of the near triangles' selection (``mesh_bounds``): python-fcl's
 #: GJK distances are exact to ~1e-6 m, not to the bit, so a bound decides only with this to spare.
 BOUND_MARGIN_M = 1e-5
+#: How many BVHs of near-triangle sets a world keeps (the same set recurs at the next sample and
+#: candidate about half the time on the bench parts; a BVH of a hundred triangles takes ~0.1 ms).
+NEAR_PIECES_KEPT = 512
 #: A near set above this fraction of the mesh's triangles is measured on the whole mesh (no gain).
 NEAR_FRACTION_MAX = 0.5
 #: A sample whose bodies the spheres' bound (``may_collide``) keeps further apart than this (m) is
@@ -144,6 +147,8 @@ class CollisionWorld:
     hull_vertices_m: np.ndarray | None = None
     hull_faces: np.ndarray | None = None
     _hull_clusters: MeshClusters | None = None
+    #: the BVHs of recent near-triangle sets (``_near_distance``), by the set
+    _pieces: dict = field(default_factory=dict)
 
     def may_collide(self, poses: np.ndarray) -> np.ndarray:
         """Per sample, may ``collides(·, with_roll_core=False)`` find a collision there?  ``poses``
@@ -413,8 +418,15 @@ class CollisionWorld:
         for (body, _, _), near in zip(self._distance["solids"][group], bounds.near):
             if not len(near):
                 continue
-            used, faces = np.unique(faces_of[near], return_inverse=True)
-            piece = fcl.CollisionObject(bvh_model(vertices[used], faces.reshape(-1, 3)), transform)
+            key = (hull, near.tobytes())
+            geometry = self._pieces.pop(key, None)
+            if geometry is None:
+                used, faces = np.unique(faces_of[near], return_inverse=True)
+                geometry = bvh_model(vertices[used], faces.reshape(-1, 3))
+            self._pieces[key] = geometry  # (the most recent last: the first one is dropped when full)
+            if len(self._pieces) > NEAR_PIECES_KEPT:
+                del self._pieces[next(iter(self._pieces))]
+            piece = fcl.CollisionObject(geometry, transform)
             result = fcl.DistanceResult()
             fcl.distance(piece, body.obj, request, result)
             if result.min_distance < best:
