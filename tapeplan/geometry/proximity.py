@@ -281,7 +281,8 @@ def solid_distance(kind, size, x, y, z):
 
 @njit(cache=True)
 def spheres_may_touch(poses, sphere_row, sphere_centre, sphere_radius, body_start, ball_row, ball_centre, ball_radius,
-                      solid_kind, solid_size, solid_inverse, body_solid_tests, body_body_tests, margin, out):
+                      solid_kind, solid_size, solid_inverse, body_solid_tests, body_body_tests, margin, out,
+                      sphere_cluster, mesh_row, order, starts, vertices, faces, centroids, radii):
     """For each sample s (``poses[s]``: the 4×4 poses of the rows the spheres ride on): may any
     tested pair be nearer than ``margin``?  False only where every pair is provably apart by more.
 
@@ -290,7 +291,13 @@ def spheres_may_touch(poses, sphere_row, sphere_centre, sphere_radius, body_star
     are apart, so are the spheres).  ``body_solid_tests`` (t, 2): body against fixed solid (kind,
     size, the inverse of its pose); ``body_body_tests`` (u, 2): body against body.  Two spheres are
     apart by |c₁ − c₂| − r₁ − r₂, a sphere and a convex solid by the solid's signed distance at
-    its centre − r (1-Lipschitz): both at most the distance of what they contain.  ``out`` (S,)."""
+    its centre − r (1-Lipschitz): both at most the distance of what they contain.  ``out`` (S,).
+
+    A sphere with ``sphere_cluster`` ≥ 0 is the ball of that cluster of a mesh (``order``,
+    ``starts``, ``vertices``, ``faces``, ``centroids``, ``radii`` of MeshClusters, in the frame of pose
+    row ``mesh_row``): where its ball is not apart, its triangles are (each triangle's ball, then a
+    sphere by its exact distance to the triangle, a solid by the linearised bound at the centroid,
+    ``triangle_lower_bounds``) — a long sliver's ball reaches far, the triangle itself not."""
     n = sphere_centre.shape[0]
     world = np.empty((n, 3))
     balls = np.empty((ball_centre.shape[0], 3))
@@ -311,8 +318,11 @@ def spheres_may_touch(poses, sphere_row, sphere_centre, sphere_radius, body_star
                 continue
             for i in range(body_start[b], body_start[b + 1]):
                 if _solid_gap(solid_kind[f], solid_size[f], solid_inverse[f], world[i]) - sphere_radius[i] <= margin:
-                    near = True
-                    break
+                    if sphere_cluster[i] < 0 or _cluster_near_solid(
+                            sphere_cluster[i], solid_inverse[f] @ P[mesh_row], solid_kind[f], solid_size[f], order,
+                            starts, vertices, faces, centroids, radii, margin):
+                        near = True
+                        break
             if near:
                 break
         if not near:
@@ -326,14 +336,95 @@ def spheres_may_touch(poses, sphere_row, sphere_centre, sphere_radius, body_star
                         continue
                     for j in range(body_start[c], body_start[c + 1]):
                         if not _apart(world[i], world[j], sphere_radius[i] + sphere_radius[j] + margin):
-                            near = True
-                            break
+                            if sphere_cluster[i] < 0 or _cluster_near_sphere(
+                                    sphere_cluster[i], _to_frame(P[mesh_row], world[j]), sphere_radius[j], order,
+                                    starts, vertices, faces, centroids, radii, margin):
+                                near = True
+                                break
                     if near:
                         break
                 if near:
                     break
         out[s] = near
     return out
+
+
+@njit(cache=True)
+def _to_frame(T, p):
+    """The point p (base) in the frame of the pose T (4×4): Tᵀ's rotation times (p − T's origin)."""
+    out = np.empty(3)
+    for a in range(3):
+        out[a] = T[0, a] * (p[0] - T[0, 3]) + T[1, a] * (p[1] - T[1, 3]) + T[2, a] * (p[2] - T[2, 3])
+    return out
+
+
+@njit(cache=True)
+def _cluster_near_sphere(cluster, centre, radius, order, starts, vertices, faces, centroids, radii, margin):
+    """May a triangle of the cluster be within ``margin`` of the sphere (centre in the mesh's frame)?"""
+    for t in range(starts[cluster], starts[cluster + 1]):
+        f = order[t]
+        if _apart(centroids[f], centre, radii[f] + radius + margin):
+            continue
+        if _point_triangle_distance(centre, vertices[faces[f, 0]], vertices[faces[f, 1]],
+                                    vertices[faces[f, 2]]) - radius <= margin:
+            return True
+    return False
+
+
+@njit(cache=True)
+def _cluster_near_solid(cluster, to_solid, kind, size, order, starts, vertices, faces, centroids, radii, margin):
+    """May a triangle of the cluster be within ``margin`` of the solid (``to_solid``: the mesh's
+    frame to the solid's, 4×4)?  The linearised lower bound, as ``triangle_lower_bounds``."""
+    g, c, v = np.empty(3), np.empty(3), np.empty(3)
+    for t in range(starts[cluster], starts[cluster + 1]):
+        f = order[t]
+        _apply(to_solid, centroids[f], c)
+        d = _distance_gradient(kind, size, c[0], c[1], c[2], g)
+        if d - radii[f] > margin:
+            continue
+        reach = np.inf
+        for a in range(3):
+            _apply(to_solid, vertices[faces[f, a]], v)
+            reach = min(reach, g[0] * (v[0] - c[0]) + g[1] * (v[1] - c[1]) + g[2] * (v[2] - c[2]))
+        if max(d + reach, d - radii[f]) - 1e-12 * (1.0 + abs(d)) <= margin:
+            return True
+    return False
+
+
+@njit(cache=True)
+def _apply(T, p, out):
+    for a in range(3):
+        out[a] = T[a, 0] * p[0] + T[a, 1] * p[1] + T[a, 2] * p[2] + T[a, 3]
+    return out
+
+
+@njit(cache=True)
+def _point_triangle_distance(p, a, b, c):
+    """|p − the triangle abc's closest point to p| (Ericson, Real-Time Collision Detection, 5.1.5)."""
+    ab, ac, ap = b - a, c - a, p - a
+    d1, d2 = ab @ ap, ac @ ap
+    if d1 <= 0.0 and d2 <= 0.0:
+        q = a
+    else:
+        bp = p - b
+        d3, d4 = ab @ bp, ac @ bp
+        cp = p - c
+        d5, d6 = ab @ cp, ac @ cp
+        vc, vb, va = d1 * d4 - d3 * d2, d5 * d2 - d1 * d6, d3 * d6 - d5 * d4
+        if d3 >= 0.0 and d4 <= d3:
+            q = b
+        elif vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
+            q = a + d1 / (d1 - d3) * ab
+        elif d6 >= 0.0 and d5 <= d6:
+            q = c
+        elif vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
+            q = a + d2 / (d2 - d6) * ac
+        elif va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:
+            q = b + (d4 - d3) / ((d4 - d3) + (d5 - d6)) * (c - b)
+        else:
+            denom = 1.0 / (va + vb + vc)
+            q = a + ab * (vb * denom) + ac * (vc * denom)
+    return np.sqrt((p[0] - q[0]) ** 2 + (p[1] - q[1]) ** 2 + (p[2] - q[2]) ** 2)
 
 
 @njit(cache=True, inline="always")

@@ -163,9 +163,11 @@ class CollisionWorld:
         rows[:, :-1] = poses
         rows[:, -1] = poses[:, self.setup.robot.flange_frame] @ self.setup.object_in_flange  # O
         out = np.empty(len(poses), dtype=np.bool_)
+        m = self._clustered(hull=False)
         return spheres_may_touch(rows, c["row"], c["centre"], c["radius"], c["start"], c["ball_row"], c["ball_centre"],
                                  c["ball_radius"], c["kind"], c["size"], c["inverse"], c["body_solid"],
-                                 c["body_body"], COLLISION_BOUND_MARGIN_M, out)
+                                 c["body_body"], COLLISION_BOUND_MARGIN_M, out, c["cluster"], poses.shape[1], m.order,
+                                 m.starts, m.vertices, m.faces, m.centroids, m.radii)
 
     def _build_cover(self) -> dict:
         """The spheres and tests of ``may_collide``: the pairs of ``collides`` without the roll's core."""
@@ -186,9 +188,12 @@ class CollisionWorld:
                             clusters.cluster_radii[i:i + PART_COVER_PIECE])
         names = list(bodies)
         row, centre, radius, start, ball_row, ball_centre, ball_radius = [], [], [], [0], [], [], []
+        cluster = []  # the mesh cluster each sphere is the ball of (-1: a link's or the sensor's)
         for name in names:
             r, cs, rs = bodies[name]
             row += [r] * len(rs)
+            cluster += list(range(int(name.split()[1]), int(name.split()[1]) + len(rs))) if name.startswith("part ") \
+                else [-1] * len(rs)
             centre.append(cs)
             radius.append(rs)
             start.append(start[-1] + len(rs))
@@ -209,6 +214,7 @@ class CollisionWorld:
         body_body += [(index[p], index[b.name]) for p in pieces for b in self.robot_bodies if b.name == "link_6"]
         body_body += [(index[a.name], index[b.name]) for a, b in self.link_pairs]
         return {"row": np.array(row, dtype=np.int64), "centre": np.vstack(centre), "radius": np.concatenate(radius),
+                "cluster": np.array(cluster, dtype=np.int64),
                 "start": np.array(start, dtype=np.int64), "ball_row": np.array(ball_row, dtype=np.int64),
                 "ball_centre": np.array(ball_centre), "ball_radius": np.array(ball_radius),
                 "kind": np.array([SOLID_CODES[s.kind] for s in solids], dtype=np.int64),
