@@ -212,19 +212,42 @@ def test_world_mesh_distance_is_the_whole_mesh_query(freeform_world):
         pin.framesForwardKinematics(robot.model, data, q)
         world.clearance_bounds(data)  # places the bodies, builds the distance groups
         for group in (0, 1):
-            whole = _group_distance(*world._distance["part"][group][1], world._distance["names"])
-            b = world.mesh_bounds(data, group)
-            assert world.mesh_distance(data, group, placed=True) == whole
-            if whole[0] > 0:
-                assert b.lower <= whole[0] <= b.upper
-                seen += 1
-    assert seen > 10
+            for hull in (False, True):  # the mesh, and its convex hull (clearance_bounds measures it so)
+                whole = _group_distance(*world._distance["part"][group][0 if hull else 1], world._distance["names"])
+                b = world.mesh_bounds(data, group, hull=hull)
+                assert world.mesh_distance(data, group, placed=True, hull=hull) == whole
+                if whole[0] > 0:
+                    assert b.lower <= whole[0] <= b.upper
+                    seen += 1
+    assert seen > 20
+
+
+def test_compiled_mesh_proximity_is_the_numpy_form():
+    """The compiled bound gives the numpy form's bounds (to rounding) and the same near triangles,
+    in the same order, against several solids at once, with and without ``stop_at``."""
+    from tapeplan.geometry.proximity import mesh_proximity_numpy
+
+    vertices, faces = freeform()
+    clusters = mesh_clusters(vertices, faces)
+    rng = np.random.default_rng(7)
+    centre = vertices.mean(axis=0)
+    stopped = 0
+    for _ in range(40):
+        solids = [(s, _random_pose(rng, centre, 0.3)) for s in SOLIDS]
+        for stop in (np.inf, 0.005):
+            a, b = mesh_proximity(clusters, solids, 1e-5, stop), mesh_proximity_numpy(clusters, solids, 1e-5, stop)
+            assert abs(a.lower - b.lower) < 1e-14 and abs(a.upper - b.upper) < 1e-14
+            assert (a.near is None) == (b.near is None)
+            stopped += a.near is None
+            if a.near is not None:
+                assert all(np.array_equal(x, y) for x, y in zip(a.near, b.near))
+    assert 0 < stopped < 80
 
 
 def test_search_results_are_the_exact_only_paths(dome_straight_planned, monkeypatch):
     """On the dome (not convex, 67k faces) the candidates' results — scores and clearance pairs
     included — are those of the search that measures the mesh on the whole mesh only where its
-    hull is nearer (no bound: the path before the bounds), to the bit."""
+    hull is nearer, and the hull on the whole hull (no bound: the path before the bounds), to the bit."""
     from tapeplan.formats.cell_file import load_cell
     from tapeplan.formats.mesh_file import load_mesh
     from tapeplan.formats.path_document import read_path_document, resolve_mesh
@@ -241,8 +264,58 @@ def test_search_results_are_the_exact_only_paths(dome_straight_planned, monkeypa
     monkeypatch.setattr(CollisionWorld, "mesh_distance",
                         lambda self, *a, **k: measured.append(1) or mesh_distance(self, *a, **k))
     bounded = [evaluate(ctx, c) for c in picks]
-    monkeypatch.setattr(CollisionWorld, "mesh_bounds", lambda self, data, group, stop_at=np.inf: None)
+    monkeypatch.setattr(CollisionWorld, "mesh_bounds", lambda self, data, group, stop_at=np.inf, hull=False: None)
     exact_only = [evaluate(ctx, c) for c in picks]
     assert sum(r.feasible for r in bounded) >= 3 and measured  # the mesh was measured, not only its hull
     for a, b in zip(bounded, exact_only):
         assert (a.reason, a.scores) == (b.reason, b.scores)
+
+
+def test_sphere_covers_contain_their_solids():
+    """Points sampled in a cylinder, capsule, sphere and box lie in the union of their covers."""
+    from tapeplan.geometry.proximity import sphere_cover
+
+    rng = np.random.default_rng(5)
+    for solid in [ConvexSolid("cylinder", (0.1, 0.145)), ConvexSolid("capsule", (0.03, 0.05)),
+                  ConvexSolid("sphere", (0.06,)), ConvexSolid("box", (0.2, 0.04, 0.3))]:
+        extent = np.array(solid.size if solid.kind == "box" else
+                          (solid.size[0], solid.size[0], solid.size[0] + (solid.size[1] if len(solid.size) > 1 else 0)))
+        p = rng.uniform(-extent, extent, (20000, 3))
+        p = p[signed_distance(p, solid) <= 0]
+        centres, radii = sphere_cover(solid, 0.005)
+        gap = np.min(np.linalg.norm(p[:, None, :] - centres[None], axis=2) - radii, axis=1)
+        assert len(p) > 100 and np.all(gap <= 1e-12)
+        if solid.kind in ("cylinder", "capsule"):
+            assert np.all(radii <= solid.size[0] + 0.005 + 1e-12)
+
+
+def test_world_may_collide_is_false_only_where_python_fcl_sees_the_bodies_apart(freeform_world):
+    """At random arm configurations the spheres' bound says "apart" only where python-fcl's
+    collision test (without the roll's core) finds no collision and every pair it tests is
+    further apart than the bound's margin; and it does say so at some (it decides)."""
+    import fcl
+
+    from tapeplan.robot.collision import COLLISION_BOUND_MARGIN_M, PART_NEIGHBOURS
+    from tapeplan.robot.kinematics import FramePoses, arm_chain, frame_poses_along, frame_table
+
+    robot, world = freeform_world
+    chain, table = arm_chain(robot), frame_table(robot, world.frames)
+    rng = np.random.default_rng(4)
+    qs = rng.uniform(robot.q_lower, robot.q_upper, (60, 7))
+    poses = frame_poses_along(chain, table, qs)
+    flags = world.may_collide(poses)
+    boxes = [f for f in world.fixed_for_part if f.name != "roll core"]
+    arm = [b for b in world.robot_bodies if b.name not in PART_NEIGHBOURS | {"link_6"}]
+    link_6 = [b for b in world.robot_bodies if b.name == "link_6"]
+    pairs = ([(m, f) for m in world._movers for f in world.fixed_for_robot] + [(world.part, f) for f in boxes]
+             + [(a, b) for a in (world.part, world.sensor) for b in arm] + [(world.part, b) for b in link_6]
+             + list(world.link_pairs))
+    for pose, near in zip(poses, flags):
+        if near:
+            continue
+        world.place(FramePoses(pose))
+        assert not world.collides(FramePoses(pose), with_roll_core=False)
+        for a, b in pairs:
+            d = fcl.distance(a.obj, b.obj, fcl.DistanceRequest(), fcl.DistanceResult())
+            assert d > COLLISION_BOUND_MARGIN_M, (a.name, b.name, d)
+    assert 0 < np.sum(~flags) < len(flags)

@@ -28,10 +28,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from tapeplan.robot.cell import Cell, pose_from_mm_deg
-from tapeplan.robot.kinematics import Setup, rigid_inverse
+from tapeplan.robot.kinematics import FramePoses, Setup, rigid_inverse
 from tapeplan.geometry.bvh import bvh_model
 from tapeplan.geometry.mesh import SurfaceMesh
-from tapeplan.geometry.proximity import ConvexSolid, MeshClusters, MeshProximity, mesh_clusters, mesh_proximity
+from tapeplan.geometry.proximity import (SOLID_CODES, ConvexSolid, MeshClusters, MeshProximity, mesh_clusters,
+                                        mesh_proximity, sphere_cover, spheres_may_touch)
 from tapeplan.robot.model import URDF
 
 #: Links the part and the sensor may touch (they are next to or part of the wrist).
@@ -41,12 +42,28 @@ BASE_LINKS = {"link_0"}
 #: Widening (m) of the mesh bounds and of the near triangles' selection (``mesh_bounds``): python-fcl's
 #: GJK distances are exact to ~1e-6 m, not to the bit, so a bound decides only with this to spare.
 BOUND_MARGIN_M = 1e-5
+#: How many BVHs of near-triangle sets a world keeps (the same set recurs at the next sample and
+#: candidate about half the time on the bench parts; a BVH of a hundred triangles takes ~0.1 ms).
+NEAR_PIECES_KEPT = 512
 #: A near set above this fraction of the mesh's triangles is measured on the whole mesh (no gain).
 NEAR_FRACTION_MAX = 0.5
+#: A sample whose bodies the spheres' bound (``may_collide``) keeps further apart than this (m) is
+#: free without python-fcl: its collision answers are exact to ~1e-6 m, far below it.
+COLLISION_BOUND_MARGIN_M = 1e-3
+#: How much wider (m) than a link's cylinder the spheres covering it may be (more: fewer spheres).
+COVER_EXCESS_M = 0.005
+#: Triangle clusters per piece of the part's cover in ``may_collide`` (each piece has its own ball).
+PART_COVER_PIECE = 16
 #: Self-collision pairs among the links (the rest are neighbours or cannot meet).
 LINK_PAIRS = [("link_7", "link_0"), ("link_7", "link_1"), ("link_7", "link_2"), ("link_7", "link_3"),
               ("link_6", "link_0"), ("link_6", "link_1"), ("link_6", "link_2"), ("link_5", "link_0"),
               ("link_5", "link_1")]
+
+
+def frame_pose(data, frame: int) -> np.ndarray:
+    """The pose (4×4, m, base) of pinocchio frame ``frame`` in ``data``: a pinocchio data after
+    forward kinematics, or kinematics.FramePoses (the compiled chain's)."""
+    return data.poses[frame] if isinstance(data, FramePoses) else data.oMf[frame].homogeneous
 
 
 def _transform(T: np.ndarray):
@@ -125,12 +142,92 @@ class CollisionWorld:
     _distance: dict | None = None
     #: the part's mesh (m, in O) clustered for the distance bounds (built on first use)
     _clusters: MeshClusters | None = None
+    _cover: dict | None = None
+    #: the part's convex hull (m, in O: vertices, faces) and its clusters, for the hull's bounds
+    hull_vertices_m: np.ndarray | None = None
+    hull_faces: np.ndarray | None = None
+    _hull_clusters: MeshClusters | None = None
+    #: the BVHs of recent near-triangle sets (``_near_distance``), by the set
+    _pieces: dict = field(default_factory=dict)
+
+    def may_collide(self, poses: np.ndarray) -> np.ndarray:
+        """Per sample, may ``collides(·, with_roll_core=False)`` find a collision there?  ``poses``
+        (S, frames, 4, 4): the pinocchio frames' poses at each sample (kinematics.frame_poses_along).
+        False where every pair that test asks of python-fcl is provably further apart than
+        COLLISION_BOUND_MARGIN_M: the arm's bodies covered by spheres, the part's mesh by the
+        balls of its triangle clusters (geometry/proximity), the fixed bodies exact."""
+        if self._cover is None:
+            self._cover = self._build_cover()
+        c = self._cover
+        rows = np.empty((len(poses), poses.shape[1] + 1, 4, 4))
+        rows[:, :-1] = poses
+        rows[:, -1] = poses[:, self.setup.robot.flange_frame] @ self.setup.object_in_flange  # O
+        out = np.empty(len(poses), dtype=np.bool_)
+        m = self._clustered(hull=False)
+        return spheres_may_touch(rows, c["row"], c["centre"], c["radius"], c["start"], c["ball_row"], c["ball_centre"],
+                                 c["ball_radius"], c["kind"], c["size"], c["inverse"], c["body_solid"],
+                                 c["body_body"], COLLISION_BOUND_MARGIN_M, out, c["cluster"], poses.shape[1], m.order,
+                                 m.starts, m.vertices, m.faces, m.centroids, m.radii)
+
+    def _build_cover(self) -> dict:
+        """The spheres and tests of ``may_collide``: the pairs of ``collides`` without the roll's core."""
+        clusters = self._clustered(hull=False)
+        o_row = len(self.setup.robot.model.frames)
+        bodies = {}  # name → (row, centres in the row's frame, radii)
+        for b in self.robot_bodies + [self.sensor]:
+            centres, radii = sphere_cover(_solid(b.geom), COVER_EXCESS_M)
+            centres = centres @ b.offset[:3, :3].T + b.offset[:3, 3]
+            bodies.setdefault(b.name, []).append((b.frame, centres, radii))
+        bodies = {name: (parts[0][0], np.vstack([p[1] for p in parts]), np.concatenate([p[2] for p in parts]))
+                  for name, parts in bodies.items()}
+        # the part in pieces of PART_COVER_PIECE clusters (neighbours in the clusters' order), each
+        # with its ball: a piece far from a body is passed over whole
+        pieces = [f"part {i}" for i in range(0, len(clusters.centres), PART_COVER_PIECE)]
+        for i, name in zip(range(0, len(clusters.centres), PART_COVER_PIECE), pieces):
+            bodies[name] = (o_row, clusters.centres[i:i + PART_COVER_PIECE],
+                            clusters.cluster_radii[i:i + PART_COVER_PIECE])
+        names = list(bodies)
+        row, centre, radius, start, ball_row, ball_centre, ball_radius = [], [], [], [0], [], [], []
+        cluster = []  # the mesh cluster each sphere is the ball of (-1: a link's or the sensor's)
+        for name in names:
+            r, cs, rs = bodies[name]
+            row += [r] * len(rs)
+            cluster += list(range(int(name.split()[1]), int(name.split()[1]) + len(rs))) if name.startswith("part ") \
+                else [-1] * len(rs)
+            centre.append(cs)
+            radius.append(rs)
+            start.append(start[-1] + len(rs))
+            mid = 0.5 * (cs.min(axis=0) + cs.max(axis=0))
+            ball_row.append(r)
+            ball_centre.append(mid)
+            ball_radius.append(float(np.max(np.linalg.norm(cs - mid, axis=1) + rs)))
+        boxes = [f for f in self.fixed_for_part if f.name != "roll core"]
+        fixed = list({id(f): f for f in self.fixed_for_robot + boxes}.values())
+        solids = [_solid(f.geom) for f in fixed]
+        index = {name: i for i, name in enumerate(names)}
+        fixed_index = {id(f): i for i, f in enumerate(fixed)}
+        movers = [b.name for b in self._movers]
+        arm = [b.name for b in self.robot_bodies if b.name not in PART_NEIGHBOURS | {"link_6"}]
+        body_solid = [(index[m], fixed_index[id(f)]) for m in movers for f in self.fixed_for_robot]
+        body_solid += [(index[p], fixed_index[id(f)]) for p in pieces for f in boxes]
+        body_body = [(index[a], index[b]) for a in pieces + ["sensor"] for b in arm]
+        body_body += [(index[p], index[b.name]) for p in pieces for b in self.robot_bodies if b.name == "link_6"]
+        body_body += [(index[a.name], index[b.name]) for a, b in self.link_pairs]
+        return {"row": np.array(row, dtype=np.int64), "centre": np.vstack(centre), "radius": np.concatenate(radius),
+                "cluster": np.array(cluster, dtype=np.int64),
+                "start": np.array(start, dtype=np.int64), "ball_row": np.array(ball_row, dtype=np.int64),
+                "ball_centre": np.array(ball_centre), "ball_radius": np.array(ball_radius),
+                "kind": np.array([SOLID_CODES[s.kind] for s in solids], dtype=np.int64),
+                "size": np.array([list(s.size) + [0.0] * (3 - len(s.size)) for s in solids]),
+                "inverse": np.array([rigid_inverse(fcl_pose(f.obj)) for f in fixed]),
+                "body_solid": np.array(body_solid, dtype=np.int64).reshape(-1, 2),
+                "body_body": np.array(body_body, dtype=np.int64).reshape(-1, 2)}
 
     def place(self, data) -> None:
-        """Move every moving body to the kinematics already computed in ``data``."""
+        """Move every moving body to the kinematics already computed in ``data`` (``frame_pose``)."""
         for b in self.robot_bodies + [self.sensor]:
-            b.obj.setTransform(_transform(data.oMf[b.frame].homogeneous @ b.offset))
-        T_bo = data.oMf[self.setup.robot.flange_frame].homogeneous @ self.setup.object_in_flange
+            b.obj.setTransform(_transform(frame_pose(data, b.frame) @ b.offset))
+        T_bo = frame_pose(data, self.setup.robot.flange_frame) @ self.setup.object_in_flange
         self.part.obj.setTransform(_transform(T_bo))
         self.part_hull.obj.setTransform(_transform(T_bo))
 
@@ -165,6 +262,11 @@ class CollisionWorld:
         roll = next(b for b in self.fixed_for_robot if b.name == "roll")
         self.part.obj.setTransform(_transform(T_bo))
         return bool(fcl.collide(self.part.obj, roll.obj, fcl.CollisionRequest(), fcl.CollisionResult()))
+
+    @property
+    def frames(self) -> list[int]:
+        """The pinocchio frames the world reads (``place``): the moving bodies' and the flange."""
+        return sorted({b.frame for b in self.robot_bodies + [self.sensor]} | {self.setup.robot.flange_frame})
 
     @property
     def _movers(self) -> list:
@@ -246,7 +348,12 @@ class CollisionWorld:
         best, pair = _group_distance(*dist["robot"], dist["names"])
         pending = []
         for group, (hull_group, mesh_group) in enumerate(dist["part"]):
-            d, p = _group_distance(*hull_group, dist["names"])
+            # the hull as the mesh is measured (a bound first, python-fcl on its near triangles:
+            # the whole hull's number); a hull no nearer than the best is neither pending nor the best
+            near = self.mesh_bounds(data, group, stop_at=best, hull=True)
+            if near is not None and near.lower >= best:
+                continue
+            d, p = self.mesh_distance(data, group, placed=True, bounds=near, hull=True)
             if mesh_group is not None:
                 if d < best:
                     pending.append((d, group))
@@ -254,30 +361,39 @@ class CollisionWorld:
                 best, pair = d, p
         return best, pair, pending
 
-    def mesh_bounds(self, data, group: int, stop_at: float = np.inf) -> MeshProximity | None:
+    def mesh_bounds(self, data, group: int, stop_at: float = np.inf, hull: bool = False) -> MeshProximity | None:
         """Conservative bounds of ``mesh_distance(data, group)`` (m; ``lower`` ≤ it ≤ ``upper``)
         and the mesh's triangles that can be nearest, at the kinematics of ``data`` (the bodies are
         not moved) — only the clusters' bounds where they are at least ``stop_at`` (m) already.
-        None where the group has a body the bound does not know (or the world has no faces)."""
-        if self.part_faces is None:
+        None where the group has a body the bound does not know (or the world has no faces).
+        ``hull``: of the part's convex hull's distance instead (``mesh_distance(…, hull=True)``)."""
+        if (self.hull_faces if hull else self.part_faces) is None:
             return None
         if self._distance is None:
             self._distance = self._build_distance_managers()
-        if self._clusters is None:
-            self._clusters = mesh_clusters(self.part_vertices_m, self.part_faces)
         solids = self._distance["solids"][group]
         if solids is None:
             return None
-        T_bo = data.oMf[self.setup.robot.flange_frame].homogeneous @ self.setup.object_in_flange
+        T_bo = frame_pose(data, self.setup.robot.flange_frame) @ self.setup.object_in_flange
         T_ob = rigid_inverse(T_bo)
-        poses = [(solid, T_ob @ (body_pose if body.frame is None else data.oMf[body.frame].homogeneous @ body.offset))
+        poses = [(solid, T_ob @ (body_pose if body.frame is None else frame_pose(data, body.frame) @ body.offset))
                  for body, solid, body_pose in solids]
-        return mesh_proximity(self._clusters, poses, BOUND_MARGIN_M, stop_at)
+        return mesh_proximity(self._clustered(hull), poses, BOUND_MARGIN_M, stop_at)
+
+    def _clustered(self, hull: bool) -> MeshClusters:
+        """The part's mesh (or its hull) clustered for the bounds, built on first use."""
+        if hull:
+            if self._hull_clusters is None:
+                self._hull_clusters = mesh_clusters(self.hull_vertices_m, self.hull_faces)
+            return self._hull_clusters
+        if self._clusters is None:
+            self._clusters = mesh_clusters(self.part_vertices_m, self.part_faces)
+        return self._clusters
 
     def mesh_distance(self, data, group: int, placed: bool = False,
-                      bounds: MeshProximity | None = None) -> tuple[float, str]:
+                      bounds: MeshProximity | None = None, hull: bool = False) -> tuple[float, str]:
         """Distance (m) and pair of the part's mesh to one of its groups (0: the obstacle
-        boxes, 1: the arm) at the configuration of ``data``.
+        boxes, 1: the arm) at the configuration of ``data``; ``hull``: of the part's convex hull.
 
         python-fcl measures only the triangles ``mesh_bounds`` (or ``bounds``, its answer at
         this ``data``) leaves near each body: the same triangle-against-body distances as a
@@ -289,26 +405,34 @@ class CollisionWorld:
             for m in self._distance["moving"]:
                 m.update()
         if bounds is None or bounds.near is None:
-            bounds = self.mesh_bounds(data, group)
+            bounds = self.mesh_bounds(data, group, hull=hull)
         if bounds is not None and bounds.upper > BOUND_MARGIN_M \
-                and sum(map(len, bounds.near)) <= NEAR_FRACTION_MAX * len(self._clusters.faces):
-            found = self._near_distance(group, bounds)
+                and sum(map(len, bounds.near)) <= NEAR_FRACTION_MAX * len(self._clustered(hull).faces):
+            found = self._near_distance(group, bounds, hull)
             if found[0] > 0:
                 return found
-        return _group_distance(*self._distance["part"][group][1], self._distance["names"])
+        return _group_distance(*self._distance["part"][group][0 if hull else 1], self._distance["names"])
 
-    def _near_distance(self, group: int, bounds: MeshProximity) -> tuple[float, str]:
+    def _near_distance(self, group: int, bounds: MeshProximity, hull: bool = False) -> tuple[float, str]:
         """The smallest python-fcl distance (m) of the near triangles to their body, and the pair."""
         import fcl  # (python-fcl: heavy to import, not needed by map)
 
         request = fcl.DistanceRequest()
         best, pair = np.inf, "?"
         transform = self.part.obj.getTransform()
+        faces_of, vertices = self._clustered(hull).faces, self.hull_vertices_m if hull else self.part_vertices_m
         for (body, _, _), near in zip(self._distance["solids"][group], bounds.near):
             if not len(near):
                 continue
-            used, faces = np.unique(self._clusters.faces[near], return_inverse=True)
-            piece = fcl.CollisionObject(bvh_model(self.part_vertices_m[used], faces.reshape(-1, 3)), transform)
+            key = (hull, near.tobytes())
+            geometry = self._pieces.pop(key, None)
+            if geometry is None:
+                used, faces = np.unique(faces_of[near], return_inverse=True)
+                geometry = bvh_model(vertices[used], faces.reshape(-1, 3))
+            self._pieces[key] = geometry  # (the most recent last: the first one is dropped when full)
+            if len(self._pieces) > NEAR_PIECES_KEPT:
+                del self._pieces[next(iter(self._pieces))]
+            piece = fcl.CollisionObject(geometry, transform)
             result = fcl.DistanceResult()
             fcl.distance(piece, body.obj, request, result)
             if result.min_distance < best:
@@ -440,7 +564,8 @@ def collision_world(cell: Cell, mesh: SurfaceMesh, setup: Setup) -> CollisionWor
                           fixed_for_robot=bodies.fixed_for_robot, fixed_for_part=bodies.boxes + [bodies.roll_core],
                           setup=setup,
                           link_pairs=pairs, part_vertices_m=vertices,
-                          part_faces=np.asarray(mesh.faces))
+                          part_faces=np.asarray(mesh.faces), hull_vertices_m=np.asarray(hull.vertices, dtype=float),
+                          hull_faces=np.asarray(hull.faces))
 
 
 def placed_along(robot, qs):
