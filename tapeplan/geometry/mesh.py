@@ -85,12 +85,32 @@ class SurfaceMesh:
         points = np.asarray(points, dtype=float).reshape(-1, 3)
         if len(points) == 0:
             return np.zeros(0, dtype=np.int64)
+        near_vertex = self._vertices_in_cells_near(points, float(reach_mm) + self.max_edge_length)
+        if near_vertex is None:
+            return np.arange(self.n_faces)
+        f = self.faces
+        return np.flatnonzero(near_vertex[f[:, 0]] | near_vertex[f[:, 1]] | near_vertex[f[:, 2]])
+
+    def vertices_near(self, points, reach_mm: float) -> np.ndarray:
+        """Ascending indices of the vertices that may lie within ``reach_mm`` of one of the
+        ``points`` (n, 3): every vertex that does, and some more (a superset for an exact test),
+        by the grid of :meth:`faces_near` (~10 ms on 650k vertices, against ~0.3 s for a tree
+        of them all)."""
+        points = np.asarray(points, dtype=float).reshape(-1, 3)
+        if len(points) == 0:
+            return np.zeros(0, dtype=np.int64)
+        near_vertex = self._vertices_in_cells_near(points, float(reach_mm))
+        return np.arange(len(self.vertices)) if near_vertex is None else np.flatnonzero(near_vertex)
+
+    def _vertices_in_cells_near(self, points: np.ndarray, reach_mm: float) -> np.ndarray | None:
+        """(V,) bool: the vertices in a grid cell (of size ``reach_mm`` or more) next to or of a
+        point's cell: all vertices within ``reach_mm`` of a point.  None for an infinite reach."""
         # (a hair larger than needed, so that rounding cannot move a corner two cells away; and
         # at least 1/200 of the points' extent, so that the grid stays small)
         extent = float(np.max(np.ptp(points, axis=0)))
-        cell = max((float(reach_mm) + self.max_edge_length) * (1 + 1e-9) + 1e-9, extent / 200)
+        cell = max(reach_mm * (1 + 1e-9) + 1e-9, extent / 200)
         if not np.isfinite(cell):
-            return np.arange(self.n_faces)
+            return None
         origin = points.min(axis=0) - 1.5 * cell
         # marked cells: those of the points, grown by one in every direction
         pc = np.floor((points - origin) / cell).astype(np.int64)
@@ -105,8 +125,7 @@ class SurfaceMesh:
         vc = vc[inside].astype(np.int64)
         near_vertex = np.zeros(len(self.vertices), dtype=bool)
         near_vertex[inside] = marked[vc[:, 0], vc[:, 1], vc[:, 2]]
-        f = self.faces
-        return np.flatnonzero(near_vertex[f[:, 0]] | near_vertex[f[:, 1]] | near_vertex[f[:, 2]])
+        return near_vertex
 
     def vertex_faces(self, v: int) -> np.ndarray:
         return self.vertex_face_list[self.vertex_face_ptr[v]:self.vertex_face_ptr[v + 1]]
@@ -231,41 +250,38 @@ def prepare_mesh(vertices, faces, *, repairs: dict | None = None, source=None, s
     ``adjacency`` may pass in :func:`edge_adjacency` of these faces if already known;
     ``brep``: the B-rep faces of these triangles (row for row), if known.
     """
+    from tapeplan.geometry.mesh_sorts import face_geometry, vertex_sums
+
     vertices = np.ascontiguousarray(vertices, dtype=np.float64)
     faces = np.ascontiguousarray(faces, dtype=np.int64)
     n_v = len(vertices)
-    P0, P1, P2 = (vertices[faces[:, k]] for k in range(3))
-    e01, e12, e20 = P1 - P0, P2 - P1, P0 - P2
-    cross = cross3(e01, -e20)
-    double_area = np.sqrt(np.einsum("ij,ij->i", cross, cross))
-    face_normals = cross / double_area[:, None]
-
+    # Normals, twice the areas, the corners' edge dots: one compiled pass (numpy's expressions
+    # for them made a dozen (F, 3) temporaries, ~0.5 s on 1.3M faces).
+    face_normals, double_area, dots, longest_sq = face_geometry(vertices, faces)
     # Corner angles: |e_a × e_b| is twice the area at every corner, only the dot differs.
-    dots = np.column_stack((-np.einsum("ij,ij->i", e01, e20), -np.einsum("ij,ij->i", e12, e01),
-                            -np.einsum("ij,ij->i", e20, e12)))
     corner_angles = np.arctan2(double_area[:, None], dots)
-    longest_sq = max(float(np.max(np.einsum("ij,ij->i", e, e), initial=0.0)) for e in (e01, e12, e20))
-
-    flat_v = faces.ravel()
-    vertex_angle_sum = np.bincount(flat_v, weights=corner_angles.ravel(), minlength=n_v)
-    w = corner_angles.ravel()
-    vn = np.column_stack([np.bincount(flat_v, weights=w * np.repeat(face_normals[:, k], 3), minlength=n_v)
-                          for k in range(3)])
+    vertex_angle_sum, vn = vertex_sums(faces, corner_angles, face_normals, n_v)
     norm = np.linalg.norm(vn, axis=1)
     vertex_normals = vn / np.where(norm > 0, norm, 1.0)[:, None]
 
-    neighbors, neighbor_edge, _, boundary_vertex = adjacency or edge_adjacency(faces, n_v)
-
-    from tapeplan.geometry.mesh_sorts import stable_argsort_small
-
-    order = stable_argsort_small(flat_v, n_v)  # = np.argsort(flat_v, kind="stable")
-    vertex_face_list = order // 3
-    vertex_face_ptr = np.concatenate(([0], np.cumsum(np.bincount(flat_v, minlength=n_v))))
+    if adjacency is None or len(adjacency) < 6:  # (edge_adjacency's four, or connectivity's six)
+        adjacency = connectivity(faces, n_v)
+    neighbors, neighbor_edge, _, boundary_vertex, vertex_face_ptr, corners = adjacency
+    vertex_face_list = corners // 3
     return SurfaceMesh(vertices, faces, face_normals, vertex_normals, neighbors, neighbor_edge,
                        corner_angles, vertex_angle_sum, boundary_vertex, vertex_face_ptr,
                        vertex_face_list, math.sqrt(longest_sq), 0.5 * float(double_area.sum()),
                        repairs=dict(repairs or {}), source=source, sha256=sha256,
                        units=units, brep=brep)
+
+
+def connectivity(faces: np.ndarray, n_vertices: int):
+    """:func:`edge_adjacency`'s four and the vertex → faces incidence's CSR: (..., ptr (V + 1,),
+    corners (3F,)), the corners (3 f + i) of each vertex ascending, from one counting sort
+    (:func:`tapeplan.geometry.mesh_sorts.connectivity`)."""
+    from tapeplan.geometry.mesh_sorts import connectivity as compiled
+
+    return compiled(np.ascontiguousarray(faces, dtype=np.int64), int(n_vertices), BOUNDARY, NON_MANIFOLD)
 
 
 def edge_adjacency(faces: np.ndarray, n_vertices: int):
@@ -275,12 +291,10 @@ def edge_adjacency(faces: np.ndarray, n_vertices: int):
     the faces sharing an edge are those of equal (lower, higher) vertex; an edge of two faces
     pairs them (consistent when they run it in opposite directions), of one is a BOUNDARY, of
     more NON_MANIFOLD in all of them; boundary_vertex marks the ends of the open edges (both
-    kinds).  Compiled (:func:`tapeplan.geometry.mesh_sorts.edge_pairs`): one counting sort and one
-    pass instead of a dozen numpy passes over the 3F edges.
+    kinds).  Compiled (:func:`connectivity`): one counting sort and one pass instead of a dozen
+    numpy passes over the 3F edges.
     """
-    from tapeplan.geometry.mesh_sorts import edge_pairs
-
-    return edge_pairs(np.ascontiguousarray(faces, dtype=np.int64), int(n_vertices), BOUNDARY, NON_MANIFOLD)
+    return connectivity(faces, n_vertices)[:4]
 
 
 def _group_rows(keys: np.ndarray, rows: np.ndarray):
@@ -289,11 +303,20 @@ def _group_rows(keys: np.ndarray, rows: np.ndarray):
     ``keys`` must be equal for equal rows; if two different rows share a key (a hash
     collision) an exact row-wise unique is used instead.  Groups come in key order.
     """
-    from tapeplan.geometry.mesh_sorts import groups_of_sorted
+    from tapeplan.geometry.mesh_sorts import groups_of_packed, groups_of_sorted
 
-    order = np.argsort(keys)
-    # along the order: a new group where the key changes, a collision where it does not and the rows differ
-    first, inverse, collision = groups_of_sorted(keys, order, np.ascontiguousarray(rows))
+    rows = np.ascontiguousarray(rows)
+    bits = max(1, int(len(keys) - 1).bit_length())
+    if bits <= 32:
+        # A plain sort of the keys with the row index in their low bits (~1/6 of an argsort's
+        # time): runs of one key prefix are split by the full key where they hold several.
+        low = np.uint64((1 << bits) - 1)
+        packed = np.sort((keys & ~low) | np.arange(len(keys), dtype=np.uint64))
+        first, inverse, collision = groups_of_packed(packed, bits, keys, rows)
+    else:
+        order = np.argsort(keys)
+        # along the order: a new group where the key changes, a collision where it does not and the rows differ
+        first, inverse, collision = groups_of_sorted(keys, order, rows)
     if collision:  # fall back to exact
         _, first, inverse = np.unique(rows, axis=0, return_index=True, return_inverse=True)
         return first, inverse.ravel()
@@ -315,10 +338,12 @@ def repair_arrays(vertices, faces):
     """Merge duplicate vertices, drop degenerate/duplicate faces, make winding consistent.
 
     Returns (vertices, faces, report, adjacency, origin) with adjacency the result of
-    :func:`edge_adjacency` on the returned faces (None if it must be recomputed) and origin
+    :func:`connectivity` on the returned faces (None if it must be recomputed) and origin
     (F,) the input face each returned face comes from (a face split at a T-junction gives
     two), so that what is known per input triangle (its B-rep face) follows the repairs.
     """
+    from tapeplan.geometry.mesh_sorts import degenerate_faces
+
     report = {}
     v = np.ascontiguousarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
@@ -335,17 +360,15 @@ def repair_arrays(vertices, faces):
     v = v[first]
     f = inverse[f]
     # Degenerate: repeated index or (near) zero area.
-    tri = v[f]
-    area2 = np.linalg.norm(cross3(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
     scale = max(float(np.ptp(v, axis=0).max()), 1e-12)
-    bad = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 2] == f[:, 0]) | (area2 <= 1e-14 * scale * scale)
+    bad = degenerate_faces(v, np.ascontiguousarray(f), 1e-14 * scale * scale)
     report["degenerate_faces_removed"] = int(bad.sum())
     f, report["t_junctions_split"], origin = _drop_degenerate(v, f, bad)
     if len(f) == 0:
         raise ValueError("every triangle is degenerate")
     # Duplicate faces share all three edges, so they show up as non-manifold edges or
     # as a neighbour with the same three vertices; only then is the full search needed.
-    adjacency = edge_adjacency(f, len(v))
+    adjacency = connectivity(f, len(v))
     report["duplicate_faces_removed"] = 0
     if np.any(adjacency[0] == NON_MANIFOLD) or _has_twin_neighbour(f, adjacency[0]):
         fs = np.sort(f, axis=1)
@@ -364,7 +387,7 @@ def repair_arrays(vertices, faces):
         adjacency = None
     # Winding: fix only when an interior edge is traversed twice in the same direction.
     if adjacency is None:
-        adjacency = edge_adjacency(f, len(v))
+        adjacency = connectivity(f, len(v))
     report["winding_fixed"] = False
     if not adjacency[2].all():
         import trimesh
@@ -387,7 +410,7 @@ def repair_arrays(vertices, faces):
         fixed[back] = fixed[back, ::-1]
         report["faces_reversed"] = int(np.sum(reversed_ ^ back))
         f = fixed
-        adjacency = edge_adjacency(f, len(v))
+        adjacency = connectivity(f, len(v))
     neighbors = adjacency[0]
     report["boundary_edges"] = int(np.sum(neighbors == BOUNDARY))
     report["non_manifold_edges"] = int(np.sum(neighbors == NON_MANIFOLD))
@@ -425,6 +448,8 @@ def _drop_degenerate(v: np.ndarray, f: np.ndarray, bad: np.ndarray) -> tuple[np.
     mesh boundary (hole or open edge)" (tests/robustness/test_awkward_geometry.py).  So the
     face across a–c is split at m into two, which close the slit.
     """
+    if not bad.any():
+        return f, 0, np.arange(len(f))
     keep = f[~bad]
     kept = np.flatnonzero(~bad)
     caps = []

@@ -169,42 +169,185 @@ def has_twin_neighbour(faces, neighbours):
 
 
 @njit(cache=True)
-def edge_pairs(faces, n_vertices, boundary, non_manifold):
-    """The faces across every edge, from one sort of the edges by their (lower, higher) vertex:
-    (neighbours, the edge's index in the neighbour, whether the two faces run the edge in opposite
-    directions, the vertices on open edges), as :func:`tapeplan.geometry.mesh.edge_adjacency`
-    documents them (``boundary``, ``non_manifold``: its codes for edges without a single neighbour)."""
+def groups_of_packed(packed, bits, keys, rows):
+    """:func:`groups_of_sorted` from a plain sort instead of an argsort: ``packed`` is the sorted
+    (keys with their low ``bits`` bits cleared) | row index, and row indices are below 2**bits.
+    Runs of one key prefix are groups unless their full keys differ (then they are split by key,
+    in key order: the groups still come in key order); the lowest row of a group stands for it."""
+    n = len(packed)
+    mask = (np.uint64(1) << np.uint64(bits)) - np.uint64(1)
+    first = np.empty(n, dtype=np.int64)
+    inverse = np.empty(n, dtype=np.int64)
+    g = -1
+    q = 0
+    while q < n:
+        prefix = packed[q] >> np.uint64(bits)
+        r = q + 1
+        while r < n and (packed[r] >> np.uint64(bits)) == prefix:
+            r += 1
+        members = np.empty(r - q, dtype=np.int64)
+        mixed = False
+        for s in range(q, r):
+            members[s - q] = np.int64(packed[s] & mask)
+            if keys[members[s - q]] != keys[members[0]]:
+                mixed = True
+        if mixed:  # different keys under one prefix: by key (stable, so each group's rows ascend)
+            members = members[np.argsort(keys[members], kind="mergesort")]
+        for s in range(len(members)):
+            i = members[s]
+            if s == 0 or keys[i] != keys[members[s - 1]]:
+                g += 1
+                first[g] = i
+            else:
+                j = first[g]
+                for c in range(rows.shape[1]):
+                    if rows[i, c] != rows[j, c]:
+                        return first[:0], inverse, True
+            inverse[i] = g
+        q = r
+    return first[:g + 1].copy(), inverse, False
+
+
+@njit(cache=True)
+def degenerate_faces(v, f, min_double_area):
+    """(F,) bool: faces with a repeated corner or with |(b − a) × (c − a)| ≤ ``min_double_area``
+    (the arithmetic of ``np.linalg.norm(cross3(...), axis=1)``, without its (F, 3, 3) corners)."""
+    n_f = f.shape[0]
+    bad = np.empty(n_f, dtype=np.bool_)
+    for i in range(n_f):
+        a, b, c = f[i, 0], f[i, 1], f[i, 2]
+        ux, uy, uz = v[b, 0] - v[a, 0], v[b, 1] - v[a, 1], v[b, 2] - v[a, 2]
+        wx, wy, wz = v[c, 0] - v[a, 0], v[c, 1] - v[a, 1], v[c, 2] - v[a, 2]
+        cx = uy * wz - uz * wy
+        cy = uz * wx - ux * wz
+        cz = ux * wy - uy * wx
+        area2 = np.sqrt(cx * cx + cy * cy + cz * cz)
+        bad[i] = a == b or b == c or c == a or area2 <= min_double_area
+    return bad
+
+
+@njit(cache=True)
+def face_geometry(vertices, faces):
+    """Per face: unit normal (F, 3), twice the area (F,), and at each corner the dot of the two
+    edges leaving it (F, 3); and the longest edge's squared length — the arithmetic of
+    :func:`tapeplan.geometry.mesh.prepare_mesh`'s numpy expressions, in one pass without their
+    (F, 3) temporaries."""
+    n_f = faces.shape[0]
+    normals = np.empty((n_f, 3))
+    double_area = np.empty(n_f)
+    dots = np.empty((n_f, 3))
+    longest = 0.0
+    for f in range(n_f):
+        i0, i1, i2 = faces[f, 0], faces[f, 1], faces[f, 2]
+        ax, ay, az = vertices[i1, 0] - vertices[i0, 0], vertices[i1, 1] - vertices[i0, 1], vertices[i1, 2] - vertices[i0, 2]
+        bx, by, bz = vertices[i2, 0] - vertices[i1, 0], vertices[i2, 1] - vertices[i1, 1], vertices[i2, 2] - vertices[i1, 2]
+        cx, cy, cz = vertices[i0, 0] - vertices[i2, 0], vertices[i0, 1] - vertices[i2, 1], vertices[i0, 2] - vertices[i2, 2]
+        # e01 × (−e20)
+        nx = ay * -cz - az * -cy
+        ny = az * -cx - ax * -cz
+        nz = ax * -cy - ay * -cx
+        # (np.einsum's "ij,ij->i" adds a row's three products as (x + z) + y: so here, to the bit)
+        da = np.sqrt((nx * nx + nz * nz) + ny * ny)
+        double_area[f] = da
+        normals[f, 0], normals[f, 1], normals[f, 2] = nx / da, ny / da, nz / da
+        dots[f, 0] = -((ax * cx + az * cz) + ay * cy)
+        dots[f, 1] = -((bx * ax + bz * az) + by * ay)
+        dots[f, 2] = -((cx * bx + cz * bz) + cy * by)
+        for sq in ((ax * ax + az * az) + ay * ay, (bx * bx + bz * bz) + by * by, (cx * cx + cz * cz) + cy * cy):
+            if sq > longest:
+                longest = sq
+    return normals, double_area, dots, longest
+
+
+@njit(cache=True)
+def vertex_sums(faces, corner_angles, face_normals, n_vertices):
+    """Per vertex: the sum of its corner angles (V,) and of the face normals weighted by them
+    (V, 3), each summed over the corners in order (``np.bincount``'s sums)."""
+    angle_sum = np.zeros(n_vertices)
+    weighted = np.zeros((n_vertices, 3))
+    for f in range(faces.shape[0]):
+        for j in range(3):
+            v = faces[f, j]
+            w = corner_angles[f, j]
+            angle_sum[v] += w
+            for k in range(3):
+                weighted[v, k] += w * face_normals[f, k]
+    return angle_sum, weighted
+
+
+@njit(cache=True)
+def connectivity(faces, n_vertices, boundary, non_manifold):
+    """The edge adjacency and the vertex → corners incidence from one counting sort of the corners
+    by vertex: (neighbours, neighbour edges, consistent, boundary vertices, ptr (V + 1,), corners
+    (3F,) ascending per vertex: ``np.argsort(faces.ravel(), kind="stable")``).
+
+    The edges of lower vertex v start or end at v's corners: each vertex's few are sorted by
+    (higher vertex, edge) there, which is the order of :func:`pair_argsort` among them."""
     n_f = faces.shape[0]
     n = 3 * n_f
-    lo = np.empty(n, dtype=np.int64)
-    hi = np.empty(n, dtype=np.int64)
+    ptr = np.zeros(n_vertices + 1, dtype=np.int64)
     for f in range(n_f):
-        for i in range(3):
-            a, b = faces[f, i], faces[f, (i + 1) % 3]
-            lo[3 * f + i], hi[3 * f + i] = min(a, b), max(a, b)
-    order = pair_argsort(lo, hi, n_vertices)
+        for j in range(3):
+            ptr[faces[f, j] + 1] += 1
+    for v in range(n_vertices):
+        ptr[v + 1] += ptr[v]
+    fill = ptr[:-1].copy()
+    corners = np.empty(n, dtype=np.int64)
+    for c in range(n):
+        v = faces[c // 3, c % 3]
+        corners[fill[v]] = c
+        fill[v] += 1
     neighbours = np.full(n, boundary, dtype=np.int64)
     neighbour_edge = np.full(n, -1, dtype=np.int64)
     consistent = np.ones(n, dtype=np.bool_)
-    q = 0
-    while q < n:
-        r = q + 1
-        while r < n and lo[order[r]] == lo[order[q]] and hi[order[r]] == hi[order[q]]:
-            r += 1
-        if r - q == 2:
-            ea, eb = order[q], order[q + 1]
-            neighbours[ea], neighbours[eb] = eb // 3, ea // 3
-            neighbour_edge[ea], neighbour_edge[eb] = eb % 3, ea % 3
-            if faces[ea // 3, ea % 3] == faces[eb // 3, eb % 3]:  # both start at the same vertex
-                consistent[ea] = consistent[eb] = False
-        elif r - q > 2:
-            for s in range(q, r):
-                neighbours[order[s]] = non_manifold
-        q = r
     boundary_vertex = np.zeros(n_vertices, dtype=np.bool_)
-    for e in range(n):
-        if neighbours[e] < 0:
-            boundary_vertex[lo[e]] = True
-            boundary_vertex[hi[e]] = True
+    most = 0
+    for v in range(n_vertices):
+        most = max(most, ptr[v + 1] - ptr[v])
+    edge = np.empty(2 * most, dtype=np.int64)
+    other = np.empty(2 * most, dtype=np.int64)
+    for v in range(n_vertices):
+        m = 0
+        for q in range(ptr[v], ptr[v + 1]):
+            c = corners[q]
+            f, k = c // 3, c % 3
+            nxt, prv = faces[f, (k + 1) % 3], faces[f, (k + 2) % 3]
+            if nxt >= v:  # the edge starting here (once, also when it ends at v too)
+                edge[m], other[m] = c, nxt
+                m += 1
+            if prv > v:  # the edge ending here
+                edge[m], other[m] = 3 * f + (k + 2) % 3, prv
+                m += 1
+        if m > 24:
+            key = other[:m] * np.int64(n) + edge[:m]  # unique: a plain sort
+            key = np.sort(key)
+            for s in range(m):
+                other[s], edge[s] = key[s] // n, key[s] % n
+        else:
+            for s in range(1, m):  # insertion sort by (other, edge)
+                e, o = edge[s], other[s]
+                t = s
+                while t > 0 and (other[t - 1] > o or (other[t - 1] == o and edge[t - 1] > e)):
+                    edge[t], other[t] = edge[t - 1], other[t - 1]
+                    t -= 1
+                edge[t], other[t] = e, o
+        q = 0
+        while q < m:
+            r = q + 1
+            while r < m and other[r] == other[q]:
+                r += 1
+            if r - q == 2:
+                ea, eb = edge[q], edge[q + 1]
+                neighbours[ea], neighbours[eb] = eb // 3, ea // 3
+                neighbour_edge[ea], neighbour_edge[eb] = eb % 3, ea % 3
+                if faces[ea // 3, ea % 3] == faces[eb // 3, eb % 3]:  # both start at the same vertex
+                    consistent[ea] = consistent[eb] = False
+            else:
+                if r - q > 2:
+                    for s in range(q, r):
+                        neighbours[edge[s]] = non_manifold
+                boundary_vertex[v] = True
+                boundary_vertex[other[q]] = True
+            q = r
     return (neighbours.reshape(n_f, 3), neighbour_edge.reshape(n_f, 3), consistent.reshape(n_f, 3),
-            boundary_vertex)
+            boundary_vertex, ptr, corners)

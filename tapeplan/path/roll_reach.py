@@ -175,7 +175,10 @@ def bridging_depths(mesh: SurfaceMesh, radius_mm: float, length_mm: float, point
         return depth, where
     centres = points + roll_offset_mm[:, None] * e2 + radius_mm * e3
     reach = float(np.hypot(half, radius_mm))
-    vertices = np.asarray(mesh.vertices, dtype=float)
+    # a tree of only the vertices the roll can reach (mesh.vertices_near, a superset): the roll
+    # stays within ~R of a tape that crosses a few thousand of a large part's faces
+    near = mesh.vertices_near(centres, reach)
+    vertices = np.asarray(mesh.vertices, dtype=float)[near]
     tree = cKDTree(vertices)
     # (contact point, vertex) pairs within the roll's reach as arrays, a chunk of contact
     # points at a time: a dense mesh has ~10^4 vertices in reach of each point, and Python
@@ -190,8 +193,9 @@ def bridging_depths(mesh: SurfaceMesh, radius_mm: float, length_mm: float, point
         y = np.einsum("ij,ij->i", v, e2[k])
         d = radius_mm - np.linalg.norm(v - y[:, None] * e2[k], axis=1)
         d[np.abs(y) > half] = -np.inf
-        # the deepest vertex per contact point: sort by (point, depth), take each point's last
-        order = np.lexsort((d, k))
+        # the deepest vertex per contact point: sort by (point, depth, vertex), take each point's
+        # last (of equally deep vertices the highest-numbered: not the tree's order of pairs)
+        order = np.lexsort((vi, d, k))
         last = order[np.r_[np.flatnonzero(np.diff(k[order])), len(order) - 1]]
         keep = np.isfinite(d[last])
         depth[k[last][keep]] = d[last][keep]
