@@ -163,29 +163,15 @@ class SurfaceMesh:
         return int(cand[k]), cp[k], float(dist[k])
 
     def _closest_near(self, point, hint: int, max_faces: int = 4096):
-        """Local closest-point search from a hint face (None if it grew too large)."""
-        seen = {hint}
-        frontier = [hint]
-        best = (None, None, np.inf)
-        while frontier:
-            faces = np.array(frontier)
-            cp = closest_points_on_triangles(self.vertices[self.faces[faces]], point)
-            dist = np.linalg.norm(cp - point, axis=1)
-            k = int(np.argmin(dist))
-            if dist[k] < best[2]:
-                best = (int(faces[k]), cp[k], float(dist[k]))
-            # Grow only from faces that come within the best distance (plus their size).
-            grow = faces[dist <= best[2] + 1e-9] if len(seen) > 1 else faces
-            nxt = []
-            for f in grow:
-                for g in self.neighbors[f]:
-                    if g >= 0 and g not in seen:
-                        seen.add(int(g))
-                        nxt.append(int(g))
-            if len(seen) > max_faces:
-                return None
-            frontier = nxt
-        return best
+        """Local closest-point search from a hint face (None if it grew too large): from the
+        hint outward, growing only from the faces that come within the best distance so far
+        (plus 1e-9 mm); compiled (:func:`tapeplan.geometry.mesh_sorts.closest_near`, the bits of
+        :func:`closest_points_on_triangles`)."""
+        from tapeplan.geometry.mesh_sorts import closest_near
+
+        face, q, dist = closest_near(self.vertices, self.faces, self.neighbors, np.asarray(point, dtype=np.float64),
+                                     int(hint), int(max_faces))
+        return None if face < 0 else (int(face), q, float(dist))
 
 
 def closest_points_on_triangles(tri: np.ndarray, p: np.ndarray) -> np.ndarray:

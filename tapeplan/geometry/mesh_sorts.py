@@ -11,6 +11,8 @@ than numpy's unstable argsort: its passes scatter over 65,536 buckets.)
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -182,17 +184,29 @@ def groups_of_packed(packed, bits, keys, rows):
     q = 0
     while q < n:
         prefix = packed[q] >> np.uint64(bits)
+        i0 = np.int64(packed[q] & mask)
         r = q + 1
-        while r < n and (packed[r] >> np.uint64(bits)) == prefix:
-            r += 1
-        members = np.empty(r - q, dtype=np.int64)
         mixed = False
+        while r < n and (packed[r] >> np.uint64(bits)) == prefix:
+            if keys[np.int64(packed[r] & mask)] != keys[i0]:
+                mixed = True
+            r += 1
+        if not mixed:  # one group, its rows ascending
+            g += 1
+            first[g] = i0
+            for s in range(q, r):
+                i = np.int64(packed[s] & mask)
+                for c in range(rows.shape[1]):
+                    if rows[i, c] != rows[i0, c]:
+                        return first[:0], inverse, True
+                inverse[i] = g
+            q = r
+            continue
+        # different keys under one prefix: by key (stable, so each group's rows ascend)
+        members = np.empty(r - q, dtype=np.int64)
         for s in range(q, r):
             members[s - q] = np.int64(packed[s] & mask)
-            if keys[members[s - q]] != keys[members[0]]:
-                mixed = True
-        if mixed:  # different keys under one prefix: by key (stable, so each group's rows ascend)
-            members = members[np.argsort(keys[members], kind="mergesort")]
+        members = members[np.argsort(keys[members], kind="mergesort")]
         for s in range(len(members)):
             i = members[s]
             if s == 0 or keys[i] != keys[members[s - 1]]:
@@ -291,12 +305,18 @@ def connectivity(faces, n_vertices, boundary, non_manifold):
             ptr[faces[f, j] + 1] += 1
     for v in range(n_vertices):
         ptr[v + 1] += ptr[v]
+    # The corners by vertex, each with the next and the previous corner's vertex: the faces are
+    # read once in order here, not once per corner in the vertices' (random) order below.
     fill = ptr[:-1].copy()
     corners = np.empty(n, dtype=np.int64)
-    for c in range(n):
-        v = faces[c // 3, c % 3]
-        corners[fill[v]] = c
-        fill[v] += 1
+    nxt = np.empty(n, dtype=np.int64)
+    prv = np.empty(n, dtype=np.int64)
+    for f in range(n_f):
+        for j in range(3):
+            v = faces[f, j]
+            q = fill[v]
+            corners[q], nxt[q], prv[q] = 3 * f + j, faces[f, (j + 1) % 3], faces[f, (j + 2) % 3]
+            fill[v] = q + 1
     neighbours = np.full(n, boundary, dtype=np.int64)
     neighbour_edge = np.full(n, -1, dtype=np.int64)
     consistent = np.ones(n, dtype=np.bool_)
@@ -306,31 +326,30 @@ def connectivity(faces, n_vertices, boundary, non_manifold):
         most = max(most, ptr[v + 1] - ptr[v])
     edge = np.empty(2 * most, dtype=np.int64)
     other = np.empty(2 * most, dtype=np.int64)
+    starts = np.empty(2 * most, dtype=np.bool_)  # whether the edge starts at v (else at other)
     for v in range(n_vertices):
         m = 0
         for q in range(ptr[v], ptr[v + 1]):
             c = corners[q]
-            f, k = c // 3, c % 3
-            nxt, prv = faces[f, (k + 1) % 3], faces[f, (k + 2) % 3]
-            if nxt >= v:  # the edge starting here (once, also when it ends at v too)
-                edge[m], other[m] = c, nxt
+            if nxt[q] >= v:  # the edge starting here (once, also when it ends at v too)
+                edge[m], other[m], starts[m] = c, nxt[q], True
                 m += 1
-            if prv > v:  # the edge ending here
-                edge[m], other[m] = 3 * f + (k + 2) % 3, prv
+            if prv[q] > v:  # the edge ending here
+                edge[m], other[m], starts[m] = c - c % 3 + (c + 2) % 3, prv[q], False
                 m += 1
         if m > 24:
-            key = other[:m] * np.int64(n) + edge[:m]  # unique: a plain sort
+            key = other[:m] * np.int64(2 * n) + 2 * edge[:m] + starts[:m]  # unique: a plain sort
             key = np.sort(key)
             for s in range(m):
-                other[s], edge[s] = key[s] // n, key[s] % n
+                other[s], edge[s], starts[s] = key[s] // (2 * n), (key[s] % (2 * n)) // 2, key[s] % 2 == 1
         else:
             for s in range(1, m):  # insertion sort by (other, edge)
-                e, o = edge[s], other[s]
+                e, o, st = edge[s], other[s], starts[s]
                 t = s
                 while t > 0 and (other[t - 1] > o or (other[t - 1] == o and edge[t - 1] > e)):
-                    edge[t], other[t] = edge[t - 1], other[t - 1]
+                    edge[t], other[t], starts[t] = edge[t - 1], other[t - 1], starts[t - 1]
                     t -= 1
-                edge[t], other[t] = e, o
+                edge[t], other[t], starts[t] = e, o, st
         q = 0
         while q < m:
             r = q + 1
@@ -340,7 +359,7 @@ def connectivity(faces, n_vertices, boundary, non_manifold):
                 ea, eb = edge[q], edge[q + 1]
                 neighbours[ea], neighbours[eb] = eb // 3, ea // 3
                 neighbour_edge[ea], neighbour_edge[eb] = eb % 3, ea % 3
-                if faces[ea // 3, ea % 3] == faces[eb // 3, eb % 3]:  # both start at the same vertex
+                if starts[q] == starts[q + 1]:  # both start at the same vertex
                     consistent[ea] = consistent[eb] = False
             else:
                 if r - q > 2:
@@ -351,3 +370,119 @@ def connectivity(faces, n_vertices, boundary, non_manifold):
             q = r
     return (neighbours.reshape(n_f, 3), neighbour_edge.reshape(n_f, 3), consistent.reshape(n_f, 3),
             boundary_vertex, ptr, corners)
+
+
+@njit(cache=True, error_model="numpy")
+def closest_on_triangle(V, tri, p, out):
+    """The closest point ``out`` (3,) to p on triangle ``tri`` of V, and its distance: the
+    operations of :func:`tapeplan.geometry.mesh.closest_points_on_triangles` and the norm after
+    it in their order, to the bit (np.einsum adds a row's three products as (x + z) + y)."""
+    a, b, c = V[tri[0]], V[tri[1]], V[tri[2]]
+    ab, ac, ap = b - a, c - a, p - a
+    bp, cp = p - b, p - c
+    d1 = (ab[0] * ap[0] + ab[2] * ap[2]) + ab[1] * ap[1]
+    d2 = (ac[0] * ap[0] + ac[2] * ap[2]) + ac[1] * ap[1]
+    d3 = (ab[0] * bp[0] + ab[2] * bp[2]) + ab[1] * bp[1]
+    d4 = (ac[0] * bp[0] + ac[2] * bp[2]) + ac[1] * bp[1]
+    d5 = (ab[0] * cp[0] + ab[2] * cp[2]) + ab[1] * cp[1]
+    d6 = (ac[0] * cp[0] + ac[2] * cp[2]) + ac[1] * cp[1]
+    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+    denom = 1.0 / (va + vb + vc)  # IEEE (error_model="numpy"): ±inf on a degenerate triangle, as numpy's
+    v_in, w_in = vb * denom, vc * denom
+    for i in range(3):
+        out[i] = a[i] + ab[i] * v_in + ac[i] * w_in
+    if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
+        t = d1 / (d1 - d3)
+        for i in range(3):
+            out[i] = a[i] + ab[i] * t
+    if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
+        t = d2 / (d2 - d6)
+        for i in range(3):
+            out[i] = a[i] + ac[i] * t
+    if va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:
+        t = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+        for i in range(3):
+            out[i] = b[i] + (c[i] - b[i]) * t
+    if d1 <= 0.0 and d2 <= 0.0:
+        out[:] = a
+    if d3 >= 0.0 and d4 <= d3:
+        out[:] = b
+    if d6 >= 0.0 and d5 <= d6:
+        out[:] = c
+    r0, r1, r2 = out[0] - p[0], out[1] - p[1], out[2] - p[2]
+    return math.sqrt((r0 * r0 + r1 * r1) + r2 * r2)
+
+
+@njit(cache=True)
+def _seen_add(table, g):
+    """Add face g to the open-addressing set ``table`` (-1: empty; its size a power of 2, under
+    half full): whether it was new."""
+    mask = len(table) - 1
+    h = (g * 0x9E3779B1) & mask
+    while table[h] != -1:
+        if table[h] == g:
+            return False
+        h = (h + 1) & mask
+    table[h] = g
+    return True
+
+
+@njit(cache=True)
+def _seen_grown(table):
+    """The set ``table`` in one twice as large."""
+    grown = np.full(2 * len(table), -1, dtype=np.int64)
+    for g in table:
+        if g != -1:
+            _seen_add(grown, g)
+    return grown
+
+
+@njit(cache=True, error_model="numpy")
+def closest_near(V, F, NB, p, hint, max_faces):
+    """:meth:`tapeplan.geometry.mesh.SurfaceMesh.closest_point`'s local search from a hint face,
+    compiled (the same walk outward, the same comparisons and bits): (face, point (3,), distance),
+    face -1 where the search grew beyond ``max_faces``."""
+    table = np.full(256, -1, dtype=np.int64)
+    _seen_add(table, hint)
+    n_seen = 1
+    frontier = np.empty(1, dtype=np.int64)
+    frontier[0] = hint
+    n_front = 1
+    best, best_d = -1, math.inf
+    best_x = np.zeros(3)
+    x = np.empty(3)
+    dist = np.empty(16)
+    while n_front > 0:
+        if len(dist) < n_front:
+            dist = np.empty(2 * n_front)
+        i_min = 0
+        for i in range(n_front):
+            dist[i] = closest_on_triangle(V, F[frontier[i]], p, x)
+        for i in range(n_front):  # np.argmin: the first NaN, else the first smallest
+            if np.isnan(dist[i]):
+                i_min = i
+                break
+            if dist[i] < dist[i_min]:
+                i_min = i
+        if dist[i_min] < best_d:
+            best, best_d = frontier[i_min], dist[i_min]
+            closest_on_triangle(V, F[best], p, best_x)
+        grow_all = n_seen <= 1
+        nxt = np.empty(3 * n_front, dtype=np.int64)
+        n_next = 0
+        for i in range(n_front):
+            if not (grow_all or dist[i] <= best_d + 1e-9):
+                continue
+            for e in range(3):
+                g = NB[frontier[i], e]
+                if g >= 0 and _seen_add(table, g):
+                    n_seen += 1
+                    nxt[n_next] = g
+                    n_next += 1
+                    if 2 * n_seen >= len(table):
+                        table = _seen_grown(table)
+        if n_seen > max_faces:
+            return -1, best_x, best_d
+        frontier = nxt
+        n_front = n_next
+    return best, best_x, best_d
