@@ -19,6 +19,8 @@ from tapeplan.geometry.brep import BrepFaces
 
 BOUNDARY = -1      # no face across this edge
 NON_MANIFOLD = -2  # more than two faces share this edge
+#: Grid cells per search reach in SurfaceMesh.faces_near and vertices_near.
+CELLS_PER_REACH = 3
 
 
 @dataclass(frozen=True, eq=False)
@@ -76,11 +78,11 @@ class SurfaceMesh:
         """Ascending indices of the faces that may come within ``reach_mm`` of one of the
         ``points`` (n, 3): every face that does, and some more (a superset for an exact test).
 
-        Without touching the faces' corners as (F, 3, 3) arrays or a tree of the whole mesh: the
-        points mark the cells of a grid (cell ``reach_mm`` + the longest edge) they lie in and
-        the cells round them; a face within ``reach_mm`` of a point has every corner within one
-        cell of the point's in each axis, so only faces with a corner in a marked cell are kept.
-        Linear in the mesh's vertices and faces with small constants (~30 ms on 1.3M faces).
+        Without touching the faces' corners as (F, 3, 3) arrays or a tree of the whole mesh: a
+        face within ``reach_mm`` of a point has every corner within ``reach_mm`` + the longest
+        edge of it, so only the faces with a corner among :meth:`vertices_near` those points at
+        that reach are kept.  Linear in the mesh's vertices and faces with small constants
+        (~30 ms on 1.3M faces).
         """
         points = np.asarray(points, dtype=float).reshape(-1, 3)
         if len(points) == 0:
@@ -103,23 +105,30 @@ class SurfaceMesh:
         return np.arange(len(self.vertices)) if near_vertex is None else np.flatnonzero(near_vertex)
 
     def _vertices_in_cells_near(self, points: np.ndarray, reach_mm: float) -> np.ndarray | None:
-        """(V,) bool: the vertices in a grid cell (of size ``reach_mm`` or more) next to or of a
-        point's cell: all vertices within ``reach_mm`` of a point.  None for an infinite reach."""
-        # (a hair larger than needed, so that rounding cannot move a corner two cells away; and
+        """(V,) bool: the vertices in the grid cells that can hold a point within ``reach_mm`` of
+        one of the ``points`` (all such vertices, and some more).  None for an infinite reach.
+
+        Cells of a third of the reach (or more): a vertex within reach of a point lies at most
+        three cells from the point's in each axis, and only the offsets whose cell comes within
+        reach of the point's cell at all are marked (a ball of cells, ~1/3 of the volume of
+        the cube of one-reach cells round each point that a coarser grid kept)."""
+        # (a hair larger than needed, so that rounding cannot move a vertex a cell farther; and
         # at least 1/200 of the points' extent, so that the grid stays small)
         extent = float(np.max(np.ptp(points, axis=0)))
-        cell = max(reach_mm * (1 + 1e-9) + 1e-9, extent / 200)
+        cell = max((reach_mm * (1 + 1e-9) + 1e-9) / CELLS_PER_REACH, extent / 200)
         if not np.isfinite(cell):
             return None
-        origin = points.min(axis=0) - 1.5 * cell
-        # marked cells: those of the points, grown by one in every direction
-        pc = np.floor((points - origin) / cell).astype(np.int64)
-        shape = pc.max(axis=0) + 3
+        k = int(np.ceil(reach_mm * (1 + 1e-9) / cell))  # the farthest cell offset in one axis
+        d = np.arange(-k, k + 1)
+        off = np.stack(np.meshgrid(d, d, d, indexing="ij"), axis=-1).reshape(-1, 3)
+        gap = np.maximum(np.abs(off) - 1, 0) * cell  # the least distance between the cells along each axis
+        off = off[np.einsum("ij,ij->i", gap, gap) <= (reach_mm * (1 + 1e-9) + 1e-9) ** 2]
+        origin = points.min(axis=0) - (k + 0.5) * cell
+        pc = np.unique(np.floor((points - origin) / cell).astype(np.int64), axis=0)
+        shape = pc.max(axis=0) + k + 1
         marked = np.zeros(tuple(shape), dtype=bool)
-        for dx in (-1, 0, 1):
-            for dy in (-1, 0, 1):
-                for dz in (-1, 0, 1):
-                    marked[pc[:, 0] + dx, pc[:, 1] + dy, pc[:, 2] + dz] = True
+        for dx, dy, dz in off:
+            marked[pc[:, 0] + dx, pc[:, 1] + dy, pc[:, 2] + dz] = True
         vc = np.floor((self.vertices - origin) / cell)
         inside = np.all((vc >= 0) & (vc < shape), axis=1)
         vc = vc[inside].astype(np.int64)
@@ -243,15 +252,19 @@ def prepare_mesh(vertices, faces, *, repairs: dict | None = None, source=None, s
     n_v = len(vertices)
     # Normals, twice the areas, the corners' edge dots: one compiled pass (numpy's expressions
     # for them made a dozen (F, 3) temporaries, ~0.5 s on 1.3M faces).
-    face_normals, double_area, dots, longest_sq = face_geometry(vertices, faces)
+    # (in the faces' first-use numbering of the vertices: the values do not depend on it)
+    label, relabelled, vertex_of = local = local_numbering(faces, n_v)
+    near_in_order = vertices[vertex_of]
+    face_normals, double_area, dots, longest_sq = face_geometry(near_in_order, relabelled)
     # Corner angles: |e_a × e_b| is twice the area at every corner, only the dot differs.
     corner_angles = np.arctan2(double_area[:, None], dots)
-    vertex_angle_sum, vn = vertex_sums(faces, corner_angles, face_normals, n_v)
+    angle_sum, vn = vertex_sums(relabelled, corner_angles, face_normals, n_v)
+    vertex_angle_sum, vn = angle_sum[label], vn[label]
     norm = np.linalg.norm(vn, axis=1)
     vertex_normals = vn / np.where(norm > 0, norm, 1.0)[:, None]
 
     if adjacency is None or len(adjacency) < 6:  # (edge_adjacency's four, or connectivity's six)
-        adjacency = connectivity(faces, n_v)
+        adjacency = connectivity(faces, n_v, local)
     neighbors, neighbor_edge, _, boundary_vertex, vertex_face_ptr, corners = adjacency
     vertex_face_list = corners // 3
     return SurfaceMesh(vertices, faces, face_normals, vertex_normals, neighbors, neighbor_edge,
@@ -261,13 +274,31 @@ def prepare_mesh(vertices, faces, *, repairs: dict | None = None, source=None, s
                        units=units, brep=brep)
 
 
-def connectivity(faces: np.ndarray, n_vertices: int):
+def connectivity(faces: np.ndarray, n_vertices: int, local=None):
     """:func:`edge_adjacency`'s four and the vertex → faces incidence's CSR: (..., ptr (V + 1,),
     corners (3F,)), the corners (3 f + i) of each vertex ascending, from one counting sort
-    (:func:`tapeplan.geometry.mesh_sorts.connectivity`)."""
-    from tapeplan.geometry.mesh_sorts import connectivity as compiled
+    (:func:`tapeplan.geometry.mesh_sorts.connectivity`).
 
-    return compiled(np.ascontiguousarray(faces, dtype=np.int64), int(n_vertices), BOUNDARY, NON_MANIFOLD)
+    Computed in the numbering :func:`local_numbering` gives (``local``, if known): the pairs
+    do not depend on the vertices' names, only the vertex arrays are renamed back."""
+    from tapeplan.geometry.mesh_sorts import connectivity as compiled
+    from tapeplan.geometry.mesh_sorts import renumbered_incidence
+
+    label, relabelled, _ = local_numbering(faces, n_vertices) if local is None else local
+    neighbours, neighbour_edge, consistent, boundary_fo, ptr_fo, corners_fo = compiled(
+        relabelled, int(n_vertices), BOUNDARY, NON_MANIFOLD)
+    ptr, corners = renumbered_incidence(ptr_fo, corners_fo, label)
+    return neighbours, neighbour_edge, consistent, boundary_fo[label], ptr, corners
+
+
+def local_numbering(faces: np.ndarray, n_vertices: int):
+    """The vertices renumbered in the order the faces first use them: (label (V,), the faces in
+    labels, the vertex of each label) (:func:`tapeplan.geometry.mesh_sorts.first_use_numbering`).
+    A pass over the faces reads their vertices nearly in order in it; in a merged STL's own
+    numbering (the vertex hashes' order), at random."""
+    from tapeplan.geometry.mesh_sorts import first_use_numbering
+
+    return first_use_numbering(np.ascontiguousarray(faces, dtype=np.int64), int(n_vertices))
 
 
 def edge_adjacency(faces: np.ndarray, n_vertices: int):
@@ -347,14 +378,17 @@ def repair_arrays(vertices, faces):
     f = inverse[f]
     # Degenerate: repeated index or (near) zero area.
     scale = max(float(np.ptp(v, axis=0).max()), 1e-12)
-    bad = degenerate_faces(v, np.ascontiguousarray(f), 1e-14 * scale * scale)
+    local = local_numbering(f, len(v))  # (the test's values do not depend on the vertices' names)
+    bad = degenerate_faces(v[local[2]], local[1], 1e-14 * scale * scale)
     report["degenerate_faces_removed"] = int(bad.sum())
     f, report["t_junctions_split"], origin = _drop_degenerate(v, f, bad)
+    if report["t_junctions_split"] or bad.any():
+        local = None
     if len(f) == 0:
         raise ValueError("every triangle is degenerate")
     # Duplicate faces share all three edges, so they show up as non-manifold edges or
     # as a neighbour with the same three vertices; only then is the full search needed.
-    adjacency = connectivity(f, len(v))
+    adjacency = connectivity(f, len(v), local)
     report["duplicate_faces_removed"] = 0
     if np.any(adjacency[0] == NON_MANIFOLD) or _has_twin_neighbour(f, adjacency[0]):
         fs = np.sort(f, axis=1)

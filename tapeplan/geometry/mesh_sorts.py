@@ -486,3 +486,66 @@ def closest_near(V, F, NB, p, hint, max_faces):
         frontier = nxt
         n_front = n_next
     return best, best_x, best_d
+
+
+@njit(cache=True)
+def deepest_vertices(vertices, centres, e2, radius, half, pair_point, pair_vertex, depth, best_vertex, lateral):
+    """For pairs (contact point k, vertex i): the vertex reaching deepest into the roll of
+    axis e2[k] through centres[k] (radius, half its length), per point — depth (R − the
+    vertex's distance from the axis; −inf beyond the roll's ends), the vertex (the
+    highest-numbered of equally deep ones) and its position along e2 — kept in ``depth``,
+    ``best_vertex`` and ``lateral`` where deeper than what they hold.  The arithmetic of
+    numpy's ``einsum``/``norm`` expressions in :func:`tapeplan.path.roll_reach.bridging_depths`,
+    to the bit (a row's three products added as (x + z) + y in ``einsum``, in order in ``norm``)."""
+    for q in range(len(pair_point)):
+        k, i = pair_point[q], pair_vertex[q]
+        vx, vy, vz = vertices[i, 0] - centres[k, 0], vertices[i, 1] - centres[k, 1], vertices[i, 2] - centres[k, 2]
+        ax, ay, az = e2[k, 0], e2[k, 1], e2[k, 2]
+        y = (vx * ax + vz * az) + vy * ay
+        rx, ry, rz = vx - y * ax, vy - y * ay, vz - y * az
+        d = radius - math.sqrt((rx * rx + ry * ry) + rz * rz)
+        if abs(y) > half:
+            d = -math.inf
+        if d > depth[k] or (d == depth[k] and i > best_vertex[k]):
+            depth[k], best_vertex[k], lateral[k] = d, i, y
+
+
+@njit(cache=True)
+def first_use_numbering(faces, n_vertices):
+    """The vertices numbered in the order the faces first use them (unused ones last, in order):
+    (label (V,) of each vertex, the faces in those labels, the vertex of each label).  The
+    passes over the faces below read their corners' vertices at random in a numbering from a
+    hash (the vertex merge's order); in this one, nearly in order (~5x as fast on 1.3M faces)."""
+    label = np.full(n_vertices, -1, dtype=np.int64)
+    relabelled = np.empty_like(faces)
+    vertex = np.empty(n_vertices, dtype=np.int64)
+    n = 0
+    for f in range(faces.shape[0]):
+        for j in range(3):
+            v = faces[f, j]
+            if label[v] < 0:
+                label[v] = n
+                vertex[n] = v
+                n += 1
+            relabelled[f, j] = label[v]
+    for v in range(n_vertices):
+        if label[v] < 0:
+            label[v] = n
+            vertex[n] = v
+            n += 1
+    return label, relabelled, vertex
+
+
+@njit(cache=True)
+def renumbered_incidence(ptr, corners, label):
+    """The vertex → corners CSR (ptr, corners) of a numbering ``label`` (old → new) back in the
+    old numbering: vertex v's row is row label[v] (its corners ascending, whatever the names)."""
+    n_vertices = len(label)
+    out_ptr = np.zeros(n_vertices + 1, dtype=np.int64)
+    for v in range(n_vertices):
+        out_ptr[v + 1] = out_ptr[v] + ptr[label[v] + 1] - ptr[label[v]]
+    out = np.empty(len(corners), dtype=np.int64)
+    for v in range(n_vertices):
+        a, b = ptr[label[v]], ptr[label[v] + 1]
+        out[out_ptr[v]:out_ptr[v] + b - a] = corners[a:b]
+    return out_ptr, out

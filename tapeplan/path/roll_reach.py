@@ -167,6 +167,8 @@ def bridging_depths(mesh: SurfaceMesh, radius_mm: float, length_mm: float, point
     """
     from scipy.spatial import cKDTree
 
+    from tapeplan.geometry.mesh_sorts import deepest_vertices
+
     half = 0.5 * length_mm
     n = len(points)
     depth = np.full(n, -np.inf)
@@ -184,22 +186,22 @@ def bridging_depths(mesh: SurfaceMesh, radius_mm: float, length_mm: float, point
     # points at a time: a dense mesh has ~10^4 vertices in reach of each point, and Python
     # lists of them (query_ball_point) made this the slowest stage on large meshes.
     chunk = 64
+    deepest = np.full(n, -np.inf)
+    best = np.full(n, -1, dtype=np.int64)
+    lateral = np.zeros(n)
+    e2c = np.ascontiguousarray(e2, dtype=float)
     for a in range(0, n, chunk):
         pairs = cKDTree(centres[a:a + chunk]).sparse_distance_matrix(tree, reach, output_type="ndarray")
         if len(pairs) == 0:
             continue
-        k, vi = pairs["i"].astype(np.intp) + a, pairs["j"].astype(np.intp)
-        v = vertices[vi] - centres[k]
-        y = np.einsum("ij,ij->i", v, e2[k])
-        d = radius_mm - np.linalg.norm(v - y[:, None] * e2[k], axis=1)
-        d[np.abs(y) > half] = -np.inf
-        # the deepest vertex per contact point: sort by (point, depth, vertex), take each point's
-        # last (of equally deep vertices the highest-numbered: not the tree's order of pairs)
-        order = np.lexsort((vi, d, k))
-        last = order[np.r_[np.flatnonzero(np.diff(k[order])), len(order) - 1]]
-        keep = np.isfinite(d[last])
-        depth[k[last][keep]] = d[last][keep]
-        where[k[last][keep]] = y[last][keep] + roll_offset_mm[k[last][keep]]
+        # the deepest vertex per contact point (of equally deep ones the highest-numbered: not
+        # the tree's order of pairs), compiled: numpy's passes over the pairs cost ~0.2 s on a
+        # 1.3M-face part
+        deepest_vertices(vertices, centres, e2c, float(radius_mm), float(half), pairs["i"].astype(np.int64) + a,
+                         pairs["j"].astype(np.int64), deepest, best, lateral)
+    keep = np.isfinite(deepest)
+    depth[keep] = deepest[keep]
+    where[keep] = lateral[keep] + roll_offset_mm[keep]
     return depth, where
 
 
