@@ -20,7 +20,7 @@ from tapeplan.errors import InputError
 from tapeplan.formats.files import read_input_bytes
 from tapeplan.formats.mesh_cache import cached_step_read
 from tapeplan.geometry.brep import BrepFaces, Primitive
-from tapeplan.geometry.mesh import SurfaceMesh, prepare_mesh, repair_arrays
+from tapeplan.geometry.mesh import SurfaceMesh, column_extent, prepare_mesh, repair_arrays
 from tapeplan.geometry.sizes import PartSize, fitting_unit, size_mismatch
 
 #: Length of one mesh unit in mm.
@@ -287,7 +287,7 @@ def check_tape_fits(mesh: SurfaceMesh, length_mm: float, width_mm: float) -> Non
     """InputError (exit 2) when the tape cannot lie on the part at all (geometry.sizes: wider
     than the part, or more tape area than the part has surface): most likely the mesh's unit.
     The message says which ``--units`` would make the sizes agree, where one does."""
-    size = PartSize(np.ptp(mesh.vertices, axis=0), mesh.area_mm2)  # part_size, known since the mesh was prepared
+    size = PartSize(column_extent(mesh.vertices), mesh.area_mm2)  # part_size, known since the mesh was prepared
     why = size_mismatch(size, length_mm, width_mm)
     if why is None:
         return

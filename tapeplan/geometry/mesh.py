@@ -129,11 +129,13 @@ class SurfaceMesh:
         marked = np.zeros(tuple(shape), dtype=bool)
         for dx, dy, dz in off:
             marked[pc[:, 0] + dx, pc[:, 1] + dy, pc[:, 2] + dz] = True
-        vc = np.floor((self.vertices - origin) / cell)
-        inside = np.all((vc >= 0) & (vc < shape), axis=1)
-        vc = vc[inside].astype(np.int64)
+        # a column at a time (whole-row reductions over (V, 3) arrays step three values at a time)
+        cells = [np.floor((self.vertices[:, k] - origin[k]) / cell) for k in range(3)]
+        inside = (cells[0] >= 0) & (cells[0] < shape[0])
+        for k in (1, 2):
+            inside &= (cells[k] >= 0) & (cells[k] < shape[k])
         near_vertex = np.zeros(len(self.vertices), dtype=bool)
-        near_vertex[inside] = marked[vc[:, 0], vc[:, 1], vc[:, 2]]
+        near_vertex[inside] = marked[tuple(c[inside].astype(np.int64) for c in cells)]
         return near_vertex
 
     def vertex_faces(self, v: int) -> np.ndarray:
@@ -220,6 +222,12 @@ def closest_points_on_triangles(tri: np.ndarray, p: np.ndarray) -> np.ndarray:
     return out
 
 
+def column_extent(a: np.ndarray) -> np.ndarray:
+    """``np.ptp(a, axis=0)`` of an (n, k) array, a column at a time (numpy's reduction over the
+    rows of an (n, 3) array steps through them three values at a time: ~60x as slow)."""
+    return np.array([a[:, k].max() - a[:, k].min() for k in range(a.shape[1])])
+
+
 def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Row-wise cross product of (..., 3) arrays (several times faster than np.cross)."""
     out = np.empty(np.broadcast_shapes(a.shape, b.shape))
@@ -260,7 +268,8 @@ def prepare_mesh(vertices, faces, *, repairs: dict | None = None, source=None, s
     corner_angles = np.arctan2(double_area[:, None], dots)
     angle_sum, vn = vertex_sums(relabelled, corner_angles, face_normals, n_v)
     vertex_angle_sum, vn = angle_sum[label], vn[label]
-    norm = np.linalg.norm(vn, axis=1)
+    # np.linalg.norm(vn, axis=1)'s sum (x² + y²) + z², by columns (its rows of three are slow)
+    norm = np.sqrt((vn[:, 0] * vn[:, 0] + vn[:, 1] * vn[:, 1]) + vn[:, 2] * vn[:, 2])
     vertex_normals = vn / np.where(norm > 0, norm, 1.0)[:, None]
 
     if adjacency is None or len(adjacency) < 6:  # (edge_adjacency's four, or connectivity's six)
@@ -377,7 +386,7 @@ def repair_arrays(vertices, faces):
     v = v[first]
     f = inverse[f]
     # Degenerate: repeated index or (near) zero area.
-    scale = max(float(np.ptp(v, axis=0).max()), 1e-12)
+    scale = max(float(column_extent(v).max()), 1e-12)
     local = local_numbering(f, len(v))  # (the test's values do not depend on the vertices' names)
     bad = degenerate_faces(v[local[2]], local[1], 1e-14 * scale * scale)
     report["degenerate_faces_removed"] = int(bad.sum())
