@@ -14,10 +14,11 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from tapeplan.formats.mesh_file import load_mesh
-from tapeplan.geometry.mesh import BOUNDARY, NON_MANIFOLD, closest_points_on_triangles, edge_adjacency, prepare_mesh
+from tapeplan.geometry.mesh import (BOUNDARY, NON_MANIFOLD, closest_points_on_triangles, connectivity, edge_adjacency,
+                                    local_numbering, prepare_mesh)
 from tapeplan.geometry.mesh import _row_hash
-from tapeplan.geometry.mesh_sorts import (groups_of_sorted, has_twin_neighbour, lowest_of_component, pair_argsort,
-                                          stable_argsort_small, vertex_rings)
+from tapeplan.geometry.mesh_sorts import (groups_of_packed, groups_of_sorted, has_twin_neighbour, lowest_of_component,
+                                          pair_argsort, stable_argsort_small, vertex_rings)
 from tapeplan.geometry.sizes import part_size
 from tapeplan.geometry.smooth_features import corner_wedges, feature_edges
 
@@ -188,3 +189,87 @@ def test_closest_point_brute_force_is_exact(cad):
         face, q, dist = cad.closest_point(p)
         all_d = np.linalg.norm(closest_points_on_triangles(tri, p) - p, axis=1)
         assert dist == pytest.approx(all_d.min(), abs=1e-12)
+
+
+def test_groups_of_the_packed_sort_are_numpys(cad):
+    """The vertex merge by a plain sort of index-packed hashes: np.unique's groups, in key order,
+    also where keys share their high bits (a prefix of 8 bits: many runs hold several keys)."""
+    rows = cad.vertices[cad.faces].reshape(-1, 3) + 0.0
+    keys = _row_hash(rows)
+    for bits in (int(len(keys) - 1).bit_length(), 56):
+        low = np.uint64((1 << bits) - 1)
+        packed = np.sort((keys & ~low) | np.arange(len(keys), dtype=np.uint64))
+        first, inverse, collision = groups_of_packed(packed, bits, keys, rows)
+        assert not collision
+        _, ref_inverse = np.unique(keys, return_inverse=True)
+        assert np.array_equal(inverse, ref_inverse.ravel())
+        assert np.array_equal(rows[first][inverse], rows)
+    keys[1] = keys[0]  # two different rows under one key
+    bits = int(len(keys) - 1).bit_length()
+    packed = np.sort((keys & ~np.uint64((1 << bits) - 1)) | np.arange(len(keys), dtype=np.uint64))
+    assert groups_of_packed(packed, bits, keys, rows)[2] or np.array_equal(rows[0], rows[1])
+
+
+def test_incidence_and_first_use_numbering(cad):
+    """connectivity's vertex → corners CSR is numpy's stable argsort of the corners' vertices;
+    the first-use numbering names every vertex once, in the faces' order of first use."""
+    n = len(cad.vertices)
+    ptr, corners = connectivity(cad.faces, n)[4:]
+    assert np.array_equal(corners, np.argsort(cad.faces.ravel(), kind="stable"))
+    assert np.array_equal(ptr, np.r_[0, np.cumsum(np.bincount(cad.faces.ravel(), minlength=n))])
+    label, relabelled, vertex = local_numbering(cad.faces, n)
+    assert np.array_equal(np.sort(label), np.arange(n)) and np.array_equal(label[vertex], np.arange(n))
+    assert np.array_equal(relabelled, label[cad.faces])
+    first_use = np.unique(cad.faces.ravel(), return_index=True)[1]
+    assert np.array_equal(vertex[:len(first_use)], np.argsort(first_use))
+
+
+def _closest_near_by_numpy(mesh, point, hint, max_faces):
+    """SurfaceMesh.closest_point's hinted walk written with numpy (the reference)."""
+    seen, frontier, best = {hint}, [hint], (None, None, np.inf)
+    while frontier:
+        faces = np.array(frontier)
+        cp = closest_points_on_triangles(mesh.vertices[mesh.faces[faces]], point)
+        dist = np.linalg.norm(cp - point, axis=1)
+        k = int(np.argmin(dist))
+        if dist[k] < best[2]:
+            best = (int(faces[k]), cp[k], float(dist[k]))
+        grow = faces[dist <= best[2] + 1e-9] if len(seen) > 1 else faces
+        nxt = []
+        for f in grow:
+            for g in mesh.neighbors[f]:
+                if g >= 0 and g not in seen:
+                    seen.add(int(g))
+                    nxt.append(int(g))
+        if len(seen) > max_faces:
+            return None
+        frontier = nxt
+    return best
+
+
+@pytest.mark.parametrize("part", ["cad", "tube"])
+def test_hinted_closest_point_is_the_numpy_walks(cad, part):
+    """The compiled walk gives the numpy walk's face, point and distance to the bit (or gives up
+    where it does), near the surface and far off it, with the default and a small face limit."""
+    mesh = cad if part == "cad" else prism_cylinder(sections=120, rings=61)
+    rng = np.random.default_rng(7)
+    for k in range(200):
+        hint = int(rng.integers(mesh.n_faces))
+        p = mesh.vertices[mesh.faces[hint]].mean(axis=0) + rng.normal(0, [0.1, 1.0, 10.0][k % 3], 3)
+        for limit in (4096, 40):
+            ref = _closest_near_by_numpy(mesh, p, hint, limit)
+            got = mesh._closest_near(p, hint, limit)
+            assert (got is None) == (ref is None)
+            if ref is not None:
+                assert got[0] == ref[0] and got[1].tobytes() == ref[1].tobytes() and got[2] == ref[2]
+
+
+def test_vertices_near_holds_every_vertex_within_reach():
+    mesh = prism_cylinder(sections=120, rings=61)
+    rng = np.random.default_rng(13)
+    points = mesh.vertices[rng.integers(0, len(mesh.vertices), 4)] + rng.normal(0, 2.0, (4, 3))
+    for reach in (0.5, 5.0, 40.0):
+        d, _ = cKDTree(points).query(mesh.vertices, distance_upper_bound=reach)
+        found = mesh.vertices_near(points, reach)
+        assert np.all(np.diff(found) > 0) and np.all(np.isin(np.flatnonzero(np.isfinite(d)), found))
+    assert len(mesh.vertices_near(points, 5.0)) < len(mesh.vertices) / 4

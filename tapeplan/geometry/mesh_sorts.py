@@ -1,12 +1,17 @@
-"""The sorts that preparing a mesh does over every face corner, compiled (numba, cached on disk).
+"""The passes that preparing and searching a mesh make over its faces, compiled (numba, cached on disk).
 
-Preparing a 1.3M-face STL sorts its 3.9M corners by small integer keys twice: the edge keys
-that pair the faces across each edge (:func:`tapeplan.geometry.mesh.edge_adjacency`) and the
-corners by vertex (the vertex → faces incidence, :func:`tapeplan.geometry.mesh.prepare_mesh`).
-numpy's stable argsort of 64-bit integers is a comparison sort (timsort); these are counting
-sorts, linear in the corners and the vertices.  Both are stable argsorts, so they give the one
-order numpy's ``kind="stable"`` gives.  (A radix sort of the 64-bit vertex hashes was slower
-than numpy's unstable argsort: its passes scatter over 65,536 buckets.)
+Preparing a 1.3M-face STL groups its 3.9M corners into vertices (a plain sort of the hashes with
+the row index in their low bits, :func:`groups_of_packed`), tests its faces for degeneracy, pairs
+the faces across each edge and lists the corners of each vertex from one counting sort of the
+corners by vertex (:func:`connectivity`: a stable sort, the order numpy's ``kind="stable"``
+gives), and computes the normals, corner angles' dots and vertex sums (:func:`face_geometry`,
+:func:`vertex_sums`).  The face passes run in the faces' first-use numbering of the vertices
+(:func:`first_use_numbering`), where they read the vertices nearly in order.  Every value is the
+one numpy's expressions give, to the bit (their summation orders are kept: np.einsum adds a row's
+three products as (x + z) + y).  (A radix sort of the 64-bit vertex hashes was slower than
+numpy's unstable argsort: its passes scatter over 65,536 buckets.)  Searches: the hinted
+closest-point walk (:func:`closest_near`) and the bridging check's deepest vertices
+(:func:`deepest_vertices`).
 """
 
 from __future__ import annotations
