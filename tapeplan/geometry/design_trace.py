@@ -325,7 +325,8 @@ def _advance_ends(pieces, ys, faces, passable_flat, passable_start, uvs, L, p_st
         y = ys[k].copy()
         uv = uvs[k].copy()
         passable = passable_flat[passable_start[k]:passable_start[k + 1]]
-        p, face, transitions, passes, next_p = 0.0, faces[k], 0, 0, L
+        # int64 counters, not literal constants (each literal argument is one more compilation of _advance)
+        p, face, transitions, passes, next_p = 0.0, faces[k], np.int64(0), np.int64(0), L
         done[k] = False
         while True:
             why, p, face, cleared, transitions, passes, _, _, _, _, _, _, _, _ = _advance(

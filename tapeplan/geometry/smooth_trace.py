@@ -754,13 +754,17 @@ def _passes_ends(coef, step_mm, vertices, faces, neighbors, start_faces, start_y
     out_face = np.empty(2, dtype=np.int64)
     node_p, node_x, node_n = np.empty(64), np.empty((64, 3)), np.empty((64, 2, 3))
     for q in range(start_faces.shape[0]):
-        f, y, p, j, slide_i, k, transitions, passes = start_faces[q], start_ys[q].copy(), 0.0, 0, -1, 0, 0, 0
+        # The counters start as int64, not as literal constants: a literal argument makes numba
+        # compile _passes (and what it calls) once more for it, a minute of the cold start.
+        zero = np.int64(0)
+        f, y, p, j, slide_i, k, transitions, passes = start_faces[q], start_ys[q].copy(), 0.0, zero, zero - 1, \
+            zero, zero, zero
         why = _RUN_NODES
         while why == _RUN_NODES:
             why, f, p, j, slide_i, k, transitions, passes, _, _ = _passes(
                 coef, step_mm, vertices, faces, neighbors, f, y, p, j, slide_i, transitions, passes, max_passes,
-                max_transitions, -1, -1.0, p_start, k0s, k1s, slopes, p_end_piece, A, B, C, sample_p, k, out_p,
-                out_pts, out_tan, out_nrm, out_face, node_p, node_x, node_n)
+                max_transitions, zero - 1, np.float64(-1.0), p_start, k0s, k1s, slopes, p_end_piece, A, B, C,
+                sample_p, k, out_p, out_pts, out_tan, out_nrm, out_face, node_p, node_x, node_n)
         done[q] = why != _RUN_VERTEX
         if why == _RUN_END:
             ends[q] = out_pts[0]

@@ -313,7 +313,7 @@ def _piece(p0, p1, p2, q0, q1, q2, r0, r1, r2, N0, N1, N2, radius, motion, k, c)
     return _by_centroid(p0, p1, p2, q0, q1, q2, r0, r1, r2, area, radius, motion, k, c)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _one_inside(a0, a1, a2, b0, b1, b2, c0, c1, c2, N0, N1, N2, radius, motion, k, c):
     """Corner a inside the cylinder, b and c outside: the triangle (a, a→b's exit, c→a's entry),
     or the pentagon with the two points where b→c dips into the cylinder."""
@@ -329,7 +329,7 @@ def _one_inside(a0, a1, a2, b0, b1, b2, c0, c1, c2, N0, N1, N2, radius, motion, 
                  _piece(a0, a1, a2, v0, v1, v2, y0, y1, y2, N0, N1, N2, radius, motion, k, c))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _two_inside(a0, a1, a2, b0, b1, b2, c0, c1, c2, N0, N1, N2, radius, motion, k, c):
     """Corners a and b inside the cylinder, c outside: the quadrilateral (a, b, b→c's exit,
     c→a's entry) in two pieces."""
@@ -351,18 +351,22 @@ def _fine_triangle(a0, a1, a2, b0, b1, b2, c0, c1, c2, a_in, b_in, c_in, area, r
     e20, e21, e22 = c0 - a0, c1 - a1, c2 - a2
     s = 0.5 / area
     N0, N1, N2 = (e11 * e22 - e12 * e21) * s, (e12 * e20 - e10 * e22) * s, (e10 * e21 - e11 * e20) * s
-    # turned so that the odd corner comes first (the turn keeps the orientation, so N)
-    if a_in + b_in + c_in == 2:
-        if not c_in:
-            return _two_inside(a0, a1, a2, b0, b1, b2, c0, c1, c2, N0, N1, N2, radius, motion, k, c)
-        if not a_in:
-            return _two_inside(b0, b1, b2, c0, c1, c2, a0, a1, a2, N0, N1, N2, radius, motion, k, c)
-        return _two_inside(c0, c1, c2, a0, a1, a2, b0, b1, b2, N0, N1, N2, radius, motion, k, c)
-    if a_in:
-        return _one_inside(a0, a1, a2, b0, b1, b2, c0, c1, c2, N0, N1, N2, radius, motion, k, c)
-    if b_in:
-        return _one_inside(b0, b1, b2, c0, c1, c2, a0, a1, a2, N0, N1, N2, radius, motion, k, c)
-    return _one_inside(c0, c1, c2, a0, a1, a2, b0, b1, b2, N0, N1, N2, radius, motion, k, c)
+    # turned so that the odd corner comes first (the turn keeps the orientation, so N), then one
+    # call of each kind.  _one_inside and _two_inside are functions of their own, not inlined:
+    # six inlined copies of their pieces made this kernel a minute of numba's cold start, for
+    # no gain in speed (a crossing triangle's call is a few ns of its clipping)
+    two = a_in + b_in + c_in == 2
+    if two:
+        turns = 1 if not a_in else (2 if not b_in else 0)
+    else:
+        turns = 0 if a_in else (1 if b_in else 2)
+    if turns == 1:
+        a0, a1, a2, b0, b1, b2, c0, c1, c2 = b0, b1, b2, c0, c1, c2, a0, a1, a2
+    elif turns == 2:
+        a0, a1, a2, b0, b1, b2, c0, c1, c2 = c0, c1, c2, a0, a1, a2, b0, b1, b2
+    if two:
+        return _two_inside(a0, a1, a2, b0, b1, b2, c0, c1, c2, N0, N1, N2, radius, motion, k, c)
+    return _one_inside(a0, a1, a2, b0, b1, b2, c0, c1, c2, N0, N1, N2, radius, motion, k, c)
 
 
 @njit(cache=True, inline="always")
