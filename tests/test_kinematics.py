@@ -145,3 +145,30 @@ def test_compiled_chain_is_pinocchios_forward_kinematics_and_jacobian():
         poses = frame_poses(chain, table, q).poses
         for f in links:
             assert np.abs(poses[f] - data.oMf[f].homogeneous).max() < 1e-12
+
+
+@pytest.mark.parametrize("tolerance", [(1e-7, 1e-6), (0.0, 0.0)])
+def test_the_compiled_follower_takes_the_reference_followers_steps(sphere_table, tolerance):
+    """``track_targets`` (compiled, the arm's chain) against the Python follower over pinocchio's
+    kinematics (tests/follow_reference.py), target by target: the same Newton steps of (33)
+    with the nullspace pull (36) on the first, the same stops at the tolerance."""
+    from follow_reference import FollowState, measure, track
+
+    from tapeplan.robot.follow import track_targets
+    from tapeplan.robot.kinematics import arm_chain
+
+    robot = load_robot()
+    setup = make_setup(robot, load_cell(), roll_angle=0.2, mount_angle=-0.4)
+    q0 = np.array([0.1, 0.6, -0.2, -1.3, 0.3, 0.9, 0.2])
+    state = FollowState(q=q0.copy(), s_star=0.0, data=robot.model.createData())
+    _, xi0 = measure(setup, sphere_table, state)
+    state.s_star = 0.0
+    drift = np.array([1e-3, 2e-4, -2e-4, 1e-3, -5e-4, 8e-4])  # (ξ1 from 102 to 132 mm, within the path)
+    targets = xi0 + np.arange(1, 31)[:, None] * drift
+    pulls = (0.05, 0.0, 0.0, 0.0)
+    qs, xis = track_targets(arm_chain(robot), setup, sphere_table, targets, q0, pulls, tolerance)
+    for k, target in enumerate(targets):
+        _, xi, _, _ = track(setup, sphere_table, state, target, q0, pulls, tolerance, check_first=False)
+        assert np.abs(qs[k] - state.q).max() < 1e-10, k
+        assert np.abs(xis[k] - xi).max() < 1e-10, k
+    assert np.abs(qs[-1] - q0).max() > 0.01  # (the steps moved the arm)

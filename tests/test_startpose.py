@@ -62,7 +62,7 @@ def test_q_start_puts_the_path_start_on_the_roll_at_the_approach_distance(planne
 def test_joints_keep_the_contact_frame_on_the_plan_without_collision_inside_the_limits(planned):
     from tapeplan.formats.mesh_file import load_mesh
     from tapeplan.robot.collision import collision_world
-    from tapeplan.robot.follow import FollowState, measure
+    from follow_reference import FollowState, measure
 
     d, plan = _plan(planned)
     robot, setup, table = _setup_and_table(plan)

@@ -17,24 +17,14 @@ import numpy as np
 from numba import njit
 
 from tapeplan.robot.kinematics import (ArmChain, Setup, body_jacobian_into, chain_poses_into, frame_pose_into,
-                                      output_jacobian, output_pose, tool_in_object_into, tool_jacobian_in_object_into)
-from tapeplan.robot.path_coordinates import (PathTable, coordinate_map, coordinate_map_into, coordinates,
-                                             coordinates_into, evaluate_path_into, project, project_into,
-                                             rotation_matrix_into, rotation_vector)
+                                      tool_in_object_into, tool_jacobian_in_object_into)
+from tapeplan.robot.path_coordinates import (PathTable, coordinate_map_into, coordinates_into, evaluate_path_into,
+                                             project_into, rotation_matrix_into, rotation_vector)
 from tapeplan.small_linalg import cholesky_into, cholesky_substitute_into, mm_into
 
 #: A Newton correction on one sample has converged within these (m, rad).
 CORRECTION_TOL_M = 1e-5
 CORRECTION_TOL_RAD = 1e-4
-
-
-@dataclass
-class FollowState:
-    """Where the follower is: q (rad), s* (m) and the pinocchio data it computed with."""
-
-    q: np.ndarray
-    s_star: float
-    data: object
 
 
 def coordinate_error(xi_d: np.ndarray, xi: np.ndarray) -> np.ndarray:
@@ -58,52 +48,6 @@ def coordinate_error_into(xi_d, xi, R_d, R, R_e, out):
     rotation_matrix_into(xi[3:], R)
     out[3:] = rotation_vector(mm_into(R_d, R.T, R_e))
     return out
-
-
-def measure(setup: Setup, table: PathTable, state: FollowState):
-    """FK at state.q, the projection s* (warm-started) and ξ; returns (T_ot, ξ)."""
-    T = output_pose(setup, state.data, state.q)
-    state.s_star = project(table, T[:3, 3], state.s_star)
-    return T, coordinates(table, T, state.s_star)
-
-
-def task_jacobian(setup: Setup, table: PathTable, state: FollowState, T: np.ndarray) -> np.ndarray:
-    """Ĵ = L(q) J(q) of eq. (32) (6×7) at the measured state."""
-    return coordinate_map(table, T[:3, 3], state.s_star) @ output_jacobian(setup, state.data, state.q, T)
-
-
-def newton_step(J: np.ndarray, err: np.ndarray, q: np.ndarray, q0: np.ndarray, pull: float) -> np.ndarray:
-    """δq = Ĵ⁺ e + (I − Ĵ⁺Ĵ)(−pull (q − q0)), the right pseudo-inverse of (33), (36)."""
-    return _newton_step(np.ascontiguousarray(J), np.asarray(err, dtype=float), np.asarray(q, dtype=float),
-                        np.asarray(q0, dtype=float), float(pull))
-
-
-@njit(cache=True)
-def _newton_step(J, err, q, q0, pull):
-    z = -pull * (q - q0)
-    # Ĵ⁺ (e − Ĵ z) + z: the task step plus the part of z in the nullspace of Ĵ.
-    return J.T @ np.linalg.solve(J @ J.T, err - J @ z) + z
-
-
-def track(setup: Setup, table: PathTable, state: FollowState, target: np.ndarray, q0: np.ndarray, pulls,
-          tolerance: tuple[float, float] | None = None, check_first: bool = True, measured=None):
-    """Newton steps of (33) that move ``state`` (in place) towards the coordinates ``target``,
-    the nullspace pulled to ``q0``: one step per entry of ``pulls`` (each its pull, (36)).
-
-    Before each step ξ is measured (the first time ``measured`` = (T_ot, ξ) is used instead,
-    when given) and, with a ``tolerance`` (m, rad), the steps stop once both parts of the
-    error are below it (not before the first step unless ``check_first``).  Returns the last
-    measured (T_ot, ξ), the error there and whether the tolerance stopped the steps.
-    """
-    for i, pull in enumerate(pulls):
-        T, xi = measured if i == 0 and measured is not None else measure(setup, table, state)
-        err = coordinate_error(target, xi)
-        if (tolerance is not None and (i or check_first) and np.linalg.norm(err[:3]) < tolerance[0]
-                and np.linalg.norm(err[3:]) < tolerance[1]):
-            return T, xi, err, True
-        J = task_jacobian(setup, table, state, T)
-        state.q = state.q + newton_step(J, err, state.q, q0, pull)
-    return T, xi, err, False
 
 
 # -- the whole following of a candidate in one compiled call (the start-pose search) ----------
@@ -169,17 +113,7 @@ def _follow_path(joint_rotation, joint_translation, flange_in_joint, O_in_F, T_i
     J_f, J_o, J_y, L, J = np.empty((6, nq)), np.empty((6, nq)), np.empty((6, nq)), np.empty((6, 6)), np.empty((6, nq))
     A, C, rhs, x = np.empty((6, 6)), np.empty((6, 6)), np.empty((6, 1)), np.empty((6, 1))
     xi, err, y = np.empty(6), np.empty(6), np.empty(3)
-    ad = np.empty((6, 6))
-    # the adjoint carrying the flange's body twist to O: T_OF = T_FO⁻¹, [[R, [t]× R], [0, R]]
-    Rf, tf = O_in_F[:3, :3].T.copy(), np.empty(3)
-    for a in range(3):
-        tf[a] = -(Rf[a, 0] * O_in_F[0, 3] + Rf[a, 1] * O_in_F[1, 3] + Rf[a, 2] * O_in_F[2, 3])
-    ad[:, :] = 0.0
-    for a in range(3):
-        for b in range(3):
-            ad[a, b] = Rf[a, b]
-            ad[3 + a, 3 + b] = Rf[a, b]
-            ad[a, 3 + b] = (tf[(a + 1) % 3] * Rf[(a + 2) % 3, b] - tf[(a + 2) % 3] * Rf[(a + 1) % 3, b])
+    ad = _flange_twist_to_object(O_in_F)
     q = q_start.copy()
     s_star = 0.0
     manip = np.inf
@@ -218,6 +152,67 @@ def _follow_path(joint_rotation, joint_translation, flange_in_joint, O_in_F, T_i
         if phase[k] == 2:
             manip = min(manip, np.sqrt(max(det, 0.0)))
     return FOLLOWED, n, 0.0, -1, manip
+
+
+@njit(cache=True)
+def _flange_twist_to_object(O_in_F):
+    """The adjoint (6×6) carrying the flange's body twist to O: T_OF = T_FO⁻¹, [[R, [t]× R], [0, R]]."""
+    ad = np.zeros((6, 6))
+    Rf, tf = O_in_F[:3, :3].T.copy(), np.empty(3)
+    for a in range(3):
+        tf[a] = -(Rf[a, 0] * O_in_F[0, 3] + Rf[a, 1] * O_in_F[1, 3] + Rf[a, 2] * O_in_F[2, 3])
+    for a in range(3):
+        for b in range(3):
+            ad[a, b] = Rf[a, b]
+            ad[3 + a, 3 + b] = Rf[a, b]
+            ad[a, 3 + b] = (tf[(a + 1) % 3] * Rf[(a + 2) % 3, b] - tf[(a + 2) % 3] * Rf[(a + 1) % 3, b])
+    return ad
+
+
+def track_targets(chain: ArmChain, setup: Setup, table: PathTable, targets: np.ndarray, q_start: np.ndarray,
+                  pulls, tolerance: tuple[float, float] = (0.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
+    """``track`` towards each row of ``targets`` (n, 6; m, rad) in turn from ``q_start`` (rad),
+    in one compiled call: per row, one Newton step (33) per entry of ``pulls`` (each its
+    nullspace pull to q_start, (36)), stopping from the second step on once both parts of the
+    error are below ``tolerance`` (m, rad; (0, 0): every step).  The kinematics are
+    ``chain``'s (pinocchio's to ~1e-15).  Returns q after each row's steps (n, 7) and the
+    coordinates ξ measured last on each row, before its last step (n, 6)."""
+    t = table
+    targets = np.ascontiguousarray(targets, dtype=float)
+    qs, xi = np.empty((len(targets), 7)), np.empty((len(targets), 6))
+    _track_targets(chain.joint_rotation, chain.joint_translation, chain.flange_in_joint, setup.object_in_flange,
+                   setup.tool_in_base, t.s, t.position, t.frame, t.tangent, t.frame_rate, t.omega, t.xi1, targets,
+                   np.asarray(q_start, dtype=float), np.asarray(pulls, dtype=float), float(tolerance[0]),
+                   float(tolerance[1]), qs, xi)
+    return qs, xi
+
+
+@njit(cache=True)
+def _track_targets(joint_rotation, joint_translation, flange_in_joint, O_in_F, T_in_B, grid, position, frame, tangent,
+                   rate, omega, xi1_table, targets, q_start, pulls, tol_m, tol_rad, qs, xi_last):
+    nq = q_start.shape[0]
+    R, p = np.empty((nq + 1, 3, 3)), np.empty((nq + 1, 3))
+    T_bf, T_bo, T_ot = np.empty((4, 4)), np.empty((4, 4)), np.empty((4, 4))
+    pi, e, d1, de, om = np.empty(3), np.empty((3, 3)), np.empty(3), np.empty((3, 3)), np.empty(3)
+    R3, R_d, R_m, R_e = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
+    J_f, J_o, J_y, L, J = np.empty((6, nq)), np.empty((6, nq)), np.empty((6, nq)), np.empty((6, 6)), np.empty((6, nq))
+    A, C, rhs, x = np.empty((6, 6)), np.empty((6, 6)), np.empty((6, 1)), np.empty((6, 1))
+    xi, err, y = np.empty(6), np.empty(6), np.empty(3)
+    ad = _flange_twist_to_object(O_in_F)
+    q = q_start.copy()
+    s_star = 0.0
+    for k in range(targets.shape[0]):
+        for i in range(pulls.shape[0]):
+            s_star = _measure(q, joint_rotation, joint_translation, flange_in_joint, O_in_F, T_in_B, grid, position,
+                              frame, tangent, rate, omega, xi1_table, s_star, R, p, T_bf, T_bo, T_ot, pi, e, d1, de,
+                              om, R3, xi)
+            coordinate_error_into(targets[k], xi, R_d, R_m, R_e, err)
+            if i > 0 and _norm3(err, 0) < tol_m and _norm3(err, 3) < tol_rad:
+                break
+            _task_jacobian(R, p, T_bf, T_ot, ad, pi, e, d1, de, om, y, J_f, J_o, J_y, L, J)
+            _newton_step_into(J, err, q, q_start, pulls[i], A, C, rhs, x)
+        qs[k] = q
+        xi_last[k] = xi
 
 
 @njit(cache=True)

@@ -23,8 +23,8 @@ import numpy as np
 
 from tapeplan.robot.cell import Cell
 from tapeplan.robot.collision import first_collision
-from tapeplan.robot.follow import CORRECTION_TOL_M, CORRECTION_TOL_RAD, FollowState, track
-from tapeplan.robot.kinematics import Setup
+from tapeplan.robot.follow import CORRECTION_TOL_M, CORRECTION_TOL_RAD, track_targets
+from tapeplan.robot.kinematics import Setup, arm_chain
 from tapeplan.robot.path_coordinates import PathTable
 from tapeplan.robot.model import ACCELERATION_LIMIT, GRAVITY_MODEL_RESERVE_NM, Robot
 from tapeplan.robot.rejections import Cause
@@ -65,16 +65,11 @@ def follow_in_time(setup: Setup, table: PathTable, plan: PhasePlan, lateral, q_s
     t = np.arange(0.0, plan.boundaries[-1] + 0.5 * rate_s, rate_s)
     want = desired(plan, lateral, t)
     phase, xi_d = want.phase, want.xi
-    data = setup.robot.model.createData()
-    state = FollowState(q=np.array(q_start, dtype=float), s_star=0.0, data=data)
-    qs, xis = np.empty((len(t), 7)), np.empty((len(t), 6))
     # Up to four steps a sample, the first with the nullspace pull; converged 100× tighter
     # than the search's corrections (checked from the second step on).
     pulls = (nullspace_pull * rate_s, 0.0, 0.0, 0.0)
     tolerance = (CORRECTION_TOL_M * 1e-2, CORRECTION_TOL_RAD * 1e-2)
-    for k in range(len(t)):
-        _, xi, _, _ = track(setup, table, state, xi_d[k], q_start, pulls, tolerance, check_first=False)
-        qs[k], xis[k] = state.q, xi
+    qs, xis = track_targets(arm_chain(setup.robot), setup, table, xi_d, q_start, pulls, tolerance)
     return JointTrajectory(t=t, phase=phase, q=qs, dq=np.gradient(qs, t, axis=0), xi=xis, xi_desired=xi_d)
 
 
@@ -259,14 +254,12 @@ def line_collides(world, robot: Robot, q_from: np.ndarray, q_to: np.ndarray) -> 
 
 def retreat_pose(setup: Setup, table: PathTable, q_start: np.ndarray, approach_xi3: float) -> np.ndarray:
     """The arm with the part lifted RETREAT_M further off the start along ξ3 (Newton, nullspace at q_start)."""
-    data = setup.robot.model.createData()
-    state = FollowState(q=q_start.copy(), s_star=0.0, data=data)
     y0 = float(table.roll_xi2(0.0))
     goal = np.array([0.0, y0, approach_xi3 + RETREAT_M, 0, 0, 0])
-    for step in np.linspace(0.0, 1.0, 16)[1:]:
-        target = goal * step + np.array([0, y0, approach_xi3, 0, 0, 0]) * (1 - step)
-        track(setup, table, state, target, q_start, (0.0, 0.0, 0.0))
-    return state.q
+    step = np.linspace(0.0, 1.0, 16)[1:, None]
+    targets = goal * step + np.array([0, y0, approach_xi3, 0, 0, 0]) * (1 - step)
+    qs, _ = track_targets(arm_chain(setup.robot), setup, table, targets, q_start, (0.0, 0.0, 0.0))
+    return qs[-1]
 
 
 @dataclass(frozen=True)
