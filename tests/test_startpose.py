@@ -163,25 +163,34 @@ def test_changed_mesh_is_refused(planned, tmp_path, capsys):
 
 # The demo tape (dome-mixed) is tests/test_inputs.py's demo test (on the default grid).
 @pytest.mark.parametrize("tape", sorted(p.name for p in (ROOT / "tapes").glob("*.yaml") if p.name != "dome-mixed.yaml"))
-def test_every_example_tape_gets_a_plan_at_least_as_good_as_the_naive_start(tape, tmp_path):
+def test_every_example_tape_gets_a_plan_at_least_as_good_as_the_naive_start(tape, tmp_path, request):
     """Acceptance 2: a plan for every part of every example tape; the chosen start is at least
     as good as the naive single-IK start on every score and better overall (or the naive one
     is infeasible).  And (issue 5) every part passes the closed-loop check — where the roll
     rests nowhere beside the tape, as map reports for every example.
 
     On the coarse grid (planning.GRID): the property holds on any grid, since the naive start is
-    one of its candidates; the default grid's search is the demo's (tests/test_inputs.py)."""
+    one of its candidates; the default grid's search is the demo's (tests/test_inputs.py).
+    dome-straight is the session's shared plan (conftest.dome_straight_planned: the same grid,
+    one worker), so map and startpose only read it back (their outputs are up to date)."""
     from tapeplan.verbs.map import run_map
     from tapeplan.verbs.simulate import run_simulate
     from tapeplan.verbs.startpose import run_startpose
 
-    mapped = run_map(ROOT / "tapes" / tape, out_dir=tmp_path)
+    if tape == "dome-straight.yaml":
+        where = request.getfixturevalue("dome_straight_planned")
+        mapped = run_map(where / "t.yaml", out_dir=where)
+        assert mapped["skipped"]
+    else:
+        where = tmp_path
+        mapped = run_map(ROOT / "tapes" / tape, out_dir=where)
     assert mapped["roll_reach"]["ok"], mapped["roll_reach"]
-    name = next(tmp_path.glob("*.path.json"))
-    summary = run_startpose(name, out_dir=tmp_path, grid=coarse_grid(), workers=1)
+    name = next(where.glob("*.path.json"))
+    summary = run_startpose(name, out_dir=where, grid=coarse_grid(), workers=1)
+    assert summary["skipped"] == (where != tmp_path)
     assert_at_least_as_good_as_naive(summary)
     for part in summary["parts"]:  # (the realistic plant's verdicts per part: docs/accuracy.md)
-        sim = run_simulate(Path(part["plan_dir"]), ideal=True)
+        sim = run_simulate(Path(part["plan_dir"]), out_dir=tmp_path / part["part"], ideal=True)
         assert sim["passed"], (part["part"], sim["failed"])
 
 
