@@ -106,13 +106,8 @@ def _follow_path(joint_rotation, joint_translation, flange_in_joint, O_in_F, T_i
                  rate, omega, xi1_table, targets, phase, q_start, pulls, q_lower, q_upper, margin, corrections,
                  tol_m, tol_rad, max_residual, qs, xi_first):
     n, nq = targets.shape[0], q_start.shape[0]
-    R, p = np.empty((nq + 1, 3, 3)), np.empty((nq + 1, 3))
-    T_bf, T_bo, T_ot = np.empty((4, 4)), np.empty((4, 4)), np.empty((4, 4))
-    pi, e, d1, de, om = np.empty(3), np.empty((3, 3)), np.empty(3), np.empty((3, 3)), np.empty(3)
-    R3, R_d, R_m, R_e = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
-    J_f, J_o, J_y, L, J = np.empty((6, nq)), np.empty((6, nq)), np.empty((6, nq)), np.empty((6, 6)), np.empty((6, nq))
-    A, C, rhs, x = np.empty((6, 6)), np.empty((6, 6)), np.empty((6, 1)), np.empty((6, 1))
-    xi, err, y = np.empty(6), np.empty(6), np.empty(3)
+    (R, p, T_bf, T_bo, T_ot, pi, e, d1, de, om, R3, R_d, R_m, R_e, J_f, J_o, J_y, L, J, A, C, rhs, x, xi, err,
+     y) = _follower_buffers(nq)
     ad = _flange_twist_to_object(O_in_F)
     q = q_start.copy()
     s_star = 0.0
@@ -155,6 +150,18 @@ def _follow_path(joint_rotation, joint_translation, flange_in_joint, O_in_F, T_i
 
 
 @njit(cache=True)
+def _follower_buffers(nq):
+    """The work arrays of ``_measure``, ``_task_jacobian`` and ``_newton_step_into`` for an arm of
+    nq joints: the chain's poses (R, p), the flange, object and tool poses, the path's buffers at
+    s*, the rotations of the error, the Jacobians and the 6×6 solve's, ξ, the error and y."""
+    return (np.empty((nq + 1, 3, 3)), np.empty((nq + 1, 3)), np.empty((4, 4)), np.empty((4, 4)), np.empty((4, 4)),
+            np.empty(3), np.empty((3, 3)), np.empty(3), np.empty((3, 3)), np.empty(3),
+            np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)),
+            np.empty((6, nq)), np.empty((6, nq)), np.empty((6, nq)), np.empty((6, 6)), np.empty((6, nq)),
+            np.empty((6, 6)), np.empty((6, 6)), np.empty((6, 1)), np.empty((6, 1)), np.empty(6), np.empty(6), np.empty(3))
+
+
+@njit(cache=True)
 def _flange_twist_to_object(O_in_F):
     """The adjoint (6×6) carrying the flange's body twist to O: T_OF = T_FO⁻¹, [[R, [t]× R], [0, R]]."""
     ad = np.zeros((6, 6))
@@ -191,13 +198,8 @@ def track_targets(chain: ArmChain, setup: Setup, table: PathTable, targets: np.n
 def _track_targets(joint_rotation, joint_translation, flange_in_joint, O_in_F, T_in_B, grid, position, frame, tangent,
                    rate, omega, xi1_table, targets, q_start, pulls, tol_m, tol_rad, qs, xi_last):
     nq = q_start.shape[0]
-    R, p = np.empty((nq + 1, 3, 3)), np.empty((nq + 1, 3))
-    T_bf, T_bo, T_ot = np.empty((4, 4)), np.empty((4, 4)), np.empty((4, 4))
-    pi, e, d1, de, om = np.empty(3), np.empty((3, 3)), np.empty(3), np.empty((3, 3)), np.empty(3)
-    R3, R_d, R_m, R_e = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
-    J_f, J_o, J_y, L, J = np.empty((6, nq)), np.empty((6, nq)), np.empty((6, nq)), np.empty((6, 6)), np.empty((6, nq))
-    A, C, rhs, x = np.empty((6, 6)), np.empty((6, 6)), np.empty((6, 1)), np.empty((6, 1))
-    xi, err, y = np.empty(6), np.empty(6), np.empty(3)
+    (R, p, T_bf, T_bo, T_ot, pi, e, d1, de, om, R3, R_d, R_m, R_e, J_f, J_o, J_y, L, J, A, C, rhs, x, xi, err,
+     y) = _follower_buffers(nq)
     ad = _flange_twist_to_object(O_in_F)
     q = q_start.copy()
     s_star = 0.0
