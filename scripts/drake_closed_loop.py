@@ -469,7 +469,7 @@ def controller_system(steps: SimSteps, plant, flange, X_FO: np.ndarray, mode: st
             if realistic:
                 _applied_torque(steps.sim, k, applied)
                 tau = applied.copy()
-            T_bo = steps.data.oMf[steps.flange_frame].homogeneous @ X_FO
+            T_bo = steps.flange_pose() @ X_FO
             R = T_bo[:3, :3]
             discrete_state.get_mutable_vector(0).SetFromVector(np.concatenate([tau, R @ w[3:], R @ w[:3]]))
 

@@ -145,3 +145,39 @@ def test_compiled_chain_is_pinocchios_forward_kinematics_and_jacobian():
         poses = frame_poses(chain, table, q).poses
         for f in links:
             assert np.abs(poses[f] - data.oMf[f].homogeneous).max() < 1e-12
+
+
+def test_compiled_dynamics_are_pinocchios_computeAllTerms():
+    """The compiled dynamics terms the closed-loop simulation steps with (kinematics.arm_dynamics_into)
+    against pinocchio's own computeAllTerms (M with the armature, nle, g, the last joint's bias
+    acceleration data.a) and getFrameJacobian (the flange's pose and LOCAL Jacobian) at random
+    configurations and velocities, on the robot's model and on one with a payload on the flange
+    (offset, with its own rotational inertia): each to 1e-10 of its largest entry."""
+    import pinocchio as pin
+
+    from tapeplan.robot.kinematics import arm_dynamics, arm_dynamics_into, dynamics_scratch
+
+    robot = load_robot()
+    loaded = robot.model.copy()
+    flange = loaded.frames[robot.flange_frame]
+    inertia = np.array([[0.02, 0.003, -0.001], [0.003, 0.015, 0.002], [-0.001, 0.002, 0.01]])
+    loaded.appendBodyToJoint(flange.parentJoint, pin.Inertia(1.7, np.array([0.01, -0.03, 0.08]), inertia),
+                             flange.placement)
+    rng = np.random.default_rng(5)
+    for model in (robot.model, loaded):
+        data, arm = model.createData(), arm_dynamics(model, robot.flange_frame)
+        chain = arm.chain
+        R, p, work = dynamics_scratch(7)
+        M, nle, g, T, J, a = np.empty((7, 7)), np.empty(7), np.empty(7), np.empty((4, 4)), np.empty((6, 7)), np.empty(6)
+        for _ in range(50):
+            q = rng.uniform(robot.q_lower, robot.q_upper)
+            v = rng.uniform(-2.0, 2.0, 7)
+            arm_dynamics_into(q, v, chain.joint_rotation, chain.joint_translation, chain.flange_in_joint, arm.mass,
+                              arm.com, arm.inertia, arm.armature, arm.gravity, True, R, p, work, M, nle, g, T, J, a)
+            pin.computeAllTerms(model, data, q, v)
+            J_ref = pin.getFrameJacobian(model, data, robot.flange_frame, pin.ReferenceFrame.LOCAL)  # (places oMf)
+            ref = {"M": np.triu(data.M) + np.triu(data.M, 1).T, "nle": data.nle, "g": data.g,
+                   "T": data.oMf[robot.flange_frame].homogeneous, "a": data.a[7].vector, "J": J_ref}
+            for name, mine in (("M", M), ("nle", nle), ("g", g), ("T", T), ("a", a), ("J", J)):
+                assert np.abs(mine - ref[name]).max() <= 1e-10 * np.abs(ref[name]).max(), name
+        assert np.abs(M - M.T).max() == 0.0

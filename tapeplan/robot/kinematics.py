@@ -146,11 +146,16 @@ class ArmChain:
 def arm_chain(robot: Robot) -> ArmChain:
     """The chain of ``robot``'s pinocchio model; ValueError where it is not a serial chain of
     revolute joints about z ending in the flange (what ``chain_poses_into`` computes)."""
-    model = robot.model
+    return model_chain(robot.model, robot.flange_frame)
+
+
+def model_chain(model, flange_frame: int) -> ArmChain:
+    """``arm_chain`` of a pinocchio ``model`` (the robot's, or one with a payload added) whose
+    flange is frame ``flange_frame``."""
     n = model.njoints - 1
     if list(model.parents)[1:] != list(range(n)) or any(j.shortname() != "JointModelRZ" for j in model.joints[1:]):
         raise ValueError("arm_chain: the model is not a serial chain of revolute joints about z")
-    flange = model.frames[robot.flange_frame]
+    flange = model.frames[flange_frame]
     if flange.parentJoint != n:
         raise ValueError("arm_chain: the flange is not on the last joint")
     return ArmChain(joint_rotation=np.array([model.jointPlacements[i].rotation for i in range(1, n + 1)]),
@@ -274,3 +279,157 @@ def frame_poses_along(chain: ArmChain, table: FrameTable, qs: np.ndarray) -> np.
         _frame_poses_into(qs[i], chain.joint_rotation, chain.joint_translation, table.frames, table.joints,
                           table.placements, out[i])
     return out
+
+
+# -- the arm's rigid-body dynamics, compiled (the closed-loop simulation needs M, n and the
+# flange's pose and Jacobian every step; pinocchio's computeAllTerms from Python costs ~3 µs of
+# calls a step, the compiled terms below ~1 µs)
+
+@dataclass(frozen=True)
+class ArmDynamics:
+    """The chain's inertial parameters as the compiled dynamics read them (SI): body i (carried
+    by joint i) has ``mass`` (n,) kg, its centre of mass ``com`` (n, 3) m and its rotational
+    inertia about it ``inertia`` (n, 3, 3) kg·m², both in joint i's frame (pinocchio's
+    ``model.inertias[i]``: what the URDF gives, the payload appended); ``armature`` (n,) the rotor
+    inertias on M's diagonal (kg·m²); ``gravity`` (3) in the base (m/s²)."""
+
+    chain: ArmChain
+    mass: np.ndarray
+    com: np.ndarray
+    inertia: np.ndarray
+    armature: np.ndarray
+    gravity: np.ndarray
+
+
+def arm_dynamics(model, flange_frame: int) -> ArmDynamics:
+    """The ArmDynamics of a pinocchio ``model`` (serial, revolute about z; ``model_chain``)."""
+    n = model.njoints - 1
+    inertias = [model.inertias[i] for i in range(1, n + 1)]
+    return ArmDynamics(chain=model_chain(model, flange_frame), mass=np.array([b.mass for b in inertias], dtype=float),
+                       com=np.array([b.lever for b in inertias], dtype=float).reshape(n, 3),
+                       inertia=np.array([b.inertia for b in inertias], dtype=float).reshape(n, 3, 3),
+                       armature=np.array(model.armature, dtype=float),
+                       gravity=np.ascontiguousarray(model.gravity.linear, dtype=float))
+
+
+def dynamics_scratch(n: int) -> tuple:
+    """The scratch arrays of ``arm_dynamics_into`` for a chain of n joints: the joints' poses
+    R (n + 1, 3, 3), p (n + 1, 3) and ``work`` (n, 40)."""
+    return np.empty((n + 1, 3, 3)), np.empty((n + 1, 3)), np.empty((n, 40))
+
+
+@njit(cache=True)
+def arm_dynamics_into(q, v, joint_rotation, joint_translation, flange_in_joint, mass, com, inertia, armature, gravity,
+                      with_gravity, R, p, work, M, nle, g, T_f, J_f, a_last):
+    """The arm's dynamics terms at (q, q̇) (rad, rad/s) — what the closed-loop step reads of
+    pinocchio's computeAllTerms and getFrameJacobian — to the outputs: the mass matrix M (n×n,
+    both triangles, the ``armature`` on its diagonal; CRBA), n(q, q̇) = C q̇ + g (``nle``; RNEA at
+    q̈ = 0), the generalised gravity g(q) when ``with_gravity`` (else ``g`` is left as it is), the
+    flange's pose ``T_f`` (4×4, base) and its LOCAL Jacobian ``J_f`` (6×n, linear rows first),
+    and the last joint's bias spatial acceleration (q̈ = 0, gravity left out) in its own frame,
+    linear first (``a_last``, 6: pinocchio's ``data.a[n]``).  R, p, ``work``: ``dynamics_scratch``.
+
+    Featherstone's algorithms (Rigid Body Dynamics Algorithms, 2008: RNEA 5.3, CRBA 6.2) with
+    every spatial quantity in the base's frame about its origin: joint i's motion subspace is
+    S_i = (o_i × z_i, z_i) for its axis z_i through o_i; body i's velocity v_i = v_{i−1} + S_i q̇_i,
+    its bias acceleration a_i = a_{i−1} + v_i × S_i q̇_i (from a_0 = −g for n, 0 for ``a_last``),
+    its force f_i = I_i a_i + v_i ×* I_i v_i; n_i = S_iᵀ Σ_{k≥i} f_k and M_ji = S_jᵀ (Σ_{k≥i} I_k) S_i
+    (j ≤ i).  A spatial inertia about the origin acts as (m v + ω × h, I_O ω + h × v), h = m c,
+    I_O = I_c + m (|c|² 1 − c cᵀ).  Agrees with pinocchio's to rounding (tests/test_kinematics.py)."""
+    n = q.shape[0]
+    chain_poses_into(q, joint_rotation, joint_translation, R, p)
+    frame_pose_into(R, p, n, flange_in_joint, T_f)
+    body_jacobian_into(R, p, T_f, J_f)
+    # work[i]: S_i (0:6); body i's m, h (6:10), I_O (16:25, row by row), then summed from the tip
+    # to the composite inertia of bodies i … n − 1; f_i (10:16), then Σ_{k≥i} f_k; R I_c (25:34)
+    vl0, vl1, vl2, va0, va1, va2 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    al0, al1, al2, aa0, aa1, aa2 = -gravity[0], -gravity[1], -gravity[2], 0.0, 0.0, 0.0
+    bl0, bl1, bl2, ba0, ba1, ba2 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    for i in range(n):
+        Ri, o, w = R[i + 1], p[i + 1], work[i]
+        z0, z1, z2 = Ri[0, 2], Ri[1, 2], Ri[2, 2]
+        s0, s1, s2 = o[1] * z2 - o[2] * z1, o[2] * z0 - o[0] * z2, o[0] * z1 - o[1] * z0
+        w[0], w[1], w[2], w[3], w[4], w[5] = s0, s1, s2, z0, z1, z2
+        qd = v[i]
+        # the joint's velocity (u, x) = S q̇ and the body's v = v_prev + S q̇
+        u0, u1, u2, x0, x1, x2 = s0 * qd, s1 * qd, s2 * qd, z0 * qd, z1 * qd, z2 * qd
+        vl0, vl1, vl2, va0, va1, va2 = vl0 + u0, vl1 + u1, vl2 + u2, va0 + x0, va1 + x1, va2 + x2
+        # v × (u, x) = (ω × u + v_lin × x, ω × x)
+        cl0 = (va1 * u2 - va2 * u1) + (vl1 * x2 - vl2 * x1)
+        cl1 = (va2 * u0 - va0 * u2) + (vl2 * x0 - vl0 * x2)
+        cl2 = (va0 * u1 - va1 * u0) + (vl0 * x1 - vl1 * x0)
+        ca0, ca1, ca2 = va1 * x2 - va2 * x1, va2 * x0 - va0 * x2, va0 * x1 - va1 * x0
+        al0, al1, al2, aa0, aa1, aa2 = al0 + cl0, al1 + cl1, al2 + cl2, aa0 + ca0, aa1 + ca1, aa2 + ca2
+        bl0, bl1, bl2, ba0, ba1, ba2 = bl0 + cl0, bl1 + cl1, bl2 + cl2, ba0 + ca0, ba1 + ca1, ba2 + ca2
+        # body i about the origin: c = o + R c_local, h = m c, I_O = R I_c Rᵀ + m (|c|² 1 − c cᵀ)
+        m = mass[i]
+        c0 = o[0] + (Ri[0, 0] * com[i, 0] + Ri[0, 1] * com[i, 1] + Ri[0, 2] * com[i, 2])
+        c1 = o[1] + (Ri[1, 0] * com[i, 0] + Ri[1, 1] * com[i, 1] + Ri[1, 2] * com[i, 2])
+        c2 = o[2] + (Ri[2, 0] * com[i, 0] + Ri[2, 1] * com[i, 1] + Ri[2, 2] * com[i, 2])
+        for a in range(3):
+            for b in range(3):
+                w[25 + 3 * a + b] = Ri[a, 0] * inertia[i, 0, b] + Ri[a, 1] * inertia[i, 1, b] \
+                    + Ri[a, 2] * inertia[i, 2, b]
+        cc = c0 * c0 + c1 * c1 + c2 * c2
+        for a in range(3):
+            ca = c0 if a == 0 else (c1 if a == 1 else c2)
+            for b in range(a, 3):
+                cb = c0 if b == 0 else (c1 if b == 1 else c2)
+                x = (w[25 + 3 * a] * Ri[b, 0] + w[26 + 3 * a] * Ri[b, 1] + w[27 + 3 * a] * Ri[b, 2]) \
+                    + m * ((cc if a == b else 0.0) - ca * cb)
+                w[16 + 3 * a + b] = x
+                w[16 + 3 * b + a] = x
+        h0, h1, h2 = m * c0, m * c1, m * c2
+        w[6], w[7], w[8], w[9] = m, h0, h1, h2
+        I00, I01, I02, I11, I12, I22 = w[16], w[17], w[18], w[20], w[21], w[24]
+        # f = I a + v ×* (I v), with (P, L) = I (lin, ang) = (m lin + ang × h, I_O ang + h × lin)
+        P0 = m * vl0 + (va1 * h2 - va2 * h1)
+        P1 = m * vl1 + (va2 * h0 - va0 * h2)
+        P2 = m * vl2 + (va0 * h1 - va1 * h0)
+        L0 = (I00 * va0 + I01 * va1 + I02 * va2) + (h1 * vl2 - h2 * vl1)
+        L1 = (I01 * va0 + I11 * va1 + I12 * va2) + (h2 * vl0 - h0 * vl2)
+        L2 = (I02 * va0 + I12 * va1 + I22 * va2) + (h0 * vl1 - h1 * vl0)
+        w[10] = m * al0 + (aa1 * h2 - aa2 * h1) + (va1 * P2 - va2 * P1)
+        w[11] = m * al1 + (aa2 * h0 - aa0 * h2) + (va2 * P0 - va0 * P2)
+        w[12] = m * al2 + (aa0 * h1 - aa1 * h0) + (va0 * P1 - va1 * P0)
+        w[13] = (I00 * aa0 + I01 * aa1 + I02 * aa2) + (h1 * al2 - h2 * al1) + (va1 * L2 - va2 * L1) \
+            + (vl1 * P2 - vl2 * P1)
+        w[14] = (I01 * aa0 + I11 * aa1 + I12 * aa2) + (h2 * al0 - h0 * al2) + (va2 * L0 - va0 * L2) \
+            + (vl2 * P0 - vl0 * P2)
+        w[15] = (I02 * aa0 + I12 * aa1 + I22 * aa2) + (h0 * al1 - h1 * al0) + (va0 * L1 - va1 * L0) \
+            + (vl0 * P1 - vl1 * P0)
+    # the last joint's bias acceleration in its frame: (Rᵀ (a_lin + α × o), Rᵀ α)
+    Rn, on = R[n], p[n]
+    b0 = bl0 + (ba1 * on[2] - ba2 * on[1])
+    b1 = bl1 + (ba2 * on[0] - ba0 * on[2])
+    b2 = bl2 + (ba0 * on[1] - ba1 * on[0])
+    for a in range(3):
+        a_last[a] = Rn[0, a] * b0 + Rn[1, a] * b1 + Rn[2, a] * b2
+        a_last[3 + a] = Rn[0, a] * ba0 + Rn[1, a] * ba1 + Rn[2, a] * ba2
+    # backward: the forces and the inertias summed from the tip
+    for i in range(n - 1, 0, -1):
+        for a in range(6, 25):
+            work[i - 1, a] += work[i, a]
+    gx, gy, gz = -gravity[0], -gravity[1], -gravity[2]
+    for i in range(n):
+        w = work[i]
+        s0, s1, s2, z0, z1, z2 = w[0], w[1], w[2], w[3], w[4], w[5]
+        nle[i] = (s0 * w[10] + s1 * w[11] + s2 * w[12]) + (z0 * w[13] + z1 * w[14] + z2 * w[15])
+        # the composite inertia on S_i: (P, L), then M_ji = S_j · (P, L)
+        m, h0, h1, h2 = w[6], w[7], w[8], w[9]
+        P0 = m * s0 + (z1 * h2 - z2 * h1)
+        P1 = m * s1 + (z2 * h0 - z0 * h2)
+        P2 = m * s2 + (z0 * h1 - z1 * h0)
+        L0 = (w[16] * z0 + w[17] * z1 + w[18] * z2) + (h1 * s2 - h2 * s1)
+        L1 = (w[19] * z0 + w[20] * z1 + w[21] * z2) + (h2 * s0 - h0 * s2)
+        L2 = (w[22] * z0 + w[23] * z1 + w[24] * z2) + (h0 * s1 - h1 * s0)
+        for j in range(i + 1):
+            u = work[j]
+            x = (u[0] * P0 + u[1] * P1 + u[2] * P2) + (u[3] * L0 + u[4] * L1 + u[5] * L2)
+            M[j, i] = x
+            M[i, j] = x
+        M[i, i] += armature[i]
+        if with_gravity:  # g_i = S_iᵀ (Σ_{k≥i} I_k)(−g, 0) = S_iᵀ (−m g, h × (−g))
+            g[i] = (s0 * (m * gx) + s1 * (m * gy) + s2 * (m * gz)) \
+                + (z0 * (h1 * gz - h2 * gy) + z1 * (h2 * gx - h0 * gz) + z2 * (h0 * gy - h1 * gx))
+    return M

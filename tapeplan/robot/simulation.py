@@ -51,14 +51,15 @@ from tapeplan.robot.cell import Impedance
 from tapeplan.robot.contact import (GAP_COLUMN, RollContact, contact_in_o_into, contact_scratch, near_roll_among,
                                     near_roll_in_grid, triangle_grid)
 from tapeplan.robot.follow import coordinate_error_into
-from tapeplan.robot.kinematics import Setup, tool_in_object_into, tool_jacobian_in_object_into
+from tapeplan.robot.kinematics import (Setup, arm_dynamics, arm_dynamics_into, dynamics_scratch, tool_in_object_into,
+                                       tool_jacobian_in_object_into)
 from tapeplan.robot.plant_errors import (IDEAL, PlantErrors, first_order_gain, friction_torque_into,
                                          payload_difference_into)
 from tapeplan.robot.path_coordinates import (PathTable, coordinate_map_into, coordinates_into, evaluate_path,
                                              evaluate_path_into, project_into, rotation_matrix)
 from tapeplan.robot.targets import PAPER, ExecutionTarget
 from tapeplan.robot.trajectory import DesiredTrajectory
-from tapeplan.small_linalg import cholesky_solve_into, mm, mm_into, mv, mv_into
+from tapeplan.small_linalg import cholesky_into, cholesky_solve_into, mm, mm_into, mv, mv_into
 
 #: Sample time of the F/T sensor (s), as on the paper's ATI sensor.
 SENSOR_PERIOD_S = 333e-6
@@ -190,7 +191,6 @@ def perturbed_setup(setup: Setup, offset_m: np.ndarray, tilt_rad: np.ndarray) ->
 _F1 = types.Array(types.float64, 1, "C")
 _F2 = types.Array(types.float64, 2, "C")
 _F3 = types.Array(types.float64, 3, "C")
-_F2F = types.Array(types.float64, 2, "F")   # pinocchio's (Eigen's) column-major matrices
 _I1 = types.Array(types.int64, 1, "C")
 _B1 = types.Array(types.boolean, 1, "C")
 _f8 = types.float64
@@ -257,9 +257,13 @@ class _Sim(structref.StructRefProxy):
 structref.define_boxing(_SimType, _Sim)
 
 _SIM_FIELDS = [
-    # pinocchio's results: views into its data, refreshed in place by computeAllTerms (M, n)
-    # and getFrameJacobian (which places the flange frame: R_BF, p_BF)
-    ("M", _F2F), ("nle", _F1), ("R_bf", _F2F), ("p_bf", _F1),
+    # the arm's dynamics terms at the step's (q, q̇) (kinematics.arm_dynamics_into): M (both
+    # triangles), n = C q̇ + g, the flange's LOCAL Jacobian J_f (its pose in ``T_bf``); the model
+    # they come from (ArmDynamics: the chain, the bodies' mass, centre, inertia, the armature,
+    # gravity) and their scratch (the joints' poses, dynamics_scratch's work)
+    ("M", _F2), ("nle", _F1), ("J_f", _F2), ("joint_rotation", _F3), ("joint_translation", _F2),
+    ("flange_in_joint", _F2), ("body_mass", _F1), ("body_com", _F2), ("body_inertia", _F3), ("model_armature", _F1),
+    ("model_gravity", _F1), ("joint_R", _F3), ("joint_p", _F2), ("dynamics_work", _F2),
     # the plant's state, which pinocchio reads too
     ("q", _F1), ("v", _F1),
     # the trajectory at Ts and the sensor's samples
@@ -309,7 +313,7 @@ _SIM_FIELDS = [
     # of the sensors' offset and noise the torque loop passes on); the model's armature B̂, what
     # of it torque feedback takes off the controller's M (B̂ K_T/(1 + K_T)), the arm's rotor
     # inertias less the controller's; the payload rows; pinocchio's bias acceleration of the
-    # flange's joint (a view), the flange in that joint's frame, gravity; the sensors' noise (a
+    # flange's joint (from the dynamics terms), the flange in that joint's frame, gravity; the sensors' noise (a
     # row per step) and offset; q̇ of the previous step, the estimate τ̂_e (tared, then
     # low-passed with α_e) and its tare; ΔM, Δn, the friction law's τ_f and scratch
     ("realistic", types.boolean), ("estimate_tau_e", types.boolean), ("delay", types.int64), ("tau_line", _F2),
@@ -326,7 +330,7 @@ _SIM_FIELDS = [
     ("fric_model", _F2), ("has_friction_model", types.boolean), ("tau_fm", _F1),
     # the execution target (robot/targets.py; the paper's: every step, nothing added): the
     # controller's cycle in steps and its period (s); whether the robot adds its own gravity
-    # compensation g (pinocchio's data.g, a view) and joint impedance K_j, ζ_j; whether the
+    # compensation g (the model's, from the dynamics terms) and joint impedance K_j, ζ_j; whether the
     # controller's torque is replaced by the joint path's (the position target) and that path
     # (a row per step); the joint position sent and the one acting (one cycle late); the robot's
     # own torque
@@ -337,13 +341,16 @@ _SIM_TYPE = _SimType(_SIM_FIELDS)
 
 
 @njit(cache=True)
-def _new_sim(pinocchio, plant, trajectory, table, kinematics, control, flags, triangles, roll, carry, log, real,
+def _new_sim(dynamics, plant, trajectory, table, kinematics, control, flags, triangles, roll, carry, log, real,
              target):
     """A ``_Sim`` from the groups of its fields, in ``_SIM_FIELDS``' order, with its buffers
     allocated (cached machine code: the constructor structref generates would compile ~2 s in
     every process)."""
     sim = structref.new(_SIM_TYPE)
-    sim.M, sim.nle, sim.R_bf, sim.p_bf = pinocchio
+    (sim.joint_rotation, sim.joint_translation, sim.flange_in_joint, sim.body_mass, sim.body_com, sim.body_inertia,
+     sim.model_armature, sim.model_gravity, sim.joint_R, sim.joint_p, sim.dynamics_work) = dynamics
+    n_joints = sim.joint_rotation.shape[0]
+    sim.M, sim.nle, sim.J_f = np.empty((n_joints, n_joints)), np.empty(n_joints), np.empty((6, n_joints))
     sim.q, sim.v = plant
     sim.xi_d, sim.dxi_d, sim.ddxi_d, sim.noise, sim.sample = trajectory
     sim.grid, sim.position, sim.frame, sim.tangent, sim.rate, sim.omega, sim.xi1 = table
@@ -388,22 +395,21 @@ def _new_sim(pinocchio, plant, trajectory, table, kinematics, control, flags, tr
 
 
 @njit(cache=True)
-def _flange_pose_into(R_bf, p_bf, T):
-    """T_BF (4×4) from pinocchio's rotation and translation (what ``.homogeneous`` builds)."""
-    for i in range(3):
-        for j in range(3):
-            T[i, j] = R_bf[i, j]
-        T[i, 3] = p_bf[i]
-        T[3, i] = 0.0
-    T[3, 3] = 1.0
+def _dynamics(sim):
+    """The arm's dynamics terms at (q, q̇) to ``sim.M``, ``nle``, ``J_f``, ``T_bf``, ``a_joint``
+    (and ``g`` on a target whose robot adds its gravity compensation)."""
+    arm_dynamics_into(sim.q, sim.v, sim.joint_rotation, sim.joint_translation, sim.flange_in_joint, sim.body_mass,
+                      sim.body_com, sim.body_inertia, sim.model_armature, sim.model_gravity, sim.robot_gravity,
+                      sim.joint_R, sim.joint_p, sim.dynamics_work, sim.M, sim.nle, sim.g, sim.T_bf, sim.J_f,
+                      sim.a_joint)
 
 
 @njit(cache=True)
 def _full_mass_matrix_into(M, Ms):
-    """M with its lower triangle filled, to ``Ms``: computeAllTerms fills the upper triangle only."""
+    """M copied to ``Ms`` (which the realistic plant changes in place)."""
     for i in range(7):
         for j in range(7):
-            Ms[i, j] = M[i, j] if j >= i else M[j, i]
+            Ms[i, j] = M[i, j]
 
 
 @njit(cache=True)
@@ -412,6 +418,39 @@ def _task_jacobian(sim, J_f, y):
     in O.  Needs π … π_o′ at s* in the buffers (``evaluate_path_into``)."""
     tool_jacobian_in_object_into(mm_into(sim.ad_nom, J_f, sim.J_o), y, sim.Jy)
     mm_into(coordinate_map_into(sim.pi, sim.e, sim.d1, sim.de, sim.om, y, sim.L), sim.Jy, sim.J)
+
+
+@njit(cache=True)
+def _pseudo_inverse_t_into(J, JJt, L, X):
+    """Ĵ⁺ᵀ = (ĴĴᵀ)⁻¹Ĵ (6×7) to ``X`` with ĴĴᵀ and its Cholesky factor formed in ``JJt``, ``L``:
+    ``cholesky_solve_into(mm_into(J, J.T, JJt), J, L, X)`` entry by entry, the same roundings —
+    ĴĴᵀ's lower triangle only (the factorisation reads no more), and the triangular solves
+    of the seven right-hand sides side by side, where one after another each division waited
+    for the last (~0.5 µs of a step)."""
+    n, m = J.shape[0], J.shape[1]
+    for i in range(n):
+        for j in range(i + 1):
+            acc = 0.0
+            for k in range(m):
+                acc += J[i, k] * J[j, k]
+            JJt[i, j] = acc
+    if not cholesky_into(JJt, n, L, 0.0):
+        raise np.linalg.LinAlgError("Matrix is not positive definite.")
+    for i in range(n):  # L y = b
+        d = L[i, i]
+        for c in range(m):
+            acc = J[i, c]
+            for k in range(i):
+                acc -= L[i, k] * X[k, c]
+            X[i, c] = acc / d
+    for i in range(n - 1, -1, -1):  # Lᵀ x = y
+        d = L[i, i]
+        for c in range(m):
+            acc = X[i, c]
+            for k in range(i + 1, n):
+                acc -= L[k, i] * X[k, c]
+            X[i, c] = acc / d
+    return X
 
 
 @njit(cache=True)
@@ -435,7 +474,7 @@ def _controller(sim, J_f, tau_e, k):
         e[j] = -e[j]
     v, q = sim.v, sim.q
     # Ĵ⁺ = Ĵᵀ(ĴĴᵀ)⁻¹, formed as its transpose (ĴĴᵀ)⁻¹Ĵ: ĴĴᵀ is symmetric positive definite
-    Jp = cholesky_solve_into(mm_into(J, J.T, sim.JJt), J, sim.chol, sim.Jp_t).T
+    Jp = _pseudo_inverse_t_into(J, sim.JJt, sim.chol, sim.Jp_t).T
     f_hat = mv_into(Jp.T, tau_e, sim.f_hat)
     # The vector arithmetic of (35), (36), (33) entry by entry, in the order of the vector
     # expressions in the comments (the same roundings, without a temporary array for each).
@@ -569,7 +608,7 @@ def _true_dynamics(sim, J_f):
     """The true arm's M − M̂ and n − n̂ at this step's (q, q̇) to ``sim.dM``, ``sim.dn`` (the
     rotor inertias' change and the payload's; plant_errors.payload_difference_into) and the
     drives' friction law's torque to ``sim.tau_f`` (the links feel ``friction_felt`` of it)."""
-    payload_difference_into(J_f, sim.v, sim.R_bf, sim.a_joint, sim.R_jf, sim.p_jf, sim.gravity, sim.payloads,
+    payload_difference_into(J_f, sim.v, sim.T_bf, sim.a_joint, sim.R_jf, sim.p_jf, sim.gravity, sim.payloads,
                             sim.d_armature, sim.dM, sim.dn, sim.Jc, sim.pe_work)
     friction_torque_into(sim.fric, sim.v, sim.tau_f)
     if sim.has_link_friction:
@@ -709,14 +748,14 @@ def _realistic_plant(sim, k):
 
 
 @njit(cache=True)
-def _step(sim, k, J_f):
+def _step(sim, k):
     """Step k at Ts: the contact (true kinematics), the controller (nominal kinematics), the
-    torque limits and the plant (1) — q̈ = M⁻¹(τ + τ_e − n) with pinocchio's M (rotor inertias
-    included) and n = C q̇ + g, then semi-implicit Euler.  Call after pinocchio's
-    computeAllTerms at (q, q̇) and ``J_f = getFrameJacobian`` (LOCAL) of the flange.  q, q̇,
-    Ĵ (J_prev), the state (s*, whether Ĵ of the previous step exists, the largest |τ|/τ_max
-    so far) and the sensor reading are updated in place; every LOG_EVERY-th step is logged."""
-    _flange_pose_into(sim.R_bf, sim.p_bf, sim.T_bf)
+    torque limits and the plant (1) — q̈ = M⁻¹(τ + τ_e − n) with the model's M (rotor inertias
+    included) and n = C q̇ + g, then semi-implicit Euler.  Call after ``_dynamics`` at (q, q̇).
+    q, q̇, Ĵ (J_prev), the state (s*, whether Ĵ of the previous step exists, the largest
+    |τ|/τ_max so far) and the sensor reading are updated in place; every LOG_EVERY-th step is
+    logged."""
+    J_f = sim.J_f
     do_log, li = k % LOG_EVERY == 0, k // LOG_EVERY
     state, wrench = sim.state, sim.wrench
     if do_log:
@@ -772,11 +811,25 @@ def _step(sim, k, J_f):
                     row[4, j] = sim.tau_robot[j]
 
 
-def _compiled_step(sim: _Sim):
-    """``_step``'s machine code for ``sim`` and J_f as getFrameJacobian returns it (C-ordered
-    6×7), to call without numba's dispatch: that hashes the type of ``sim`` — all its field
-    types — at every call, ~1 µs, a tenth of a step."""
-    return _step.compile((numba.typeof(sim), types.int64, _F2))
+@njit(cache=True)
+def _advance(sim, k):
+    """Step k at the current (q, q̇): the dynamics terms, then ``_step``."""
+    _dynamics(sim)
+    _step(sim, k)
+
+
+@njit(cache=True)
+def _run_steps(sim, n):
+    """Steps 0 … n − 1, each ``_advance``: the whole loop in machine code."""
+    for k in range(n):
+        _dynamics(sim)
+        _step(sim, k)
+
+
+def _compiled_advance(sim: _Sim):
+    """``_advance``'s machine code for ``sim``, to call without numba's dispatch: that hashes
+    the type of ``sim`` — all its field types — at every call, ~1 µs, a tenth of a step."""
+    return _advance.compile((numba.typeof(sim), types.int64))
 
 
 @njit(cache=True)
@@ -807,7 +860,7 @@ def _sensor_into(pi, e, f_o, m_o, out):
     return out
 
 
-def _realistic_fields(plant: Plant, data, fid: int, n: int, Ts: float, rng: np.random.Generator,
+def _realistic_fields(plant: Plant, fid: int, n: int, Ts: float, rng: np.random.Generator,
                       log: SimLog, target: ExecutionTarget = PAPER) -> tuple:
     """``_Sim``'s fields of the realistic plant (``_SIM_FIELDS``' realistic group) for ``plant.errors``
     over ``n`` steps of ``Ts`` (s); the sensors' noise drawn from ``rng`` (after the F/T
@@ -819,9 +872,7 @@ def _realistic_fields(plant: Plant, data, fid: int, n: int, Ts: float, rng: np.r
     if not target.is_paper:
         errors = replace(errors, torque_delay_steps=target.delay_cycles * target.steps_per_cycle(Ts))
     frame = model.frames[fid]
-    a_joint = data.a[frame.parentJoint].vector  # a view: computeAllTerms refreshes it in place
-    if a_joint.ctypes.data != data.a[frame.parentJoint].vector.ctypes.data:
-        raise RuntimeError("this pinocchio returns copies of its data, not views; simulate needs views")
+    a_joint = np.zeros(6)  # (the step's dynamics terms write it)
     fric = errors.friction.table() if errors.friction is not None else np.zeros((4, 7))
     link_fric = errors.link_friction.table() if errors.link_friction is not None else np.ones((4, 7))
     model_fric = errors.friction_model.table() if errors.friction_model is not None else np.ones((4, 7))
@@ -859,13 +910,11 @@ class SimSteps:
     state the steps read and integrate in place, ``log`` and ``state`` (s*, whether Ĵ of the
     previous step exists, the largest |τ|/τ_max, its step and joint) filled as they run, ``t``
     the steps' times (s).  ``advance(k)`` runs step k at the current ``q``, ``v``; ``outputs()``
-    its command and the roll's wrench.  Not frozen: it is the running simulation's state."""
+    its command and the roll's wrench, ``flange_pose()`` the flange's pose it worked at.  Not
+    frozen: it is the running simulation's state."""
 
     sim: object
     step: object
-    model: object
-    data: object
-    flange_frame: int
     q: np.ndarray
     v: np.ndarray
     log: SimLog
@@ -873,26 +922,31 @@ class SimSteps:
     t: np.ndarray
 
     def advance(self, k: int) -> None:
-        import pinocchio as pin  # (pinocchio: heavy to import, not needed by map)
-
-        pin.computeAllTerms(self.model, self.data, self.q, self.v)
-        # also places the flange frame (data.oMf[fid], which sim reads)
-        J_f = pin.getFrameJacobian(self.model, self.data, self.flange_frame, pin.ReferenceFrame.LOCAL)
-        self.step(self.sim, k, J_f)
+        self.step(self.sim, k)
 
     def outputs(self) -> tuple[np.ndarray, np.ndarray]:
         """The last step's command τ after the torque limits (N·m) and the roll's wrench on the
         part (f N, m N·m; in O, about O's origin) — copies."""
-        out = np.empty(13)
+        out = np.empty(29)
         _outputs_into(self.sim, out)
-        return out[:7], out[7:]
+        return out[:7], out[7:13]
+
+    def flange_pose(self) -> np.ndarray:
+        """T_BF (4×4, m) of the last step: the flange's pose at the q it started from — a copy."""
+        out = np.empty(29)
+        _outputs_into(self.sim, out)
+        return out[13:].reshape(4, 4)
 
 
 @njit(cache=True)
 def _outputs_into(sim, out):
-    """``SimSteps.outputs``: τ and the wrench to ``out`` (13): the proxy has no field access."""
+    """``SimSteps.outputs`` and ``flange_pose``: τ, the wrench and T_BF (row by row) to ``out``
+    (29): the proxy has no field access."""
     out[:7] = sim.tau
-    out[7:] = sim.wrench
+    out[7:13] = sim.wrench
+    for i in range(4):
+        for j in range(4):
+            out[13 + 4 * i + j] = sim.T_bf[i, j]
 
 
 def run_simulation(plant: Plant, controller: Controller, part: PartContact, trajectory: DesiredTrajectory,
@@ -900,23 +954,14 @@ def run_simulation(plant: Plant, controller: Controller, part: PartContact, traj
     """Simulate the plan's ``trajectory`` (at Ts; SI) in closed loop from q_start (rad).
 
     The ``plant`` moves the part where it really is, the ``controller`` works on the nominal
-    kinematics.  Per step: pinocchio's computeAllTerms (M, nle, Jacobians) and the flange
-    Jacobian, then one compiled step (``_step``: the contact, the controller, the plant),
-    which reads pinocchio's results in place.
+    kinematics.  Per step: the arm's dynamics terms (M, n, the flange's pose and Jacobian;
+    kinematics.arm_dynamics_into, pinocchio's to rounding), then the step (``_step``: the
+    contact, the controller, the plant) — all steps in one compiled loop.
     """
-    import pinocchio as pin  # (pinocchio: heavy to import, not needed by map)
-
     steps = prepare_simulation(plant, controller, part, trajectory, q_start, options)
-    model, data, fid, q, v, sim, step = steps.model, steps.data, steps.flange_frame, steps.q, steps.v, steps.sim, \
-        steps.step
     n, t_arr, state, log = len(steps.t), steps.t, steps.state, steps.log
-    local = pin.ReferenceFrame.LOCAL
     wall = time.perf_counter()
-    for k in range(n):
-        pin.computeAllTerms(model, data, q, v)
-        # also places the flange frame (data.oMf[fid], which sim reads)
-        J_f = pin.getFrameJacobian(model, data, fid, local)
-        step(sim, k, J_f)
+    _run_steps(steps.sim, n)
     wall = time.perf_counter() - wall
     max_tau_frac = float(state[2])
     return SimRun(log=log, max_torque_fraction=max_tau_frac, torque_saturated=max_tau_frac > 1.0, wall_s=wall,
@@ -933,8 +978,10 @@ def prepare_simulation(plant: Plant, controller: Controller, part: PartContact, 
     model, setup, true_setup, table = plant.model, controller.setup, plant.setup, controller.table
     contact, impedance, torque_limit = part.roll, controller.impedance, plant.torque_limit
     rng = np.random.default_rng(options.seed)
-    data = model.createData()
     fid = setup.robot.flange_frame
+    arm = arm_dynamics(model, fid)
+    dynamics = (arm.chain.joint_rotation, arm.chain.joint_translation, arm.chain.flange_in_joint, arm.mass, arm.com,
+                arm.inertia, arm.armature, arm.gravity, *dynamics_scratch(len(arm.mass)))
     t_arr, phase = trajectory.t, trajectory.phase
     xi_d, dxi_d, ddxi_d = (np.ascontiguousarray(a, dtype=float) for a in (trajectory.xi, trajectory.dxi,
                                                                            trajectory.ddxi))
@@ -969,28 +1016,19 @@ def prepare_simulation(plant: Plant, controller: Controller, part: PartContact, 
     reach = np.hypot(0.5 * contact.length, contact.radius) + CONTACT_MARGIN_M
     grid = triangle_grid(tris, CONTACT_GRID_CELL * reach)
     state = np.zeros(5)  # s*, whether Ĵ of the previous step exists, the largest |τ|/τ_max, its step, joint
-    oMf = data.oMf[fid]
-    views = (data.M, data.nle, oMf.rotation, oMf.translation)
-    # sim reads these in place each step: they must be views of pinocchio's data (eigenpy gives
-    # them so), not copies that would go stale after the first computeAllTerms.
-    fresh = (data.M, data.nle, data.oMf[fid].rotation, data.oMf[fid].translation)
-    if any(a.ctypes.data != b.ctypes.data for a, b in zip(views, fresh)):
-        raise RuntimeError("this pinocchio returns copies of its data, not views; simulate needs views")
     target = options.target
-    real = _realistic_fields(plant, data, fid, n, Ts, rng, log, target)
+    real = _realistic_fields(plant, fid, n, Ts, rng, log, target)
     period = target.steps_per_cycle(Ts)
-    if target.robot_gravity and data.g.ctypes.data != data.g.ctypes.data:
-        raise RuntimeError("this pinocchio returns copies of its data, not views; simulate needs views")
     impedance = target.joint_impedance
     path = target.joint_path_rad
     if path is not None and len(path) != n:
         raise ValueError(f"the joint path has {len(path)} rows for {n} steps")
     target_fields = (period, Ts * period, bool(target.robot_gravity), path is not None,
-                     data.g if target.robot_gravity else np.zeros(7),
+                     np.zeros(7),  # (g: the step's dynamics terms write it)
                      np.zeros(7) if impedance is None else np.ascontiguousarray(impedance.stiffness_nm_rad, dtype=float),
                      np.zeros(7) if impedance is None else np.ascontiguousarray(impedance.damping_ratio, dtype=float),
                      np.zeros((1, 7)) if path is None else np.ascontiguousarray(path, dtype=float))
-    sim = _new_sim(views, (q, v),
+    sim = _new_sim(dynamics, (q, v),
                    (xi_d, dxi_d, ddxi_d, noise, sample), tab, kinematics,
                    (q0, Md, Dd, Kd, Kn, Dn, Ts, np.ascontiguousarray(torque_limit, dtype=float)),
                    (bool(options.controller), bool(options.contact), bool(options.sensor_feedback)),
@@ -1000,5 +1038,4 @@ def prepare_simulation(plant: Plant, controller: Controller, part: PartContact, 
                     float(contact.rolling_resistance), CONTACT_MARGIN_M),
                    (np.zeros((6, 7)), state, np.zeros(6), np.zeros(6)),
                    (log.e, log.xi, log.force_c, log.tau, log.q, log.normal), real, target_fields)
-    return SimSteps(sim=sim, step=_compiled_step(sim), model=model, data=data, flange_frame=fid, q=q, v=v, log=log,
-                    state=state, t=t_arr)
+    return SimSteps(sim=sim, step=_compiled_advance(sim), q=q, v=v, log=log, state=state, t=t_arr)
