@@ -265,10 +265,24 @@ def first_order_gain(bandwidth_hz: float | None, Ts: float) -> float:
 
 @njit(cache=True)
 def friction_torque_into(table, v, out):
-    """τ_f (N·m) of ``JointFriction.table()`` at joint velocities ``v`` (rad/s), to ``out``."""
+    """τ_f (N·m) of ``JointFriction.table()`` at joint velocities ``v`` (rad/s), to ``out``; a
+    table with a fifth row (``friction_table_at_rest``) gives its tanh(q̇_o/ε), the same number,
+    not computed again (a tanh costs ~10 ns, and the plant's step evaluates three laws)."""
+    at_rest = table.shape[0] > 4
     for j in range(v.shape[0]):
         fc, eps, vo, fv = table[0, j], table[1, j], table[2, j], table[3, j]
-        out[j] = fv * v[j] + fc * (np.tanh((v[j] + vo) / eps) - np.tanh(vo / eps))
+        rest = table[4, j] if at_rest else np.tanh(vo / eps)
+        out[j] = fv * v[j] + fc * (np.tanh((v[j] + vo) / eps) - rest)
+    return out
+
+
+@njit(cache=True)
+def friction_table_at_rest(table):
+    """``JointFriction.table()`` (4×n) with a fifth row tanh(q̇_o/ε), for ``friction_torque_into``."""
+    out = np.empty((5, table.shape[1]))
+    out[:4] = table
+    for j in range(table.shape[1]):
+        out[4, j] = np.tanh(table[2, j] / table[1, j])
     return out
 
 

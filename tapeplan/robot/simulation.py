@@ -53,7 +53,7 @@ from tapeplan.robot.contact import (GAP_COLUMN, RollContact, contact_in_o_into, 
 from tapeplan.robot.follow import coordinate_error_into
 from tapeplan.robot.kinematics import (Setup, arm_dynamics, arm_dynamics_into, dynamics_scratch, tool_in_object_into,
                                        tool_jacobian_in_object_into)
-from tapeplan.robot.plant_errors import (IDEAL, PlantErrors, first_order_gain, friction_torque_into,
+from tapeplan.robot.plant_errors import (IDEAL, PlantErrors, first_order_gain, friction_table_at_rest, friction_torque_into,
                                          payload_difference_into)
 from tapeplan.robot.path_coordinates import (PathTable, coordinate_map_into, coordinates_into, evaluate_path,
                                              evaluate_path_into, project_into, rotation_matrix)
@@ -309,12 +309,13 @@ _SIM_FIELDS = [
     # estimated from the joint torque sensors, the torque delay (steps) and its line of commands
     # (one row per step of delay and one), the torque loop's lag α and its output (the torque
     # the joints got), the link side's torque τ_J over the last step; the drives' friction law
-    # (4×7) and the share of it the links feel, (1 + error)/(1 + K_T); K_T/(1 + K_T) (the share
-    # of the sensors' offset and noise the torque loop passes on); the model's armature B̂, what
-    # of it torque feedback takes off the controller's M (B̂ K_T/(1 + K_T)), the arm's rotor
-    # inertias less the controller's; the payload rows; pinocchio's bias acceleration of the
-    # flange's joint (from the dynamics terms), the flange in that joint's frame, gravity; the sensors' noise (a
-    # row per step) and offset; q̇ of the previous step, the estimate τ̂_e (tared, then
+    # (5×7: plant_errors.friction_table_at_rest, as the friction tables below) and the share of
+    # it the links feel, (1 + error)/(1 + K_T); K_T/(1 + K_T) (the share of the sensors' offset
+    # and noise the torque loop passes on); the model's armature B̂, what of it torque feedback
+    # takes off the controller's M (B̂ K_T/(1 + K_T)), the arm's rotor inertias less the
+    # controller's; the payload rows; the bias acceleration of the flange's joint (from the
+    # dynamics terms), the flange in that joint's frame, gravity; the sensors' noise (a row per
+    # step) and offset; q̇ of the previous step, the estimate τ̂_e (tared, then
     # low-passed with α_e) and its tare; ΔM, Δn, the friction law's τ_f and scratch
     ("realistic", types.boolean), ("estimate_tau_e", types.boolean), ("delay", types.int64), ("tau_line", _F2),
     ("torque_alpha", _f8), ("tau_joint", _F1), ("tau_link", _F1), ("fric", _F2), ("friction_felt", _f8),
@@ -328,6 +329,8 @@ _SIM_FIELDS = [
     # the controller's model of that friction, which its τ_e estimate adds back (4×7; whether
     # there is one), and its torque
     ("fric_model", _F2), ("has_friction_model", types.boolean), ("tau_fm", _F1),
+    # whether the drives have friction (``fric``; none: τ_f stays 0)
+    ("has_friction", types.boolean),
     # the execution target (robot/targets.py; the paper's: every step, nothing added): the
     # controller's cycle in steps and its period (s); whether the robot adds its own gravity
     # compensation g (the model's, from the dynamics terms) and joint impedance K_j, ζ_j; whether the
@@ -365,7 +368,7 @@ def _new_sim(dynamics, plant, trajectory, table, kinematics, control, flags, tri
     (sim.realistic, sim.estimate_tau_e, sim.delay, sim.torque_alpha, sim.fric, sim.friction_felt, sim.loop_share,
      sim.armature, sim.b_reduce, sim.d_armature, sim.payloads, sim.a_joint, sim.R_jf, sim.p_jf, sim.gravity,
      sim.tau_noise, sim.tau_offset, sim.estimate_alpha, sim.log_real, sim.link_fric, sim.has_link_friction,
-     sim.fric_model, sim.has_friction_model) = real
+     sim.fric_model, sim.has_friction_model, sim.has_friction) = real
     sim.tau_fl, sim.tau_fm = np.zeros(7), np.zeros(7)
     sim.period, sim.Tc, sim.robot_gravity, sim.position_mode, sim.g, sim.Kj, sim.zeta, sim.q_path = target
     sim.q_sent, sim.q_cmd, sim.tau_robot = np.zeros(7), np.zeros(7), np.zeros(7)
@@ -610,7 +613,8 @@ def _true_dynamics(sim, J_f):
     drives' friction law's torque to ``sim.tau_f`` (the links feel ``friction_felt`` of it)."""
     payload_difference_into(J_f, sim.v, sim.T_bf, sim.a_joint, sim.R_jf, sim.p_jf, sim.gravity, sim.payloads,
                             sim.d_armature, sim.dM, sim.dn, sim.Jc, sim.pe_work)
-    friction_torque_into(sim.fric, sim.v, sim.tau_f)
+    if sim.has_friction:  # (else τ_f stays 0)
+        friction_torque_into(sim.fric, sim.v, sim.tau_f)
     if sim.has_link_friction:
         friction_torque_into(sim.link_fric, sim.v, sim.tau_fl)
 
@@ -878,6 +882,7 @@ def _realistic_fields(plant: Plant, fid: int, n: int, Ts: float, rng: np.random.
     model_fric = errors.friction_model.table() if errors.friction_model is not None else np.ones((4, 7))
     if errors.friction is None:
         fric[1] = 1.0  # (ε: any positive value; F_c = F_v = 0)
+    fric, link_fric, model_fric = (friction_table_at_rest(t) for t in (fric, link_fric, model_fric))
     if errors.torque_delay_steps < 0:
         raise ValueError(f"torque_delay_steps must be 0 or more (got {errors.torque_delay_steps})")
     gain = float(errors.torque_feedback_gain)
@@ -901,7 +906,7 @@ def _realistic_fields(plant: Plant, fid: int, n: int, Ts: float, rng: np.random.
             np.ascontiguousarray(frame.placement.rotation), np.ascontiguousarray(frame.placement.translation),
             np.ascontiguousarray(model.gravity.linear), noise, np.ascontiguousarray(errors.torque_offset_nm, dtype=float),
             first_order_gain(errors.estimate_bandwidth_hz, Ts), real_log, link_fric, errors.link_friction is not None,
-            model_fric, errors.friction_model is not None)
+            model_fric, errors.friction_model is not None, errors.friction is not None)
 
 
 @dataclass
