@@ -11,10 +11,10 @@ simulation of the whole plan at Ts = 125 µs on one core and reports its real-ti
 and on the ideal model (``--ideal``).  Reference in the same process: a bare Python loop of
 pinocchio's dynamics alone (computeAllTerms + ABA + integration) for the same number of
 steps, and the ratio of the two.  The verb's wall time covers both plants it runs by default (the
-realistic one and the ideal beside it); the loop of ``--ideal`` is timed too.  Also where the time goes: the pinocchio calls of a step
-(computeAllTerms and the flange's getFrameJacobian, which is all the loop calls besides the
-compiled step) and the compiled step (contact, controller, plant) with its call.  The three are
-timed back to back in ROUNDS rounds (a shared machine's speed drifts) and the median round is
+realistic one and the ideal beside it); the loop of ``--ideal`` is timed too.  Also, for scale,
+what the loop's step costs against pinocchio's computeAllTerms and the flange's getFrameJacobian
+called from Python alone (what the loop called every step before it formed those terms itself:
+now the whole loop is one compiled call).  The three are timed back to back in ROUNDS rounds (a shared machine's speed drifts) and the median round is
 reported.  On a machine shared with other jobs the wall times swing with its load (the ratio
 of one round's two loops from 1x to 4x), so the closed loop and the bare loop are also timed in
 CPU time (``time.process_time``: the waits for a core left out), ROUNDS times each, median.
@@ -143,8 +143,9 @@ def _bench_plan(plan: Path, out: Path, label: str) -> None:
           f"{loop_ideal / bare:.2f}x the bare loop")
     print(f"{label}: bare pinocchio loop (computeAllTerms + ABA + integration): real-time factor {duration / bare:.2f}; "
           f"the full loop takes {loop / bare:.2f}x its time")
-    print(f"{label}: of a step: pinocchio calls {pin_part / steps * 1e6:.1f} µs, the compiled step with its call "
-          f"{(loop - pin_part) / steps * 1e6:.1f} µs")
+    print(f"{label}: of a step: the loop's whole step (dynamics terms, contact, controller, plant; compiled) "
+          f"{loop / steps * 1e6:.1f} µs; pinocchio's computeAllTerms + getFrameJacobian from Python alone "
+          f"{pin_part / steps * 1e6:.1f} µs")
     cpu = sorted(_cpu_rounds(plan), key=lambda r: r[0] / r[1])
     sim, bare = cpu[len(cpu) // 2]
     print(f"{label}: CPU time (median of {ROUNDS}): the closed loop {sim / steps * 1e6:.1f} µs a step, the bare loop "

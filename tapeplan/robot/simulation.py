@@ -64,13 +64,15 @@ from tapeplan.small_linalg import cholesky_into, cholesky_solve_into, mm, mm_int
 #: Sample time of the F/T sensor (s), as on the paper's ATI sensor.
 SENSOR_PERIOD_S = 333e-6
 #: How often the set of the part's triangles near the roll is refreshed (steps) and its margin
-#: (m): in 64 steps (8 ms) the part moves at most 0.25 mm (30 mm/s along the path, at most
-#: 15 mm/s towards the roll), well inside the 1 mm margin.
+#: (m): the closer set below is chosen from it up to 48 steps after a refresh, when a triangle
+#: within CONTACT_CLOSE_MARGIN_M of the roll lay at most that plus CONTACT_SPEED_M_S · 48 Ts =
+#: 0.125 + 0.36 mm from it at the refresh — inside 0.6 mm (every triangle that can push is in
+#: both sets, so the wrench is the same as with a wider margin; the set is ~0.8 times 1 mm's).
 CONTACT_REFRESH_STEPS = 64
-CONTACT_MARGIN_M = 0.001
+CONTACT_MARGIN_M = 0.0006
 #: The triangles the contact integrates over: those of that set within a closer margin,
 #: refreshed more often — in 16 steps (2 ms) the part moves at most 0.06 mm, inside 0.125 mm.
-#: Every triangle in it costs 10–30 ns a step, and in the 1 mm set most lie outside the roll.
+#: Every triangle in it costs 10–30 ns a step, and in the 0.6 mm set most lie outside the roll.
 #: Any such set holds every triangle that pushes, in the same order, so the wrench is the same.
 CONTACT_CLOSE_STEPS = 16
 CONTACT_CLOSE_MARGIN_M = 0.000125
