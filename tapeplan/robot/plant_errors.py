@@ -291,9 +291,10 @@ def payload_difference_into(J_f, v, R_bf, a_joint, R_jf, p_jf, gravity, payloads
     """ΔM (7×7) and Δn (7) of the true arm against the nominal model, to ``dM``, ``dn``.
 
     ``J_f``: the flange's LOCAL Jacobian (6×7, linear rows first); ``v`` = q̇; ``R_bf``: the
-    flange's rotation in the base; ``a_joint``: pinocchio's bias acceleration (q̈ = 0) of the
-    flange's parent joint in its frame (6, linear first: ``data.a[j].vector`` after
-    computeAllTerms); ``R_jf``, ``p_jf``: the flange in that joint's frame; ``gravity`` (3, in
+    flange's rotation in the base (its top-left 3×3 is read: the pose T_BF will do);
+    ``a_joint``: the bias acceleration (q̈ = 0) of the flange's parent joint in its frame (6,
+    linear first: pinocchio's ``data.a[j].vector`` after computeAllTerms,
+    kinematics.arm_dynamics_into's ``a_last``); ``R_jf``, ``p_jf``: the flange in that joint's frame; ``gravity`` (3, in
     the base); ``payloads``: rows (sign, mass kg, c_x, c_y, c_z m in the flange frame) — each
     a point mass whose M and n are added with its sign (−1 the nominal, +1 the true);
     ``d_armature``: the rotor inertias' change (kg·m², on M's diagonal).  ``Jc`` (3×7) and
