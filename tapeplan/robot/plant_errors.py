@@ -265,10 +265,24 @@ def first_order_gain(bandwidth_hz: float | None, Ts: float) -> float:
 
 @njit(cache=True)
 def friction_torque_into(table, v, out):
-    """τ_f (N·m) of ``JointFriction.table()`` at joint velocities ``v`` (rad/s), to ``out``."""
+    """τ_f (N·m) of ``JointFriction.table()`` at joint velocities ``v`` (rad/s), to ``out``; a
+    table with a fifth row (``friction_table_at_rest``) gives its tanh(q̇_o/ε), the same number,
+    not computed again (a tanh costs ~10 ns, and the plant's step evaluates three laws)."""
+    at_rest = table.shape[0] > 4
     for j in range(v.shape[0]):
         fc, eps, vo, fv = table[0, j], table[1, j], table[2, j], table[3, j]
-        out[j] = fv * v[j] + fc * (np.tanh((v[j] + vo) / eps) - np.tanh(vo / eps))
+        rest = table[4, j] if at_rest else np.tanh(vo / eps)
+        out[j] = fv * v[j] + fc * (np.tanh((v[j] + vo) / eps) - rest)
+    return out
+
+
+@njit(cache=True)
+def friction_table_at_rest(table):
+    """``JointFriction.table()`` (4×n) with a fifth row tanh(q̇_o/ε), for ``friction_torque_into``."""
+    out = np.empty((5, table.shape[1]))
+    out[:4] = table
+    for j in range(table.shape[1]):
+        out[4, j] = np.tanh(table[2, j] / table[1, j])
     return out
 
 
@@ -277,9 +291,10 @@ def payload_difference_into(J_f, v, R_bf, a_joint, R_jf, p_jf, gravity, payloads
     """ΔM (7×7) and Δn (7) of the true arm against the nominal model, to ``dM``, ``dn``.
 
     ``J_f``: the flange's LOCAL Jacobian (6×7, linear rows first); ``v`` = q̇; ``R_bf``: the
-    flange's rotation in the base; ``a_joint``: pinocchio's bias acceleration (q̈ = 0) of the
-    flange's parent joint in its frame (6, linear first: ``data.a[j].vector`` after
-    computeAllTerms); ``R_jf``, ``p_jf``: the flange in that joint's frame; ``gravity`` (3, in
+    flange's rotation in the base (its top-left 3×3 is read: the pose T_BF will do);
+    ``a_joint``: the bias acceleration (q̈ = 0) of the flange's parent joint in its frame (6,
+    linear first: pinocchio's ``data.a[j].vector`` after computeAllTerms,
+    kinematics.arm_dynamics_into's ``a_last``); ``R_jf``, ``p_jf``: the flange in that joint's frame; ``gravity`` (3, in
     the base); ``payloads``: rows (sign, mass kg, c_x, c_y, c_z m in the flange frame) — each
     a point mass whose M and n are added with its sign (−1 the nominal, +1 the true);
     ``d_armature``: the rotor inertias' change (kg·m², on M's diagonal).  ``Jc`` (3×7) and
