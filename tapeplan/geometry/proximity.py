@@ -301,6 +301,7 @@ def spheres_may_touch(poses, sphere_row, sphere_centre, sphere_radius, body_star
     n = sphere_centre.shape[0]
     world = np.empty((n, 3))
     balls = np.empty((ball_centre.shape[0], 3))
+    in_mesh, to_solid = np.empty(3), np.empty((4, 4))  # scratch: one allocation, not one a test
     for s in range(poses.shape[0]):
         P = poses[s]
         for i in range(n):
@@ -319,7 +320,8 @@ def spheres_may_touch(poses, sphere_row, sphere_centre, sphere_radius, body_star
             for i in range(body_start[b], body_start[b + 1]):
                 if _solid_gap(solid_kind[f], solid_size[f], solid_inverse[f], world[i]) - sphere_radius[i] <= margin:
                     if sphere_cluster[i] < 0 or _cluster_near_solid(
-                            sphere_cluster[i], solid_inverse[f] @ P[mesh_row], solid_kind[f], solid_size[f], order,
+                            sphere_cluster[i], _compose(solid_inverse[f], P[mesh_row], to_solid), solid_kind[f],
+                            solid_size[f], order,
                             starts, vertices, faces, centroids, radii, margin):
                         near = True
                         break
@@ -337,7 +339,7 @@ def spheres_may_touch(poses, sphere_row, sphere_centre, sphere_radius, body_star
                     for j in range(body_start[c], body_start[c + 1]):
                         if not _apart(world[i], world[j], sphere_radius[i] + sphere_radius[j] + margin):
                             if sphere_cluster[i] < 0 or _cluster_near_sphere(
-                                    sphere_cluster[i], _to_frame(P[mesh_row], world[j]), sphere_radius[j], order,
+                                    sphere_cluster[i], _to_frame(P[mesh_row], world[j], in_mesh), sphere_radius[j], order,
                                     starts, vertices, faces, centroids, radii, margin):
                                 near = True
                                 break
@@ -350,9 +352,18 @@ def spheres_may_touch(poses, sphere_row, sphere_centre, sphere_radius, body_star
 
 
 @njit(cache=True)
-def _to_frame(T, p):
-    """The point p (base) in the frame of the pose T (4×4): Tᵀ's rotation times (p − T's origin)."""
-    out = np.empty(3)
+def _compose(A, B, out):
+    """A B of two 4×4 rigid poses into ``out`` (4×4), returned."""
+    for r in range(4):
+        for c in range(4):
+            out[r, c] = A[r, 0] * B[0, c] + A[r, 1] * B[1, c] + A[r, 2] * B[2, c] + A[r, 3] * B[3, c]
+    return out
+
+
+@njit(cache=True)
+def _to_frame(T, p, out):
+    """The point p (base) in the frame of the pose T (4×4): Tᵀ's rotation times (p − T's origin),
+    into ``out`` (3,), returned."""
     for a in range(3):
         out[a] = T[0, a] * (p[0] - T[0, 3]) + T[1, a] * (p[1] - T[1, 3]) + T[2, a] * (p[2] - T[2, 3])
     return out
@@ -400,31 +411,41 @@ def _apply(T, p, out):
 
 @njit(cache=True)
 def _point_triangle_distance(p, a, b, c):
-    """|p − the triangle abc's closest point to p| (Ericson, Real-Time Collision Detection, 5.1.5)."""
-    ab, ac, ap = b - a, c - a, p - a
-    d1, d2 = ab @ ap, ac @ ap
+    """|p − the triangle abc's closest point to p| (Ericson, Real-Time Collision Detection, 5.1.5).
+    In scalars: the search asks it millions of times, and 3-vectors would each be an allocation."""
+    abx, aby, abz = b[0] - a[0], b[1] - a[1], b[2] - a[2]
+    acx, acy, acz = c[0] - a[0], c[1] - a[1], c[2] - a[2]
+    apx, apy, apz = p[0] - a[0], p[1] - a[1], p[2] - a[2]
+    d1 = abx * apx + aby * apy + abz * apz
+    d2 = acx * apx + acy * apy + acz * apz
     if d1 <= 0.0 and d2 <= 0.0:
-        q = a
+        qx, qy, qz = a[0], a[1], a[2]
     else:
-        bp = p - b
-        d3, d4 = ab @ bp, ac @ bp
-        cp = p - c
-        d5, d6 = ab @ cp, ac @ cp
+        bpx, bpy, bpz = p[0] - b[0], p[1] - b[1], p[2] - b[2]
+        d3 = abx * bpx + aby * bpy + abz * bpz
+        d4 = acx * bpx + acy * bpy + acz * bpz
+        cpx, cpy, cpz = p[0] - c[0], p[1] - c[1], p[2] - c[2]
+        d5 = abx * cpx + aby * cpy + abz * cpz
+        d6 = acx * cpx + acy * cpy + acz * cpz
         vc, vb, va = d1 * d4 - d3 * d2, d5 * d2 - d1 * d6, d3 * d6 - d5 * d4
         if d3 >= 0.0 and d4 <= d3:
-            q = b
+            qx, qy, qz = b[0], b[1], b[2]
         elif vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
-            q = a + d1 / (d1 - d3) * ab
+            v = d1 / (d1 - d3)
+            qx, qy, qz = a[0] + v * abx, a[1] + v * aby, a[2] + v * abz
         elif d6 >= 0.0 and d5 <= d6:
-            q = c
+            qx, qy, qz = c[0], c[1], c[2]
         elif vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
-            q = a + d2 / (d2 - d6) * ac
+            w = d2 / (d2 - d6)
+            qx, qy, qz = a[0] + w * acx, a[1] + w * acy, a[2] + w * acz
         elif va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:
-            q = b + (d4 - d3) / ((d4 - d3) + (d5 - d6)) * (c - b)
+            w = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+            qx, qy, qz = b[0] + w * (c[0] - b[0]), b[1] + w * (c[1] - b[1]), b[2] + w * (c[2] - b[2])
         else:
             denom = 1.0 / (va + vb + vc)
-            q = a + ab * (vb * denom) + ac * (vc * denom)
-    return np.sqrt((p[0] - q[0]) ** 2 + (p[1] - q[1]) ** 2 + (p[2] - q[2]) ** 2)
+            v, w = vb * denom, vc * denom
+            qx, qy, qz = a[0] + abx * v + acx * w, a[1] + aby * v + acy * w, a[2] + abz * v + acz * w
+    return np.sqrt((p[0] - qx) ** 2 + (p[1] - qy) ** 2 + (p[2] - qz) ** 2)
 
 
 @njit(cache=True, inline="always")
