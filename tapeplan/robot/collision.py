@@ -544,28 +544,63 @@ def cell_bodies(cell: Cell, setup: Setup) -> CellBodies:
     return CellBodies(robot_bodies, sensor, boxes, roll, roll_core)
 
 
-def collision_world(cell: Cell, mesh: SurfaceMesh, setup: Setup) -> CollisionWorld:
-    """Build the cell's bodies (the part's mesh converted from mm to m)."""
-    import fcl  # (python-fcl: heavy to import, not needed by map)
-    import trimesh  # (trimesh: heavy to import, not needed by map)
+@dataclass(frozen=True)
+class PartGeometry:
+    """What a collision world holds of the part besides python-fcl's objects, in plain arrays (m,
+    in O), so that it can be built once and sent to other processes (the start-pose search's
+    workers rebuild only the BVHs from it): the part's convex hull, whether the part is its own
+    hull, and the triangle clusters of the mesh and of the hull (``mesh_clusters``; None: built
+    on first use)."""
 
+    hull_vertices_m: np.ndarray
+    hull_faces: np.ndarray
+    convex: bool
+    clusters: MeshClusters | None = None
+    hull_clusters: MeshClusters | None = None
+
+
+def part_geometry(mesh: SurfaceMesh, clustered: bool = False, hull=None) -> PartGeometry:
+    """The ``PartGeometry`` of a mesh (mm): its convex hull (trimesh's), or ``hull`` = (vertices
+    in m, faces) of a part known to be convex (its own hull); ``clustered``: with the clusters."""
+    vertices = mesh.vertices / 1000.0
+    if hull is None:
+        import trimesh  # (trimesh: heavy to import, not needed by map)
+
+        solid = trimesh.Trimesh(vertices, mesh.faces, process=False)
+        found = solid.convex_hull
+        hull_v, hull_f, convex = np.asarray(found.vertices, dtype=float), np.asarray(found.faces), bool(solid.is_convex)
+    else:
+        hull_v, hull_f, convex = np.asarray(hull[0], dtype=float), np.asarray(hull[1]), True
+    if not clustered:
+        return PartGeometry(hull_v, hull_f, convex)
+    return PartGeometry(hull_v, hull_f, convex, mesh_clusters(vertices, np.asarray(mesh.faces)),
+                        mesh_clusters(hull_v, hull_f))
+
+
+def collision_world(cell: Cell, mesh: SurfaceMesh, setup: Setup, geometry: PartGeometry | None = None) \
+        -> CollisionWorld:
+    """Build the cell's bodies (the part's mesh converted from mm to m); ``geometry``: the
+    mesh's ``part_geometry`` if known (else it is formed here, its clusters on first use)."""
+    import fcl  # (python-fcl: heavy to import, not needed by map)
+
+    if geometry is None:
+        geometry = part_geometry(mesh)
     bodies = cell_bodies(cell, setup)
     vertices = mesh.vertices / 1000.0
     part_geom = bvh_model(vertices, mesh.faces)
     part = Body("part", fcl.CollisionObject(part_geom, fcl.Transform()), None, np.eye(4), part_geom)
-    solid = trimesh.Trimesh(vertices, mesh.faces, process=False)
-    hull = solid.convex_hull
-    hull_geom = bvh_model(hull.vertices, hull.faces)
+    hull_geom = bvh_model(geometry.hull_vertices_m, geometry.hull_faces)
     part_hull = Body("part", fcl.CollisionObject(hull_geom, fcl.Transform()), None, np.eye(4), hull_geom)
     by_name = {b.name: b for b in bodies.robot_bodies}
     pairs = [(by_name[a], by_name[b]) for a, b in LINK_PAIRS if a in by_name and b in by_name]
     return CollisionWorld(robot_bodies=bodies.robot_bodies, sensor=bodies.sensor, part=part, part_hull=part_hull,
-                          convex=bool(solid.is_convex),
+                          convex=geometry.convex,
                           fixed_for_robot=bodies.fixed_for_robot, fixed_for_part=bodies.boxes + [bodies.roll_core],
                           setup=setup,
                           link_pairs=pairs, part_vertices_m=vertices,
-                          part_faces=np.asarray(mesh.faces), hull_vertices_m=np.asarray(hull.vertices, dtype=float),
-                          hull_faces=np.asarray(hull.faces))
+                          part_faces=np.asarray(mesh.faces), hull_vertices_m=geometry.hull_vertices_m,
+                          hull_faces=geometry.hull_faces, _clusters=geometry.clusters,
+                          _hull_clusters=geometry.hull_clusters)
 
 
 def placed_along(robot, qs):

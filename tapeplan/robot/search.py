@@ -24,7 +24,7 @@ import numpy as np
 from tapeplan.errors import WorkerFailed
 from tapeplan.interrupts import pause_point, signals_deferred
 from tapeplan.robot.cell import Cell
-from tapeplan.robot.collision import collision_world
+from tapeplan.robot.collision import PartGeometry, collision_world, part_geometry
 from tapeplan.robot.follow import AT_LIMIT, CANNOT_FOLLOW, follow_path
 from tapeplan.robot.ik import BRANCHES, arm_angle, dh_flange_offset, reach_excess_m, solve_ik, srs_ik
 from tapeplan.robot.kinematics import (ArmChain, FramePoses, FrameTable, Setup, arm_chain, frame_poses, frame_poses_along,
@@ -259,6 +259,9 @@ class SearchContext:
     chain: ArmChain | None = None
     frames: FrameTable | None = None
     pulls: np.ndarray | None = None
+    #: the part's hull and triangle clusters (``collision.part_geometry``): formed once, in the
+    #: verb's process when workers search, and sent to them (``geometry``)
+    part_geometry: PartGeometry | None = None
     _flange_offset: np.ndarray | None = None
     _starts: dict = field(default_factory=dict)
 
@@ -287,11 +290,17 @@ class SearchContext:
             self._starts[key] = setup, start_flange_target(setup, self.table, self.phases.approach_xi3)
         return self._starts[key]
 
+    def geometry(self) -> PartGeometry:
+        """The part's ``collision.part_geometry`` with its clusters (formed on first use)."""
+        if self.part_geometry is None:
+            self.part_geometry = part_geometry(self.mesh, clustered=True)
+        return self.part_geometry
+
     def world(self, setup: Setup):
         # The fixed bodies do not depend on the setup and the part's BVH is dear to build
         # (~4 µs a face): one world, told which setup places the part.
         if self.collisions is None:
-            self.collisions = collision_world(self.cell, self.mesh, setup)
+            self.collisions = collision_world(self.cell, self.mesh, setup, self.geometry())
         self.collisions.setup = setup
         return self.collisions
 
@@ -504,11 +513,13 @@ def choose(results: list[CandidateResult]) -> CandidateResult | None:
 _WORKER_CONTEXT: SearchContext | None = None  # one per worker process, set by its initializer
 
 
-def _init_worker(context_factory, parent_alive) -> None:
+def _init_worker(context_factory, parent_alive, geometry: PartGeometry | None = None) -> None:
     global _WORKER_CONTEXT
     exit_when_closed(parent_alive)  # first: the factory takes a while
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the process group; the verb's process decides
     _WORKER_CONTEXT = context_factory()
+    if geometry is not None:  # formed by the verb's process: the worker builds only python-fcl's BVHs
+        _WORKER_CONTEXT.part_geometry = geometry
 
 
 def _evaluate_chunk(chunk: list[Candidate]) -> list[CandidateResult]:
@@ -583,7 +594,9 @@ def search(ctx: SearchContext, grid: SearchGrid, workers: int = 1, context_facto
 
     With ``workers`` > 1 the candidates are evaluated in that many processes, each of which
     builds its own context by calling ``context_factory()`` (a picklable callable returning a
-    SearchContext equal to ``ctx``: the search reads no files).  The result list is in
+    SearchContext equal to ``ctx``: the search reads no files) and is sent ``ctx``'s part
+    geometry (``SearchContext.geometry``, formed here while the workers' fork server starts).
+    The result list is in
     candidate order (result i is candidate i) whatever ``workers`` is, and each evaluation
     is deterministic, so the outcome does not depend on it.  ``preload``: modules the workers'
     fork server imports first (``worker_context``).
@@ -596,17 +609,26 @@ def search(ctx: SearchContext, grid: SearchGrid, workers: int = 1, context_facto
     def stages(mapper):
         results = _run_all(mapper, cands, progress, 0)
         results += _run_all(mapper, refinement(results, len(cands)), progress, len(results))
-        results += improve_on_naive(results, lambda c: _run_all(mapper, c, None, 0, chunk=1), len(results))
+        # the pattern search's moves (8 a step) in one chunk a worker: each step waits for all of them
+        results += improve_on_naive(results, lambda c: _run_all(mapper, c, None, 0, chunk=-(-len(c) // workers)),
+                                    len(results))
         return results
 
     if workers <= 1 or context_factory is None:
         return stages(lambda chunks: ([evaluate(ctx, x) for x in c] for c in chunks))
     context = worker_context(preload)
     quiet_resource_tracker()
+    if context.get_start_method() == "forkserver":
+        # The server imports and warms up (~1.7 s CPU) while this process forms the part's
+        # geometry that the workers are sent (the first worker's start waits for the server).
+        from multiprocessing import forkserver
+
+        forkserver.ensure_running()
+    geometry = None if ctx is None else ctx.geometry()
     # Only this process holds the write end: the workers see EOF when it ends (robot.orphans).
     parent_alive, alive_w = context.Pipe(duplex=False)
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_init_worker,
-                               initargs=(context_factory, parent_alive))
+                               initargs=(context_factory, parent_alive, geometry))
     try:
         return stages(lambda chunks: _in_order(pool, chunks))
     except BrokenProcessPool as exc:
