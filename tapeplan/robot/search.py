@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import signal
+import threading
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures import TimeoutError as FutureTimeout
 from concurrent.futures.process import BrokenProcessPool
@@ -526,6 +527,11 @@ def _evaluate_chunk(chunk: list[Candidate]) -> list[CandidateResult]:
     return [evaluate(_WORKER_CONTEXT, c) for c in chunk]
 
 
+def _started() -> bool:
+    """A worker's first task: it has started (its initializer has run)."""
+    return True
+
+
 def refinement(results: list[CandidateResult], first_index: int, seeds: int = REFINE_SEEDS) -> list[Candidate]:
     """A finer look around the naive start and the best grid candidates.
 
@@ -596,6 +602,8 @@ def search(ctx: SearchContext, grid: SearchGrid, workers: int = 1, context_facto
     builds its own context by calling ``context_factory()`` (a picklable callable returning a
     SearchContext equal to ``ctx``: the search reads no files) and is sent ``ctx``'s part
     geometry (``SearchContext.geometry``, formed here while the workers' fork server starts).
+    Until the first worker has started (the fork server's warm-up, ~1.2 s CPU) this process
+    evaluates the candidates itself (``_in_order``; ``ctx`` None: it waits).
     The result list is in
     candidate order (result i is candidate i) whatever ``workers`` is, and each evaluation
     is deterministic, so the outcome does not depend on it.  ``preload``: modules the workers'
@@ -606,11 +614,15 @@ def search(ctx: SearchContext, grid: SearchGrid, workers: int = 1, context_facto
     ends, also by an exception (SIGINT, SIGTERM: ``errors.Interrupted``), they are ended."""
     cands = candidates(grid)
 
+    share = max(workers, 1)
+
     def stages(mapper):
         results = _run_all(mapper, cands, progress, 0)
-        results += _run_all(mapper, refinement(results, len(cands)), progress, len(results))
+        # the refinement (~75 candidates, most followed to the end) in smaller chunks, a few a worker
+        finer = refinement(results, len(cands))
+        results += _run_all(mapper, finer, progress, len(results), chunk=max(1, min(16, -(-len(finer) // (4 * share)))))
         # the pattern search's moves (8 a step) in one chunk a worker: each step waits for all of them
-        results += improve_on_naive(results, lambda c: _run_all(mapper, c, None, 0, chunk=-(-len(c) // workers)),
+        results += improve_on_naive(results, lambda c: _run_all(mapper, c, None, 0, chunk=-(-len(c) // share)),
                                     len(results))
         return results
 
@@ -619,7 +631,7 @@ def search(ctx: SearchContext, grid: SearchGrid, workers: int = 1, context_facto
     context = worker_context(preload)
     quiet_resource_tracker()
     if context.get_start_method() == "forkserver":
-        # The server imports and warms up (~1.7 s CPU) while this process forms the part's
+        # The server imports and warms up (~1.2 s CPU) while this process forms the part's
         # geometry that the workers are sent (the first worker's start waits for the server).
         from multiprocessing import forkserver
 
@@ -629,8 +641,10 @@ def search(ctx: SearchContext, grid: SearchGrid, workers: int = 1, context_facto
     parent_alive, alive_w = context.Pipe(duplex=False)
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_init_worker,
                                initargs=(context_factory, parent_alive, geometry))
+    starting, started = _start_workers(pool)
+    here = None if ctx is None else (lambda chunk: [evaluate(ctx, c) for c in chunk])
     try:
-        return stages(lambda chunks: _in_order(pool, chunks))
+        return stages(lambda chunks: _in_order(pool, chunks, here, started))
     except BrokenProcessPool as exc:
         raise WorkerFailed(f"a search worker process died ({exc}); rerun with --workers 1") from None
     except FutureTimeout:
@@ -640,6 +654,27 @@ def search(ctx: SearchContext, grid: SearchGrid, workers: int = 1, context_facto
             _stop(pool)
             alive_w.close()
             parent_alive.close()
+            starting.join(timeout=5)
+
+
+def _start_workers(pool: ProcessPoolExecutor) -> tuple[threading.Thread, threading.Event]:
+    """Start the pool's first worker in a thread, which sets the event once it has started (or
+    failed to: the search's own submissions then raise).  A worker's start waits for the fork
+    server's warm-up (~1.2 s CPU, more on a loaded machine): meanwhile the search's process
+    evaluates candidates itself (``_in_order``)."""
+    started = threading.Event()
+
+    def start():
+        try:
+            pool.submit(_started).result()
+        except BaseException:  # (the search's own submissions raise it again, in its thread)
+            pass
+        finally:
+            started.set()
+
+    thread = threading.Thread(target=start, name="tapeplan-search-workers-start", daemon=True)
+    thread.start()
+    return thread, started
 
 
 def worker_context(preload: tuple[str, ...] = ()):
@@ -658,9 +693,21 @@ def worker_context(preload: tuple[str, ...] = ()):
     return mp.get_context("spawn")
 
 
-def _in_order(pool: ProcessPoolExecutor, chunks: list[list[Candidate]]):
-    """The chunks' results in order; a chunk that gives none for WORKER_STALL_S raises."""
-    futures = [pool.submit(_evaluate_chunk, c) for c in chunks]
+def _in_order(pool: ProcessPoolExecutor, chunks: list[list[Candidate]], here=None, started=None):
+    """The chunks' results in order; a chunk that gives none for WORKER_STALL_S raises.
+
+    Until ``started`` (a threading.Event: the workers have started, ``_start_workers``) is set,
+    ``here`` (a chunk → its results, in this process; None: none) evaluates the chunks from the
+    first on; the others, always the last one, go to the workers.  Each evaluation is
+    deterministic: who evaluates a chunk does not change its results."""
+    k = 0
+    if here is not None:
+        while k < len(chunks) - 1 and not started.is_set():
+            yield here(chunks[k])
+            k += 1
+    if started is not None and not started.wait(WORKER_STALL_S):
+        raise FutureTimeout
+    futures = [pool.submit(_evaluate_chunk, c) for c in chunks[k:]]
     for k, f in enumerate(futures):
         result = f.result(timeout=WORKER_STALL_S)
         if k == 0:
