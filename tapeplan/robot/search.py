@@ -628,14 +628,9 @@ def search(ctx: SearchContext, grid: SearchGrid, workers: int = 1, context_facto
 
     if workers <= 1 or context_factory is None:
         return stages(lambda chunks: ([evaluate(ctx, x) for x in c] for c in chunks))
-    context = worker_context(preload)
-    quiet_resource_tracker()
-    if context.get_start_method() == "forkserver":
-        # The server imports and warms up (~1.2 s CPU) while this process forms the part's
-        # geometry that the workers are sent (the first worker's start waits for the server).
-        from multiprocessing import forkserver
-
-        forkserver.ensure_running()
+    # The server imports and warms up (~1.2 s CPU) while this process forms the part's geometry
+    # that the workers are sent (the first worker's start waits for the server).
+    context = start_worker_server(preload)
     geometry = None if ctx is None else ctx.geometry()
     # Only this process holds the write end: the workers see EOF when it ends (robot.orphans).
     parent_alive, alive_w = context.Pipe(duplex=False)
@@ -675,6 +670,20 @@ def _start_workers(pool: ProcessPoolExecutor) -> tuple[threading.Thread, threadi
     thread = threading.Thread(target=start, name="tapeplan-search-workers-start", daemon=True)
     thread.start()
     return thread, started
+
+
+def start_worker_server(preload: tuple[str, ...] = ()):
+    """Start the workers' fork server (``worker_context``) now, if it is not running, and return
+    the context: it is a fresh process (not a fork of this one), and its imports and warm-up
+    (~1.2 s CPU) run beside what this process does next — ``startpose`` reads the part
+    meanwhile — for the searches with workers that follow."""
+    context = worker_context(preload)
+    quiet_resource_tracker()
+    if context.get_start_method() == "forkserver":
+        from multiprocessing import forkserver
+
+        forkserver.ensure_running()
+    return context
 
 
 def worker_context(preload: tuple[str, ...] = ()):

@@ -38,7 +38,8 @@ from tapeplan.robot.advice import StartFailure, start_failure
 from tapeplan.robot.mounting import mount_check
 from tapeplan.robot.part_plan import NoFeasibleStart, PartPlan, choose_start, plan_part
 from tapeplan.robot.path_coordinates import path_table
-from tapeplan.robot.search import SearchContext, SearchGrid, StartInRoll, make_context, search, start_in_roll
+from tapeplan.robot.search import SearchContext, SearchGrid, StartInRoll, make_context, search, start_in_roll, \
+    start_worker_server
 
 #: Imported by the search's fork server: its workers start with numba's kernels loaded.
 SEARCH_WORKER = "tapeplan.verbs.search_worker"
@@ -249,6 +250,8 @@ def run_startpose(path_json: Path, cell_file: Path | None = None, out_dir: Path 
     if all(d is not None for d in done):
         return _startpose_summary(name, [_plan_summary(label, out_dir / f"{label}.plan", d, len(d["candidates"]), {})
                                          for label, d in zip(labels, done)], out_dir, skipped=True)
+    if options.workers > 1:  # the workers' fork server warms up while the part is read
+        start_worker_server((SEARCH_WORKER,))
     # Read once, with the options the tape was mapped with (a STEP file at its tolerance);
     # the search's workers get the mesh itself.
     mesh = load_mesh(mesh_file, units=manifest.object.units, flip_normals=manifest.object.flip_normals,
