@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import signal
+import threading
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures import TimeoutError as FutureTimeout
 from concurrent.futures.process import BrokenProcessPool
@@ -24,7 +25,7 @@ import numpy as np
 from tapeplan.errors import WorkerFailed
 from tapeplan.interrupts import pause_point, signals_deferred
 from tapeplan.robot.cell import Cell
-from tapeplan.robot.collision import collision_world
+from tapeplan.robot.collision import PartGeometry, collision_world, part_geometry
 from tapeplan.robot.follow import AT_LIMIT, CANNOT_FOLLOW, follow_path
 from tapeplan.robot.ik import BRANCHES, arm_angle, dh_flange_offset, reach_excess_m, solve_ik, srs_ik
 from tapeplan.robot.kinematics import (ArmChain, FramePoses, FrameTable, Setup, arm_chain, frame_poses, frame_poses_along,
@@ -259,6 +260,9 @@ class SearchContext:
     chain: ArmChain | None = None
     frames: FrameTable | None = None
     pulls: np.ndarray | None = None
+    #: the part's hull and triangle clusters (``collision.part_geometry``): formed once, in the
+    #: verb's process when workers search, and sent to them (``geometry``)
+    part_geometry: PartGeometry | None = None
     _flange_offset: np.ndarray | None = None
     _starts: dict = field(default_factory=dict)
 
@@ -287,11 +291,17 @@ class SearchContext:
             self._starts[key] = setup, start_flange_target(setup, self.table, self.phases.approach_xi3)
         return self._starts[key]
 
+    def geometry(self) -> PartGeometry:
+        """The part's ``collision.part_geometry`` with its clusters (formed on first use)."""
+        if self.part_geometry is None:
+            self.part_geometry = part_geometry(self.mesh, clustered=True)
+        return self.part_geometry
+
     def world(self, setup: Setup):
         # The fixed bodies do not depend on the setup and the part's BVH is dear to build
         # (~4 µs a face): one world, told which setup places the part.
         if self.collisions is None:
-            self.collisions = collision_world(self.cell, self.mesh, setup)
+            self.collisions = collision_world(self.cell, self.mesh, setup, self.geometry())
         self.collisions.setup = setup
         return self.collisions
 
@@ -504,15 +514,22 @@ def choose(results: list[CandidateResult]) -> CandidateResult | None:
 _WORKER_CONTEXT: SearchContext | None = None  # one per worker process, set by its initializer
 
 
-def _init_worker(context_factory, parent_alive) -> None:
+def _init_worker(context_factory, parent_alive, geometry: PartGeometry | None = None) -> None:
     global _WORKER_CONTEXT
     exit_when_closed(parent_alive)  # first: the factory takes a while
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the process group; the verb's process decides
     _WORKER_CONTEXT = context_factory()
+    if geometry is not None:  # formed by the verb's process: the worker builds only python-fcl's BVHs
+        _WORKER_CONTEXT.part_geometry = geometry
 
 
 def _evaluate_chunk(chunk: list[Candidate]) -> list[CandidateResult]:
     return [evaluate(_WORKER_CONTEXT, c) for c in chunk]
+
+
+def _started() -> bool:
+    """A worker's first task: it has started (its initializer has run)."""
+    return True
 
 
 def refinement(results: list[CandidateResult], first_index: int, seeds: int = REFINE_SEEDS) -> list[Candidate]:
@@ -583,7 +600,11 @@ def search(ctx: SearchContext, grid: SearchGrid, workers: int = 1, context_facto
 
     With ``workers`` > 1 the candidates are evaluated in that many processes, each of which
     builds its own context by calling ``context_factory()`` (a picklable callable returning a
-    SearchContext equal to ``ctx``: the search reads no files).  The result list is in
+    SearchContext equal to ``ctx``: the search reads no files) and is sent ``ctx``'s part
+    geometry (``SearchContext.geometry``, formed here while the workers' fork server starts).
+    Until the first worker has started (the fork server's warm-up, ~1.2 s CPU) this process
+    evaluates the candidates itself (``_in_order``; ``ctx`` None: it waits).
+    The result list is in
     candidate order (result i is candidate i) whatever ``workers`` is, and each evaluation
     is deterministic, so the outcome does not depend on it.  ``preload``: modules the workers'
     fork server imports first (``worker_context``).
@@ -593,22 +614,32 @@ def search(ctx: SearchContext, grid: SearchGrid, workers: int = 1, context_facto
     ends, also by an exception (SIGINT, SIGTERM: ``errors.Interrupted``), they are ended."""
     cands = candidates(grid)
 
+    share = max(workers, 1)
+
     def stages(mapper):
         results = _run_all(mapper, cands, progress, 0)
-        results += _run_all(mapper, refinement(results, len(cands)), progress, len(results))
-        results += improve_on_naive(results, lambda c: _run_all(mapper, c, None, 0, chunk=1), len(results))
+        # the refinement (~75 candidates, most followed to the end) in smaller chunks, a few a worker
+        finer = refinement(results, len(cands))
+        results += _run_all(mapper, finer, progress, len(results), chunk=max(1, min(16, -(-len(finer) // (4 * share)))))
+        # the pattern search's moves (8 a step) in one chunk a worker: each step waits for all of them
+        results += improve_on_naive(results, lambda c: _run_all(mapper, c, None, 0, chunk=-(-len(c) // share)),
+                                    len(results))
         return results
 
     if workers <= 1 or context_factory is None:
         return stages(lambda chunks: ([evaluate(ctx, x) for x in c] for c in chunks))
-    context = worker_context(preload)
-    quiet_resource_tracker()
+    # The server imports and warms up (~1.2 s CPU) while this process forms the part's geometry
+    # that the workers are sent (the first worker's start waits for the server).
+    context = start_worker_server(preload)
+    geometry = None if ctx is None else ctx.geometry()
     # Only this process holds the write end: the workers see EOF when it ends (robot.orphans).
     parent_alive, alive_w = context.Pipe(duplex=False)
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_init_worker,
-                               initargs=(context_factory, parent_alive))
+                               initargs=(context_factory, parent_alive, geometry))
+    starting, started = _start_workers(pool)
+    here = None if ctx is None else (lambda chunk: [evaluate(ctx, c) for c in chunk])
     try:
-        return stages(lambda chunks: _in_order(pool, chunks))
+        return stages(lambda chunks: _in_order(pool, chunks, here, started))
     except BrokenProcessPool as exc:
         raise WorkerFailed(f"a search worker process died ({exc}); rerun with --workers 1") from None
     except FutureTimeout:
@@ -618,6 +649,41 @@ def search(ctx: SearchContext, grid: SearchGrid, workers: int = 1, context_facto
             _stop(pool)
             alive_w.close()
             parent_alive.close()
+            starting.join(timeout=5)
+
+
+def _start_workers(pool: ProcessPoolExecutor) -> tuple[threading.Thread, threading.Event]:
+    """Start the pool's first worker in a thread, which sets the event once it has started (or
+    failed to: the search's own submissions then raise).  A worker's start waits for the fork
+    server's warm-up (~1.2 s CPU, more on a loaded machine): meanwhile the search's process
+    evaluates candidates itself (``_in_order``)."""
+    started = threading.Event()
+
+    def start():
+        try:
+            pool.submit(_started).result()
+        except BaseException:  # (the search's own submissions raise it again, in its thread)
+            pass
+        finally:
+            started.set()
+
+    thread = threading.Thread(target=start, name="tapeplan-search-workers-start", daemon=True)
+    thread.start()
+    return thread, started
+
+
+def start_worker_server(preload: tuple[str, ...] = ()):
+    """Start the workers' fork server (``worker_context``) now, if it is not running, and return
+    the context: it is a fresh process (not a fork of this one), and its imports and warm-up
+    (~1.2 s CPU) run beside what this process does next — ``startpose`` reads the part
+    meanwhile — for the searches with workers that follow."""
+    context = worker_context(preload)
+    quiet_resource_tracker()
+    if context.get_start_method() == "forkserver":
+        from multiprocessing import forkserver
+
+        forkserver.ensure_running()
+    return context
 
 
 def worker_context(preload: tuple[str, ...] = ()):
@@ -636,9 +702,21 @@ def worker_context(preload: tuple[str, ...] = ()):
     return mp.get_context("spawn")
 
 
-def _in_order(pool: ProcessPoolExecutor, chunks: list[list[Candidate]]):
-    """The chunks' results in order; a chunk that gives none for WORKER_STALL_S raises."""
-    futures = [pool.submit(_evaluate_chunk, c) for c in chunks]
+def _in_order(pool: ProcessPoolExecutor, chunks: list[list[Candidate]], here=None, started=None):
+    """The chunks' results in order; a chunk that gives none for WORKER_STALL_S raises.
+
+    Until ``started`` (a threading.Event: the workers have started, ``_start_workers``) is set,
+    ``here`` (a chunk → its results, in this process; None: none) evaluates the chunks from the
+    first on; the others, always the last one, go to the workers.  Each evaluation is
+    deterministic: who evaluates a chunk does not change its results."""
+    k = 0
+    if here is not None:
+        while k < len(chunks) - 1 and not started.is_set():
+            yield here(chunks[k])
+            k += 1
+    if started is not None and not started.wait(WORKER_STALL_S):
+        raise FutureTimeout
+    futures = [pool.submit(_evaluate_chunk, c) for c in chunks[k:]]
     for k, f in enumerate(futures):
         result = f.result(timeout=WORKER_STALL_S)
         if k == 0:
