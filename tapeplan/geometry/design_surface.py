@@ -46,6 +46,7 @@ from tapeplan.geometry.brep import BrepFaces, FreeformSurface, Primitive
 from tapeplan.geometry.bspline import (bspline_derivatives, bspline_normal_curvature, bspline_project, bspline_row,
                                        project_points)
 from tapeplan.geometry.mesh import SurfaceMesh
+from tapeplan.geometry.mesh_sorts import closest_near
 from tapeplan.geometry.smooth_surface import STEP_TURN_RAD, face_step_lengths, phong_coefficients
 
 #: Piece kinds (column 0 of a piece row).
@@ -495,85 +496,14 @@ def nearest_piece(geo: DesignGeometry, mesh: SurfaceMesh, face: int, x: np.ndarr
     return best
 
 
-@njit(cache=True, error_model="numpy")
-def _closest_on_triangle(V, tri, p):
-    """Distance from p to triangle ``tri`` of V: :func:`tapeplan.geometry.mesh.closest_points_on_triangles`
-    for one triangle, in its operations' order (the same bits)."""
-    a, b, c = V[tri[0]], V[tri[1]], V[tri[2]]
-    ab, ac, ap = b - a, c - a, p - a
-    d1 = ab[0] * ap[0] + ab[1] * ap[1] + ab[2] * ap[2]
-    d2 = ac[0] * ap[0] + ac[1] * ap[1] + ac[2] * ap[2]
-    bp, cp = p - b, p - c
-    d3 = ab[0] * bp[0] + ab[1] * bp[1] + ab[2] * bp[2]
-    d4 = ac[0] * bp[0] + ac[1] * bp[1] + ac[2] * bp[2]
-    d5 = ab[0] * cp[0] + ab[1] * cp[1] + ab[2] * cp[2]
-    d6 = ac[0] * cp[0] + ac[1] * cp[1] + ac[2] * cp[2]
-    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
-    denom = 1.0 / (va + vb + vc)  # IEEE (error_model="numpy"): ±inf on a degenerate triangle, as numpy's
-    out = a + ab * (vb * denom) + ac * (vc * denom)
-    if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
-        out = a + ab * (d1 / (d1 - d3))
-    if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
-        out = a + ac * (d2 / (d2 - d6))
-    if va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:
-        out = b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6)))
-    if d1 <= 0.0 and d2 <= 0.0:
-        out = a.copy()
-    if d3 >= 0.0 and d4 <= d3:
-        out = b.copy()
-    if d6 >= 0.0 and d5 <= d6:
-        out = c.copy()
-    r = out - p
-    return math.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
-
-
 @njit(cache=True)
 def _closest_faces_near(V, F, NB, points, hints, max_faces):
     """The closest triangle to each point by :meth:`SurfaceMesh.closest_point`'s local search from
-    its hint (the same walk outward, the same comparisons), -1 where the search grew beyond
-    ``max_faces`` (the caller searches the whole mesh then)."""
+    its hint (``mesh_sorts.closest_near``), -1 where the search grew beyond ``max_faces`` (the
+    caller searches the whole mesh then)."""
     out = np.empty(points.shape[0], dtype=np.int64)
-    stamp = np.full(F.shape[0], -1, dtype=np.int64)
-    frontier = np.empty(F.shape[0], dtype=np.int64)
-    nxt = np.empty(F.shape[0], dtype=np.int64)
-    dist = np.empty(F.shape[0])
     for k in range(points.shape[0]):
-        p = points[k]
-        stamp[hints[k]] = k
-        n_seen, n_front = 1, 1
-        frontier[0] = hints[k]
-        best, best_d = -1, math.inf
-        out[k] = -1
-        while n_front > 0:
-            i_min = 0
-            for i in range(n_front):
-                dist[i] = _closest_on_triangle(V, F[frontier[i]], p)
-            for i in range(n_front):  # np.argmin: the first NaN, else the first smallest
-                if np.isnan(dist[i]):
-                    i_min = i
-                    break
-                if dist[i] < dist[i_min]:
-                    i_min = i
-            if dist[i_min] < best_d:
-                best, best_d = frontier[i_min], dist[i_min]
-            grow_all = n_seen <= 1
-            n_next = 0
-            for i in range(n_front):
-                if not (grow_all or dist[i] <= best_d + 1e-9):
-                    continue
-                for e in range(3):
-                    g = NB[frontier[i], e]
-                    if g >= 0 and stamp[g] != k:
-                        stamp[g] = k
-                        n_seen += 1
-                        nxt[n_next] = g
-                        n_next += 1
-            if n_seen > max_faces:
-                best = -1
-                break
-            frontier[:n_next] = nxt[:n_next]
-            n_front = n_next
-        out[k] = best
+        out[k] = closest_near(V, F, NB, points[k], hints[k], max_faces)[0]
     return out
 
 
