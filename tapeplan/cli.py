@@ -314,7 +314,9 @@ class _progress:
         if sys.stderr.isatty():
             from rich.progress import Progress
 
-            self._bar = Progress(transient=True)
+            # Redrawn on each update, not by a thread of its own: the search's workers fork from
+            # this process only while it runs no other thread (robot.search.can_fork_workers).
+            self._bar = Progress(transient=True, auto_refresh=False)
             self._bar.start()
             self._tasks = {}
         return self._update if self._bar else None
@@ -322,7 +324,7 @@ class _progress:
     def _update(self, label, done, total):
         if label not in self._tasks:
             self._tasks[label] = self._bar.add_task(label, total=total)
-        self._bar.update(self._tasks[label], completed=done, total=total)
+        self._bar.update(self._tasks[label], completed=done, total=total, refresh=True)
 
     def __exit__(self, *exc):
         if self._bar:

@@ -122,6 +122,17 @@ def _require_cascadio() -> None:
         raise ImportError(CASCADIO_MISSING)
 
 
+#: The STEP files OpenCASCADE has read in this process (``read_step``; a read the tessellation
+#: cache serves is not one): OpenCASCADE keeps a pool of threads after a read, and a process forked
+#: from one holding it blocked forever (``robot.search.can_fork_workers``).
+_STEP_READS: list[str] = []
+
+
+def step_read_here() -> bool:
+    """Whether OpenCASCADE has read a STEP file in this process (its threads are running)."""
+    return bool(_STEP_READS)
+
+
 def read_step(data: bytes, name: str, suffix: str, step_tolerance_mm: float):
     """A STEP file's tessellation in mm: (vertices, faces, BrepFaces or None).
 
@@ -147,6 +158,7 @@ def read_step(data: bytes, name: str, suffix: str, step_tolerance_mm: float):
         raise ImportError(CASCADIO_MISSING)
     import trimesh
 
+    _STEP_READS.append(name)
     tol = float(step_tolerance_mm)
     if not (np.isfinite(tol) and tol > 0):  # NaN hangs OpenCASCADE, <= 0 raises
         raise ValueError(f"the STEP tolerance must be a positive number of mm, not {step_tolerance_mm}")

@@ -523,6 +523,16 @@ def _init_worker(context_factory, parent_alive, geometry: PartGeometry | None = 
         _WORKER_CONTEXT.part_geometry = geometry
 
 
+def _init_forked_worker(ctx: SearchContext, parent_alive, alive_w) -> None:
+    """A worker forked from the verb's process (``can_fork_workers``): its context is the verb's."""
+    global _WORKER_CONTEXT
+    alive_w.close()  # (inherited: while a worker holds the write end, the others never see EOF)
+    exit_when_closed(parent_alive)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the process group; the verb's process decides
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # (the verb's own handler came with the fork)
+    _WORKER_CONTEXT = ctx
+
+
 def _evaluate_chunk(chunk: list[Candidate]) -> list[CandidateResult]:
     return [evaluate(_WORKER_CONTEXT, c) for c in chunk]
 
@@ -628,6 +638,15 @@ def search(ctx: SearchContext, grid: SearchGrid, workers: int = 1, context_facto
 
     if workers <= 1 or context_factory is None:
         return stages(lambda chunks: ([evaluate(ctx, x) for x in c] for c in chunks))
+    if ctx is not None and can_fork_workers():
+        # The world built and the kernels loaded here, once: the workers forked next inherit both.
+        evaluate(ctx, cands[0])
+        context = mp.get_context("fork")
+        quiet_resource_tracker()
+        parent_alive, alive_w = context.Pipe(duplex=False)
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_init_forked_worker,
+                                   initargs=(ctx, parent_alive, alive_w))
+        return _with_pool(pool, lambda: stages(lambda chunks: _in_order(pool, chunks)), (alive_w, parent_alive))
     # The server imports and warms up (~1.2 s CPU) while this process forms the part's geometry
     # that the workers are sent (the first worker's start waits for the server).
     context = start_worker_server(preload)
@@ -638,8 +657,15 @@ def search(ctx: SearchContext, grid: SearchGrid, workers: int = 1, context_facto
                                initargs=(context_factory, parent_alive, geometry))
     starting, started = _start_workers(pool)
     here = None if ctx is None else (lambda chunk: [evaluate(ctx, c) for c in chunk])
+    return _with_pool(pool, lambda: stages(lambda chunks: _in_order(pool, chunks, here, started)),
+                      (alive_w, parent_alive), starting)
+
+
+def _with_pool(pool: ProcessPoolExecutor, run, pipe_ends, starting: threading.Thread | None = None):
+    """``run()`` with the search's workers: a worker that dies or stalls is a WorkerFailed; the
+    workers are ended however it ends, then the "alive" pipe's ends closed (robot.orphans)."""
     try:
-        return stages(lambda chunks: _in_order(pool, chunks, here, started))
+        return run()
     except BrokenProcessPool as exc:
         raise WorkerFailed(f"a search worker process died ({exc}); rerun with --workers 1") from None
     except FutureTimeout:
@@ -647,9 +673,22 @@ def search(ctx: SearchContext, grid: SearchGrid, workers: int = 1, context_facto
     finally:
         with signals_deferred():  # a repeated SIGTERM does not cut the ending of the workers short
             _stop(pool)
-            alive_w.close()
-            parent_alive.close()
-            starting.join(timeout=5)
+            for end in pipe_ends:
+                end.close()
+            if starting is not None:
+                starting.join(timeout=5)
+
+
+def can_fork_workers() -> bool:
+    """Whether the search's workers may fork from this process itself: it runs no thread but its
+    own (a fork copies only the forking thread, and a lock another held stays locked in the copy)
+    and has had OpenCASCADE read no STEP file (its tessellator keeps a thread pool of its own after
+    a read, which Python does not see: a worker forked from such a process blocked forever).  Then
+    the workers start at once with the verb's context as it is — nothing is rebuilt or sent — and
+    the fork server (``worker_context``) is not needed."""
+    from tapeplan.formats.mesh_file import step_read_here
+
+    return "fork" in mp.get_all_start_methods() and threading.active_count() == 1 and not step_read_here()
 
 
 def _start_workers(pool: ProcessPoolExecutor) -> tuple[threading.Thread, threading.Event]:
