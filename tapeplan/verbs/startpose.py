@@ -250,7 +250,9 @@ def run_startpose(path_json: Path, cell_file: Path | None = None, out_dir: Path 
     if all(d is not None for d in done):
         return _startpose_summary(name, [_plan_summary(label, out_dir / f"{label}.plan", d, len(d["candidates"]), {})
                                          for label, d in zip(labels, done)], out_dir, skipped=True)
-    if options.workers > 1:  # the workers' fork server warms up while the part is read
+    if options.workers > 1 and Path(mesh_file).suffix.lower() in (".step", ".stp"):
+        # OpenCASCADE may read it: then the workers come from the fork server, not from this
+        # process (robot.search.can_fork_workers), and the server warms up while the part is read
         start_worker_server((SEARCH_WORKER,))
     # Read once, with the options the tape was mapped with (a STEP file at its tolerance);
     # the search's workers get the mesh itself.
