@@ -57,6 +57,9 @@ SCORE_REFERENCES = {"clearance_mm": 50.0, "joint_reserve_rad": 0.5, "manipulabil
 #: A worker chunk (16 candidates, well under a second each) that gives no result for this long
 #: has stalled, s.
 WORKER_STALL_S = 300.0
+#: With workers forked from the verb's process: the most candidates it evaluates itself before
+#: they fork, if none of them is feasible (a feasible one has loaded every kernel).
+WARM_CANDIDATES = 64
 
 
 @dataclass(frozen=True)
@@ -639,14 +642,25 @@ def search(ctx: SearchContext, grid: SearchGrid, workers: int = 1, context_facto
     if workers <= 1 or context_factory is None:
         return stages(lambda chunks: ([evaluate(ctx, x) for x in c] for c in chunks))
     if ctx is not None and can_fork_workers():
-        # The world built and the kernels loaded here, once: the workers forked next inherit both.
-        evaluate(ctx, cands[0])
         context = mp.get_context("fork")
         quiet_resource_tracker()
         parent_alive, alive_w = context.Pipe(duplex=False)
         pool = ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_init_forked_worker,
                                    initargs=(ctx, parent_alive, alive_w))
-        return _with_pool(pool, lambda: stages(lambda chunks: _in_order(pool, chunks)), (alive_w, parent_alive))
+        # This process evaluates the first chunks itself until it has built the world and loaded
+        # every kernel an evaluation calls (a feasible candidate, or WARM_CANDIDATES): the workers,
+        # forked at the first chunk it sends them, inherit both.
+        warm, evaluated = threading.Event(), []
+
+        def evaluate_here(chunk):
+            results = [evaluate(ctx, c) for c in chunk]
+            evaluated.extend(results)
+            if any(r.feasible for r in results) or len(evaluated) >= WARM_CANDIDATES:
+                warm.set()
+            return results
+
+        return _with_pool(pool, lambda: stages(lambda chunks: _in_order(pool, chunks, evaluate_here, warm, wait=False)),
+                          (alive_w, parent_alive))
     # The server imports and warms up (~1.2 s CPU) while this process forms the part's geometry
     # that the workers are sent (the first worker's start waits for the server).
     context = start_worker_server(preload)
@@ -741,19 +755,20 @@ def worker_context(preload: tuple[str, ...] = ()):
     return mp.get_context("spawn")
 
 
-def _in_order(pool: ProcessPoolExecutor, chunks: list[list[Candidate]], here=None, started=None):
+def _in_order(pool: ProcessPoolExecutor, chunks: list[list[Candidate]], here=None, started=None, wait=True):
     """The chunks' results in order; a chunk that gives none for WORKER_STALL_S raises.
 
-    Until ``started`` (a threading.Event: the workers have started, ``_start_workers``) is set,
-    ``here`` (a chunk → its results, in this process; None: none) evaluates the chunks from the
-    first on; the others, always the last one, go to the workers.  Each evaluation is
+    Until ``started`` (a threading.Event: the workers have started, ``_start_workers``; or this
+    process is warm, the forked workers') is set, ``here`` (a chunk → its results, in this
+    process; None: none) evaluates the chunks from the first on; the others, always the last
+    one, go to the workers (with ``wait``, once ``started`` is set).  Each evaluation is
     deterministic: who evaluates a chunk does not change its results."""
     k = 0
     if here is not None:
         while k < len(chunks) - 1 and not started.is_set():
             yield here(chunks[k])
             k += 1
-    if started is not None and not started.wait(WORKER_STALL_S):
+    if wait and started is not None and not started.wait(WORKER_STALL_S):
         raise FutureTimeout
     futures = [pool.submit(_evaluate_chunk, c) for c in chunks[k:]]
     for k, f in enumerate(futures):
