@@ -19,6 +19,7 @@ import numpy as np
 from tapeplan.errors import InputError
 from tapeplan.formats.files import read_input_bytes
 from tapeplan.formats.mesh_cache import cached_step_read
+from tapeplan.robot.orphans import native_threads_started
 from tapeplan.geometry.brep import BrepFaces, Primitive
 from tapeplan.geometry.mesh import SurfaceMesh, column_extent, prepare_mesh, repair_arrays
 from tapeplan.geometry.sizes import PartSize, fitting_unit, size_mismatch
@@ -122,17 +123,6 @@ def _require_cascadio() -> None:
         raise ImportError(CASCADIO_MISSING)
 
 
-#: The STEP files OpenCASCADE has read in this process (``read_step``; a read the tessellation
-#: cache serves is not one): OpenCASCADE keeps a pool of threads after a read, and a process forked
-#: from one holding it blocked forever (``robot.search.can_fork_workers``).
-_STEP_READS: list[str] = []
-
-
-def step_read_here() -> bool:
-    """Whether OpenCASCADE has read a STEP file in this process (its threads are running)."""
-    return bool(_STEP_READS)
-
-
 def read_step(data: bytes, name: str, suffix: str, step_tolerance_mm: float):
     """A STEP file's tessellation in mm: (vertices, faces, BrepFaces or None).
 
@@ -158,7 +148,8 @@ def read_step(data: bytes, name: str, suffix: str, step_tolerance_mm: float):
         raise ImportError(CASCADIO_MISSING)
     import trimesh
 
-    _STEP_READS.append(name)
+    # OpenCASCADE keeps a thread pool after a read (a read the tessellation cache serves is none)
+    native_threads_started("OpenCASCADE")
     tol = float(step_tolerance_mm)
     if not (np.isfinite(tol) and tol > 0):  # NaN hangs OpenCASCADE, <= 0 raises
         raise ValueError(f"the STEP tolerance must be a positive number of mm, not {step_tolerance_mm}")

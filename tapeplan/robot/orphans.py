@@ -25,6 +25,24 @@ import signal
 import sys
 import threading
 
+#: The native libraries that have started threads of their own in this process, which Python
+#: does not see (``native_threads_started``): a process forked from one holding such a pool may
+#: block on its locks — a search worker forked after OpenCASCADE's STEP read blocked forever
+#: (``robot.search.can_fork_workers``).
+_NATIVE_THREADS: list[str] = []
+
+
+def native_threads_started(library: str) -> None:
+    """Record that ``library`` runs threads of its own in this process from now on."""
+    if library not in _NATIVE_THREADS:
+        _NATIVE_THREADS.append(library)
+
+
+def native_threads() -> tuple[str, ...]:
+    """The native libraries recorded as running threads of their own in this process."""
+    return tuple(_NATIVE_THREADS)
+
+
 #: The signal the kernel sends the fork server when its parent ends (Linux).
 PARENT_GONE_SIGNAL = signal.SIGUSR1
 #: Exit code of a worker whose verb's process has gone.

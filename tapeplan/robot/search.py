@@ -33,7 +33,7 @@ from tapeplan.robot.kinematics import (ArmChain, FramePoses, FrameTable, Setup, 
 from tapeplan.robot.path_coordinates import PathTable, desired_pose
 from tapeplan.robot.rejections import Cause
 from tapeplan.robot.model import ACCELERATION_LIMIT, Robot
-from tapeplan.robot.orphans import exit_when_closed, quiet_resource_tracker
+from tapeplan.robot.orphans import exit_when_closed, native_threads, quiet_resource_tracker
 from tapeplan.robot.trajectory import kinematic_contact_distance
 
 #: Step along the path (m) of the candidate simulation; joints.csv is done at 1 ms.
@@ -696,13 +696,12 @@ def _with_pool(pool: ProcessPoolExecutor, run, pipe_ends, starting: threading.Th
 def can_fork_workers() -> bool:
     """Whether the search's workers may fork from this process itself: it runs no thread but its
     own (a fork copies only the forking thread, and a lock another held stays locked in the copy)
-    and has had OpenCASCADE read no STEP file (its tessellator keeps a thread pool of its own after
-    a read, which Python does not see: a worker forked from such a process blocked forever).  Then
-    the workers start at once with the verb's context as it is — nothing is rebuilt or sent — and
-    the fork server (``worker_context``) is not needed."""
-    from tapeplan.formats.mesh_file import step_read_here
-
-    return "fork" in mp.get_all_start_methods() and threading.active_count() == 1 and not step_read_here()
+    and no native library has started threads of its own in it (``robot.orphans.native_threads``:
+    OpenCASCADE's tessellator keeps a pool after a STEP read, which Python does not see; a worker
+    forked from such a process blocked forever).  Then the workers start at once with the verb's
+    context as it is — nothing is rebuilt or sent — and the fork server (``worker_context``) is
+    not needed."""
+    return "fork" in mp.get_all_start_methods() and threading.active_count() == 1 and not native_threads()
 
 
 def _start_workers(pool: ProcessPoolExecutor) -> tuple[threading.Thread, threading.Event]:
