@@ -611,11 +611,13 @@ def search(ctx: SearchContext, grid: SearchGrid, workers: int = 1, context_facto
     """Evaluate every candidate of the grid, then a refinement around the best ones
     (``refinement``) and a pattern search from the naive start (``improve_on_naive``).
 
-    With ``workers`` > 1 the candidates are evaluated in that many processes, each of which
-    builds its own context by calling ``context_factory()`` (a picklable callable returning a
+    With ``workers`` > 1 the candidates are evaluated in that many processes.  Where this process
+    may fork them itself (``can_fork_workers``) it evaluates the first chunks until it is warm and
+    they fork with ``ctx`` as it is.  Otherwise they fork from the fork server, and each builds
+    its own context by calling ``context_factory()`` (a picklable callable returning a
     SearchContext equal to ``ctx``: the search reads no files) and is sent ``ctx``'s part
-    geometry (``SearchContext.geometry``, formed here while the workers' fork server starts).
-    Until the first worker has started (the fork server's warm-up, ~1.2 s CPU) this process
+    geometry (``SearchContext.geometry``, formed here while the workers' fork server starts);
+    until the first of them has started (the server's warm-up, ~1.2 s CPU) this process
     evaluates the candidates itself (``_in_order``; ``ctx`` None: it waits).
     The result list is in
     candidate order (result i is candidate i) whatever ``workers`` is, and each evaluation
