@@ -19,10 +19,10 @@ import numpy as np
 from tapeplan.errors import InputError
 from tapeplan.formats.files import read_input_bytes
 from tapeplan.formats.mesh_cache import cached_step_read
-from tapeplan.robot.orphans import native_threads_started
 from tapeplan.geometry.brep import BrepFaces, Primitive
 from tapeplan.geometry.mesh import SurfaceMesh, column_extent, prepare_mesh, repair_arrays
 from tapeplan.geometry.sizes import PartSize, fitting_unit, size_mismatch
+from tapeplan.robot.orphans import native_threads_started
 
 #: Length of one mesh unit in mm.
 UNIT_SCALE_MM = {"mm": 1.0, "m": 1000.0, "in": 25.4}
@@ -148,8 +148,6 @@ def read_step(data: bytes, name: str, suffix: str, step_tolerance_mm: float):
         raise ImportError(CASCADIO_MISSING)
     import trimesh
 
-    # OpenCASCADE keeps a thread pool after a read (a read the tessellation cache serves is none)
-    native_threads_started("OpenCASCADE")
     tol = float(step_tolerance_mm)
     if not (np.isfinite(tol) and tol > 0):  # NaN hangs OpenCASCADE, <= 0 raises
         raise ValueError(f"the STEP tolerance must be a positive number of mm, not {step_tolerance_mm}")
@@ -159,6 +157,8 @@ def read_step(data: bytes, name: str, suffix: str, step_tolerance_mm: float):
         glb = os.path.join(tmp, "part.glb")
         with open(src, "wb") as fh:
             fh.write(data)
+        # OpenCASCADE keeps a thread pool after a read (a read the tessellation cache serves is none)
+        native_threads_started("OpenCASCADE")
         with _c_output_silenced():
             status = cascadio.step_to_glb(src, glb, tol_linear=tol, include_brep=True)
         if status != 0 or not os.path.exists(glb):

@@ -618,11 +618,10 @@ def search(ctx: SearchContext, grid: SearchGrid, workers: int = 1, context_facto
     SearchContext equal to ``ctx``: the search reads no files) and is sent ``ctx``'s part
     geometry (``SearchContext.geometry``, formed here while the workers' fork server starts);
     until the first of them has started (the server's warm-up, ~1.2 s CPU) this process
-    evaluates the candidates itself (``_in_order``; ``ctx`` None: it waits).
-    The result list is in
-    candidate order (result i is candidate i) whatever ``workers`` is, and each evaluation
-    is deterministic, so the outcome does not depend on it.  ``preload``: modules the workers'
-    fork server imports first (``worker_context``).
+    evaluates the candidates itself (``_in_order``; ``ctx`` None: it waits).  The result list is
+    in candidate order (result i is candidate i) whatever ``workers`` is, and each evaluation is
+    deterministic, so the outcome does not depend on it.  ``preload``: modules the workers' fork
+    server imports first (``worker_context``).
     ``progress(done, total)`` is called as chunks finish.
 
     The workers end with this process however it ends (``robot.orphans``); when the search
@@ -652,12 +651,11 @@ def search(ctx: SearchContext, grid: SearchGrid, workers: int = 1, context_facto
         # This process evaluates the first chunks itself until it has built the world and loaded
         # every kernel an evaluation calls (a feasible candidate, or WARM_CANDIDATES): the workers,
         # forked at the first chunk it sends them, inherit both.
-        warm, evaluated = threading.Event(), []
+        warm = threading.Event()
 
         def evaluate_here(chunk):
             results = [evaluate(ctx, c) for c in chunk]
-            evaluated.extend(results)
-            if any(r.feasible for r in results) or len(evaluated) >= WARM_CANDIDATES:
+            if any(r.feasible for r in results) or chunk[-1].index + 1 >= WARM_CANDIDATES:
                 warm.set()
             return results
 

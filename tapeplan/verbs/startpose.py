@@ -28,7 +28,7 @@ from tapeplan.formats.plan_document import (
 )
 from tapeplan.formats.rejections import start_failure_document, start_failure_message
 from tapeplan.formats.stamp import file_sha256, inputs_digest, up_to_date
-from tapeplan.formats.mesh_file import load_mesh
+from tapeplan.formats.mesh_file import STEP_SUFFIXES, load_mesh
 from tapeplan.geometry.mesh import SurfaceMesh
 from tapeplan.path.controller_path import controller_path_from_document
 from tapeplan.path.roll_reach import bridging_warning
@@ -250,7 +250,7 @@ def run_startpose(path_json: Path, cell_file: Path | None = None, out_dir: Path 
     if all(d is not None for d in done):
         return _startpose_summary(name, [_plan_summary(label, out_dir / f"{label}.plan", d, len(d["candidates"]), {})
                                          for label, d in zip(labels, done)], out_dir, skipped=True)
-    if options.workers > 1 and Path(mesh_file).suffix.lower() in (".step", ".stp"):
+    if options.workers > 1 and Path(mesh_file).suffix.lower() in STEP_SUFFIXES:
         # OpenCASCADE may read it: then the workers come from the fork server, not from this
         # process (robot.search.can_fork_workers), and the server warms up while the part is read
         start_worker_server((SEARCH_WORKER,))
